@@ -1,0 +1,279 @@
+"""FMOA: the fast multiagent obstacle avoidance of the FMOA paper, Sec. 3 (eqs. 5-9).
+
+FMOA is a rule on the velocity laid over Olfati-Saber's law. The lattice (alpha) and navigation
+(gamma) terms act as in Olfati-Saber; the obstacle (beta) repulsion stays as a safety net but
+without its velocity-matching term (the paper's flaw (b)). After the velocity update, an agent
+that meets one of the paper's cases has its velocity turned (its speed kept):
+
+Flocking not formed (Sec. 3.1, Figure 4), for the nearest detected obstacle whose tangent cone
+contains ``p`` (an obstacle the velocity does not point into is ignored: the paper's flaw (a)):
+
+- (a) eq. (6): the destination lies outside the cone: head straight for it. Eq. (6) as printed
+  writes ``q_i - q_gamma``, which points away from the destination; the text ("avoid obstacle with
+  the least deviation", toward the target) says ``q_gamma - q_i``, which is what is used. The
+  printed conditions name only the destination outside on p's side; outside on the other side the
+  straight ray clears the obstacle too and is treated the same.
+- (b) the destination is inside the cone but nearer than the danger circle along its ray: no
+  change.
+- (c) eq. (7): the destination is behind the obstacle: turn to the nearer tangent (``d_t1`` for
+  ``det[d_q, p] > 0``, ``d_t2`` for ``det[d_q, p] < 0``).
+- (d) eq. (8): ``p`` is outside every cone but the destination is behind a detected obstacle:
+  turn to the tangent on p's side, so that the navigation term cannot pull the agent in.
+
+Flocking formed (Sec. 3.2, eq. 9): the destination is ignored; ``p`` in a cone turns to the nearer
+tangent, otherwise the agent just follows its neighbours.
+
+Head-on (``det[d_q, p] = 0``): the turn goes to the destination's side of ``d_q``, and to ``d_t1``
+(counter-clockwise) when that too is undecided.
+
+Magnitude: the paper writes ``||p_i||_sigma v / ||v||_sigma``. The sigma-norm is not linear, so read
+literally this changes the speed, while the text says the agents keep their speed. The default
+(``magnitude = "euclidean"``) keeps ``||p_i||`` and changes the direction only;
+``magnitude = "sigma"`` is the literal formula.
+
+Several obstacles (not in the paper): the turned direction is rotated further, in the same sense,
+out of every detected danger cone (see :func:`escape_cones`).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from enum import IntEnum
+
+import numpy as np
+from numpy.typing import NDArray
+
+from flocking.algorithms.fmoa_geometry import (
+    DangerPairs,
+    danger_pairs,
+    escape_cones,
+    first_per_agent,
+    in_cone,
+    perpendicular_unit,
+)
+from flocking.algorithms.params import OlfatiSaberParams, ParameterError
+from flocking.algorithms.terms import alpha_term, beta_term, gamma_term
+from flocking.core.geometry import ray_hits_disc_after
+from flocking.core.neighborhood import Neighborhood
+from flocking.core.potentials import sigma_norm_of_length
+from flocking.settle import formed_agents
+from flocking.world import SwarmState, World
+
+FloatArray = NDArray[np.float64]
+
+MAGNITUDES = ("euclidean", "sigma")
+
+
+class Case(IntEnum):
+    """Per-agent FMOA case at a step, as recorded in ``Trajectory.case``."""
+
+    NONE = 0  # not formed, no obstacle in the way
+    A = 1  # eq. (6): head for the destination
+    B = 2  # destination in front of the obstacle: unchanged
+    C = 3  # eq. (7): nearer tangent, destination behind the obstacle
+    D = 4  # eq. (8): tangent on p's side, p outside the cone
+    FORMED = 5  # eq. (9) regime: flocking formed
+
+
+@dataclass(frozen=True)
+class FMOAParams(OlfatiSaberParams):
+    """Olfati-Saber's parameters plus FMOA's.
+
+    Attributes
+    ----------
+    r_safe : float, [m]
+        Safe margin around each obstacle; danger radius ``D = R_k + r_safe``.
+    delta_d : float, [m]
+        Flocking-formed tolerance on the distance to a neighbour,
+        ``| ||q_j - q_i|| - d | <= delta_d``.
+    delta_v : float, [m/s]
+        Flocking-formed tolerance on the velocity difference, ``||p_j - p_i|| <= delta_v``.
+    magnitude : {"euclidean", "sigma"}
+        Keep the Euclidean speed (default) or use the paper's literal sigma-norm formula.
+    """
+
+    r_safe: float = 2.0
+    delta_d: float = 1.0
+    delta_v: float = 0.5
+    magnitude: str = "euclidean"
+
+    def __post_init__(self) -> None:
+        super().__post_init__()
+        if not (np.isfinite(self.r_safe) and self.r_safe >= 0):
+            raise ParameterError(f"r_safe must be >= 0, got {self.r_safe}")
+        for name in ("delta_d", "delta_v"):
+            v = getattr(self, name)
+            if not (np.isfinite(v) and v > 0):
+                raise ParameterError(f"{name} must be > 0, got {v}")
+        if self.magnitude not in MAGNITUDES:
+            raise ParameterError(f"magnitude must be one of {MAGNITUDES}, got {self.magnitude!r}")
+
+
+@dataclass(frozen=True)
+class Redirect:
+    """FMOA's decision for all agents at one step.
+
+    Attributes
+    ----------
+    case : (n,) ndarray of int8
+        :class:`Case` of each agent.
+    turned : (n,) bool ndarray
+        Agents whose velocity direction is replaced.
+    direction : (n, dim) ndarray
+        New unit direction where ``turned`` (undefined elsewhere).
+    raw : (n, dim) ndarray, [m]
+        The paper's vector ``v`` (a tangent vector ``d_t`` or ``q_gamma - q_i``) where ``turned``.
+    """
+
+    case: NDArray[np.int8]
+    turned: NDArray[np.bool_]
+    direction: FloatArray
+    raw: FloatArray
+
+
+def decide(
+    q: FloatArray,
+    p: FloatArray,
+    formed: NDArray[np.bool_],
+    pairs: DangerPairs,
+    q_gamma: FloatArray | None,
+) -> Redirect:
+    """Apply the cases of Sec. 3 to all agents at once.
+
+    Parameters
+    ----------
+    q : (n, dim) ndarray, [m]
+    p : (n, dim) ndarray, [m/s]
+        Velocities to be judged (after the control update).
+    formed : (n,) bool ndarray
+        Flocking-formed status of each agent.
+    pairs : DangerPairs
+        Detected danger circles.
+    q_gamma : (dim,) ndarray or None, [m]
+        The destination.
+
+    Returns
+    -------
+    Redirect
+    """
+    n, dim = q.shape
+    case = np.zeros(n, dtype=np.int8)
+    case[formed] = Case.FORMED
+    turned = np.zeros(n, dtype=bool)
+    direction = np.zeros((n, dim))
+    raw = np.zeros((n, dim))
+    if len(pairs.agent) == 0:
+        return Redirect(case, turned, direction, raw)
+
+    a = pairs.agent
+    p_pair = p[a]
+    p_in = in_cone(p_pair, pairs.unit, pairs.alpha)
+    if q_gamma is not None:
+        g_pair = q_gamma - q[a]
+        g_norm = np.linalg.norm(g_pair, axis=1)
+        g_in = in_cone(g_pair, pairs.unit, pairs.alpha)
+        g_unit = g_pair / np.maximum(g_norm, 1e-300)[:, None]
+        hit = ray_hits_disc_after(pairs.unit * pairs.rho[:, None], g_unit, pairs.danger_radius)
+        g_front = g_in & (g_norm < hit)
+        g_behind = g_in & ~g_front
+    else:
+        g_pair = np.zeros_like(p_pair)
+        g_in = g_front = g_behind = np.zeros(len(a), dtype=bool)
+
+    # the governing obstacle: the nearest danger circle that p points into
+    gov = first_per_agent(a, pairs.gap, p_in, n)
+    has = gov >= 0
+    # (d): no cone contains p, but the destination is behind a detected obstacle
+    gov_d = first_per_agent(a, pairs.gap, g_behind, n)
+    use_d = ~has & (gov_d >= 0) & ~formed
+    gov_all = np.where(has, gov, gov_d)
+
+    idx = np.flatnonzero(has | use_d)
+    g_idx = gov_all[idx]
+    in_formed = formed[idx]
+    ga = g_in[g_idx]
+    gf = g_front[g_idx]
+    # a target-free world has no destination tests: p in a cone turns to the tangent, as in (c)
+    no_target = q_gamma is None
+    sub_case = np.where(
+        in_formed,
+        Case.FORMED,
+        np.where(
+            ~has[idx],
+            Case.D,
+            np.where(no_target, Case.C, np.where(~ga, Case.A, np.where(gf, Case.B, Case.C))),
+        ),
+    ).astype(np.int8)
+    case[idx] = sub_case
+
+    e1 = pairs.unit[g_idx]
+    alpha = pairs.alpha[g_idx]
+    length = pairs.tangent_length[g_idx]
+    # side of the turn: p's side of d_q, then the destination's, then counter-clockwise
+    side = perpendicular_unit(e1, p[idx], g_pair[g_idx])
+    tangent = np.cos(alpha)[:, None] * e1 + np.sin(alpha)[:, None] * side
+    towards_goal = sub_case == Case.A
+    new_dir = np.where(towards_goal[:, None], g_pair[g_idx], tangent)
+    new_dir = new_dir / np.maximum(np.linalg.norm(new_dir, axis=1), 1e-300)[:, None]
+    new_raw = np.where(towards_goal[:, None], g_pair[g_idx], tangent * length[:, None])
+    moving = sub_case != Case.B
+    moving &= ~(in_formed & ~has[idx])  # formed and not heading into a cone: follow neighbours
+
+    rows = idx[moving]
+    dirs, _ = escape_cones(new_dir[moving], e1[moving], rows, pairs)
+    turned[rows] = True
+    direction[rows] = dirs
+    raw[rows] = new_raw[moving]
+    return Redirect(case, turned, direction, raw)
+
+
+def apply_magnitude(p: FloatArray, redirect: Redirect, magnitude: str, eps: float) -> FloatArray:
+    """New velocities: turned agents get ``redirect.direction`` with the chosen magnitude.
+
+    ``"euclidean"``: ``||p_i|| * direction``. ``"sigma"``: ``||p_i||_sigma v / ||v||_sigma``, with
+    paper's vector ``v`` (its length), pointed along ``direction``.
+    """
+    out = p.copy()
+    t = redirect.turned
+    speed = np.linalg.norm(p[t], axis=1)
+    if magnitude == "sigma":
+        v_len = np.linalg.norm(redirect.raw[t], axis=1)
+        sig_v = sigma_norm_of_length(v_len, eps)
+        speed = np.where(
+            sig_v > 0, sigma_norm_of_length(speed, eps) * v_len / np.maximum(sig_v, 1e-300), speed
+        )
+    out[t] = speed[:, None] * redirect.direction[t]
+    return out
+
+
+@dataclass(frozen=True)
+class FMOA:
+    """The FMOA law: Olfati-Saber's alpha, beta (no velocity matching) and gamma terms, then
+    the velocity rule of Sec. 3."""
+
+    params: FMOAParams = field(default_factory=FMOAParams)
+    name: str = "fmoa"
+
+    @property
+    def r(self) -> float:
+        return self.params.r
+
+    def control(self, state: SwarmState, world: World, nbrs: Neighborhood) -> FloatArray:
+        """Accelerations (n, dim) [m/s^2]: ``u_alpha + u_beta (c2_beta = 0) + u_gamma``."""
+        prm = self.params
+        u = alpha_term(state.q, state.p, nbrs, prm)
+        u += beta_term(state.q, state.p, world.obstacles, nbrs, prm, c2_beta=0.0)
+        if world.target is not None:
+            u += gamma_term(state.q, state.p, world.target, state.t, prm)
+        return u
+
+    def redirect(
+        self, state: SwarmState, world: World, nbrs: Neighborhood, p_next: FloatArray
+    ) -> tuple[FloatArray, NDArray[np.int8]]:
+        """Turn the velocities ``p_next`` (n, dim) [m/s] by the cases of Sec. 3."""
+        prm = self.params
+        formed = formed_agents(state.q, state.p, nbrs, prm.d, prm.delta_d, prm.delta_v)
+        pairs = danger_pairs(state.q, world.obstacles, prm.r_safe, prm.r, nbrs.tree)
+        q_gamma = None if world.target is None else world.target.at(state.t)[0]
+        red = decide(state.q, p_next, formed, pairs, q_gamma)
+        return apply_magnitude(p_next, red, prm.magnitude, prm.eps), red.case

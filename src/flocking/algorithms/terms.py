@@ -1,0 +1,104 @@
+"""The three interaction terms of Olfati-Saber's law, vectorised over all agents (eq. 2 of the
+FMOA paper; Olfati-Saber 2006, eqs. 23, 59 and 67)."""
+
+from __future__ import annotations
+
+import numpy as np
+from numpy.typing import NDArray
+
+from flocking.algorithms.params import OlfatiSaberParams
+from flocking.core.neighborhood import Neighborhood, scatter_add, scatter_antisymmetric
+from flocking.core.potentials import bump, phi_alpha, phi_beta, sigma_1_vec, sigma_grad, sigma_norm
+from flocking.obstacles import BetaAgents, Obstacles, beta_agents
+from flocking.world import Target
+
+FloatArray = NDArray[np.float64]
+
+
+def alpha_term(
+    q: FloatArray, p: FloatArray, nbrs: Neighborhood, prm: OlfatiSaberParams
+) -> FloatArray:
+    """Lattice term ``u_alpha``.
+
+    ``u_i = c1_alpha sum_j phi_alpha(||q_j - q_i||_sigma) n_ij + c2_alpha sum_j a_ij (p_j - p_i)``
+    with ``n_ij = sigma_grad(q_j - q_i)`` and ``a_ij = rho_h(||q_j - q_i||_sigma / r_alpha)``.
+
+    Parameters
+    ----------
+    q : (n, dim) ndarray, [m]
+    p : (n, dim) ndarray, [m/s]
+    nbrs : Neighborhood
+        Pairs within ``prm.r``.
+
+    Returns
+    -------
+    (n, dim) ndarray, [m/s^2]
+    """
+    i, j = nbrs.i, nbrs.j
+    diff = q[j] - q[i]
+    z = sigma_norm(diff, prm.eps)
+    grad = phi_alpha(z, prm.r_alpha, prm.d_alpha, prm.h_alpha, prm.a, prm.b)[:, None] * sigma_grad(
+        diff, prm.eps
+    )
+    a_ij = bump(z / prm.r_alpha, prm.h_alpha)
+    f = prm.c1_alpha * grad + prm.c2_alpha * a_ij[:, None] * (p[j] - p[i])
+    return scatter_antisymmetric(i, j, f, len(q))
+
+
+def beta_term_from_agents(
+    q: FloatArray,
+    p: FloatArray,
+    beta: BetaAgents,
+    prm: OlfatiSaberParams,
+    c2_beta: float,
+) -> FloatArray:
+    """Obstacle term ``u_beta`` from beta-agents already computed.
+
+    ``u_i = c1_beta sum_k phi_beta(||q_hat_ik - q_i||_sigma) n_hat_ik
+    + c2_beta sum_k b_ik (p_hat_ik - p_i)``, ``b_ik = rho_h(||q_hat_ik - q_i||_sigma / d_beta)``.
+
+    Parameters
+    ----------
+    c2_beta : float, [1/s]
+        Velocity-matching gain; FMOA passes 0 (the paper's flaw (b)).
+
+    Returns
+    -------
+    (n, dim) ndarray, [m/s^2]
+    """
+    i = beta.agent
+    if len(i) == 0:
+        return np.zeros_like(q)
+    diff = beta.q_hat - q[i]
+    z = sigma_norm(diff, prm.eps)
+    f = prm.c1_beta * phi_beta(z, prm.d_beta, prm.h_beta)[:, None] * sigma_grad(diff, prm.eps)
+    if c2_beta:
+        b_ik = bump(z / prm.d_beta, prm.h_beta)
+        f = f + c2_beta * b_ik[:, None] * (beta.p_hat - p[i])
+    return scatter_add(i, f, len(q))
+
+
+def beta_term(
+    q: FloatArray,
+    p: FloatArray,
+    obstacles: Obstacles,
+    nbrs: Neighborhood,
+    prm: OlfatiSaberParams,
+    c2_beta: float | None = None,
+) -> FloatArray:
+    """``u_beta`` for the beta-agents within ``r'`` (see :func:`beta_term_from_agents`)."""
+    beta = beta_agents(q, p, obstacles, prm.r_prime, nbrs.tree)
+    return beta_term_from_agents(q, p, beta, prm, prm.c2_beta if c2_beta is None else c2_beta)
+
+
+def gamma_term(
+    q: FloatArray, p: FloatArray, target: Target, t: float, prm: OlfatiSaberParams
+) -> FloatArray:
+    """Navigational feedback ``u_gamma = -c1_gamma sigma_1(q_i - q_r) - c2_gamma (p_i - p_r)``.
+
+    Returns
+    -------
+    (n, dim) ndarray, [m/s^2]
+    """
+    q_r, p_r = target.at(t)
+    return -prm.c1_gamma * sigma_1_vec(q - q_r) - prm.c2_gamma * (p - p_r)

@@ -1,0 +1,75 @@
+"""Sweep specification files: scenarios x parameter grid x algorithms x seeds.
+
+```toml
+scenarios = ["paper", "head-on"]        # built-in names or files
+algorithms = ["fmoa", "olfati-saber"]   # the last one is the baseline of the ratios
+seeds = 5                               # or an explicit list [0, 1, 2]
+set = ["simulation.duration=300"]       # overrides for every run (optional)
+
+[grid]                                  # every combination is a grid point (optional)
+"params.d" = [6.0, 7.0]
+"params.r_safe" = [1.0, 2.0]
+```
+"""
+
+from __future__ import annotations
+
+import itertools
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from flocking.algorithms import ALGORITHMS
+from flocking.scenarios import ScenarioError
+from flocking.scenarios.toml_io import read_toml
+
+
+@dataclass(frozen=True)
+class SweepSpec:
+    scenarios: list[str]
+    algorithms: list[str]
+    seeds: list[int]
+    overrides: list[str]
+    grid_points: list[dict[str, Any]]
+
+
+def load_sweep_spec(path: Path) -> SweepSpec:
+    """Read and check a sweep file; errors name the file and the key."""
+    d = read_toml(Path(path))
+    src = str(path)
+    allowed = {"scenarios", "algorithms", "seeds", "set", "grid"}
+    for k in d:
+        if k not in allowed:
+            raise ScenarioError(f"{src}: {k}: unknown key (allowed: {', '.join(sorted(allowed))})")
+    scen = d.get("scenarios")
+    if not isinstance(scen, list) or not scen or not all(isinstance(s, str) for s in scen):
+        raise ScenarioError(f"{src}: scenarios: must be a non-empty list of names or files")
+    base = Path(path).parent
+    scen = [s if not s.endswith(".toml") or Path(s).is_absolute() else str(base / s) for s in scen]
+    algs = d.get("algorithms", ["fmoa", "olfati-saber"])
+    if not isinstance(algs, list) or not algs:
+        raise ScenarioError(f"{src}: algorithms: must be a non-empty list")
+    for a in algs:
+        if a not in ALGORITHMS:
+            raise ScenarioError(f"{src}: algorithms: unknown {a!r} ({', '.join(ALGORITHMS)})")
+    seeds = d.get("seeds", 5)
+    if isinstance(seeds, bool) or not isinstance(seeds, (int, list)):
+        raise ScenarioError(f"{src}: seeds: must be a count or a list of integers")
+    if isinstance(seeds, int):
+        if seeds < 1:
+            raise ScenarioError(f"{src}: seeds: must be >= 1")
+        seeds = list(range(seeds))
+    if not all(isinstance(s, int) and not isinstance(s, bool) and s >= 0 for s in seeds):
+        raise ScenarioError(f"{src}: seeds: must be non-negative integers")
+    sets = d.get("set", [])
+    if not isinstance(sets, list) or not all(isinstance(s, str) and "=" in s for s in sets):
+        raise ScenarioError(f'{src}: set: must be a list of "KEY=VALUE" strings')
+    grid = d.get("grid", {})
+    if not isinstance(grid, dict):
+        raise ScenarioError(f"{src}: grid: must be a table of KEY = [values]")
+    for k, v in grid.items():
+        if not isinstance(v, list) or not v:
+            raise ScenarioError(f"{src}: grid.{k}: must be a non-empty list of values")
+    keys = list(grid)
+    points = [dict(zip(keys, combo, strict=True)) for combo in itertools.product(*grid.values())]
+    return SweepSpec(scen, algs, seeds, sets, points if keys else [{}])

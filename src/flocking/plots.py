@@ -1,0 +1,250 @@
+"""Figures from run results: the paper's Figure 6 style snapshots, panels and animations.
+
+Only this module (and the CLI) imports matplotlib.
+"""
+
+from __future__ import annotations
+
+import shutil
+from pathlib import Path
+
+import numpy as np
+from numpy.typing import NDArray
+
+from flocking.obstacles import Obstacles
+from flocking.trajectory import Trajectory
+
+CASE_COLORS = {
+    0: ("black", "none"),
+    1: ("tab:green", "(a) head for destination"),
+    2: ("tab:olive", "(b) destination in front"),
+    3: ("tab:orange", "(c) nearer tangent"),
+    4: ("tab:purple", "(d) tangent, p outside cone"),
+    5: ("tab:blue", "formed (eq. 9)"),
+}
+
+
+def _plt():
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    return plt
+
+
+def draw_frame(
+    ax,
+    q: NDArray[np.float64],
+    p: NDArray[np.float64],
+    obstacles: Obstacles,
+    d: float,
+    delta_d: float,
+    target: NDArray[np.float64] | None = None,
+    case: NDArray[np.int8] | None = None,
+    arrow_scale: float = 1.0,
+) -> None:
+    """One snapshot in the style of the paper's Figure 6 (2D, or the x-y projection in 3D).
+
+    Obstacles are red circles, agents small circles with velocity arrows, blue lines join agents
+    at lattice distance (``| ||q_j - q_i|| - d | <= delta_d``). With ``case`` agents are coloured
+    by their FMOA case.
+    """
+    from matplotlib.collections import LineCollection
+    from matplotlib.patches import Circle
+    from scipy.spatial import cKDTree
+
+    q2, p2 = q[:, :2], p[:, :2]
+    pairs = cKDTree(q2).query_pairs(d + delta_d, output_type="ndarray")
+    if len(pairs):
+        dist = np.linalg.norm(q2[pairs[:, 1]] - q2[pairs[:, 0]], axis=1)
+        lat = pairs[np.abs(dist - d) <= delta_d]
+        ax.add_collection(
+            LineCollection(
+                np.stack([q2[lat[:, 0]], q2[lat[:, 1]]], axis=1),
+                colors="tab:blue",
+                linewidths=0.6,
+                zorder=1,
+            )
+        )
+    for c, rad in zip(obstacles.centers, obstacles.radii, strict=True):
+        ax.add_patch(Circle(c[:2], rad, facecolor="none", edgecolor="red", linewidth=1.5))
+    colors = np.array(["black"] * len(q2), dtype=object)
+    if case is not None:
+        for code, (col, _) in CASE_COLORS.items():
+            colors[case == code] = col
+    ax.scatter(q2[:, 0], q2[:, 1], s=10, facecolors="none", edgecolors=list(colors), zorder=3)
+    ax.quiver(
+        q2[:, 0],
+        q2[:, 1],
+        p2[:, 0],
+        p2[:, 1],
+        color=list(colors),
+        angles="xy",
+        scale_units="xy",
+        scale=1.0 / arrow_scale,
+        width=0.002,
+        zorder=2,
+    )
+    if target is not None:
+        ax.plot(target[0], target[1], marker="*", color="tab:red", markersize=12, zorder=4)
+    ax.set_aspect("equal")
+
+
+def _limits(traj: Trajectory, obstacles: Obstacles, frames: list[int]):
+    pts = [traj.q[k][:, :2] for k in frames]
+    if obstacles.n_spheres:
+        pts.append(obstacles.centers[:, :2] + obstacles.radii[:, None])
+        pts.append(obstacles.centers[:, :2] - obstacles.radii[:, None])
+    if traj.target_q is not None:
+        pts.append(traj.target_q[frames][:, :2])
+    allp = np.concatenate(pts)
+    lo, hi = allp.min(axis=0) - 10, allp.max(axis=0) + 10
+    return (lo[0], hi[0]), (lo[1], hi[1])
+
+
+def _legend(ax, traj: Trajectory) -> None:
+    if traj.case is None:
+        return
+    from matplotlib.lines import Line2D
+
+    present = sorted(set(np.unique(traj.case)) - {0})
+    handles = [
+        Line2D(
+            [], [], marker="o", ls="", mfc="none", mec=CASE_COLORS[c][0], label=CASE_COLORS[c][1]
+        )
+        for c in present
+    ]
+    if handles:
+        ax.legend(handles=handles, loc="upper left", fontsize=7, framealpha=0.8)
+
+
+def snapshot_figure(
+    traj: Trajectory, obstacles: Obstacles, d: float, delta_d: float, frame: int = -1, title=""
+):
+    """A single-frame figure of ``traj`` (the last frame by default)."""
+    plt = _plt()
+    fig, ax = plt.subplots(figsize=(9, 5))
+    k = frame % traj.n_frames
+    target = None if traj.target_q is None else traj.target_q[k]
+    case = None if traj.case is None else traj.case[k]
+    draw_frame(ax, traj.q[k], traj.p[k], obstacles, d, delta_d, target, case)
+    xl, yl = _limits(traj, obstacles, list(range(traj.n_frames)))
+    ax.set_xlim(*xl)
+    ax.set_ylim(*yl)
+    ax.set_title(title or f"t = {traj.t[k]:.1f} s")
+    ax.set_xlabel("x [m]")
+    ax.set_ylabel("y [m]")
+    _legend(ax, traj)
+    fig.tight_layout()
+    return fig
+
+
+def panels_figure(
+    traj: Trajectory, obstacles: Obstacles, d: float, delta_d: float, n_panels: int = 6, title=""
+):
+    """The paper's Figure 6: snapshots of one run over time, agents coloured by FMOA case."""
+    plt = _plt()
+    frames = np.linspace(0, traj.n_frames - 1, n_panels).round().astype(int).tolist()
+    cols = 3
+    rows = int(np.ceil(n_panels / cols))
+    fig, axes = plt.subplots(rows, cols, figsize=(5 * cols, 3.4 * rows), squeeze=False)
+    xl, yl = _limits(traj, obstacles, frames)
+    for ax, k in zip(axes.ravel(), frames, strict=False):
+        target = None if traj.target_q is None else traj.target_q[k]
+        case = None if traj.case is None else traj.case[k]
+        draw_frame(ax, traj.q[k], traj.p[k], obstacles, d, delta_d, target, case)
+        ax.set_xlim(*xl)
+        ax.set_ylim(*yl)
+        ax.set_title(f"t = {traj.t[k]:.1f} s", fontsize=9)
+        ax.tick_params(labelsize=7)
+    for ax in axes.ravel()[len(frames) :]:
+        ax.set_visible(False)
+    _legend(axes.ravel()[0], traj)
+    if title:
+        fig.suptitle(title)
+    fig.tight_layout()
+    return fig
+
+
+def save_figure(fig, path: Path, dpi: int = 110) -> None:
+    Path(path).parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=dpi)
+    _plt().close(fig)
+
+
+def animate(
+    traj: Trajectory,
+    obstacles: Obstacles,
+    d: float,
+    delta_d: float,
+    path: Path,
+    fps: int = 15,
+    max_frames: int = 200,
+) -> Path:
+    """Write an animation of ``traj``: MP4 when ffmpeg is on the PATH and ``path`` ends in .mp4,
+    a GIF otherwise. Returns the path written."""
+    plt = _plt()
+    from matplotlib.animation import FFMpegWriter, FuncAnimation, PillowWriter
+
+    path = Path(path)
+    if path.suffix == ".mp4" and shutil.which("ffmpeg") is None:
+        path = path.with_suffix(".gif")
+    frames = np.unique(
+        np.linspace(0, traj.n_frames - 1, min(max_frames, traj.n_frames)).astype(int)
+    )
+    fig, ax = plt.subplots(figsize=(8, 4.5))
+    xl, yl = _limits(traj, obstacles, frames.tolist())
+
+    def update(k: int):
+        ax.clear()
+        target = None if traj.target_q is None else traj.target_q[k]
+        case = None if traj.case is None else traj.case[k]
+        draw_frame(ax, traj.q[k], traj.p[k], obstacles, d, delta_d, target, case)
+        ax.set_xlim(*xl)
+        ax.set_ylim(*yl)
+        ax.set_title(f"t = {traj.t[k]:.1f} s")
+        return ()
+
+    anim = FuncAnimation(fig, update, frames=frames, blit=False)
+    writer = FFMpegWriter(fps=fps) if path.suffix == ".mp4" else PillowWriter(fps=fps)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    anim.save(path, writer=writer)
+    plt.close(fig)
+    return path
+
+
+def path_length_figure(summary: list[dict], algorithms: tuple[str, ...], title: str = ""):
+    """The paper's Figure 7: flocking path length per scenario for each algorithm, 95% CI bars.
+
+    Parameters
+    ----------
+    summary : list of dict
+        Rows of :func:`flocking.experiments.summarize` with ``scenario``, ``algorithm`` and
+        ``flocking_path_length`` (with ``_lo``/``_hi``).
+    """
+    plt = _plt()
+    scenarios = list(dict.fromkeys(r["scenario"] for r in summary))
+    width = 0.8 / max(len(algorithms), 1)
+    fig, ax = plt.subplots(figsize=(max(6, 1.1 * len(scenarios) + 2), 4.2))
+    x = np.arange(len(scenarios))
+    for a, alg in enumerate(algorithms):
+        vals, lo, hi = [], [], []
+        for s in scenarios:
+            row = next((r for r in summary if r["scenario"] == s and r["algorithm"] == alg), {})
+            v = row.get("flocking_path_length")
+            v = np.nan if v is None else v
+            vals.append(v)
+            lo.append(v - (row.get("flocking_path_length_lo") or v))
+            hi.append((row.get("flocking_path_length_hi") or v) - v)
+        err = np.nan_to_num(np.array([lo, hi]), nan=0.0)
+        ax.bar(
+            x + (a - (len(algorithms) - 1) / 2) * width, vals, width, yerr=err, capsize=3, label=alg
+        )
+    ax.set_xticks(x)
+    ax.set_xticklabels([Path(s).stem for s in scenarios], rotation=30, ha="right", fontsize=8)
+    ax.set_ylabel("flocking path length [m]")
+    ax.legend()
+    ax.set_title(title or "Flocking path length (mean, 95% CI)")
+    fig.tight_layout()
+    return fig

@@ -1,0 +1,361 @@
+"""The scenario: a validated, fully resolved description of one run (what the TOML file says).
+
+Every field has its default filled in, so that writing a scenario back out and reading it again
+gives the same run bit for bit.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import asdict, dataclass, field, fields
+from typing import Any
+
+from flocking.algorithms import ALGORITHMS, all_param_names, make_params
+from flocking.algorithms.params import ParameterError
+
+
+class ScenarioError(ValueError):
+    """A scenario that cannot be run: the message names the source, the key and what is wrong."""
+
+
+DISTRIBUTIONS = ("uniform", "grid")
+
+
+@dataclass(frozen=True)
+class AgentsSpec:
+    """How the agents start.
+
+    Attributes
+    ----------
+    count : int
+    region : (lower corner, upper corner), each (dim,) list, [m]
+    distribution : {"uniform", "grid"}
+        Uniform at random (with ``min_separation``), or on a square grid filling the region.
+    min_separation : float, [m]
+        Uniform placement redraws agents closer than this to another (0 disables it).
+    velocity : (dim,) list, [m/s]
+        Common initial velocity.
+    velocity_jitter : float, [m/s]
+        Each velocity component gets ``uniform(-j, j)`` added.
+    """
+
+    count: int = 100
+    region: tuple[tuple[float, ...], tuple[float, ...]] = ((0.0, 0.0), (80.0, 80.0))
+    distribution: str = "uniform"
+    min_separation: float = 3.0
+    velocity: tuple[float, ...] = (0.0, 0.0)
+    velocity_jitter: float = 0.0
+
+
+@dataclass(frozen=True)
+class SphereSpec:
+    center: tuple[float, ...]
+    radius: float
+
+
+@dataclass(frozen=True)
+class WallSpec:
+    point: tuple[float, ...]
+    normal: tuple[float, ...]
+
+
+@dataclass(frozen=True)
+class TargetSpec:
+    position: tuple[float, ...]
+    velocity: tuple[float, ...]
+
+
+@dataclass(frozen=True)
+class SimulationSpec:
+    dt: float = 0.02
+    duration: float = 400.0
+    record_every: int = 25
+    max_speed: float = 0.0  # 0 = no cap
+
+
+@dataclass(frozen=True)
+class StopSpec:
+    when_settled: bool = True
+    delta_d: float = 1.0
+    delta_v: float = 0.5
+    speed_tol: float = 0.5
+    radius: float = 7.0
+    hold: float = 5.0
+
+
+@dataclass(frozen=True)
+class Scenario:
+    """A complete, resolved scenario. See the README, "Scenario files", for the TOML form."""
+
+    name: str
+    description: str
+    seed: int
+    dim: int
+    algorithm: str
+    agents: AgentsSpec
+    spheres: tuple[SphereSpec, ...]
+    walls: tuple[WallSpec, ...]
+    target: TargetSpec | None
+    params: dict[str, Any] = field(default_factory=dict)
+    simulation: SimulationSpec = field(default_factory=SimulationSpec)
+    stop: StopSpec = field(default_factory=StopSpec)
+
+    def to_dict(self) -> dict[str, Any]:
+        """The TOML-shaped dictionary of this scenario (every default present)."""
+        out: dict[str, Any] = {
+            "name": self.name,
+            "description": self.description,
+            "seed": self.seed,
+            "dim": self.dim,
+            "algorithm": self.algorithm,
+            "agents": _listify(asdict(self.agents)),
+            "obstacles": {
+                "spheres": [_listify(asdict(s)) for s in self.spheres],
+                "walls": [_listify(asdict(w)) for w in self.walls],
+            },
+        }
+        if self.target is not None:
+            out["target"] = _listify(asdict(self.target))
+        out["params"] = dict(self.params)
+        out["simulation"] = asdict(self.simulation)
+        out["stop"] = asdict(self.stop)
+        return out
+
+
+def _listify(x: Any) -> Any:
+    if isinstance(x, dict):
+        return {k: _listify(v) for k, v in x.items()}
+    if isinstance(x, (tuple, list)):
+        return [_listify(v) for v in x]
+    return x
+
+
+class _Reader:
+    """Walks a TOML dictionary, checking types and refusing unknown keys."""
+
+    def __init__(self, source: str) -> None:
+        self.source = source
+
+    def fail(self, key: str, what: str) -> ScenarioError:
+        return ScenarioError(f"{self.source}: {key}: {what}")
+
+    def table(self, d: Any, key: str, allowed: set[str]) -> dict[str, Any]:
+        if not isinstance(d, dict):
+            raise self.fail(key, f"must be a table, got {type(d).__name__}")
+        for k in d:
+            if k not in allowed:
+                full = f"{key}.{k}" if key else k
+                raise self.fail(full, f"unknown key (allowed: {', '.join(sorted(allowed))})")
+        return d
+
+    def number(
+        self, d: dict, key: str, path: str, default: Any = ..., *, positive=False, nonneg=False
+    ) -> float:
+        if key not in d:
+            if default is ...:
+                raise self.fail(path, "missing value")
+            return default
+        v = d[key]
+        if isinstance(v, bool) or not isinstance(v, (int, float)):
+            raise self.fail(path, f"must be a number, got {type(v).__name__} {v!r}")
+        v = float(v)
+        if not math.isfinite(v):
+            raise self.fail(path, f"must be finite, got {v}")
+        if positive and v <= 0:
+            raise self.fail(path, f"must be > 0, got {v:g}")
+        if nonneg and v < 0:
+            raise self.fail(path, f"must be >= 0, got {v:g}")
+        return v
+
+    def integer(self, d: dict, key: str, path: str, default: Any = ..., *, minimum=None) -> int:
+        if key not in d:
+            if default is ...:
+                raise self.fail(path, "missing value")
+            return default
+        v = d[key]
+        if isinstance(v, bool) or not isinstance(v, int):
+            raise self.fail(path, f"must be an integer, got {type(v).__name__} {v!r}")
+        if minimum is not None and v < minimum:
+            raise self.fail(path, f"must be >= {minimum}, got {v}")
+        return v
+
+    def string(self, d: dict, key: str, path: str, default: Any = ..., choices=None) -> str:
+        if key not in d:
+            if default is ...:
+                raise self.fail(path, "missing value")
+            return default
+        v = d[key]
+        if not isinstance(v, str):
+            raise self.fail(path, f"must be a string, got {type(v).__name__} {v!r}")
+        if choices is not None and v not in choices:
+            raise self.fail(path, f"must be one of {', '.join(choices)}, got {v!r}")
+        return v
+
+    def boolean(self, d: dict, key: str, path: str, default: Any = ...) -> bool:
+        if key not in d:
+            if default is ...:
+                raise self.fail(path, "missing value")
+            return default
+        v = d[key]
+        if not isinstance(v, bool):
+            raise self.fail(path, f"must be true or false, got {v!r}")
+        return v
+
+    def vector(self, d: dict, key: str, path: str, dim: int, default: Any = ...) -> tuple:
+        if key not in d:
+            if default is ...:
+                raise self.fail(path, "missing value")
+            return default
+        v = d[key]
+        if not isinstance(v, list) or len(v) != dim:
+            raise self.fail(path, f"must be a list of {dim} numbers, got {v!r}")
+        out = []
+        for c, x in enumerate(v):
+            if isinstance(x, bool) or not isinstance(x, (int, float)):
+                raise self.fail(f"{path}[{c}]", f"must be a number, got {x!r}")
+            if not math.isfinite(x):
+                raise self.fail(f"{path}[{c}]", f"must be finite, got {x}")
+            out.append(float(x))
+        return tuple(out)
+
+
+TOP_KEYS = {
+    "name",
+    "description",
+    "seed",
+    "dim",
+    "algorithm",
+    "agents",
+    "obstacles",
+    "target",
+    "params",
+    "simulation",
+    "stop",
+}
+
+
+def scenario_from_dict(d: dict[str, Any], source: str) -> Scenario:
+    """Validate a TOML dictionary and return the resolved :class:`Scenario`.
+
+    Raises
+    ------
+    ScenarioError
+        With a one-line message ``SOURCE: KEY: what is wrong``.
+    """
+    rd = _Reader(source)
+    rd.table(d, "", TOP_KEYS)
+    name = rd.string(d, "name", "name", "unnamed")
+    description = rd.string(d, "description", "description", "")
+    seed = rd.integer(d, "seed", "seed", 0, minimum=0)
+    dim = rd.integer(d, "dim", "dim", 2)
+    if dim not in (2, 3):
+        raise rd.fail("dim", f"must be 2 or 3, got {dim}")
+    algorithm = rd.string(d, "algorithm", "algorithm", "fmoa", choices=tuple(ALGORITHMS))
+
+    a = rd.table(d.get("agents", {}), "agents", {f.name for f in fields(AgentsSpec)})
+    default_agents = AgentsSpec()
+    lo_default = (0.0,) * dim
+    hi_default = (80.0,) * dim
+    region = a.get("region", [list(lo_default), list(hi_default)])
+    if not isinstance(region, list) or len(region) != 2:
+        raise rd.fail("agents.region", f"must be [[lower corner], [upper corner]], got {region!r}")
+    lo = rd.vector({"v": region[0]}, "v", "agents.region[0]", dim)
+    hi = rd.vector({"v": region[1]}, "v", "agents.region[1]", dim)
+    if any(h <= l for l, h in zip(lo, hi, strict=True)):
+        raise rd.fail("agents.region", f"upper corner {list(hi)} must exceed lower {list(lo)}")
+    agents = AgentsSpec(
+        count=rd.integer(a, "count", "agents.count", default_agents.count, minimum=1),
+        region=(lo, hi),
+        distribution=rd.string(
+            a, "distribution", "agents.distribution", "uniform", choices=DISTRIBUTIONS
+        ),
+        min_separation=rd.number(
+            a, "min_separation", "agents.min_separation", default_agents.min_separation, nonneg=True
+        ),
+        velocity=rd.vector(a, "velocity", "agents.velocity", dim, (0.0,) * dim),
+        velocity_jitter=rd.number(a, "velocity_jitter", "agents.velocity_jitter", 0.0, nonneg=True),
+    )
+
+    o = rd.table(d.get("obstacles", {}), "obstacles", {"spheres", "walls"})
+    spheres = []
+    for k, s in enumerate(_array_of_tables(rd, o, "spheres", "obstacles.spheres")):
+        path = f"obstacles.spheres[{k}]"
+        rd.table(s, path, {"center", "radius"})
+        spheres.append(
+            SphereSpec(
+                rd.vector(s, "center", f"{path}.center", dim),
+                rd.number(s, "radius", f"{path}.radius", positive=True),
+            )
+        )
+    walls = []
+    for k, w in enumerate(_array_of_tables(rd, o, "walls", "obstacles.walls")):
+        path = f"obstacles.walls[{k}]"
+        rd.table(w, path, {"point", "normal"})
+        normal = rd.vector(w, "normal", f"{path}.normal", dim)
+        if math.hypot(*normal) == 0:
+            raise rd.fail(f"{path}.normal", "must not be the zero vector")
+        walls.append(WallSpec(rd.vector(w, "point", f"{path}.point", dim), normal))
+
+    target = None
+    if "target" in d:
+        t = rd.table(d["target"], "target", {"position", "velocity"})
+        target = TargetSpec(
+            rd.vector(t, "position", "target.position", dim),
+            rd.vector(t, "velocity", "target.velocity", dim, (0.0,) * dim),
+        )
+
+    p = rd.table(d.get("params", {}), "params", all_param_names())
+    for k in p:
+        if k == "magnitude":
+            rd.string(p, k, f"params.{k}")
+        else:
+            rd.number(p, k, f"params.{k}")
+    try:
+        resolved = make_params(algorithm, p)
+    except ParameterError as exc:
+        raise rd.fail("params", str(exc)) from None
+    params = {f.name: getattr(resolved, f.name) for f in fields(resolved)}
+
+    s = rd.table(d.get("simulation", {}), "simulation", {f.name for f in fields(SimulationSpec)})
+    sim_default = SimulationSpec()
+    simulation = SimulationSpec(
+        dt=rd.number(s, "dt", "simulation.dt", sim_default.dt, positive=True),
+        duration=rd.number(
+            s, "duration", "simulation.duration", sim_default.duration, positive=True
+        ),
+        record_every=rd.integer(
+            s, "record_every", "simulation.record_every", sim_default.record_every, minimum=1
+        ),
+        max_speed=rd.number(s, "max_speed", "simulation.max_speed", 0.0, nonneg=True),
+    )
+    st = rd.table(d.get("stop", {}), "stop", {f.name for f in fields(StopSpec)})
+    sd = StopSpec()
+    stop = StopSpec(
+        when_settled=rd.boolean(st, "when_settled", "stop.when_settled", sd.when_settled),
+        **{
+            f.name: rd.number(st, f.name, f"stop.{f.name}", getattr(sd, f.name), positive=True)
+            for f in fields(StopSpec)
+            if f.name != "when_settled"
+        },
+    )
+    return Scenario(
+        name=name,
+        description=description,
+        seed=seed,
+        dim=dim,
+        algorithm=algorithm,
+        agents=agents,
+        spheres=tuple(spheres),
+        walls=tuple(walls),
+        target=target,
+        params=params,
+        simulation=simulation,
+        stop=stop,
+    )
+
+
+def _array_of_tables(rd: _Reader, d: dict, key: str, path: str) -> list[dict]:
+    v = d.get(key, [])
+    if not isinstance(v, list) or not all(isinstance(x, dict) for x in v):
+        raise rd.fail(path, "must be an array of tables ([[...]])")
+    return v
