@@ -205,6 +205,8 @@ class MonteCarloResult:
         True positions.
     crlb : (n,) ndarray, [m]
         Bound ``sqrt(tr(J^-1))`` per trial from the ranges that were received.
+    n_received : (n,) ndarray of int
+        Ranges received per trial (the rest were dropped).
     errors : mapping str -> (n,) ndarray, [m]
         Position error ``|x_hat - x|`` per method; NaN where it failed.
     fallback : mapping str -> (n,) ndarray of bool
@@ -215,6 +217,7 @@ class MonteCarloResult:
     config: MonteCarloConfig
     positions: np.ndarray
     crlb: np.ndarray
+    n_received: np.ndarray
     errors: Mapping[str, np.ndarray]
     fallback: Mapping[str, np.ndarray]
 
@@ -256,7 +259,7 @@ def _run_trials(
     progress: Progress | None,
     progress_offset: int,
     progress_total: int,
-) -> tuple[np.ndarray, dict[str, np.ndarray], dict[str, np.ndarray]]:
+) -> tuple[np.ndarray, np.ndarray, dict[str, np.ndarray], dict[str, np.ndarray]]:
     a, sig = layout.anchors, layout.sigmas
     batch = simulate_ranges(positions, a, sig, config.model, rng)
     n = positions.shape[0]
@@ -276,7 +279,7 @@ def _run_trials(
         done = progress_offset + t + 1
         if progress is not None and (done % step == 0 or done == progress_total):
             progress(done, progress_total)
-    return crlb, errors, fallback
+    return crlb, batch.received.sum(axis=1), errors, fallback
 
 
 def run_monte_carlo(
@@ -304,9 +307,17 @@ def run_monte_carlo(
     if not isinstance(rng, np.random.Generator):
         raise TypeError("rng must be a numpy.random.Generator")
     pos = sample_positions(layout, config.n_trials, rng, config.margin)
-    crlb, errors, fallback = _run_trials(layout, config, pos, rng, progress, 0, config.n_trials)
+    crlb, n_rx, errors, fallback = _run_trials(
+        layout, config, pos, rng, progress, 0, config.n_trials
+    )
     return MonteCarloResult(
-        layout=layout, config=config, positions=pos, crlb=crlb, errors=errors, fallback=fallback
+        layout=layout,
+        config=config,
+        positions=pos,
+        crlb=crlb,
+        n_received=n_rx,
+        errors=errors,
+        fallback=fallback,
     )
 
 
@@ -382,7 +393,7 @@ def error_map(
         pts = np.column_stack([pts, np.full(pts.shape[0], z)])
     bound = np.asarray(crlb_rmse(layout.anchors, pts, layout.sigmas), dtype=float)
     rep = np.repeat(pts, trials_per_cell, axis=0)
-    _, errors, _ = _run_trials(layout, config, rep, rng, progress, 0, rep.shape[0])
+    _, _, errors, _ = _run_trials(layout, config, rep, rng, progress, 0, rep.shape[0])
     rmse = {}
     for m, e in errors.items():
         e2 = e.reshape(-1, trials_per_cell) ** 2

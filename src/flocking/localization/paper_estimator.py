@@ -12,7 +12,7 @@ module therefore compares the **supplement** ``180 - a_ij`` with
 ``[70.53 - phi, 70.53 + phi]`` (equivalently ``a_ij`` with ``[109.47 - phi, 109.47 + phi]``),
 using the exact ``arccos(1/3)`` for the paper's rounded 70.5.
 
-Step 4(b) is read literally: for some choice of a "fourth" node, the three included angles
+Step 4(b) is read as: for some choice of a "fourth" node, the three included angles
 among the other three nodes lie in ``[60 - theta, 60 + theta]`` degrees (``a_ij`` itself,
 no supplement: the unknown node is then the apex of a near-regular tetrahedron on those
 three nodes), and the line from the unknown node to the fourth node makes an angle in
@@ -20,11 +20,12 @@ three nodes), and the line from the unknown node to the fourth node makes an ang
 is at most 90 degrees, so the window is effectively ``[90 - omega, 90]``. The fourth node
 must also lie on the far side of the unknown node from that plane (the unknown node sits
 between the triangle and the fourth node): on the near side all four rays fall in one
-narrow cone, the subset's linear solve is ill-conditioned, and in the 23-node room that
-reading made the estimator's RMSE about ten times worse. That angle is not
-a function of the six included angles alone (it has a mirror ambiguity), so it is computed
-at the linear least-squares position from all ranges that were heard (a subset's own
-solution is unreliable exactly when the subset is badly shaped, and tests it too leniently).
+narrow cone and the subset's linear solve is ill-conditioned; allowing either side made the
+estimator's RMSE in the 23-node room about three times worse (0.56 m instead of 0.18 m at
+sigma = 0.1 m, 500 positions). The line-plane angle is not a function of the six included
+angles alone (mirror ambiguity), so it is computed at the linear least-squares position
+from all ranges that were heard; a badly shaped subset's own solution is too far off to
+test it with (that reading gave errors of metres).
 
 Each kept subset is solved exactly (``dim + 1`` nodes, ``dim`` differences of squared
 ranges, a square linear system); the estimate is the mean ``H_avg`` of those positions.
@@ -70,6 +71,10 @@ __all__ = [
 SUPPLEMENT_CENTRE_DEG = {3: float(np.degrees(np.arccos(1.0 / 3.0))), 2: 60.0}
 
 #: Default half-widths of the windows [deg]: phi for test (a), theta and omega for test (b).
+#: The paper gives no values. In the 23-node room (sigma = 0.1 m, 300 positions) phi = 20,
+#: 25 and 30 give the same RMSE (0.18 m) with 88 %, 78 % and 56 % fallbacks; phi = 35 and
+#: 40 keep worse-shaped subsets and raise it to 0.28 m and 0.44 m. 30 is the widest window
+#: that costs nothing.
 DEFAULT_PHI_DEG = 30.0
 DEFAULT_THETA_DEG = 15.0
 DEFAULT_OMEGA_DEG = 15.0
