@@ -48,7 +48,7 @@ class SimConfig:
         The settled test, checked at every recorded frame.
     """
 
-    dt: float = 0.02
+    dt: float = 0.01
     duration: float = 300.0
     record_every: int = 10
     max_speed: float | None = None

@@ -18,7 +18,13 @@ contains ``p`` (an obstacle the velocity does not point into is ignored: the pap
 - (c) eq. (7): the destination is behind the obstacle: turn to the nearer tangent (``d_t1`` for
   ``det[d_q, p] > 0``, ``d_t2`` for ``det[d_q, p] < 0``).
 - (d) eq. (8): ``p`` is outside every cone but the destination is behind a detected obstacle:
-  turn to the tangent on p's side, so that the navigation term cannot pull the agent in.
+  turn to the tangent on p's side, so that the navigation term cannot pull the agent in. Eq. (8)
+  as printed has no test that the agent moves towards the obstacle; read literally it also turns
+  an agent that the beta repulsion is pushing away back onto the tangent, every step, keeping its
+  speed, and that feeds the repulsion's energy into the agent's speed without bound (measured on
+  ``u-trap``: speeds above 700 m/s and an agent inside an obstacle). Case (d) therefore applies
+  only while ``p . d_q > 0``, in the spirit of Sec. 3's "if it moves within the region of
+  obstacle ... Otherwise, no obstacle exists".
 
 Flocking formed (Sec. 3.2, eq. 9): the destination is ignored; ``p`` in a cone turns to the nearer
 tangent, otherwise the agent just follows its neighbours.
@@ -32,7 +38,10 @@ literally this changes the speed, while the text says the agents keep their spee
 ``magnitude = "sigma"`` is the literal formula.
 
 Several obstacles (not in the paper): the turned direction is rotated further, in the same sense,
-out of every detected danger cone (see :func:`escape_cones`).
+out of every detected danger cone (see :func:`escape_cones`). An agent whose detected cones cover
+every direction (a pocket of obstacles) escapes the nearer ones first, and when even the circles
+it is inside cover everything it heads straight away from the one it avoids
+(:func:`escape_nearest_first`).
 """
 
 from __future__ import annotations
@@ -46,7 +55,7 @@ from numpy.typing import NDArray
 from flocking.algorithms.fmoa_geometry import (
     DangerPairs,
     danger_pairs,
-    escape_cones,
+    escape_nearest_first,
     first_per_agent,
     in_cone,
     perpendicular_unit,
@@ -137,6 +146,7 @@ def decide(
     formed: NDArray[np.bool_],
     pairs: DangerPairs,
     q_gamma: FloatArray | None,
+    detect_range: float,
 ) -> Redirect:
     """Apply the cases of Sec. 3 to all agents at once.
 
@@ -151,6 +161,8 @@ def decide(
         Detected danger circles.
     q_gamma : (dim,) ndarray or None, [m]
         The destination.
+    detect_range : float, [m]
+        ``r``: a danger circle is detected when ``d' <= r``.
 
     Returns
     -------
@@ -183,8 +195,9 @@ def decide(
     # the governing obstacle: the nearest danger circle that p points into
     gov = first_per_agent(a, pairs.gap, p_in, n)
     has = gov >= 0
-    # (d): no cone contains p, but the destination is behind a detected obstacle
-    gov_d = first_per_agent(a, pairs.gap, g_behind, n)
+    # (d): no cone contains p, the destination is behind a detected obstacle and p approaches it
+    approaching = np.einsum("ij,ij->i", p_pair, pairs.unit) > 0
+    gov_d = first_per_agent(a, pairs.gap, g_behind & approaching, n)
     use_d = ~has & (gov_d >= 0) & ~formed
     gov_all = np.where(has, gov, gov_d)
 
@@ -220,7 +233,7 @@ def decide(
     moving &= ~(in_formed & ~has[idx])  # formed and not heading into a cone: follow neighbours
 
     rows = idx[moving]
-    dirs, _ = escape_cones(new_dir[moving], e1[moving], rows, pairs)
+    dirs = escape_nearest_first(new_dir[moving], e1[moving], rows, pairs, detect_range)
     turned[rows] = True
     direction[rows] = dirs
     raw[rows] = new_raw[moving]
@@ -275,5 +288,5 @@ class FMOA:
         formed = formed_agents(state.q, state.p, nbrs, prm.d, prm.delta_d, prm.delta_v)
         pairs = danger_pairs(state.q, world.obstacles, prm.r_safe, prm.r, nbrs.tree)
         q_gamma = None if world.target is None else world.target.at(state.t)[0]
-        red = decide(state.q, p_next, formed, pairs, q_gamma)
+        red = decide(state.q, p_next, formed, pairs, q_gamma, prm.r)
         return apply_magnitude(p_next, red, prm.magnitude, prm.eps), red.case

@@ -198,3 +198,51 @@ def escape_cones(
             break
     out = np.cos(theta)[:, None] * e1 + np.sin(theta)[:, None] * e2
     return np.where(blocked[:, None], direction, out), blocked
+
+
+def subset(pairs: DangerPairs, keep: NDArray[np.bool_]) -> DangerPairs:
+    """The pairs where ``keep`` (m,) holds."""
+    return DangerPairs(
+        pairs.agent[keep],
+        pairs.sphere[keep],
+        pairs.unit[keep],
+        pairs.rho[keep],
+        pairs.danger_radius[keep],
+        pairs.alpha[keep],
+    )
+
+
+def escape_nearest_first(
+    direction: FloatArray,
+    e1: FloatArray,
+    agents: IntArray,
+    pairs: DangerPairs,
+    r: float,
+) -> FloatArray:
+    """:func:`escape_cones`, and for an agent whose detected cones cover every direction, the same
+    with only the nearer danger circles (gap below ``r / 2``, ``r / 4``, then 0); an agent that is
+    still surrounded heads straight away from the obstacle it is avoiding (``-e1``).
+
+    Parameters
+    ----------
+    direction, e1 : (k, dim) ndarray
+    agents : (k,) ndarray of int
+    pairs : DangerPairs
+    r : float, [m]
+        Detection range.
+
+    Returns
+    -------
+    (k, dim) ndarray
+        Unit directions.
+    """
+    out, blocked = escape_cones(direction, e1, agents, pairs)
+    for limit in (0.5 * r, 0.25 * r, 0.0):
+        if not blocked.any():
+            return out
+        rows = np.flatnonzero(blocked)
+        near = subset(pairs, pairs.gap <= limit)
+        out[rows], blocked_rows = escape_cones(direction[rows], e1[rows], agents[rows], near)
+        blocked[rows] = blocked_rows
+    out[blocked] = -e1[blocked]
+    return out

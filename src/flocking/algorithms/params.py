@@ -3,7 +3,7 @@
 The paper fixes the shapes (``d, r, eps, a, b, h_alpha, h_beta, d', r'``) but gives only the
 ordering ``c1_alpha < c1_gamma < c1_beta`` for the gains. The defaults below were chosen on the
 built-in scenarios (see the README, "Choosing the gains"): ``c1_alpha`` small enough that the
-lattice forms without overshoot at ``dt = 0.02 s``, ``c1_gamma`` large enough that the flock
+lattice forms without overshoot at ``dt = 0.01 s``, ``c1_gamma`` large enough that the flock
 reaches the destination in a couple of minutes, and ``c1_beta`` an order above the others so that
 the obstacle repulsion beats the pressure of the flock behind an agent. Each ``c2 = 2 sqrt(c1)``.
 """

@@ -67,7 +67,7 @@ class TargetSpec:
 
 @dataclass(frozen=True)
 class SimulationSpec:
-    dt: float = 0.02
+    dt: float = 0.01
     duration: float = 400.0
     record_every: int = 25
     max_speed: float = 0.0  # 0 = no cap
