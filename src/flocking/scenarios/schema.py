@@ -305,11 +305,10 @@ def scenario_from_dict(d: dict[str, Any], source: str) -> Scenario:
         )
 
     p = rd.table(d.get("params", {}), "params", all_param_names())
-    for k in p:
-        if k == "magnitude":
-            rd.string(p, k, f"params.{k}")
-        else:
-            rd.number(p, k, f"params.{k}")
+    p = {
+        k: rd.string(p, k, f"params.{k}") if k == "magnitude" else rd.number(p, k, f"params.{k}")
+        for k in p
+    }
     try:
         resolved = make_params(algorithm, p)
     except ParameterError as exc:
