@@ -124,12 +124,12 @@ def snapshot_figure(
 ):
     """A single-frame figure of ``traj`` (the last frame by default)."""
     plt = _plt()
-    fig, ax = plt.subplots(figsize=(9, 5))
+    xl, yl = _limits(traj, obstacles, list(range(traj.n_frames)))
+    fig, ax = plt.subplots(figsize=(10, 10 * (yl[1] - yl[0]) / (xl[1] - xl[0]) + 1.2))
     k = frame % traj.n_frames
     target = None if traj.target_q is None else traj.target_q[k]
     case = None if traj.case is None else traj.case[k]
-    draw_frame(ax, traj.q[k], traj.p[k], obstacles, d, delta_d, target, case)
-    xl, yl = _limits(traj, obstacles, list(range(traj.n_frames)))
+    draw_frame(ax, traj.q[k], traj.p[k], obstacles, d, delta_d, target, case, arrow_scale=3.0)
     ax.set_xlim(*xl)
     ax.set_ylim(*yl)
     ax.set_title(title or f"t = {traj.t[k]:.1f} s")
@@ -148,12 +148,15 @@ def panels_figure(
     frames = np.linspace(0, traj.n_frames - 1, n_panels).round().astype(int).tolist()
     cols = 3
     rows = int(np.ceil(n_panels / cols))
-    fig, axes = plt.subplots(rows, cols, figsize=(5 * cols, 3.4 * rows), squeeze=False)
     xl, yl = _limits(traj, obstacles, frames)
+    aspect = (yl[1] - yl[0]) / (xl[1] - xl[0])
+    fig, axes = plt.subplots(
+        rows, cols, figsize=(5 * cols, (5 * aspect + 0.7) * rows + 0.5), squeeze=False
+    )
     for ax, k in zip(axes.ravel(), frames, strict=False):
         target = None if traj.target_q is None else traj.target_q[k]
         case = None if traj.case is None else traj.case[k]
-        draw_frame(ax, traj.q[k], traj.p[k], obstacles, d, delta_d, target, case)
+        draw_frame(ax, traj.q[k], traj.p[k], obstacles, d, delta_d, target, case, arrow_scale=3.0)
         ax.set_xlim(*xl)
         ax.set_ylim(*yl)
         ax.set_title(f"t = {traj.t[k]:.1f} s", fontsize=9)

@@ -148,13 +148,16 @@ class _Reader:
                 raise self.fail(full, f"unknown key (allowed: {', '.join(sorted(allowed))})")
         return d
 
+    def default(self, path: str, default: Any) -> Any:
+        if default is ...:
+            raise self.fail(path, "missing value")
+        return default
+
     def number(
         self, d: dict, key: str, path: str, default: Any = ..., *, positive=False, nonneg=False
     ) -> float:
         if key not in d:
-            if default is ...:
-                raise self.fail(path, "missing value")
-            return default
+            return self.default(path, default)
         v = d[key]
         if isinstance(v, bool) or not isinstance(v, (int, float)):
             raise self.fail(path, f"must be a number, got {type(v).__name__} {v!r}")
@@ -169,9 +172,7 @@ class _Reader:
 
     def integer(self, d: dict, key: str, path: str, default: Any = ..., *, minimum=None) -> int:
         if key not in d:
-            if default is ...:
-                raise self.fail(path, "missing value")
-            return default
+            return self.default(path, default)
         v = d[key]
         if isinstance(v, bool) or not isinstance(v, int):
             raise self.fail(path, f"must be an integer, got {type(v).__name__} {v!r}")
@@ -181,9 +182,7 @@ class _Reader:
 
     def string(self, d: dict, key: str, path: str, default: Any = ..., choices=None) -> str:
         if key not in d:
-            if default is ...:
-                raise self.fail(path, "missing value")
-            return default
+            return self.default(path, default)
         v = d[key]
         if not isinstance(v, str):
             raise self.fail(path, f"must be a string, got {type(v).__name__} {v!r}")
@@ -193,9 +192,7 @@ class _Reader:
 
     def boolean(self, d: dict, key: str, path: str, default: Any = ...) -> bool:
         if key not in d:
-            if default is ...:
-                raise self.fail(path, "missing value")
-            return default
+            return self.default(path, default)
         v = d[key]
         if not isinstance(v, bool):
             raise self.fail(path, f"must be true or false, got {v!r}")
@@ -203,9 +200,7 @@ class _Reader:
 
     def vector(self, d: dict, key: str, path: str, dim: int, default: Any = ...) -> tuple:
         if key not in d:
-            if default is ...:
-                raise self.fail(path, "missing value")
-            return default
+            return self.default(path, default)
         v = d[key]
         if not isinstance(v, list) or len(v) != dim:
             raise self.fail(path, f"must be a list of {dim} numbers, got {v!r}")
