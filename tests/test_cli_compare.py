@@ -7,6 +7,7 @@ import json
 
 import numpy as np
 import pytest
+
 from cli_helpers import flocking, write_tiny
 
 
@@ -17,8 +18,9 @@ def _rows(folder):
 @pytest.mark.slow
 def test_compare_runs_both_algorithms_on_the_same_starts_and_resumes(tmp_path):
     a = write_tiny(tmp_path, name="a.toml")
-    b = write_tiny(tmp_path, "\n[[obstacles.spheres]]\ncenter = [60.0, 35.0]\nradius = 4.0\n",
-                   name="b.toml")  # fmt: skip
+    b = write_tiny(
+        tmp_path, "\n[[obstacles.spheres]]\ncenter = [60.0, 35.0]\nradius = 4.0\n", name="b.toml"
+    )
     out = tmp_path / "cmp"
     args = ("compare", str(a), str(b), "--seeds", "2", "--out", str(out), "--quiet")
     res = flocking(*args, "--workers", "2")

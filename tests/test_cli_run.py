@@ -6,6 +6,7 @@ import json
 
 import numpy as np
 import pytest
+
 from cli_helpers import flocking, write_tiny
 
 
@@ -41,9 +42,24 @@ def test_resolved_scenario_reproduces_the_run_bit_for_bit(tmp_path):
 def test_seed_algorithm_and_set_override_the_file(tmp_path):
     scen = write_tiny(tmp_path)
     out = tmp_path / "o"
-    res = flocking("run", str(scen), "--algorithm", "olfati-saber", "--seed", "9",
-                   "--set", "agents.count=7", "--set", "c1_alpha=4", "--record-every", "10",
-                   "--out", str(out), "--no-plot", "--quiet")  # fmt: skip
+    res = flocking(
+        "run",
+        str(scen),
+        "--algorithm",
+        "olfati-saber",
+        "--seed",
+        "9",
+        "--set",
+        "agents.count=7",
+        "--set",
+        "c1_alpha=4",
+        "--record-every",
+        "10",
+        "--out",
+        str(out),
+        "--no-plot",
+        "--quiet",
+    )
     assert res.returncode == 0, res.stderr
     text = (out / "scenario.toml").read_text()
     assert 'algorithm = "olfati-saber"' in text
@@ -60,15 +76,22 @@ BAD = [
     ("[stop]\ncolour = 1\n", "stop.colour: unknown key"),
     ('[stop]\nwhen_settled = "yes"\n', "stop.when_settled: must be true or false"),
     ('[target]\nposition = [1.0, "x"]\n', "not valid TOML"),
-    ("[[obstacles.spheres]]\ncenter = [60.0, 40.0]\n", "obstacles.spheres[1].radius: missing value"),
-    ("[[obstacles.spheres]]\ncenter = [60.0, 40.0]\nradius = -2.0\n",
-     "obstacles.spheres[1].radius: must be > 0"),
+    (
+        "[[obstacles.spheres]]\ncenter = [60.0, 40.0]\n",
+        "obstacles.spheres[1].radius: missing value",
+    ),
+    (
+        "[[obstacles.spheres]]\ncenter = [60.0, 40.0]\nradius = -2.0\n",
+        "obstacles.spheres[1].radius: must be > 0",
+    ),
     ("[params]\nd = nan\n", "params.d: must be finite"),
     ("[params]\nr = inf\n", "params.r: must be finite"),
-    ("[[obstacles.spheres]]\ncenter = [10.0, 10.0]\nradius = 3.0\n",
-     "obstacles.spheres[1]: overlaps agents.region"),
+    (
+        "[[obstacles.spheres]]\ncenter = [10.0, 10.0]\nradius = 3.0\n",
+        "obstacles.spheres[1]: overlaps agents.region",
+    ),
     ("[params]\nh_alpha = 1.5\n", "params: h_alpha must lie in (0, 1)"),
-]  # fmt: skip
+]
 
 
 @pytest.mark.parametrize("extra, message", BAD)

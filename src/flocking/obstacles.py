@@ -12,6 +12,8 @@ import numpy as np
 from numpy.typing import NDArray
 from scipy.spatial import cKDTree
 
+from flocking.core.neighborhood import Neighborhood
+
 FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.intp]
 
@@ -89,7 +91,11 @@ class Obstacles:
 
 
 def near_clearance(
-    q: FloatArray, obstacles: Obstacles, reach: float, tree: cKDTree | None = None
+    q: FloatArray,
+    obstacles: Obstacles,
+    reach: float,
+    tree: cKDTree | None = None,
+    nbrs: Neighborhood | None = None,
 ) -> FloatArray:
     """Clearance of each agent to the obstacles within ``reach`` of it, ``inf`` when none is.
 
@@ -103,7 +109,7 @@ def near_clearance(
     (n,) ndarray, [m]; negative inside an obstacle.
     """
     out = np.full(len(q), np.inf)
-    i, k, dist = sphere_pairs(q, obstacles, reach, tree)
+    i, k, dist = sphere_pairs(q, obstacles, reach, tree, nbrs)
     np.minimum.at(out, i, dist - obstacles.radii[k])
     for w in range(obstacles.n_walls):
         np.minimum(out, (q - obstacles.wall_points[w]) @ obstacles.wall_normals[w], out=out)
@@ -131,7 +137,11 @@ class BetaAgents:
 
 
 def sphere_pairs(
-    q: FloatArray, obstacles: Obstacles, reach: float, tree: cKDTree | None = None
+    q: FloatArray,
+    obstacles: Obstacles,
+    reach: float,
+    tree: cKDTree | None = None,
+    nbrs: Neighborhood | None = None,
 ) -> tuple[IntArray, IntArray, FloatArray]:
     """Agent-sphere pairs whose surface distance is below ``reach``.
 
@@ -142,16 +152,27 @@ def sphere_pairs(
         Maximum distance from the agent to the sphere surface.
     tree : cKDTree, optional
         A tree already built on ``q``.
+    nbrs : Neighborhood, optional
+        When it lists agent-sphere candidates covering ``reach`` (Verlet lists), they are
+        filtered instead of searching a tree.
 
     Returns
     -------
     agent, sphere : (m,) int ndarrays
+        Sorted by agent, then sphere.
     centre_distance : (m,) ndarray, [m]
         ``||q_i - y_k||``.
     """
     if obstacles.n_spheres == 0 or len(q) == 0:
         e = np.empty(0, dtype=np.intp)
         return e, e, np.empty(0)
+    if nbrs is not None and nbrs.has_sphere_candidates(reach):
+        i, k = nbrs.sphere_agent, nbrs.sphere_index
+        dist = np.linalg.norm(q[i] - obstacles.centers[k], axis=1)
+        keep = dist - obstacles.radii[k] < reach
+        return i[keep], k[keep], dist[keep]
+    if tree is None and nbrs is not None:
+        tree = nbrs.tree
     tree = cKDTree(q) if tree is None else tree
     obs_tree = cKDTree(obstacles.centers)
     sdm = tree.sparse_distance_matrix(
@@ -166,7 +187,12 @@ def sphere_pairs(
 
 
 def beta_agents(
-    q: FloatArray, p: FloatArray, obstacles: Obstacles, r_prime: float, tree: cKDTree | None = None
+    q: FloatArray,
+    p: FloatArray,
+    obstacles: Obstacles,
+    r_prime: float,
+    tree: cKDTree | None = None,
+    nbrs: Neighborhood | None = None,
 ) -> BetaAgents:
     """Beta-agents within ``r_prime`` of each alpha-agent (the neighbour set ``N_i^beta``).
 
@@ -182,8 +208,10 @@ def beta_agents(
     p : (n, dim) ndarray, [m/s]
     r_prime : float, [m]
         Interaction range with obstacles, ``||q_hat - q_i|| < r'``.
+    tree, nbrs : optional
+        See :func:`sphere_pairs`.
     """
-    i, k, dist = sphere_pairs(q, obstacles, r_prime, tree)
+    i, k, dist = sphere_pairs(q, obstacles, r_prime, tree, nbrs)
     qi, pi = q[i], p[i]
     y = obstacles.centers[k]
     mu = obstacles.radii[k] / dist

@@ -54,7 +54,13 @@ class SettleRule:
 
 
 def formed_agents(
-    q: FloatArray, p: FloatArray, nbrs: Neighborhood, d: float, delta_d: float, delta_v: float
+    q: FloatArray,
+    p: FloatArray,
+    nbrs: Neighborhood,
+    d: float,
+    delta_d: float,
+    delta_v: float,
+    backend: str = "numpy",
 ) -> NDArray[np.bool_]:
     """Per-agent flocking-formed status.
 
@@ -63,7 +69,8 @@ def formed_agents(
     q : (n, dim) ndarray, [m]
     p : (n, dim) ndarray, [m/s]
     nbrs : Neighborhood
-        Pairs within a range of at least ``d + delta_d``.
+        Pairs within ``nbrs.radius`` (or a superset: only pairs within it count).
+    backend : {"numpy", "numba"}
 
     Returns
     -------
@@ -71,10 +78,17 @@ def formed_agents(
         True where some neighbour is at ``d +- delta_d`` with velocity within ``delta_v``.
     """
     i, j = nbrs.i, nbrs.j
+    out = np.zeros(len(q), dtype=bool)
+    if backend == "numba":
+        from flocking.fast import kernels
+
+        kernels.formed_pairs(q, p, i, j, nbrs.radius, d, delta_d, delta_v, out)
+        return out
     dist = np.linalg.norm(q[j] - q[i], axis=1)
     dv = np.linalg.norm(p[j] - p[i], axis=1)
     ok = (np.abs(dist - d) <= delta_d) & (dv <= delta_v)
-    out = np.zeros(len(q), dtype=bool)
+    if not nbrs.exact:
+        ok &= dist <= nbrs.radius
     out[i[ok]] = True
     out[j[ok]] = True
     return out
@@ -92,6 +106,22 @@ def largest_component_share(n: int, nbrs: Neighborhood) -> float:
         return 0.0
     _, labels = component_labels(n, nbrs)
     return float(np.bincount(labels).max() / n)
+
+
+def target_reached(
+    q: FloatArray, p: FloatArray, q_r: FloatArray, p_r: FloatArray, rule: SettleRule
+) -> bool:
+    """The destination part of the settled test: the flock's centre within ``rule.radius`` of
+    ``q_r`` and every ``||p_i - p_r|| <= rule.speed_tol``; O(n), no neighbour search.
+
+    Parameters
+    ----------
+    q, p : (n, dim) ndarray, [m], [m/s]
+    q_r, p_r : (dim,) ndarray, [m], [m/s]
+    """
+    if np.linalg.norm(q.mean(axis=0) - q_r) > rule.radius:
+        return False
+    return not np.max(np.linalg.norm(p - p_r, axis=1)) > rule.speed_tol
 
 
 def settled_frame(
@@ -112,13 +142,10 @@ def settled_frame(
     nbrs : Neighborhood, optional
         Pairs within ``max(r, d + delta_d)``; built when not given.
     """
+    if q_r is not None and not target_reached(q, p, q_r, p_r, rule):
+        return False
     if nbrs is None:
         nbrs = Neighborhood.build(q, max(rule.r, rule.d + rule.delta_d))
-    if q_r is not None:
-        if np.linalg.norm(q.mean(axis=0) - q_r) > rule.radius:
-            return False
-        if np.max(np.linalg.norm(p - p_r, axis=1)) > rule.speed_tol:
-            return False
     if not formed_agents(q, p, nbrs, rule.d, rule.delta_d, rule.delta_v).all():
         return False
     return largest_component_share(len(q), nbrs) == 1.0

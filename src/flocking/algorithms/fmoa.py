@@ -65,6 +65,7 @@ from flocking.algorithms.terms import alpha_term, beta_term, gamma_term
 from flocking.core.geometry import ray_hits_disc_after
 from flocking.core.neighborhood import Neighborhood
 from flocking.core.potentials import sigma_norm_of_length
+from flocking.fast import resolve_backend
 from flocking.settle import formed_agents
 from flocking.world import SwarmState, World
 
@@ -266,18 +267,25 @@ class FMOA:
 
     params: FMOAParams = field(default_factory=FMOAParams)
     name: str = "fmoa"
+    backend: str | None = None  # see flocking.fast.resolve_backend; same results to rounding
 
     @property
     def r(self) -> float:
         return self.params.r
 
+    @property
+    def obstacle_reach(self) -> float:
+        """Largest distance to a sphere's surface at which the law looks at it, [m]."""
+        return max(self.params.r_prime, self.params.r + self.params.r_safe)
+
     def control(self, state: SwarmState, world: World, nbrs: Neighborhood) -> FloatArray:
         """Accelerations (n, dim) [m/s^2]: ``u_alpha + u_beta (c2_beta = 0) + u_gamma``."""
         prm = self.params
-        u = alpha_term(state.q, state.p, nbrs, prm)
-        u += beta_term(state.q, state.p, world.obstacles, nbrs, prm, c2_beta=0.0)
+        be = resolve_backend(self.backend)
+        u = alpha_term(state.q, state.p, nbrs, prm, backend=be)
+        u += beta_term(state.q, state.p, world.obstacles, nbrs, prm, c2_beta=0.0, backend=be)
         if world.target is not None:
-            u += gamma_term(state.q, state.p, world.target, state.t, prm)
+            u += gamma_term(state.q, state.p, world.target, state.t, prm, backend=be)
         return u
 
     def redirect(
@@ -285,8 +293,9 @@ class FMOA:
     ) -> tuple[FloatArray, NDArray[np.int8]]:
         """Turn the velocities ``p_next`` (n, dim) [m/s] by the cases of Sec. 3."""
         prm = self.params
-        formed = formed_agents(state.q, state.p, nbrs, prm.d, prm.delta_d, prm.delta_v)
-        pairs = danger_pairs(state.q, world.obstacles, prm.r_safe, prm.r, nbrs.tree)
+        be = resolve_backend(self.backend)
+        formed = formed_agents(state.q, state.p, nbrs, prm.d, prm.delta_d, prm.delta_v, backend=be)
+        pairs = danger_pairs(state.q, world.obstacles, prm.r_safe, prm.r, nbrs=nbrs)
         q_gamma = None if world.target is None else world.target.at(state.t)[0]
         red = decide(state.q, p_next, formed, pairs, q_gamma, prm.r)
         return apply_magnitude(p_next, red, prm.magnitude, prm.eps), red.case

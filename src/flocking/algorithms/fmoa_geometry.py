@@ -16,6 +16,7 @@ from numpy.typing import NDArray
 from scipy.spatial import cKDTree
 
 from flocking.core.geometry import cone_half_angle
+from flocking.core.neighborhood import Neighborhood
 from flocking.obstacles import Obstacles, sphere_pairs
 
 FloatArray = NDArray[np.float64]
@@ -57,7 +58,12 @@ class DangerPairs:
 
 
 def danger_pairs(
-    q: FloatArray, obstacles: Obstacles, r_safe: float, r: float, tree: cKDTree | None = None
+    q: FloatArray,
+    obstacles: Obstacles,
+    r_safe: float,
+    r: float,
+    tree: cKDTree | None = None,
+    nbrs: Neighborhood | None = None,
 ) -> DangerPairs:
     """All pairs with ``d' <= r``, sorted by agent.
 
@@ -67,8 +73,10 @@ def danger_pairs(
     r_safe : float, [m]
     r : float, [m]
         Detection range.
+    tree, nbrs : optional
+        See :func:`flocking.obstacles.sphere_pairs`.
     """
-    agent, sphere, rho = sphere_pairs(q, obstacles, r + r_safe, tree)
+    agent, sphere, rho = sphere_pairs(q, obstacles, r + r_safe, tree, nbrs)
     D = obstacles.radii[sphere] + r_safe
     keep = rho - D <= r
     agent, sphere, rho, D = agent[keep], sphere[keep], rho[keep], D[keep]
@@ -90,7 +98,8 @@ def perpendicular_unit(axis: FloatArray, *candidates: FloatArray) -> FloatArray:
 
     The first candidate whose component perpendicular to ``axis`` is not negligible is used; when
     none is, a fixed choice: in 2D ``axis`` turned counter-clockwise, in 3D the perpendicular part
-    of the first coordinate axis not parallel to ``axis``. This makes the head-on case deterministic.
+    of the first coordinate axis not parallel to ``axis``. This makes the head-on case
+    deterministic.
     """
     m, dim = axis.shape
     out = np.zeros((m, dim))

@@ -10,6 +10,7 @@ from numpy.typing import NDArray
 from flocking.algorithms.params import OlfatiSaberParams
 from flocking.algorithms.terms import alpha_term, beta_term, gamma_term
 from flocking.core.neighborhood import Neighborhood
+from flocking.fast import resolve_backend
 from flocking.world import SwarmState, World
 
 FloatArray = NDArray[np.float64]
@@ -26,24 +27,34 @@ class OlfatiSaber:
         Include ``u_beta`` (Algorithm 3); False gives Algorithm 1 when there is no target.
     navigation_term : bool
         Include ``u_gamma`` when the world has a target.
+    backend : {"auto", "numpy", "numba"} or None
+        Who computes the sums (see :func:`flocking.fast.resolve_backend`); None reads
+        ``FLOCKING_BACKEND``. Every backend gives the same results to rounding.
     """
 
     params: OlfatiSaberParams = field(default_factory=OlfatiSaberParams)
     obstacle_term: bool = True
     navigation_term: bool = True
     name: str = "olfati-saber"
+    backend: str | None = None
 
     @property
     def r(self) -> float:
         return self.params.r
 
+    @property
+    def obstacle_reach(self) -> float:
+        """Largest distance to a sphere's surface at which the law looks at it, [m]."""
+        return self.params.r_prime if self.obstacle_term else 0.0
+
     def control(self, state: SwarmState, world: World, nbrs: Neighborhood) -> FloatArray:
         """Accelerations (n, dim) [m/s^2] for all agents."""
-        u = alpha_term(state.q, state.p, nbrs, self.params)
+        be = resolve_backend(self.backend)
+        u = alpha_term(state.q, state.p, nbrs, self.params, backend=be)
         if self.obstacle_term:
-            u += beta_term(state.q, state.p, world.obstacles, nbrs, self.params)
+            u += beta_term(state.q, state.p, world.obstacles, nbrs, self.params, backend=be)
         if self.navigation_term and world.target is not None:
-            u += gamma_term(state.q, state.p, world.target, state.t, self.params)
+            u += gamma_term(state.q, state.p, world.target, state.t, self.params, backend=be)
         return u
 
     def redirect(

@@ -1,5 +1,11 @@
 """The three interaction terms of Olfati-Saber's law, vectorised over all agents (eq. 2 of the
-FMOA paper; Olfati-Saber 2006, eqs. 23, 59 and 67)."""
+FMOA paper; Olfati-Saber 2006, eqs. 23, 59 and 67).
+
+Each term has two implementations with the same results (to rounding): ``backend="numpy"``, the
+vectorised code below, and ``backend="numba"``, the compiled loops of
+:mod:`flocking.fast.kernels`. Pair lists may be supersets (Verlet lists): pairs beyond ``r`` add
+exactly zero (``rho_h`` vanishes there) in the numpy code and are skipped by the kernels.
+"""
 
 from __future__ import annotations
 
@@ -9,14 +15,18 @@ from numpy.typing import NDArray
 from flocking.algorithms.params import OlfatiSaberParams
 from flocking.core.neighborhood import Neighborhood, scatter_add, scatter_antisymmetric
 from flocking.core.potentials import bump, phi_alpha, phi_beta, sigma_1_vec, sigma_grad, sigma_norm
-from flocking.obstacles import BetaAgents, Obstacles, beta_agents
+from flocking.obstacles import BetaAgents, Obstacles, beta_agents, sphere_pairs
 from flocking.world import Target
 
 FloatArray = NDArray[np.float64]
 
 
 def alpha_term(
-    q: FloatArray, p: FloatArray, nbrs: Neighborhood, prm: OlfatiSaberParams
+    q: FloatArray,
+    p: FloatArray,
+    nbrs: Neighborhood,
+    prm: OlfatiSaberParams,
+    backend: str = "numpy",
 ) -> FloatArray:
     """Lattice term ``u_alpha``.
 
@@ -28,13 +38,23 @@ def alpha_term(
     q : (n, dim) ndarray, [m]
     p : (n, dim) ndarray, [m/s]
     nbrs : Neighborhood
-        Pairs within ``prm.r``.
+        Pairs within ``prm.r`` (or a superset).
+    backend : {"numpy", "numba"}
 
     Returns
     -------
     (n, dim) ndarray, [m/s^2]
     """
     i, j = nbrs.i, nbrs.j
+    if backend == "numba":
+        from flocking.fast import kernels
+
+        out = np.zeros(q.shape)
+        kernels.alpha_pairs(
+            q, p, i, j, prm.r, prm.eps, prm.r_alpha, prm.d_alpha, prm.h_alpha, prm.a, prm.b,
+            prm.c1_alpha, prm.c2_alpha, out,
+        )  # fmt: skip
+        return out
     diff = q[j] - q[i]
     z = sigma_norm(diff, prm.eps)
     grad = phi_alpha(z, prm.r_alpha, prm.d_alpha, prm.h_alpha, prm.a, prm.b)[:, None] * sigma_grad(
@@ -85,14 +105,41 @@ def beta_term(
     nbrs: Neighborhood,
     prm: OlfatiSaberParams,
     c2_beta: float | None = None,
+    backend: str = "numpy",
 ) -> FloatArray:
-    """``u_beta`` for the beta-agents within ``r'`` (see :func:`beta_term_from_agents`)."""
-    beta = beta_agents(q, p, obstacles, prm.r_prime, nbrs.tree)
-    return beta_term_from_agents(q, p, beta, prm, prm.c2_beta if c2_beta is None else c2_beta)
+    """``u_beta`` for the beta-agents within ``r'`` (see :func:`beta_term_from_agents`).
+
+    With ``backend="numba"`` the beta-agents are formed inside the kernel, from the agent-sphere
+    candidates of ``nbrs`` (or a tree search when it has none).
+    """
+    c2 = prm.c2_beta if c2_beta is None else c2_beta
+    if backend == "numba":
+        from flocking.fast import kernels
+
+        out = np.zeros(q.shape)
+        if obstacles.n_spheres + obstacles.n_walls == 0:
+            return out
+        if nbrs.has_sphere_candidates(prm.r_prime):
+            agent, sphere = nbrs.sphere_agent, nbrs.sphere_index
+        else:
+            agent, sphere, _ = sphere_pairs(q, obstacles, prm.r_prime, nbrs.tree)
+        kernels.beta_obstacles(
+            q, p, agent, sphere, obstacles.centers, obstacles.radii, obstacles.wall_points,
+            obstacles.wall_normals, prm.r_prime, prm.eps, prm.d_beta, prm.h_beta, prm.c1_beta,
+            c2, out,
+        )  # fmt: skip
+        return out
+    beta = beta_agents(q, p, obstacles, prm.r_prime, nbrs=nbrs)
+    return beta_term_from_agents(q, p, beta, prm, c2)
 
 
 def gamma_term(
-    q: FloatArray, p: FloatArray, target: Target, t: float, prm: OlfatiSaberParams
+    q: FloatArray,
+    p: FloatArray,
+    target: Target,
+    t: float,
+    prm: OlfatiSaberParams,
+    backend: str = "numpy",
 ) -> FloatArray:
     """Navigational feedback ``u_gamma = -c1_gamma sigma_1(q_i - q_r) - c2_gamma (p_i - p_r)``.
 
@@ -101,4 +148,12 @@ def gamma_term(
     (n, dim) ndarray, [m/s^2]
     """
     q_r, p_r = target.at(t)
+    if backend == "numba":
+        from flocking.fast import kernels
+
+        out = np.zeros(q.shape)
+        q_r = np.ascontiguousarray(q_r, dtype=np.float64)
+        p_r = np.ascontiguousarray(p_r, dtype=np.float64)
+        kernels.gamma_all(q, p, q_r, p_r, prm.c1_gamma, prm.c2_gamma, out)
+        return out
     return -prm.c1_gamma * sigma_1_vec(q - q_r) - prm.c2_gamma * (p - p_r)

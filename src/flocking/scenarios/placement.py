@@ -44,16 +44,51 @@ def place_agents(spec: AgentsSpec, rng: np.random.Generator) -> tuple[FloatArray
 def _uniform_separated(
     n: int, lo: FloatArray, hi: FloatArray, min_sep: float, rng: np.random.Generator
 ) -> FloatArray:
-    """Uniform points in the box, redrawing any closer than ``min_sep`` to an earlier one."""
-    q = rng.uniform(lo, hi, size=(n, lo.shape[0]))
+    """Uniform points in the box, redrawing any closer than ``min_sep`` to an earlier one.
+
+    Each round redraws, for every pair within ``min_sep``, its later point. Only redrawn points can
+    be in a close pair in the next round (the others kept their places and none of their pairs was
+    close), so after the first round the search runs on them alone: against a k-d tree of the
+    points not redrawn so far, built once (a point redrawn later is masked out of it), and among
+    all points ever redrawn. That gives the same
+    rounds, and the same points for a given ``rng``, as searching all points in every round, in a
+    time that scales to millions of agents.
+    """
+    dim = lo.shape[0]
+    q = rng.uniform(lo, hi, size=(n, dim))
     if min_sep <= 0 or n < 2:
         return q
-    for _ in range(200):
-        pairs = cKDTree(q).query_pairs(min_sep, output_type="ndarray")
-        if len(pairs) == 0:
+    pairs = cKDTree(q).query_pairs(min_sep, output_type="ndarray")
+    if len(pairs) == 0:
+        return q
+    bad = np.unique(pairs.max(axis=1))
+    fixed = np.ones(n, dtype=bool)  # not redrawn since fixed_tree was built
+    fixed_idx = fixed_tree = moved = None
+    for _ in range(199):
+        if moved is None or len(moved) > max(4096, len(fixed_idx) // 8):
+            # (re)index the points that stay put this round; the rest are searched directly
+            fixed[:] = True
+            fixed[bad] = False
+            fixed_idx = np.flatnonzero(fixed)
+            fixed_tree = cKDTree(q[fixed_idx])
+            moved = bad
+        q[bad] = rng.uniform(lo, hi, size=(len(bad), dim))
+        vs_fixed = cKDTree(q[bad]).sparse_distance_matrix(
+            fixed_tree, min_sep, output_type="ndarray"
+        )
+        vs_fixed = vs_fixed[fixed[fixed_idx[vs_fixed["j"]]]]
+        among = cKDTree(q[moved]).query_pairs(min_sep, output_type="ndarray")
+        late = np.concatenate(
+            [
+                np.maximum(bad[vs_fixed["i"]], fixed_idx[vs_fixed["j"]]),
+                moved[among].max(axis=1) if len(among) else np.empty(0, dtype=np.intp),
+            ]
+        )
+        if len(late) == 0:
             return q
-        bad = np.unique(pairs.max(axis=1))
-        q[bad] = rng.uniform(lo, hi, size=(len(bad), lo.shape[0]))
+        bad = np.unique(late)
+        fixed[bad] = False
+        moved = np.union1d(moved, bad)
     raise PlacementError(
         f"cannot place {n} agents {min_sep:g} m apart in the region; "
         "enlarge agents.region or lower agents.min_separation"
