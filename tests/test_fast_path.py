@@ -204,3 +204,46 @@ def test_fast_placement_draws_the_same_points(n, side, sep):
     ref = reference_uniform_separated(n, lo, hi, sep, np.random.default_rng(5))
     got = _uniform_separated(n, lo, hi, sep, np.random.default_rng(5))
     np.testing.assert_array_equal(got, ref)
+
+
+def random_decision_scene(dim: int, seed: int, n: int = 40, n_obs: int = 12):
+    """Agents among many (overlapping, touching) danger circles, with random formed flags."""
+    from flocking.algorithms.fmoa_geometry import danger_pairs
+
+    rng = np.random.default_rng(seed)
+    q = rng.uniform(0, 40, size=(n, dim))
+    centers = rng.uniform(0, 40, size=(n_obs, dim))
+    radii = rng.uniform(1.0, 4.0, size=n_obs)
+    far = np.linalg.norm(q[:, None] - centers[None], axis=2) - radii[None] > 0.3
+    q = q[far.all(axis=1)]
+    p = rng.normal(0, 2.0, size=q.shape)
+    p[: max(1, len(q) // 8)] = 0.0  # agents at rest
+    obstacles = Obstacles(centers, radii, np.zeros((0, dim)), np.zeros((0, dim)))
+    pairs = danger_pairs(q, obstacles, 2.0, 8.8)
+    formed = rng.uniform(size=len(q)) < 0.3
+    q_gamma = rng.uniform(0, 40, size=dim)
+    return q, p, formed, pairs, q_gamma
+
+
+@needs_numba
+@pytest.mark.parametrize("dim", [2, 3])
+@pytest.mark.parametrize("with_target", [True, False])
+def test_numba_fmoa_decision_matches_numpy(dim, with_target):
+    from flocking.algorithms.fmoa import Case, decide
+    from flocking.fast.fmoa_kernel import fmoa_decide
+
+    seen = set()
+    for seed in range(25):
+        q, p, formed, pairs, q_gamma = random_decision_scene(dim, seed)
+        ref = decide(q, p, formed, pairs, q_gamma if with_target else None, 8.8)
+        case, turned, direction, raw = fmoa_decide(
+            q, p, formed, pairs.agent, pairs.unit, pairs.rho, pairs.danger_radius, pairs.alpha,
+            q_gamma if with_target else np.zeros(dim), with_target, 8.8,
+        )  # fmt: skip
+        np.testing.assert_array_equal(case, ref.case)
+        np.testing.assert_array_equal(turned, ref.turned)
+        np.testing.assert_allclose(direction[turned], ref.direction[ref.turned], atol=TOL)
+        np.testing.assert_allclose(raw[turned], ref.raw[ref.turned], atol=TOL)
+        seen |= set(np.unique(case).tolist())
+    expected = {Case.A, Case.C, Case.FORMED} if with_target else {Case.C, Case.FORMED}
+    assert expected <= seen

@@ -162,10 +162,6 @@ def test_detection_range_is_d_prime_le_r():
         assert red.turned[0] == detected
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="danger_pairs drops d' == r exactly: sphere_pairs keeps dist - R < reach (strict)",
-)
 def test_detection_includes_d_prime_equal_r():
     # rho = 12, D = 4, r = 8: d' = 8 = r exactly (all values exact in binary)
     q = np.zeros((1, 2))

@@ -297,5 +297,15 @@ class FMOA:
         formed = formed_agents(state.q, state.p, nbrs, prm.d, prm.delta_d, prm.delta_v, backend=be)
         pairs = danger_pairs(state.q, world.obstacles, prm.r_safe, prm.r, nbrs=nbrs)
         q_gamma = None if world.target is None else world.target.at(state.t)[0]
-        red = decide(state.q, p_next, formed, pairs, q_gamma, prm.r)
+        if be == "numba":
+            from flocking.fast.fmoa_kernel import fmoa_decide
+
+            has_target = q_gamma is not None
+            red = Redirect(
+                *fmoa_decide(state.q, p_next, formed, pairs.agent, pairs.unit, pairs.rho,
+                             pairs.danger_radius, pairs.alpha,
+                             q_gamma if has_target else np.zeros(state.dim), has_target, prm.r)
+            )  # fmt: skip
+        else:
+            red = decide(state.q, p_next, formed, pairs, q_gamma, prm.r)
         return apply_magnitude(p_next, red, prm.magnitude, prm.eps), red.case
