@@ -49,7 +49,7 @@ def laws(backend: str) -> list:
     return [OlfatiSaber(backend=backend), FMOA(FMOAParams(), backend=backend)]
 
 
-def run(law, state, world, *, skin: float, reorder: bool, steps: int = 50, dt: float = 0.05):
+def run(law, state, world, *, skin: float, reorder: bool, steps: int = 100, dt: float = 0.01):
     cfg = SimConfig(
         dt=dt, duration=steps * dt, record_every=1, stop_when_settled=False, skin=skin,
         reorder=reorder,
@@ -141,11 +141,13 @@ def test_verlet_and_reorder_keep_the_trajectory(dim, which):
 @pytest.mark.parametrize("dim", [2, 3])
 @pytest.mark.parametrize("which", [0, 1], ids=["olfati-saber", "fmoa"])
 def test_fast_trajectory_matches_plain_numpy(dim, which):
-    """numba + Verlet lists + reordering against numpy + exact search + caller's order, 50 steps."""
+    """numba + Verlet lists + reordering against numpy + exact search + caller's order."""
     state, world = scene(dim)
     ref = run(laws("numpy")[which], state, world, skin=0.0, reorder=False)
     fast = run(laws("numba")[which], state, world, skin=1.0, reorder=True)
     assert_same_trajectory(fast, ref)
+    if which == 1:  # the redirect itself is exercised: agents are turned by (a), (c) or (d)
+        assert set(np.unique(ref.case).tolist()) & {1, 3, 4}
 
 
 def test_step_with_a_cache_matches_step_without():

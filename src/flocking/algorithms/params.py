@@ -1,11 +1,12 @@
 """Parameters of Olfati-Saber's flocking laws, named after the paper's symbols.
 
 The paper fixes the shapes (``d, r, eps, a, b, h_alpha, h_beta, d', r'``) but gives only the
-ordering ``c1_alpha < c1_gamma < c1_beta`` for the gains. The defaults below were chosen on the
-built-in scenarios (see the README, "Choosing the gains"): ``c1_alpha`` small enough that the
-lattice forms without overshoot at ``dt = 0.01 s``, ``c1_gamma`` large enough that the flock
-reaches the destination in a couple of minutes, and ``c1_beta`` an order above the others so that
-the obstacle repulsion beats the pressure of the flock behind an agent. Each ``c2 = 2 sqrt(c1)``.
+ordering ``c1_alpha < c1_gamma < c1_beta`` for the gains. The defaults 8 < 10 < 100 were chosen on
+the built-in scenarios (see the README, "Choosing the gains"): ``c1_gamma`` sets the cruise speed
+(about ``sqrt(c1_gamma) / 2`` m/s), ``c1_alpha`` is large enough that agents which collide while the
+flock brakes at a static destination do not stay stacked (the sigma-norm potential is bounded), and
+``c1_beta`` an order above the others so that the obstacle repulsion beats the pressure of the
+flock behind an agent. Each ``c2 = 2 sqrt(c1)``.
 """
 
 from __future__ import annotations
@@ -53,7 +54,7 @@ class OlfatiSaberParams:
     h_beta: float = 0.9
     d_prime: float | None = None
     r_prime: float | None = None
-    c1_alpha: float = 5.0
+    c1_alpha: float = 8.0
     c2_alpha: float | None = None
     c1_beta: float = 100.0
     c2_beta: float | None = None
