@@ -150,7 +150,9 @@ def _report_comparison(cmp, out: Path, title: str) -> None:
     (out / "summary.md").write_text(f"# {title}\n\nMeasured {stamp}.\n\n{md}\n")
     print(md)
     if not cmp.group_keys:
-        save_figure(path_length_figure(cmp.summary, cmp.algorithms), out / "figure7.png")
+        save_figure(
+            path_length_figure(cmp.summary, cmp.algorithms, cmp.ratios), out / "figure7.png"
+        )
     runs = out / "runs"
     if runs.exists():
         from flocking.io import load_run

@@ -217,7 +217,12 @@ def animate(
     return path
 
 
-def path_length_figure(summary: list[dict], algorithms: tuple[str, ...], title: str = ""):
+def path_length_figure(
+    summary: list[dict],
+    algorithms: tuple[str, ...],
+    ratios: list[dict] | None = None,
+    title: str = "",
+):
     """The paper's Figure 7: flocking path length per scenario for each algorithm, 95% CI bars.
 
     Parameters
@@ -225,29 +230,63 @@ def path_length_figure(summary: list[dict], algorithms: tuple[str, ...], title: 
     summary : list of dict
         Rows of :func:`flocking.experiments.summarize` with ``scenario``, ``algorithm`` and
         ``flocking_path_length`` (with ``_lo``/``_hi``).
+    ratios : list of dict, optional
+        Rows of :func:`flocking.experiments.compare_paired`; adds a panel of the paired ratios
+        of each algorithm to the baseline (the last of ``algorithms``).
     """
     plt = _plt()
     scenarios = list(dict.fromkeys(r["scenario"] for r in summary))
     width = 0.8 / max(len(algorithms), 1)
-    fig, ax = plt.subplots(figsize=(max(6, 1.1 * len(scenarios) + 2), 4.2))
+    panels = 2 if ratios else 1
+    fig, axes = plt.subplots(
+        panels, 1, figsize=(max(7, 1.1 * len(scenarios) + 2), 3.6 * panels), squeeze=False
+    )
+    ax = axes[0, 0]
     x = np.arange(len(scenarios))
+
+    def value(row: dict, key: str) -> float:
+        v = row.get(key)
+        return np.nan if v is None else float(v)
+
     for a, alg in enumerate(algorithms):
-        vals, lo, hi = [], [], []
-        for s in scenarios:
-            row = next((r for r in summary if r["scenario"] == s and r["algorithm"] == alg), {})
-            v = row.get("flocking_path_length")
-            v = np.nan if v is None else v
-            vals.append(v)
-            lo.append(v - (row.get("flocking_path_length_lo") or v))
-            hi.append((row.get("flocking_path_length_hi") or v) - v)
-        err = np.nan_to_num(np.array([lo, hi]), nan=0.0)
-        ax.bar(
-            x + (a - (len(algorithms) - 1) / 2) * width, vals, width, yerr=err, capsize=3, label=alg
-        )
+        rows = [
+            next((r for r in summary if r["scenario"] == s and r["algorithm"] == alg), {})
+            for s in scenarios
+        ]
+        vals = np.array([value(r, "flocking_path_length") for r in rows])
+        lo = np.array([value(r, "flocking_path_length_lo") for r in rows])
+        hi = np.array([value(r, "flocking_path_length_hi") for r in rows])
+        err = np.nan_to_num(np.stack([vals - lo, hi - vals]), nan=0.0)
+        pos = x + (a - (len(algorithms) - 1) / 2) * width
+        ax.bar(pos, vals, width, yerr=err, capsize=3, label=alg)
+        for xp, v in zip(pos, vals, strict=True):
+            if not np.isfinite(v):
+                ax.text(xp, 0.03, "never\nsettled", ha="center", va="bottom", fontsize=6,
+                        rotation=90, transform=ax.get_xaxis_transform())  # fmt: skip
+    ax.set_yscale("log")
     ax.set_xticks(x)
     ax.set_xticklabels([Path(s).stem for s in scenarios], rotation=30, ha="right", fontsize=8)
     ax.set_ylabel("flocking path length [m]")
-    ax.legend()
-    ax.set_title(title or "Flocking path length (mean, 95% CI)")
+    ax.legend(fontsize=8)
+    ax.set_title(title or "Flocking path length (mean, 95% CI; none where no run settled)")
+    if ratios:
+        ax2 = axes[1, 0]
+        base = algorithms[-1]
+        for a, alg in enumerate(algorithms[:-1]):
+            rows = [
+                next((r for r in ratios if r["scenario"] == s and r.get("algorithm") == alg), {})
+                for s in scenarios
+            ]
+            v = np.array([value(r, "flocking_path_length_ratio") for r in rows])
+            lo = np.array([value(r, "flocking_path_length_ratio_lo") for r in rows])
+            hi = np.array([value(r, "flocking_path_length_ratio_hi") for r in rows])
+            err = np.nan_to_num(np.stack([v - lo, hi - v]), nan=0.0)
+            ax2.errorbar(x + 0.1 * a, v, yerr=err, fmt="o", capsize=3, label=f"{alg} / {base}")
+        ax2.axhline(1.0, color="gray", lw=0.8)
+        ax2.set_xticks(x)
+        ax2.set_xticklabels([Path(s).stem for s in scenarios], rotation=30, ha="right", fontsize=8)
+        ax2.set_ylabel("paired ratio")
+        ax2.legend(fontsize=8)
+        ax2.set_title("Paired ratio of path lengths (same seeds), geometric mean, 95% CI")
     fig.tight_layout()
     return fig
