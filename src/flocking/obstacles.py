@@ -142,8 +142,9 @@ def sphere_pairs(
     reach: float,
     tree: cKDTree | None = None,
     nbrs: Neighborhood | None = None,
+    inclusive: bool = False,
 ) -> tuple[IntArray, IntArray, FloatArray]:
-    """Agent-sphere pairs whose surface distance is below ``reach``.
+    """Agent-sphere pairs whose surface distance is below ``reach`` (or equal, ``inclusive``).
 
     Parameters
     ----------
@@ -169,7 +170,8 @@ def sphere_pairs(
     if nbrs is not None and nbrs.has_sphere_candidates(reach):
         i, k = nbrs.sphere_agent, nbrs.sphere_index
         dist = np.linalg.norm(q[i] - obstacles.centers[k], axis=1)
-        keep = dist - obstacles.radii[k] < reach
+        gap = dist - obstacles.radii[k]
+        keep = gap <= reach if inclusive else gap < reach
         return i[keep], k[keep], dist[keep]
     if tree is None and nbrs is not None:
         tree = nbrs.tree
@@ -181,7 +183,8 @@ def sphere_pairs(
     i = sdm["i"].astype(np.intp)
     k = sdm["j"].astype(np.intp)
     dist = sdm["v"]
-    keep = dist - obstacles.radii[k] < reach
+    gap = dist - obstacles.radii[k]
+    keep = gap <= reach if inclusive else gap < reach
     order = np.lexsort((k[keep], i[keep]))
     return i[keep][order], k[keep][order], dist[keep][order]
 

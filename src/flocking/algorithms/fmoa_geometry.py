@@ -76,9 +76,8 @@ def danger_pairs(
     tree, nbrs : optional
         See :func:`flocking.obstacles.sphere_pairs`.
     """
-    # sphere_pairs keeps surface distances strictly below its reach; d' = r itself is detected
-    reach = float(np.nextafter(r + r_safe, np.inf))
-    agent, sphere, rho = sphere_pairs(q, obstacles, reach, tree, nbrs)
+    # d' = r itself is detected: surface distances up to r + r_safe, inclusive
+    agent, sphere, rho = sphere_pairs(q, obstacles, r + r_safe, tree, nbrs, inclusive=True)
     D = obstacles.radii[sphere] + r_safe
     keep = rho - D <= r
     agent, sphere, rho, D = agent[keep], sphere[keep], rho[keep], D[keep]
