@@ -15,6 +15,7 @@ from pathlib import Path
 
 from flocking.algorithms import ALGORITHMS, ParameterError
 from flocking.experiments.executor import ExecutorError
+from flocking.fast import BackendError
 from flocking.scenarios import ScenarioError, builtin_names, dumps, load_scenario
 from flocking.scenarios.schema import SimulationSpec
 from flocking.simulation import SimulationError
@@ -351,7 +352,7 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
     try:
         return int(args.func(args) or 0)
-    except (ScenarioError, ParameterError, SimulationError, ExecutorError) as exc:
+    except (ScenarioError, ParameterError, SimulationError, ExecutorError, BackendError) as exc:
         print(f"flocking: error: {exc}", file=sys.stderr)
         return EXIT_USAGE
     except KeyboardInterrupt:
