@@ -24,6 +24,9 @@ CASE_COLORS = {
 }
 
 
+MAX_DRAWN = 20_000  # agents drawn in one frame; larger flocks are subsampled
+
+
 def _plt():
     import matplotlib
 
@@ -43,19 +46,39 @@ def draw_frame(
     target: NDArray[np.float64] | None = None,
     case: NDArray[np.int8] | None = None,
     arrow_scale: float = 1.0,
-) -> None:
+    max_agents: int = MAX_DRAWN,
+) -> int:
     """One snapshot in the style of the paper's Figure 6 (2D, or the x-y projection in 3D).
 
     Obstacles are red circles, agents small circles with velocity arrows, blue lines join agents
     at lattice distance (``| ||q_j - q_i|| - d | <= delta_d``). With ``case`` agents are coloured
-    by their FMOA case.
+    by their FMOA case. A flock larger than ``max_agents`` is drawn as a fixed random subset of
+    one agent in ``k`` (without lattice lines), so that a million-agent frame stays quick to draw.
+
+    Returns
+    -------
+    int
+        ``k``: 1 when every agent is drawn.
     """
     from matplotlib.collections import LineCollection
     from matplotlib.patches import Circle
     from scipy.spatial import cKDTree
 
-    q2, p2 = q[:, :2], p[:, :2]
-    pairs = cKDTree(q2).query_pairs(d + delta_d, output_type="ndarray")
+    stride = max(1, -(-len(q) // max_agents))
+    # a fixed random subset (not every k-th agent, which aliases with grid placements)
+    shown = (
+        np.sort(np.random.default_rng(0).choice(len(q), size=len(q) // stride, replace=False))
+        if stride > 1
+        else slice(None)
+    )
+    q2, p2 = q[shown, :2], p[shown, :2]
+    if case is not None:
+        case = case[shown]
+    pairs = (
+        cKDTree(q2).query_pairs(d + delta_d, output_type="ndarray")
+        if stride == 1
+        else np.empty((0, 2), dtype=np.intp)
+    )
     if len(pairs):
         dist = np.linalg.norm(q2[pairs[:, 1]] - q2[pairs[:, 0]], axis=1)
         lat = pairs[np.abs(dist - d) <= delta_d]
@@ -89,6 +112,11 @@ def draw_frame(
     if target is not None:
         ax.plot(target[0], target[1], marker="*", color="tab:red", markersize=12, zorder=4)
     ax.set_aspect("equal")
+    return stride
+
+
+def _subsampled(stride: int) -> str:
+    return f" (1 agent in {stride} drawn)" if stride > 1 else ""
 
 
 def _limits(traj: Trajectory, obstacles: Obstacles, frames: list[int]):
@@ -129,10 +157,12 @@ def snapshot_figure(
     k = frame % traj.n_frames
     target = None if traj.target_q is None else traj.target_q[k]
     case = None if traj.case is None else traj.case[k]
-    draw_frame(ax, traj.q[k], traj.p[k], obstacles, d, delta_d, target, case, arrow_scale=3.0)
+    stride = draw_frame(
+        ax, traj.q[k], traj.p[k], obstacles, d, delta_d, target, case, arrow_scale=3.0
+    )
     ax.set_xlim(*xl)
     ax.set_ylim(*yl)
-    ax.set_title(title or f"t = {traj.t[k]:.1f} s")
+    ax.set_title((title or f"t = {traj.t[k]:.1f} s") + _subsampled(stride))
     ax.set_xlabel("x [m]")
     ax.set_ylabel("y [m]")
     _legend(ax, traj)
@@ -156,7 +186,9 @@ def panels_figure(
     for ax, k in zip(axes.ravel(), frames, strict=False):
         target = None if traj.target_q is None else traj.target_q[k]
         case = None if traj.case is None else traj.case[k]
-        draw_frame(ax, traj.q[k], traj.p[k], obstacles, d, delta_d, target, case, arrow_scale=3.0)
+        stride = draw_frame(
+            ax, traj.q[k], traj.p[k], obstacles, d, delta_d, target, case, arrow_scale=3.0
+        )
         ax.set_xlim(*xl)
         ax.set_ylim(*yl)
         ax.set_title(f"t = {traj.t[k]:.1f} s", fontsize=9)
@@ -164,8 +196,8 @@ def panels_figure(
     for ax in axes.ravel()[len(frames) :]:
         ax.set_visible(False)
     _legend(axes.ravel()[0], traj)
-    if title:
-        fig.suptitle(title)
+    if title or stride > 1:
+        fig.suptitle(title + _subsampled(stride))
     fig.tight_layout()
     return fig
 
