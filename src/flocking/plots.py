@@ -6,6 +6,7 @@ Only this module (and the CLI) imports matplotlib.
 from __future__ import annotations
 
 import shutil
+import warnings
 from pathlib import Path
 
 import numpy as np
@@ -320,5 +321,8 @@ def path_length_figure(
         ax2.set_ylabel("paired ratio")
         ax2.legend(fontsize=8)
         ax2.set_title("Paired ratio of path lengths (same seeds), geometric mean, 95% CI")
-    fig.tight_layout()
+    with warnings.catch_warnings():
+        # an all-empty panel (no run settled) leaves nothing to lay out; that is not an error
+        warnings.simplefilter("ignore", UserWarning)
+        fig.tight_layout()
     return fig
