@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -160,3 +161,26 @@ def test_animate_refuses_a_folder_that_is_not_a_run(tmp_path):
     res = flocking("animate", str(tmp_path))
     assert res.returncode == 2
     assert "is this a `flocking run` folder?" in res.stderr
+
+
+EXAMPLES = Path(__file__).resolve().parents[1] / "examples"
+
+
+def test_the_3d_example_runs_in_3d(tmp_path):
+    out = tmp_path / "s3d"
+    res = flocking("run", str(EXAMPLES / "sphere-3d.toml"), "--set", "simulation.duration=20.0",
+                   "--out", str(out), "--no-plot", "--quiet")  # fmt: skip
+    assert res.returncode == 0, res.stderr
+    with np.load(out / "trajectory.npz") as z:
+        assert z["q"].shape[1:] == (60, 3)
+        assert z["inside_steps"].sum() == 0
+    assert json.loads((out / "metrics.json").read_text())["dim"] == 3
+
+
+@pytest.mark.parametrize("spec", ["sweep-small.toml", "grid-d.toml", "grid-n.toml"])
+def test_example_sweep_files_are_valid(spec):
+    from flocking.experiments.sweep_spec import load_sweep_spec
+
+    s = load_sweep_spec(EXAMPLES / spec)
+    assert s.algorithms == ["fmoa", "olfati-saber"]
+    assert len(s.grid_points) >= 3
