@@ -212,7 +212,7 @@ def cmd_compare(args: argparse.Namespace) -> int:
 
 
 def cmd_sweep(args: argparse.Namespace) -> int:
-    from flocking.experiments.compare import run_comparison
+    from flocking.experiments.compare import grid_overrides, run_comparison
     from flocking.experiments.sweep_spec import load_sweep_spec
     from flocking.scenarios import apply_overrides, scenario_from_dict, scenario_source
 
@@ -220,7 +220,7 @@ def cmd_sweep(args: argparse.Namespace) -> int:
     for s in spec.scenarios:
         raw, src = scenario_source(s)
         for point in spec.grid_points:
-            items = spec.overrides + [f"{k}={v!r}" for k, v in point.items()]
+            items = spec.overrides + grid_overrides(point)
             scenario_from_dict(apply_overrides(raw, items, src), src)
     out = Path(args.out) if args.out else Path("out") / Path(args.spec).stem
     cmp = run_comparison(

@@ -38,7 +38,7 @@ def comparison_tasks(
     tasks = []
     for scen in scenarios:
         for point in grid_points or [{}]:
-            extra = [f"{k}={_toml(v)}" for k, v in point.items()]
+            extra = grid_overrides(point)
             for alg in algorithms:
                 for k, seed in enumerate(seeds):
                     payload: dict[str, Any] = {
@@ -52,6 +52,11 @@ def comparison_tasks(
                         payload["save_dir"] = str(runs_dir / f"{Path(scen).stem}-{alg}")
                     tasks.append(make_task(payload))
     return tasks
+
+
+def grid_overrides(point: dict[str, Any]) -> list[str]:
+    """``KEY=VALUE`` overrides of one grid point, the values written as TOML."""
+    return [f"{k}={_toml(v)}" for k, v in point.items()]
 
 
 def _toml(v: Any) -> str:
