@@ -38,7 +38,9 @@ def write_tiny(folder: Path, extra: str = "", name: str = "tiny.toml") -> Path:
 
 def flocking(*args: str, cwd: Path | None = None) -> subprocess.CompletedProcess:
     """Run the command line as a user would, in a fresh interpreter."""
-    env = {**os.environ, "PYTHONWARNINGS": "ignore"}
+    src = str(Path(__file__).resolve().parents[1] / "src")
+    path = os.pathsep.join(p for p in (src, os.environ.get("PYTHONPATH", "")) if p)
+    env = {**os.environ, "PYTHONWARNINGS": "ignore", "PYTHONPATH": path}
     return subprocess.run(
         [sys.executable, "-m", "flocking.cli", *args],
         capture_output=True,

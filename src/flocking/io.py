@@ -1,35 +1,35 @@
-"""Run folders on disk: trajectory.npz, scenario.toml, metrics.json. Written atomically."""
+"""Run folders on disk: trajectory.npz, scenario.toml, metrics.json, then complete.json.
+
+Every file is written atomically (:mod:`flocking.atomic`): it is either whole or absent. The
+marker ``complete.json`` is written last, after every other file of the folder, and removed
+first when a folder is written again; a folder without it is partial (an interrupted or failed
+command): the files it holds are whole, but they may be fewer than listed, or from an earlier
+run. Rerunning the command writes the folder again.
+"""
 
 from __future__ import annotations
 
+import contextlib
 import json
 import math
 import os
-import tempfile
+import time
+import zipfile
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
+from flocking.atomic import atomic_write, write_text
 from flocking.scenarios import Scenario, write_scenario
+from flocking.scenarios.schema import ScenarioError
 from flocking.scenarios.toml_io import load_file
 from flocking.trajectory import Trajectory
 
 TRAJECTORY = "trajectory.npz"
 SCENARIO = "scenario.toml"
 METRICS = "metrics.json"
-
-
-def _atomic(path: Path, write) -> None:
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    os.close(fd)
-    try:
-        write(Path(tmp))
-        os.replace(tmp, path)
-    finally:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
+COMPLETE = "complete.json"
 
 
 def jsonable(x: Any) -> Any:
@@ -46,7 +46,8 @@ def jsonable(x: Any) -> Any:
 
 
 def write_json(obj: Any, path: Path) -> None:
-    _atomic(Path(path), lambda p: p.write_text(json.dumps(jsonable(obj), indent=2) + "\n"))
+    """Strict JSON (no NaN tokens), written atomically."""
+    write_text(Path(path), json.dumps(jsonable(obj), indent=2, allow_nan=False) + "\n")
 
 
 def save_trajectory(traj: Trajectory, path: Path) -> None:
@@ -72,40 +73,111 @@ def save_trajectory(traj: Trajectory, path: Path) -> None:
         with open(p, "wb") as fh:
             np.savez_compressed(fh, **arrays)
 
-    _atomic(Path(path), write)
+    atomic_write(Path(path), write)
 
 
 def load_trajectory(path: Path) -> Trajectory:
-    with np.load(path) as z:
-        return Trajectory(
-            t=z["t"],
-            q=z["q"],
-            p=z["p"],
-            path=z["path"],
-            case=z.get("case"),
-            target_q=z.get("target_q"),
-            target_p=z.get("target_p"),
-            stop_reason=str(z["stop_reason"]),
-            dt=float(z["dt"]),
-            min_clearance_steps=z["min_clearance_steps"],
-            inside_steps=z["inside_steps"],
-        )
+    """Read ``trajectory.npz``.
+
+    Raises
+    ------
+    ScenarioError
+        One line naming the file when it is truncated, not an npz, or lacks an array.
+    """
+    try:
+        with np.load(path, allow_pickle=False) as z:
+            return Trajectory(
+                t=z["t"],
+                q=z["q"],
+                p=z["p"],
+                path=z["path"],
+                case=z.get("case"),
+                target_q=z.get("target_q"),
+                target_p=z.get("target_p"),
+                stop_reason=str(z["stop_reason"]),
+                dt=float(z["dt"]),
+                min_clearance_steps=z["min_clearance_steps"],
+                inside_steps=z["inside_steps"],
+            )
+    except KeyError as exc:
+        raise ScenarioError(f"{path}: no array {exc}; not a flocking trajectory") from None
+    except (OSError, ValueError, EOFError, zipfile.BadZipFile) as exc:
+        reason = " ".join(str(exc).split()) or type(exc).__name__
+        raise ScenarioError(f"{path}: unreadable trajectory ({reason})") from None
 
 
-def save_run(out: Path, scenario: Scenario, traj: Trajectory, metrics: dict[str, Any]) -> None:
-    """Write a run folder: the resolved scenario first, so that any run can be redone."""
+def begin_folder(out: Path) -> None:
+    """Mark ``out`` as being written: remove its completion marker (see the module doc)."""
+    with contextlib.suppress(FileNotFoundError):
+        os.unlink(Path(out) / COMPLETE)
+
+
+def write_marker(out: Path, files: list[str], **extra: Any) -> None:
+    """Write ``complete.json`` last: the files of the folder, the version and ``extra``."""
+    from flocking import __version__
+
+    marker = {
+        "complete": True,
+        "files": sorted(files),
+        "version": __version__,
+        "written": time.strftime("%Y-%m-%dT%H:%M:%S%z"),
+        **extra,
+    }
+    write_json(marker, Path(out) / COMPLETE)
+
+
+def read_marker(out: Path) -> dict[str, Any] | None:
+    """The folder's ``complete.json``, or None when it is absent or unreadable."""
+    try:
+        data = json.loads((Path(out) / COMPLETE).read_text(encoding="utf-8"))
+    except (OSError, ValueError):
+        return None
+    return data if isinstance(data, dict) and data.get("complete") is True else None
+
+
+def save_run(
+    out: Path,
+    scenario: Scenario,
+    traj: Trajectory,
+    metrics: dict[str, Any],
+    *,
+    complete: bool = True,
+    **marker: Any,
+) -> None:
+    """Write a run folder: the resolved scenario first, so that any run can be redone.
+
+    With ``complete`` (default) the marker follows; pass False when more files (figures) are
+    still to come, then call :func:`write_marker`.
+    """
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
-    _atomic(out / SCENARIO, lambda p: write_scenario(scenario, p))
+    begin_folder(out)
+    write_scenario(scenario, out / SCENARIO)
     save_trajectory(traj, out / TRAJECTORY)
     write_json(metrics, out / METRICS)
+    if complete:
+        write_marker(out, [SCENARIO, TRAJECTORY, METRICS], **marker)
 
 
 def load_run(folder: Path) -> tuple[Scenario, Trajectory, dict[str, Any]]:
-    """Read a run folder written by :func:`save_run`."""
+    """Read a run folder written by :func:`save_run`.
+
+    Raises
+    ------
+    ScenarioError
+        One line naming what is missing or broken.
+    """
     folder = Path(folder)
+    if not folder.is_dir():
+        what = "no such folder" if not folder.exists() else "not a folder"
+        raise ScenarioError(f"{folder}: {what}; give a `flocking run` folder")
     for name in (SCENARIO, TRAJECTORY):
-        if not (folder / name).exists():
-            raise FileNotFoundError(f"{folder}: no {name}; is this a `flocking run` folder?")
-    metrics = json.loads((folder / METRICS).read_text()) if (folder / METRICS).exists() else {}
+        if not (folder / name).is_file():
+            raise ScenarioError(f"{folder}: no {name}; is this a `flocking run` folder?")
+    metrics: dict[str, Any] = {}
+    if (folder / METRICS).is_file():
+        try:
+            metrics = json.loads((folder / METRICS).read_text(encoding="utf-8"))
+        except (OSError, ValueError) as exc:
+            raise ScenarioError(f"{folder / METRICS}: unreadable ({exc})") from None
     return load_file(folder / SCENARIO), load_trajectory(folder / TRAJECTORY), metrics

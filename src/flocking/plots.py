@@ -1,6 +1,9 @@
 """Figures from run results: the paper's Figure 6 style snapshots, panels and animations.
 
-Only this module (and the CLI) imports matplotlib.
+Only this module (and the CLI) imports matplotlib. Figures are plain
+:class:`matplotlib.figure.Figure` objects, not registered with pyplot: this module never picks
+or forces a backend (notebooks keep theirs), and nothing has to be closed. Files are written
+atomically (:mod:`flocking.atomic`).
 """
 
 from __future__ import annotations
@@ -28,13 +31,13 @@ CASE_COLORS = {
 MAX_DRAWN = 20_000  # agents drawn in one frame; larger flocks are subsampled
 
 
-def _plt():
-    import matplotlib
+def _figure(figsize: tuple[float, float]):
+    from matplotlib.figure import Figure
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    return Figure(figsize=figsize)
 
-    return plt
+
+ANIMATION_SUFFIXES = (".gif", ".mp4")
 
 
 def draw_frame(
@@ -152,9 +155,9 @@ def snapshot_figure(
     traj: Trajectory, obstacles: Obstacles, d: float, delta_d: float, frame: int = -1, title=""
 ):
     """A single-frame figure of ``traj`` (the last frame by default)."""
-    plt = _plt()
     xl, yl = _limits(traj, obstacles, list(range(traj.n_frames)))
-    fig, ax = plt.subplots(figsize=(10, 10 * (yl[1] - yl[0]) / (xl[1] - xl[0]) + 1.2))
+    fig = _figure((10, 10 * (yl[1] - yl[0]) / (xl[1] - xl[0]) + 1.2))
+    ax = fig.subplots()
     k = frame % traj.n_frames
     target = None if traj.target_q is None else traj.target_q[k]
     case = None if traj.case is None else traj.case[k]
@@ -175,15 +178,13 @@ def panels_figure(
     traj: Trajectory, obstacles: Obstacles, d: float, delta_d: float, n_panels: int = 6, title=""
 ):
     """The paper's Figure 6: snapshots of one run over time, agents coloured by FMOA case."""
-    plt = _plt()
     frames = np.linspace(0, traj.n_frames - 1, n_panels).round().astype(int).tolist()
     cols = 3
     rows = int(np.ceil(n_panels / cols))
     xl, yl = _limits(traj, obstacles, frames)
     aspect = (yl[1] - yl[0]) / (xl[1] - xl[0])
-    fig, axes = plt.subplots(
-        rows, cols, figsize=(5 * cols, (5 * aspect + 0.7) * rows + 0.5), squeeze=False
-    )
+    fig = _figure((5 * cols, (5 * aspect + 0.7) * rows + 0.5))
+    axes = fig.subplots(rows, cols, squeeze=False)
     for ax, k in zip(axes.ravel(), frames, strict=False):
         target = None if traj.target_q is None else traj.target_q[k]
         case = None if traj.case is None else traj.case[k]
@@ -203,10 +204,30 @@ def panels_figure(
     return fig
 
 
-def save_figure(fig, path: Path, dpi: int = 110) -> None:
-    Path(path).parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=dpi)
-    _plt().close(fig)
+def save_figure(fig, path: Path, dpi: int = 110) -> Path:
+    """Write ``fig`` to ``path`` atomically (format from the suffix); returns ``path``."""
+    from flocking.atomic import atomic_write
+
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fmt = path.suffix.lstrip(".") or "png"
+    return atomic_write(path, lambda tmp: fig.savefig(tmp, dpi=dpi, format=fmt))
+
+
+def animation_path(path: Path) -> Path:
+    """The file :func:`animate` writes for ``path``: an ``.mp4`` becomes ``.gif`` without ffmpeg.
+
+    Raises
+    ------
+    ValueError
+        A suffix other than ``.gif`` or ``.mp4``.
+    """
+    path = Path(path)
+    if path.suffix.lower() not in ANIMATION_SUFFIXES:
+        raise ValueError(f"must end in .gif or .mp4, got {path.name!r}")
+    if path.suffix.lower() == ".mp4" and shutil.which("ffmpeg") is None:
+        return path.with_suffix(".gif")
+    return path
 
 
 def animate(
@@ -218,18 +239,20 @@ def animate(
     fps: int = 15,
     max_frames: int = 200,
 ) -> Path:
-    """Write an animation of ``traj``: MP4 when ffmpeg is on the PATH and ``path`` ends in .mp4,
-    a GIF otherwise. Returns the path written."""
-    plt = _plt()
+    """Write an animation of ``traj`` atomically: MP4 when ffmpeg is on the PATH and ``path``
+    ends in .mp4, a GIF otherwise (:func:`animation_path`). Returns the path written."""
     from matplotlib.animation import FFMpegWriter, FuncAnimation, PillowWriter
 
-    path = Path(path)
-    if path.suffix == ".mp4" and shutil.which("ffmpeg") is None:
-        path = path.with_suffix(".gif")
+    from flocking.atomic import atomic_path
+
+    if not (isinstance(fps, int) and fps >= 1):
+        raise ValueError(f"fps must be a positive integer, got {fps!r}")
+    path = animation_path(path)
     frames = np.unique(
         np.linspace(0, traj.n_frames - 1, min(max_frames, traj.n_frames)).astype(int)
     )
-    fig, ax = plt.subplots(figsize=(8, 4.5))
+    fig = _figure((8, 4.5))
+    ax = fig.subplots()
     xl, yl = _limits(traj, obstacles, frames.tolist())
 
     def update(k: int):
@@ -245,8 +268,8 @@ def animate(
     anim = FuncAnimation(fig, update, frames=frames, blit=False)
     writer = FFMpegWriter(fps=fps) if path.suffix == ".mp4" else PillowWriter(fps=fps)
     path.parent.mkdir(parents=True, exist_ok=True)
-    anim.save(path, writer=writer)
-    plt.close(fig)
+    with atomic_path(path) as tmp:
+        anim.save(tmp, writer=writer)
     return path
 
 
@@ -267,13 +290,11 @@ def path_length_figure(
         Rows of :func:`flocking.experiments.compare_paired`; adds a panel of the paired ratios
         of each algorithm to the baseline (the last of ``algorithms``).
     """
-    plt = _plt()
     scenarios = list(dict.fromkeys(r["scenario"] for r in summary))
     width = 0.8 / max(len(algorithms), 1)
     panels = 2 if ratios else 1
-    fig, axes = plt.subplots(
-        panels, 1, figsize=(max(7, 1.1 * len(scenarios) + 2), 3.6 * panels), squeeze=False
-    )
+    fig = _figure((max(7, 1.1 * len(scenarios) + 2), 3.6 * panels))
+    axes = fig.subplots(panels, 1, squeeze=False)
     ax = axes[0, 0]
     x = np.arange(len(scenarios))
 

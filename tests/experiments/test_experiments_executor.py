@@ -66,7 +66,9 @@ def test_store_roundtrip_last_write_wins(tmp_path: Path) -> None:
     rows = store.rows()
     assert [r["id"] for r in rows] == ["a", "b"]
     assert rows[0]["status"] == "ok" and rows[0]["v"] == 1
-    assert rows[1]["v"] != rows[1]["v"]  # NaN survives the round trip
+    assert rows[1]["v"] is None  # NaN is written as null: every line is strict JSON
+    for line in store.path.read_text().splitlines():
+        json.loads(line, parse_constant=lambda c: pytest.fail(f"non-standard token {c}"))
     assert store.done_ids() == {"a", "b"}
     assert len(store.history()) == 3
     assert store.path.read_text().count("\n") == 3
@@ -432,7 +434,7 @@ def test_dask_unreachable_scheduler(tmp_path: Path) -> None:
     start = time.monotonic()
     with (
         dask.config.set({"distributed.comm.timeouts.connect": "1s"}),
-        pytest.raises(ExecutorError, match="cannot reach Dask scheduler") as info,
+        pytest.raises(ExecutorError, match="cannot reach a Dask scheduler") as info,
     ):
         run_tasks(make_tasks(2), taskfns.square, tmp_path, scheduler=address, progress=False)
     assert "\n" not in str(info.value)

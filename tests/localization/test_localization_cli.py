@@ -88,7 +88,7 @@ def test_bad_input_one_line_exit_2(tmp_path, capsys, argv, match):
     assert code == 2
     lines = err.strip().splitlines()
     assert len(lines) == 1, err
-    assert lines[0].startswith("flocking localize: error: ")
+    assert lines[0].startswith("flocking: error: ")
     assert match in lines[0]
     assert not (tmp_path / "o" / "summary.csv").exists()
 
@@ -98,7 +98,7 @@ def test_bad_layout_file(tmp_path, capsys):
     p.write_text("[[node]]\nid = 1\nposition = [0, 0, 0]\n[[node]]\nid = 1\nposition = [1, 0, 0]\n")
     assert run(_args(["--layout", str(p), "--out", str(tmp_path / "o")])) == 2
     err = capsys.readouterr().err.strip()
-    assert err == f"flocking localize: error: {p}: duplicate node id 1"
+    assert err == f"flocking: error: {p}: duplicate node id 1"
 
 
 def test_out_is_a_file(tmp_path, capsys):
@@ -118,6 +118,4 @@ def test_subprocess_bad_input_has_no_traceback():
     )
     assert proc.returncode == 2
     assert "Traceback" not in proc.stderr
-    assert proc.stderr.strip().splitlines() == [
-        "flocking localize: error: --sigma must be > 0, got -1"
-    ]
+    assert proc.stderr.strip().splitlines() == ["flocking: error: --sigma must be > 0, got -1"]

@@ -189,6 +189,7 @@ def run_tasks(
     scheduler: str | None = None,
     progress: bool | ProgressCallback = True,
     retry_failed: bool = False,
+    rerun: Iterable[str] = (),
 ) -> list[dict[str, Any]]:
     """Run every task not yet stored, storing each result as soon as it ends.
 
@@ -216,6 +217,8 @@ def run_tasks(
         :class:`~flocking.experiments.progress.ProgressUpdate` after every run.
     retry_failed : bool, default False
         Also rerun tasks whose stored status is ``"failed"``.
+    rerun : iterable of str, optional
+        Ids to run again whatever their stored row says (e.g. rows a caller found unusable).
 
     Returns
     -------
@@ -249,11 +252,12 @@ def run_tasks(
 
     stored = store.rows_by_id()
     skip_status = {"ok"} if retry_failed else {"ok", "failed"}
+    forced = set(rerun)
     results: dict[str, dict[str, Any]] = {}
     pending: list[Task] = []
     for task in tasks:
         row = stored.get(task.id)
-        if row is not None and row.get("status") in skip_status:
+        if row is not None and row.get("status") in skip_status and task.id not in forced:
             results[task.id] = row
         else:
             pending.append(task)
@@ -410,6 +414,73 @@ def _first_line(exc: BaseException) -> str:
     return f"{type(exc).__name__}: {text[0]}" if text else type(exc).__name__
 
 
+CONNECT_TIMEOUT_S = 5.0
+_SCHEMES = ("tcp", "tls", "ws", "wss")
+
+
+def check_scheduler_address(address: str, timeout_s: float = CONNECT_TIMEOUT_S) -> None:
+    """Refuse an address that is not ``SCHEME://HOST:PORT`` or that nobody listens on.
+
+    A plain TCP connect with a short timeout, so a wrong address fails in seconds, not after
+    Dask's own retries.
+
+    Raises
+    ------
+    ExecutorError
+    """
+    import socket
+    from urllib.parse import urlsplit
+
+    shape = "expected SCHEME://HOST:PORT with SCHEME one of " + ", ".join(_SCHEMES)
+    if not isinstance(address, str) or "://" not in address:
+        raise ExecutorError(f"--scheduler {address!r}: {shape}")
+    try:
+        parts = urlsplit(address)
+        port = parts.port
+    except ValueError as exc:
+        raise ExecutorError(f"--scheduler {address!r}: {shape} ({exc})") from None
+    if parts.scheme not in _SCHEMES or not parts.hostname or port is None:
+        raise ExecutorError(f"--scheduler {address!r}: {shape}")
+    if parts.path not in ("", "/") or parts.query or parts.fragment:
+        raise ExecutorError(f"--scheduler {address!r}: {shape}")
+    try:
+        with socket.create_connection((parts.hostname, port), timeout=timeout_s):
+            pass
+    except OSError as exc:
+        reason = "timed out" if isinstance(exc, TimeoutError) else (exc.strerror or str(exc))
+        raise ExecutorError(
+            f"--scheduler {address}: cannot reach a Dask scheduler there ({reason})"
+        ) from None
+    _probe_dask(address, timeout_s)
+
+
+def _probe_dask(address: str, timeout_s: float) -> None:
+    """Ask ``address`` for its identity; refuse unless a Dask scheduler answers in time."""
+    import asyncio
+
+    try:
+        from distributed.comm import connect
+    except ImportError:
+        return  # the caller reports the missing extra
+
+    async def identity() -> Any:
+        comm = await connect(address, timeout=timeout_s)
+        try:
+            await comm.write({"op": "identity", "reply": True})
+            return await comm.read()
+        finally:
+            comm.abort()
+
+    try:
+        reply = asyncio.run(asyncio.wait_for(identity(), 2 * timeout_s))
+    except (Exception, MemoryError) as exc:
+        raise ExecutorError(
+            f"--scheduler {address}: no Dask scheduler answers there ({_first_line(exc)})"
+        ) from None
+    if not (isinstance(reply, dict) and reply.get("type") == "Scheduler"):
+        raise ExecutorError(f"--scheduler {address}: what answers there is not a Dask scheduler")
+
+
 def _run_dask(pending: list[Task], fn: TaskFn, address: str, record: Record) -> None:
     try:
         import distributed
@@ -417,8 +488,9 @@ def _run_dask(pending: list[Task], fn: TaskFn, address: str, record: Record) -> 
         raise ExecutorError(
             "scheduler= needs dask.distributed: pip install 'flocking[distributed]'"
         ) from None
+    check_scheduler_address(address)
     try:
-        client = distributed.Client(address, set_as_default=False)
+        client = distributed.Client(address, set_as_default=False, timeout=CONNECT_TIMEOUT_S)
     except Exception as exc:
         raise ExecutorError(
             f"cannot reach Dask scheduler at {address}: {_first_line(exc)}"

@@ -1,13 +1,30 @@
-"""The task function of comparisons and sweeps: one scenario, one algorithm, one seed -> one row."""
+"""The task function of comparisons and sweeps: one resolved scenario -> one row.
+
+A task carries the fully resolved scenario itself (the TOML-shaped dictionary of
+:meth:`~flocking.scenarios.schema.Scenario.to_dict`, every default filled in), never a path, so
+a Dask worker needs no shared files. Its id is a hash of that dictionary, the algorithm, the
+seed, the grid labels and the package version: editing a scenario file, changing a built-in or
+a package default, or upgrading the package gives new ids (those runs are done again), while an
+unchanged run keeps its id wherever the command is started from.
+"""
 
 from __future__ import annotations
 
 import hashlib
 import json
+import re
 from pathlib import Path
 from typing import Any
 
 from flocking.experiments.executor import Task
+
+
+def run_metadata() -> dict[str, str]:
+    """``backend`` (numpy or numba) and ``version`` (of this package), recorded with every run."""
+    from flocking import __version__
+    from flocking.fast import resolve_backend
+
+    return {"backend": resolve_backend(None), "version": __version__}
 
 
 def run_one(payload: dict[str, Any]) -> dict[str, Any]:
@@ -16,44 +33,80 @@ def run_one(payload: dict[str, Any]) -> dict[str, Any]:
     Parameters
     ----------
     payload : dict
-        ``scenario`` (built-in name or file), ``algorithm``, ``seed``, ``overrides`` (list of
-        ``KEY=VALUE``), ``labels`` (dict of extra columns, e.g. the grid point), and optionally
-        ``save_dir`` where the run folder is written (for figures).
+        ``scenario`` (a resolved scenario dictionary), ``source`` (its name in messages),
+        ``label`` (the scenario column of the row), ``labels`` (dict of extra columns, e.g.
+        the grid point), ``id`` (the task id), and optionally ``save_dir`` where the run
+        folder is written (for figures).
 
     Returns
     -------
     dict
-        The metrics of :func:`flocking.metrics.summary` plus the labels and three success flags:
-        ``safe`` (no agent ever inside an obstacle), ``reached`` (the run settled at the
-        destination), ``connected`` (one component at the end); ``success`` is all three.
+        The metrics of :func:`flocking.metrics.summary` plus the labels, ``backend``,
+        ``version`` and three success flags: ``safe`` (no agent ever inside an obstacle),
+        ``reached`` (the run settled at the destination), ``connected`` (one component at the
+        end); ``success`` is all three.
     """
     from flocking.io import save_run
     from flocking.runner import run_scenario
-    from flocking.scenarios import load_scenario
+    from flocking.scenarios import scenario_from_dict
 
-    scenario = load_scenario(
-        payload["scenario"],
-        overrides=payload.get("overrides", []),
-        algorithm=payload["algorithm"],
-        seed=int(payload["seed"]),
-    )
-    result = run_scenario(scenario, source=payload["scenario"])
+    source = payload.get("source", "scenario")
+    scenario = scenario_from_dict(payload["scenario"], source)
+    result = run_scenario(scenario, source=source)
+    meta = run_metadata()
     m = dict(result.metrics)
-    m["scenario"] = payload["scenario"]
+    m["scenario"] = payload.get("label", scenario.name)
     m.update(payload.get("labels", {}))
     m["safe"] = m["agent_steps_inside"] == 0
     m["reached"] = bool(m["settled"])
     m["connected"] = m["final_largest_component"] == 1.0
     m["success"] = m["safe"] and m["reached"] and m["connected"]
+    m.update(meta)
     if payload.get("save_dir"):
-        save_run(Path(payload["save_dir"]), scenario, result.trajectory, result.metrics)
+        save_run(
+            Path(payload["save_dir"]),
+            scenario,
+            result.trajectory,
+            {**result.metrics, **meta},
+            id=payload.get("id"),
+        )
     return m
 
 
-def make_task(payload: dict[str, Any]) -> Task:
-    """A task whose id is a stable hash of its payload (so a restarted sweep finds it again)."""
-    key = {k: v for k, v in payload.items() if k != "save_dir"}
-    digest = hashlib.sha1(json.dumps(key, sort_keys=True).encode()).hexdigest()[:12]
-    return Task(
-        f"{payload['scenario']}-{payload['algorithm']}-s{payload['seed']}-{digest}", payload
-    )
+def task_id(resolved: dict[str, Any], labels: dict[str, Any] | None = None) -> str:
+    """``NAME-ALGORITHM-sSEED-DIGEST``: DIGEST hashes everything the run depends on."""
+    from flocking import __version__
+
+    key = {
+        "scenario": resolved,
+        "algorithm": resolved["algorithm"],
+        "seed": resolved["seed"],
+        "labels": labels or {},
+        "version": __version__,
+    }
+    blob = json.dumps(key, sort_keys=True, allow_nan=False, separators=(",", ":"))
+    digest = hashlib.sha256(blob.encode("utf-8")).hexdigest()[:16]
+    name = re.sub(r"[^A-Za-z0-9_.-]+", "_", str(resolved.get("name", "scenario")))[:40]
+    return f"{name}-{resolved['algorithm']}-s{resolved['seed']}-{digest}"
+
+
+def make_task(
+    resolved: dict[str, Any],
+    *,
+    source: str,
+    label: str,
+    labels: dict[str, Any] | None = None,
+    save_dir: str | None = None,
+) -> Task:
+    """A task for the resolved scenario dictionary ``resolved`` (see the module doc)."""
+    tid = task_id(resolved, labels)
+    payload: dict[str, Any] = {
+        "scenario": resolved,
+        "source": source,
+        "label": label,
+        "labels": dict(labels or {}),
+        "id": tid,
+    }
+    if save_dir is not None:
+        payload["save_dir"] = save_dir
+    return Task(tid, payload)

@@ -3,21 +3,34 @@
 from __future__ import annotations
 
 import json
+import math
 import os
 from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
-__all__ = ["RunStore", "encode_row"]
+__all__ = ["RunStore", "StoreError", "encode_row"]
 
 RUNS_FILENAME = "runs.jsonl"
 
 
-def _to_builtin(obj: Any) -> Any:
-    """Convert numpy scalars/arrays (anything with ``tolist``) for :func:`json.dumps`."""
+class StoreError(OSError):
+    """``runs.jsonl`` cannot be read or written (e.g. it is a directory)."""
+
+
+def _strict(obj: Any) -> Any:
+    """Strict-JSON form: non-finite floats become None, numpy values become Python ones."""
+    if isinstance(obj, float):
+        return obj if math.isfinite(obj) else None
+    if isinstance(obj, Mapping):
+        return {k: _strict(v) for k, v in obj.items()}
+    if isinstance(obj, list | tuple):
+        return [_strict(v) for v in obj]
+    if obj is None or isinstance(obj, str | int | bool):
+        return obj
     tolist = getattr(obj, "tolist", None)
     if callable(tolist):
-        return tolist()
+        return _strict(tolist())
     raise TypeError(f"value of type {type(obj).__name__} is not JSON-serialisable")
 
 
@@ -28,8 +41,8 @@ def encode_row(row: Mapping[str, Any]) -> bytes:
     ----------
     row : Mapping
         Flat row; values must be JSON-serialisable (numpy scalars and arrays are
-        converted with ``tolist``). NaN and infinity are written as the usual
-        non-standard ``NaN``/``Infinity`` tokens, which :mod:`json` reads back.
+        converted with ``tolist``). NaN and infinity are written as ``null``, so that
+        every line is strict JSON (RFC 8259) that any parser accepts.
 
     Returns
     -------
@@ -41,7 +54,7 @@ def encode_row(row: Mapping[str, Any]) -> bytes:
     TypeError
         If a value cannot be serialised.
     """
-    return (json.dumps(dict(row), default=_to_builtin) + "\n").encode("ascii")
+    return (json.dumps(_strict(dict(row)), allow_nan=False) + "\n").encode("ascii")
 
 
 class RunStore:
@@ -92,7 +105,10 @@ class RunStore:
             raise ValueError("a stored row needs a string 'id'")
         data = encode_row(row)
         created = not self.path.exists()
-        fd = os.open(self.path, os.O_RDWR | os.O_APPEND | os.O_CREAT, 0o644)
+        try:
+            fd = os.open(self.path, os.O_RDWR | os.O_APPEND | os.O_CREAT, 0o666)
+        except OSError as exc:
+            raise StoreError(f"{self.path}: cannot write: {exc.strerror or exc}") from None
         try:
             size = os.fstat(fd).st_size
             if size and os.pread(fd, 1, size - 1) != b"\n":
@@ -129,6 +145,8 @@ class RunStore:
             raw = self.path.read_bytes()
         except FileNotFoundError:
             return []
+        except OSError as exc:
+            raise StoreError(f"{self.path}: cannot read: {exc.strerror or exc}") from None
         out = []
         for line in raw.split(b"\n"):
             if not line.strip():

@@ -21,7 +21,11 @@ from typing import Any
 
 from flocking.algorithms import ALGORITHMS
 from flocking.scenarios import ScenarioError
+from flocking.scenarios.resolve import normalise_key
 from flocking.scenarios.toml_io import read_toml
+
+MAX_SEEDS = 10_000
+MAX_GRID_POINTS = 10_000
 
 
 @dataclass(frozen=True)
@@ -50,7 +54,7 @@ def load_sweep_spec(path: Path) -> SweepSpec:
     if not isinstance(algs, list) or not algs:
         raise ScenarioError(f"{src}: algorithms: must be a non-empty list")
     for a in algs:
-        if a not in ALGORITHMS:
+        if not isinstance(a, str) or a not in ALGORITHMS:
             raise ScenarioError(f"{src}: algorithms: unknown {a!r} ({', '.join(ALGORITHMS)})")
     seeds = d.get("seeds", 5)
     if isinstance(seeds, bool) or not isinstance(seeds, (int, list)):
@@ -58,18 +62,36 @@ def load_sweep_spec(path: Path) -> SweepSpec:
     if isinstance(seeds, int):
         if seeds < 1:
             raise ScenarioError(f"{src}: seeds: must be >= 1")
+        if seeds > MAX_SEEDS:
+            raise ScenarioError(f"{src}: seeds: at most {MAX_SEEDS}, got {seeds}")
         seeds = list(range(seeds))
+    if not seeds:
+        raise ScenarioError(f"{src}: seeds: an empty list runs nothing; give a count or seeds")
     if not all(isinstance(s, int) and not isinstance(s, bool) and s >= 0 for s in seeds):
         raise ScenarioError(f"{src}: seeds: must be non-negative integers")
+    if len(set(seeds)) != len(seeds):
+        dup = next(s for s in seeds if seeds.count(s) > 1)
+        raise ScenarioError(f"{src}: seeds: {dup} given twice")
+    for name, values in (("scenarios", scen), ("algorithms", algs)):
+        for i, v in enumerate(values):
+            if v in values[:i]:
+                raise ScenarioError(f"{src}: {name}: {v!r} given twice")
     sets = d.get("set", [])
     if not isinstance(sets, list) or not all(isinstance(s, str) and "=" in s for s in sets):
         raise ScenarioError(f'{src}: set: must be a list of "KEY=VALUE" strings')
     grid = d.get("grid", {})
     if not isinstance(grid, dict):
         raise ScenarioError(f"{src}: grid: must be a table of KEY = [values]")
+    size = 1
     for k, v in grid.items():
         if not isinstance(v, list) or not v:
             raise ScenarioError(f"{src}: grid.{k}: must be a non-empty list of values")
-    keys = list(grid)
+        for i, x in enumerate(v):
+            if any(x == y and type(x) is type(y) for y in v[:i]):
+                raise ScenarioError(f"{src}: grid.{k}: {x!r} given twice")
+        size *= len(v)
+        if size > MAX_GRID_POINTS:
+            raise ScenarioError(f"{src}: grid: more than {MAX_GRID_POINTS} grid points")
+    keys = [normalise_key(k, f"{src}: grid.{k}") for k in grid]
     points = [dict(zip(keys, combo, strict=True)) for combo in itertools.product(*grid.values())]
     return SweepSpec(scen, algs, seeds, sets, points if keys else [{}])

@@ -19,6 +19,7 @@ from .errors import LocalizationError
 __all__ = ["add_parser", "run"]
 
 PROG = "flocking localize"
+ERROR_PREFIX = "flocking: error: "  # the same prefix as every other subcommand
 
 
 def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParser:
@@ -177,6 +178,8 @@ def _build(args: argparse.Namespace):
         nlos_mean=_float(args, "nlos_mean", lo=0.0),
         drop_prob=_float(args, "drop_prob", lo=0.0, hi=1.0),
     )
+    if model.drop_prob >= 1.0:
+        raise _BadInput("--drop-prob must be < 1, got 1 (every range would be dropped)")
 
     def angle(name: str, default: float) -> float:
         return default if getattr(args, name) is None else _float(args, name, lo=0.0, hi=180.0)
@@ -217,9 +220,18 @@ def run(args: argparse.Namespace) -> int:
     """
     try:
         layout, config, seed, map_opts = _build(args)
+        if not str(args.out).strip():
+            raise _BadInput("--out: empty; give a folder")
         out = Path(str(args.out))
         if out.exists() and not out.is_dir():
             raise _BadInput(f"--out {out} exists and is not a directory")
+        from flocking.errors import UsageError
+        from flocking.outdir import check_out_dir
+
+        try:
+            check_out_dir(out)
+        except UsageError as exc:
+            raise _BadInput(str(exc)) from None
         # Check the map arguments against the room before the long run.
         if map_opts is not None:
             h = map_opts["height"]
@@ -240,7 +252,7 @@ def run(args: argparse.Namespace) -> int:
         except OSError as exc:
             raise _BadInput(f"cannot create --out {out}: {exc.strerror or exc}") from None
     except (_BadInput, LocalizationError) as exc:
-        print(f"{PROG}: error: {exc}", file=sys.stderr)
+        print(ERROR_PREFIX + " ".join(str(exc).split()), file=sys.stderr)
         return 2
 
     from .io import format_summary, write_summary_csv, write_summary_markdown
@@ -257,14 +269,20 @@ def run(args: argparse.Namespace) -> int:
     )
     print(head)
     print(format_summary(summary), end="")
+    from flocking.atomic import atomic_write
+
+    def whole(path: Path, write) -> Path:
+        atomic_write(path, write)
+        return path
+
     written = [
-        write_summary_csv(summary, out / "summary.csv"),
-        write_summary_markdown(summary, out / "summary.md", title=head),
-        plot_error_cdf(result, out / "error_cdf.png"),
+        whole(out / "summary.csv", lambda p: write_summary_csv(summary, p)),
+        whole(out / "summary.md", lambda p: write_summary_markdown(summary, p, title=head)),
+        whole(out / "error_cdf.png", lambda p: plot_error_cdf(result, p)),
     ]
     if map_opts is not None:
         m = error_map(layout, config, rng, progress=_Progress("map", args.quiet), **map_opts)
-        written.append(plot_error_map(m, layout, out / "error_map.png"))
+        written.append(whole(out / "error_map.png", lambda p: plot_error_map(m, layout, p)))
     for p in written:
         print(f"wrote {p}")
     return 0

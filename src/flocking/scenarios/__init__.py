@@ -20,13 +20,25 @@ def builtin_names() -> list[str]:
 
 
 def scenario_source(spec: str) -> tuple[dict, str]:
-    """The raw TOML dictionary and a source label for a built-in name or a file path."""
+    """The raw TOML dictionary and a source label for a built-in name or a file path.
+
+    Raises
+    ------
+    ScenarioError
+        One line naming the path: empty, missing, a directory, unreadable, not UTF-8, not TOML.
+    """
+    if not isinstance(spec, str) or not spec.strip():
+        raise ScenarioError(f"scenario {spec!r}: empty; give a built-in name or a TOML file")
     if spec in builtin_names():
         ref = resources.files("flocking.scenarios") / BUILTIN_DIR / f"{spec}.toml"
         with resources.as_file(ref) as path:
             return read_toml(Path(path)), f"{spec} (built-in)"
     path = Path(spec)
-    if not path.exists():
+    try:
+        exists = path.exists()
+    except (OSError, ValueError) as exc:  # embedded NUL byte, a name too long
+        raise ScenarioError(f"{spec!r}: not a usable path ({exc})") from None
+    if not exists:
         raise ScenarioError(
             f"{spec}: neither a file nor a built-in scenario ({', '.join(builtin_names())})"
         )
@@ -41,19 +53,18 @@ def load_scenario(
 ) -> Scenario:
     """Load a built-in scenario or a file, apply ``--set`` overrides, algorithm and seed.
 
+    See :func:`flocking.scenarios.resolve.resolve_scenario` (which also checks that the run can
+    start) for how derived parameters are recomputed and which source an error names.
+
     Raises
     ------
     ScenarioError
         One line naming the source, the key and what is wrong.
     """
-    raw, source = scenario_source(spec)
-    items = list(overrides or [])
-    if algorithm is not None:
-        raw = {**raw, "algorithm": algorithm}
-    if seed is not None:
-        raw = {**raw, "seed": seed}
-    raw = apply_overrides(raw, items, source)
-    return scenario_from_dict(raw, source)
+    from flocking.scenarios.resolve import resolve_scenario, set_overrides
+
+    items = set_overrides(overrides or [])
+    return resolve_scenario(spec, items, algorithm=algorithm, seed=seed, check=False)
 
 
 __all__ = [

@@ -9,16 +9,39 @@ from typing import Any
 
 from flocking.scenarios.schema import Scenario, ScenarioError, scenario_from_dict
 
+MAX_FILE_BYTES = 16 * 1024 * 1024  # a scenario or sweep file is a few kB; refuse anything huge
+
 
 def read_toml(path: Path) -> dict[str, Any]:
-    """Parse a TOML file; errors become :class:`ScenarioError` naming the file."""
+    """Parse a TOML file; every failure is a one-line :class:`ScenarioError` naming the file.
+
+    Refused: a missing path, a directory, an unreadable file, a file over 16 MB, bytes that are
+    not UTF-8, and text that is not TOML.
+    """
+    path = Path(path)
     try:
         with open(path, "rb") as fh:
-            return tomllib.load(fh)
+            data = fh.read(MAX_FILE_BYTES + 1)
     except FileNotFoundError:
         raise ScenarioError(f"{path}: no such file") from None
+    except IsADirectoryError:
+        raise ScenarioError(f"{path}: is a directory, not a TOML file") from None
+    except OSError as exc:
+        raise ScenarioError(f"{path}: cannot read: {exc.strerror or exc}") from None
+    if len(data) > MAX_FILE_BYTES:
+        raise ScenarioError(f"{path}: larger than {MAX_FILE_BYTES // 2**20} MB; not a TOML file")
+    try:
+        text = data.decode("utf-8")
+    except UnicodeDecodeError as exc:
+        raise ScenarioError(
+            f"{path}: not UTF-8 text (byte {exc.start}: {data[exc.start : exc.start + 1]!r})"
+        ) from None
+    try:
+        return tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
-        raise ScenarioError(f"{path}: not valid TOML: {exc}") from None
+        raise ScenarioError(f"{path}: not valid TOML: {' '.join(str(exc).split())}") from None
+    except RecursionError:
+        raise ScenarioError(f"{path}: not valid TOML: nested too deeply") from None
 
 
 def load_file(path: Path) -> Scenario:
@@ -70,9 +93,14 @@ def _aot(v: Any) -> bool:
     return isinstance(v, list) and len(v) > 0 and all(isinstance(x, dict) for x in v)
 
 
+SCENARIO_HEADER = (
+    "# Fully resolved scenario: every default filled in. `flocking run` on this file\n"
+    "# reproduces the run bit for bit.\n"
+)
+
+
 def write_scenario(scenario: Scenario, path: Path) -> None:
-    """Write the fully resolved scenario; reading it back gives an equal :class:`Scenario`."""
-    Path(path).write_text(
-        "# Fully resolved scenario: every default filled in. `flocking run` on this file\n"
-        "# reproduces the run bit for bit.\n" + dumps(scenario.to_dict())
-    )
+    """Write the fully resolved scenario atomically; reading it back gives an equal scenario."""
+    from flocking.atomic import write_text
+
+    write_text(path, SCENARIO_HEADER + dumps(scenario.to_dict()))
