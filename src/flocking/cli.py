@@ -74,14 +74,10 @@ def _use_agg() -> None:
 def main(argv: list[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
-    errors = user_errors()
     try:
         if getattr(args, "plots", False):
             _use_agg()
         return int(args.func(args) or 0)
-    except errors as exc:
-        print(error_line(exc), file=sys.stderr)
-        return EXIT_USAGE
     except KeyboardInterrupt:
         print("flocking: interrupted", file=sys.stderr)
         return EXIT_INTERRUPTED
@@ -90,21 +86,29 @@ def main(argv: list[str] | None = None) -> int:
     except MemoryError:
         print(error_line("out of memory; lower agents.count or --workers"), file=sys.stderr)
         return EXIT_FAILED
-    except OSError as exc:  # disk full, permissions changed under us, ...
+    except Exception as exc:
+        if isinstance(exc, user_errors()):
+            print(error_line(exc), file=sys.stderr)
+            return EXIT_USAGE
+        return _unexpected(exc)
+
+
+def _unexpected(exc: Exception) -> int:
+    """Anything else: one line too (the traceback with FLOCKING_TRACEBACK=1), exit code 1."""
+    if isinstance(exc, OSError):  # disk full, permissions changed under us, ...
         where = f"{exc.filename}: " if getattr(exc, "filename", None) else ""
         print(error_line(f"{where}{exc.strerror or exc}"), file=sys.stderr)
         return EXIT_FAILED
-    except Exception as exc:
-        if os.environ.get(TRACEBACK_ENV):
-            raise
-        print(
-            error_line(
-                f"internal error: {type(exc).__name__}: {one_line(exc)} (rerun with "
-                f"{TRACEBACK_ENV}=1 for the traceback, and please report it)"
-            ),
-            file=sys.stderr,
-        )
-        return EXIT_FAILED
+    if os.environ.get(TRACEBACK_ENV):
+        raise exc
+    print(
+        error_line(
+            f"internal error: {type(exc).__name__}: {one_line(exc)} (rerun with "
+            f"{TRACEBACK_ENV}=1 for the traceback, and please report it)"
+        ),
+        file=sys.stderr,
+    )
+    return EXIT_FAILED
 
 
 if __name__ == "__main__":

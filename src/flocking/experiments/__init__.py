@@ -1,36 +1,36 @@
 """Experiment sweeps: a robust, resumable task engine and comparison statistics.
 
 The engine (:func:`run_tasks`) is generic over a task function
-``fn(payload: dict) -> dict``; it does not import the simulation.
+``fn(payload: dict) -> dict``; it does not import the simulation. Names are imported on first
+use, so that ``flocking --help`` and the command line's refusals stay quick.
 """
 
-from flocking.experiments.executor import ExecutorError, Task, TaskFn, run_tasks
-from flocking.experiments.progress import ProgressBar, ProgressUpdate, format_duration
-from flocking.experiments.stats import (
-    compare_paired,
-    format_number,
-    mean_ci,
-    paired_ratio_ci,
-    success_rate,
-    summarize,
-    summary_markdown,
-)
-from flocking.experiments.store import RunStore
+from importlib import import_module
 
-__all__ = [
-    "ExecutorError",
-    "ProgressBar",
-    "ProgressUpdate",
-    "RunStore",
-    "Task",
-    "TaskFn",
-    "compare_paired",
-    "format_duration",
-    "format_number",
-    "mean_ci",
-    "paired_ratio_ci",
-    "run_tasks",
-    "success_rate",
-    "summarize",
-    "summary_markdown",
-]
+_WHERE = {
+    "ExecutorError": "executor",
+    "Task": "executor",
+    "TaskFn": "executor",
+    "run_tasks": "executor",
+    "ProgressBar": "progress",
+    "ProgressUpdate": "progress",
+    "format_duration": "progress",
+    "compare_paired": "stats",
+    "format_number": "stats",
+    "mean_ci": "stats",
+    "paired_ratio_ci": "stats",
+    "success_rate": "stats",
+    "summarize": "stats",
+    "summary_markdown": "stats",
+    "RunStore": "store",
+}
+
+__all__ = sorted(_WHERE)
+
+
+def __getattr__(name: str):
+    if name in _WHERE:
+        value = getattr(import_module(f"flocking.experiments.{_WHERE[name]}"), name)
+        globals()[name] = value
+        return value
+    raise AttributeError(f"module 'flocking.experiments' has no attribute {name!r}")

@@ -55,8 +55,9 @@ def figure6_runs(cmp: Comparison) -> list[tuple[str, Path, str]]:
 def write_figures(cmp: Comparison, out: Path) -> list[str]:
     """Figure 7 and the Figure 6 panels of this comparison; returns the names written.
 
-    A run folder is drawn only when its marker says it holds this comparison's run, so a reused
-    ``--out`` never shows panels of an earlier comparison.
+    A run folder is drawn only when its marker says it holds this comparison's run, and Figure 6
+    panels of an earlier comparison in the same ``out`` are removed, so a reused ``--out`` never
+    shows panels of another comparison.
     """
     from flocking.io import load_run, read_marker
     from flocking.plots import panels_figure, path_length_figure, save_figure
@@ -84,6 +85,9 @@ def write_figures(cmp: Comparison, out: Path) -> list[str]:
         name = f"figure6-{stem}.png"
         save_figure(fig, out / name)
         written.append(name)
+    for old in out.glob("figure6-*.png"):  # panels of an earlier comparison in this --out
+        if old.name not in written:
+            old.unlink()
     return written
 
 

@@ -366,6 +366,10 @@ def _format_cell(row: Mapping[str, Any], key: str, digits: int) -> str:
     if not math.isfinite(x):
         return format_number(value, digits)
     dec = _decimals(x, digits)
+    if x == 0:
+        # a zero estimate has no digits to borrow: take the interval's (0 of 10 is [0, 0.2775])
+        widest = max(abs(float(lo)), abs(float(hi)))
+        dec = _decimals(widest, digits) if widest != 0 else 0
     if dec is None:
         return f"{_fmt(x, None, digits)} [{_fmt(lo, None, digits)}, {_fmt(hi, None, digits)}]"
     return (

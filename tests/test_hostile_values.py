@@ -1,0 +1,128 @@
+"""Random bytes and random TOML values in every scenario key: a one-line refusal or a scenario.
+
+In process (fast, many examples) for the loading and validation layers every command goes
+through; a few of the same inputs through the real command line are in
+``test_hostile_inputs.py`` and, property-based, below (marked slow).
+"""
+
+from __future__ import annotations
+
+import math
+import tomllib
+
+import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+
+from cli_helpers import TINY
+from flocking.experiments.sweep_spec import load_sweep_spec
+from flocking.scenarios import ScenarioError, dumps, load_scenario
+from flocking.scenarios.resolve import Override, resolve_raw
+from flocking.scenarios.toml_io import read_toml
+from hostile_helpers import assert_refused, cli
+
+BASE = tomllib.loads(TINY)
+RESOLVED = load_scenario("paper").to_dict()
+
+
+def _keys(d, prefix=""):
+    for k, v in d.items():
+        if isinstance(v, dict):
+            yield from _keys(v, f"{prefix}{k}.")
+        else:
+            yield f"{prefix}{k}"
+
+
+KEYS = sorted(set(_keys(RESOLVED)) | {"agents.colour", "params.nope", "stop", "obstacles"})
+
+scalars = st.one_of(
+    st.integers(min_value=-(2**70), max_value=2**70),
+    st.sampled_from([0, 1, -1, 10**12, 2**63 - 1, -(2**63)]),
+    st.floats(allow_nan=True, allow_infinity=True),
+    st.sampled_from([0.0, -0.0, 1e-300, 1e308, -1e308, 1e-9]),
+    st.booleans(),
+    st.text(max_size=8),
+)
+values = st.recursive(
+    scalars,
+    lambda inner: st.one_of(
+        st.lists(inner, max_size=4), st.dictionaries(st.text(max_size=4), inner, max_size=3)
+    ),
+    max_leaves=6,
+)
+
+
+def _set(d, key, value):
+    out = {k: (dict(v) if isinstance(v, dict) else v) for k, v in d.items()}
+    node = out
+    parts = key.split(".")
+    for p in parts[:-1]:
+        nxt = node.get(p)
+        node[p] = dict(nxt) if isinstance(nxt, dict) else {}
+        node = node[p]
+    node[parts[-1]] = value
+    return out
+
+
+def _one_line(msg: str, source: str) -> None:
+    assert "\n" not in msg
+    assert msg.startswith(f"{source}: "), msg
+
+
+@settings(max_examples=300, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(key=st.sampled_from(KEYS), value=values)
+def test_a_random_value_in_any_key_is_a_scenario_or_one_line(key, value):
+    try:
+        scen = resolve_raw(_set(BASE, key, value), "f.toml", [], check=True)
+    except ScenarioError as exc:
+        _one_line(str(exc), "f.toml")
+        return
+    # what is accepted is written as a scenario.toml that reads back as the same scenario
+    assert resolve_raw(tomllib.loads(dumps(scen.to_dict())), "g.toml", []) == scen
+
+
+@settings(max_examples=300, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(key=st.sampled_from(KEYS), value=values)
+def test_a_random_override_is_blamed_on_the_override(key, value):
+    source = f"--set {key}=..."
+    try:
+        resolve_raw(BASE, "f.toml", [Override(key, value, source)], check=True)
+    except ScenarioError as exc:
+        _one_line(str(exc), source)  # the file is fine: only the override can be wrong
+
+
+@settings(max_examples=200, deadline=None)
+@given(data=st.binary(max_size=300))
+def test_random_bytes_as_a_scenario_or_sweep_file(tmp_path_factory, data):
+    path = tmp_path_factory.mktemp("bytes") / "x.toml"
+    path.write_bytes(data)
+    for load in (read_toml, load_sweep_spec, lambda p: load_scenario(str(p))):
+        try:
+            load(path)
+        except ScenarioError as exc:
+            _one_line(str(exc), str(path))
+
+
+def test_an_accepted_random_scenario_round_trips():
+    scen = resolve_raw(_set(BASE, "params.c1_alpha", 3.0), "f.toml", [])
+    again = resolve_raw(tomllib.loads(dumps(scen.to_dict())), "g.toml", [])
+    assert again == scen
+    assert math.isclose(again.params["c2_alpha"], 2 * math.sqrt(3.0))
+
+
+@pytest.mark.slow
+@settings(
+    max_examples=8, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture]
+)
+@given(key=st.sampled_from(KEYS), value=values)
+def test_random_values_through_the_command_line(tmp_path, key, value):
+    """The same property through `flocking scenarios FILE` in a fresh interpreter."""
+    try:
+        text = dumps(_set(BASE, key, value))
+    except (TypeError, ValueError):
+        return  # not writable as TOML (NaN, None in a list): the parser would never yield it
+    path = tmp_path / "r.toml"
+    path.write_text(text)
+    res = cli("scenarios", "r.toml", cwd=tmp_path)
+    if res.returncode != 0:
+        assert_refused(res, "r.toml")
