@@ -287,3 +287,12 @@ def test_summary_markdown_from_summarize() -> None:
     assert f"| open | os | 4 | {m:.2f} [{lo:.2f}, {hi:.2f}] | 0.75" in lines[2]
     with pytest.raises(ValueError):
         summary_markdown(summary, [])
+
+
+def test_a_zero_success_rate_keeps_its_upper_bound_in_the_table():
+    from flocking.experiments.stats import success_rate, summary_markdown
+
+    rate, lo, hi = success_rate([False] * 10)
+    assert (rate, lo) == (0.0, 0.0) and hi == pytest.approx(0.2775, abs=1e-4)
+    row = {"s": rate, "s_lo": lo, "s_hi": hi}
+    assert summary_markdown([row], ["s"]).splitlines()[-1] == "| 0.0000 [0.0000, 0.2775] |"
