@@ -87,8 +87,14 @@ def _two(tmp_path):
     (tmp_path / "b.toml").write_text(short.replace('name = "tiny"', 'name = "b"'))
 
 
-@pytest.mark.parametrize("sig, delay", [(signal.SIGINT, 3.0), (signal.SIGKILL, 4.0),
-                                        pytest.param(signal.SIGKILL, 6.0, marks=pytest.mark.slow)])  # fmt: skip
+COMPARE_MOMENTS = [
+    (signal.SIGINT, 3.0),
+    (signal.SIGKILL, 4.0),
+    pytest.param(signal.SIGKILL, 6.0, marks=pytest.mark.slow),
+]
+
+
+@pytest.mark.parametrize("sig, delay", COMPARE_MOMENTS)
 def test_interrupted_compare_resumes(tmp_path, sig, delay):
     _two(tmp_path)
     code, err = _interrupt(_start(COMPARE, tmp_path), delay, sig)
