@@ -78,6 +78,11 @@ def test_sweep_runs_a_grid_and_labels_each_row(tmp_path):
     assert len(rows) == 4
     assert sorted({r["params.r_safe"] for r in rows}) == [1.0, 3.0]
     assert "params.r_safe" in (out / "summary.md").read_text()
+    # it says what it wrote, and wrote what it says (no Figure 7 or 6 for a grid)
+    (wrote,) = [line for line in res.stdout.splitlines() if line.startswith("wrote ")]
+    names = wrote[len(f"wrote {out}/") :].split(", ")
+    assert names == ["runs.jsonl", "runs.csv", "summary.md", "complete.json"]
+    assert all((out / n).is_file() for n in names)
 
 
 def test_sweep_refuses_a_bad_spec(tmp_path):

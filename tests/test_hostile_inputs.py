@@ -51,6 +51,9 @@ def workspace(tmp_path_factory):
     (root / "sweep.toml").write_text('scenarios = ["tiny.toml"]\nseeds = 1\n')
     res = cli("run", "tiny.toml", "--out", "run0", "--quiet", "--no-plot", cwd=root)
     assert res.returncode == 0, res.stderr
+    shutil.copytree(root / "run0", root / "run_trunc")
+    npz = root / "run_trunc" / "trajectory.npz"
+    npz.write_bytes(npz.read_bytes()[: npz.stat().st_size // 2])
     return root
 
 
@@ -131,6 +134,7 @@ SPECIFIC = [
     (["animate", "run0", "--fps", "-5"], ["--fps"]),
     (["animate", "run0", "--out", "x.avi"], ["--out x.avi", ".gif or .mp4"]),
     (["animate", "adir"], ["adir", "no scenario.toml"]),
+    (["animate", "run_trunc", "--out", "t.gif"], ["trajectory.npz", "unreadable"]),
     (["demo", "--seeds", "0", "--out", "o"], ["--seeds"]),
     (["localize", "--drop-prob", "1", "--out", "o"], ["--drop-prob"]),
     (["scenarios", "no-such"], ["neither a file nor a built-in"]),
