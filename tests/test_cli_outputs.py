@@ -118,13 +118,17 @@ def test_compare_where_every_run_raises_says_so_in_one_line(tmp_path):
     crowd.write_text(crowd.read_text().replace("count = 12", "count = 400"))  # cannot be placed
     ok = write_tiny(tmp_path, name="ok.toml")
     ok.write_text(ok.read_text().replace("duration = 15.0", "duration = 2.0"))
-    res = flocking("compare", "crowd.toml", "--seeds", "2", "--out", "c", "--quiet",
+    res = flocking("compare", "crowd.toml", "--seeds", "1", "--out", "c", "--quiet",
                    "--workers", "1", cwd=tmp_path)  # fmt: skip
     assert res.returncode == 1
     assert "Traceback" not in res.stderr
     (line,) = res.stderr.strip().splitlines()
-    assert line.startswith("flocking: error: all 4 runs raised") and "cannot place" in line
+    assert line.startswith("flocking: error: all 2 runs raised") and "cannot place" in line
     assert (tmp_path / "c" / "summary.md").exists() and (tmp_path / "c" / "complete.json").exists()
+    for line in (tmp_path / "c" / "runs.jsonl").read_text().splitlines():
+        row = json.loads(line)  # a failed row still says what it was and where it ran
+        assert row["status"] == "failed" and row["scenario"] == "crowd.toml"
+        assert {"algorithm", "seed", "backend", "version"} <= set(row)
     res = flocking("compare", "crowd.toml", "ok.toml", "--seeds", "1", "--out", "d", "--quiet",
                    "--workers", "1", cwd=tmp_path)  # fmt: skip
     assert res.returncode == 0, res.stderr

@@ -124,18 +124,14 @@ def prepare_run(
 def run_figures(out: Path, result) -> list[str]:
     """``final.png`` and ``snapshots.png`` of a run; returns the names written."""
     from flocking.plots import panels_figure, save_figure, snapshot_figure
+    from flocking.validate import scenario_param
 
     scen = result.scenario
-    prm = scen.params
-    obstacles = result.world.obstacles
-    dd = scen.stop.delta_d
+    traj, obstacles = result.trajectory, result.world.obstacles
+    d, dd = scenario_param(scen, "d"), scen.stop.delta_d
     title = f"{scen.name}, {scen.algorithm}, seed {scen.seed}"
-    save_figure(
-        snapshot_figure(result.trajectory, obstacles, prm["d"], dd, -1, title), out / "final.png"
-    )
-    save_figure(
-        panels_figure(result.trajectory, obstacles, prm["d"], dd, 6, title), out / "snapshots.png"
-    )
+    save_figure(snapshot_figure(traj, obstacles, d, dd, -1, title), out / "final.png")
+    save_figure(panels_figure(traj, obstacles, d, dd, 6, title), out / "snapshots.png")
     return ["final.png", "snapshots.png"]
 
 
@@ -199,6 +195,7 @@ def animate_command(run_dir: str, out: str | None = None, fps: int = 15) -> int:
     from flocking.outdir import check_out_file
     from flocking.plots import ANIMATION_SUFFIXES, animate, animation_path
     from flocking.scenarios import build_world
+    from flocking.validate import scenario_param
 
     if isinstance(fps, bool) or not isinstance(fps, int) or not 1 <= fps <= MAX_FPS:
         raise UsageError("--fps", f"must be an integer from 1 to {MAX_FPS}, got {fps!r}")
@@ -212,7 +209,7 @@ def animate_command(run_dir: str, out: str | None = None, fps: int = 15) -> int:
     written = animate(
         traj,
         build_world(scenario).obstacles,
-        scenario.params["d"],
+        scenario_param(scenario, "d"),
         scenario.stop.delta_d,
         target,
         fps=fps,

@@ -33,6 +33,14 @@ MAX_COORDINATE = 1e9
 WORK_BYTES_PER_AGENT = 1400
 
 
+def scenario_param(scenario: Scenario, name: str, default=None):
+    """A law parameter of ``scenario``, whether its params are a mapping or a typed object."""
+    params = scenario.params
+    if isinstance(params, dict):
+        return params.get(name, default)
+    return getattr(params, name, default)
+
+
 def physical_memory_bytes() -> int | None:
     """Total physical memory of this machine, or None when the OS does not say."""
     try:
@@ -129,7 +137,7 @@ def check_runnable(scenario: Scenario, source: str, memory: int | None = None) -
             f"{source}: simulation.duration: {steps:.3g} steps of simulation.dt = {sim.dt:g} s; "
             f"at most {MAX_STEPS:.0e}"
         )
-    d, r = scenario.params.get("d"), scenario.params.get("r")
+    d, r = scenario_param(scenario, "d"), scenario_param(scenario, "r")
     if d is not None and r is not None and d >= r:
         raise ScenarioError(
             f"{source}: params.d: the lattice distance must be below the interaction range "

@@ -272,6 +272,15 @@ def run_plan(
             f"{store.path}: {len(bad)} stored row(s) cannot be reused and run again "
             f"(first: {first_id}: {why})"
         )
+    from flocking.experiments.run_task import run_metadata
+
+    meta = run_metadata()  # a failed row gets this process's; a finished one its worker's
+
+    def defaults(task: Task) -> dict[str, Any]:
+        scen = task.payload["scenario"]
+        out = {"scenario": task.payload["label"], "algorithm": scen["algorithm"]}
+        return {**out, "seed": scen["seed"], **task.payload["labels"], **meta}
+
     rows = run_tasks(
         plan.tasks,
         run_one,
@@ -280,6 +289,7 @@ def run_plan(
         scheduler=scheduler,
         progress=progress,
         rerun=bad,
+        row_defaults=defaults,
     )
     rows = _relabel(rows, plan.tasks)
     cmp = summarise(rows, plan.algorithms, plan.group_keys)

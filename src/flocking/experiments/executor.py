@@ -190,6 +190,7 @@ def run_tasks(
     progress: bool | ProgressCallback = True,
     retry_failed: bool = False,
     rerun: Iterable[str] = (),
+    row_defaults: Callable[[Task], Mapping[str, Any]] | None = None,
 ) -> list[dict[str, Any]]:
     """Run every task not yet stored, storing each result as soon as it ends.
 
@@ -219,6 +220,9 @@ def run_tasks(
         Also rerun tasks whose stored status is ``"failed"``.
     rerun : iterable of str, optional
         Ids to run again whatever their stored row says (e.g. rows a caller found unusable).
+    row_defaults : callable, optional
+        ``row_defaults(task)`` gives columns stored with the task's row where the row has no
+        such key, e.g. its labels on the row of a task that raised.
 
     Returns
     -------
@@ -266,6 +270,10 @@ def run_tasks(
 
     def record(task: Task, outcome: _Outcome) -> None:
         row = _make_row(task.id, outcome)
+        if row_defaults is not None:
+            for key, value in row_defaults(task).items():
+                if key not in RESERVED_KEYS:
+                    row.setdefault(key, value)
         try:
             store.append(row)
         except (TypeError, ValueError) as exc:

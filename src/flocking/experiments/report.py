@@ -62,6 +62,7 @@ def write_figures(cmp: Comparison, out: Path) -> list[str]:
     from flocking.io import load_run, read_marker
     from flocking.plots import panels_figure, path_length_figure, save_figure
     from flocking.scenarios import build_world
+    from flocking.validate import scenario_param
 
     written = []
     ok = [r for r in cmp.rows if r.get("status") == "ok"]
@@ -77,7 +78,7 @@ def write_figures(cmp: Comparison, out: Path) -> list[str]:
         fig = panels_figure(
             traj,
             build_world(scen).obstacles,
-            scen.params["d"],
+            scenario_param(scen, "d"),
             scen.stop.delta_d,
             6,
             f"{scen.name}, FMOA, seed {scen.seed}",
