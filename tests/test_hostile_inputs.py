@@ -11,6 +11,8 @@ from __future__ import annotations
 import shutil
 
 import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
 
 from cli_helpers import TINY
 from flocking.cli import subcommands
@@ -173,3 +175,20 @@ def test_runs_jsonl_that_is_a_folder(warm, workspace, tmp_path):
     (tmp_path / "o" / "runs.jsonl").mkdir(parents=True)
     res = warm("compare", "tiny.toml", "--seeds", "1", "--out", "o", cwd=tmp_path)
     assert_refused(res, "runs.jsonl")
+
+
+QUIET_HEALTH = [HealthCheck.function_scoped_fixture, HealthCheck.too_slow]
+
+
+@settings(max_examples=25, deadline=None, suppress_health_check=QUIET_HEALTH)
+@given(data=st.binary(max_size=200), name=st.sampled_from(["scenarios", "sweep"]))
+def test_random_bytes_as_an_input_file(warm, tmp_path_factory, data, name):
+    """Random bytes through the command line: a one-line refusal, or (valid TOML) an answer."""
+    folder = tmp_path_factory.mktemp("bytes")
+    (folder / "x.toml").write_bytes(data)
+    before = tree(folder)
+    res = warm(name, "x.toml", *(["--out", "o", "--quiet"] if name == "sweep" else []),
+               cwd=folder)  # fmt: skip
+    if res.returncode != 0 or name == "sweep":
+        assert_refused(res, "x.toml")
+        assert tree(folder) == before

@@ -108,6 +108,8 @@ def folder_lock(folder: Path, flag: str = "--out") -> Iterator[None]:
             fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
         except BlockingIOError:
             raise UsageError(f"{flag} {folder}", BUSY) from None
+        except OSError:
+            pass  # a file system without locks: carry on unlocked, as on Windows
         yield
     finally:
         os.close(fd)
