@@ -229,23 +229,26 @@ def random_decision_scene(dim: int, seed: int, n: int = 40, n_obs: int = 12):
 
 @needs_numba
 @pytest.mark.parametrize("dim", [2, 3])
-@pytest.mark.parametrize("with_target", [True, False])
-def test_numba_fmoa_decision_matches_numpy(dim, with_target):
-    from flocking.algorithms.fmoa import Case, decide
-    from flocking.fast.fmoa_kernel import fmoa_decide
+@pytest.mark.parametrize("goal", ["shared", "per-agent", "none"])
+def test_numba_fmoa_decision_matches_numpy(dim, goal):
+    from flocking.algorithms.backend import NUMBA, NUMPY
+    from flocking.algorithms.fmoa import Case
 
     seen = set()
     for seed in range(25):
         q, p, formed, pairs, q_gamma = random_decision_scene(dim, seed)
-        ref = decide(q, p, formed, pairs, q_gamma if with_target else None, 8.8)
-        case, turned, direction, raw = fmoa_decide(
-            q, p, formed, pairs.agent, pairs.unit, pairs.rho, pairs.danger_radius, pairs.alpha,
-            q_gamma if with_target else np.zeros(dim), with_target, 8.8,
-        )  # fmt: skip
-        np.testing.assert_array_equal(case, ref.case)
-        np.testing.assert_array_equal(turned, ref.turned)
-        np.testing.assert_allclose(direction[turned], ref.direction[ref.turned], atol=TOL)
-        np.testing.assert_allclose(raw[turned], ref.raw[ref.turned], atol=TOL)
-        seen |= set(np.unique(case).tolist())
-    expected = {Case.A, Case.C, Case.FORMED} if with_target else {Case.C, Case.FORMED}
+        if goal == "per-agent":
+            # each agent's own destination: the shared one moved by up to 30 m
+            shift = np.random.default_rng(seed + 100).uniform(-30.0, 30.0, size=q.shape)
+            q_gamma = q_gamma + shift
+        elif goal == "none":
+            q_gamma = None
+        ref = NUMPY.fmoa_decide(q, p, formed, pairs, q_gamma, 8.8)
+        got = NUMBA.fmoa_decide(q, p, formed, pairs, q_gamma, 8.8)
+        np.testing.assert_array_equal(got.case, ref.case)
+        np.testing.assert_array_equal(got.turned, ref.turned)
+        np.testing.assert_allclose(got.direction[got.turned], ref.direction[ref.turned], atol=TOL)
+        np.testing.assert_allclose(got.raw[got.turned], ref.raw[ref.turned], atol=TOL)
+        seen |= set(np.unique(got.case).tolist())
+    expected = {Case.C, Case.FORMED} if goal == "none" else {Case.A, Case.C, Case.FORMED}
     assert expected <= seen

@@ -15,7 +15,7 @@ def _traj(n: int, frames: int = 3) -> Trajectory:
     p = np.ones((frames, n, 2))
     return Trajectory(
         t=np.arange(frames, dtype=float), q=q, p=p, path=np.zeros((frames, n)),
-        case=np.zeros((frames, n), dtype=np.int8), target_q=np.zeros((frames, 2)),
+        labels=np.zeros((frames, n), dtype=np.int8), target_q=np.zeros((frames, 2)),
         target_p=np.zeros((frames, 2)), stop_reason="duration", dt=0.01,
         min_clearance_steps=np.full(n, np.inf), inside_steps=np.zeros(n, dtype=np.int64),
     )  # fmt: skip

@@ -8,6 +8,7 @@ from dataclasses import dataclass
 import numpy as np
 import pytest
 
+from flocking.algorithms.base import LawDefaults
 from flocking.core.neighborhood import Neighborhood
 from flocking.metrics import frame_metrics, summary
 from flocking.obstacles import Obstacles
@@ -48,7 +49,7 @@ def one_frame(q: np.ndarray, p: np.ndarray) -> Trajectory:
         q=q[None],
         p=p[None],
         path=np.zeros((1, n)),
-        case=None,
+        labels=None,
         target_q=None,
         target_p=None,
         stop_reason="duration",
@@ -197,7 +198,7 @@ def test_min_clearance_from_obstacles():
 
 
 @dataclass(frozen=True)
-class Coast:
+class Coast(LawDefaults):
     """A law with no control: every agent keeps its velocity."""
 
     name: str = "coast"
@@ -208,9 +209,6 @@ class Coast:
 
     def control(self, state, world, nbrs):
         return np.zeros_like(state.q)
-
-    def redirect(self, state, world, nbrs, p_next):
-        return p_next, None
 
 
 def coast_run(duration: float, target_offset: float, stop: bool = False, speed: float = 0.4):

@@ -49,6 +49,9 @@ def write_json(obj: Any, path: Path) -> None:
     _atomic(Path(path), lambda p: p.write_text(json.dumps(jsonable(obj), indent=2) + "\n"))
 
 
+CHANNEL_PREFIX = "channel."  # extra named arrays of a trajectory, saved as channel.NAME
+
+
 def save_trajectory(traj: Trajectory, path: Path) -> None:
     """``t (T,), q (T, n, dim), p (T, n, dim), path (T, n)``, and ``case (T, n)`` when the law
     records one, ``target_q, target_p (T, dim)`` when there is a target."""
@@ -67,6 +70,8 @@ def save_trajectory(traj: Trajectory, path: Path) -> None:
     if traj.target_q is not None:
         arrays["target_q"] = traj.target_q
         arrays["target_p"] = traj.target_p
+    for name, values in traj.channels.items():
+        arrays[CHANNEL_PREFIX + name] = values
 
     def write(p: Path) -> None:
         with open(p, "wb") as fh:
@@ -82,13 +87,16 @@ def load_trajectory(path: Path) -> Trajectory:
             q=z["q"],
             p=z["p"],
             path=z["path"],
-            case=z.get("case"),
+            labels=z.get("case"),
             target_q=z.get("target_q"),
             target_p=z.get("target_p"),
             stop_reason=str(z["stop_reason"]),
             dt=float(z["dt"]),
             min_clearance_steps=z["min_clearance_steps"],
             inside_steps=z["inside_steps"],
+            channels={
+                k[len(CHANNEL_PREFIX) :]: z[k] for k in z.files if k.startswith(CHANNEL_PREFIX)
+            },
         )
 
 

@@ -60,7 +60,7 @@ def formed_agents(
     d: float,
     delta_d: float,
     delta_v: float,
-    backend: str = "numpy",
+    backend=None,
 ) -> NDArray[np.bool_]:
     """Per-agent flocking-formed status.
 
@@ -70,20 +70,27 @@ def formed_agents(
     p : (n, dim) ndarray, [m/s]
     nbrs : Neighborhood
         Pairs within ``nbrs.radius`` (or a superset: only pairs within it count).
-    backend : {"numpy", "numba"}
+    backend : Backend, {"numpy", "numba"} or None
+        None is the numpy reference.
 
     Returns
     -------
     (n,) bool ndarray
         True where some neighbour is at ``d +- delta_d`` with velocity within ``delta_v``.
     """
+    if backend is None or backend == "numpy":
+        return formed_numpy(q, p, nbrs, d, delta_d, delta_v)
+    from flocking.algorithms.backend import get_backend
+
+    return get_backend(backend).formed(q, p, nbrs, d, delta_d, delta_v)
+
+
+def formed_numpy(
+    q: FloatArray, p: FloatArray, nbrs: Neighborhood, d: float, delta_d: float, delta_v: float
+) -> NDArray[np.bool_]:
+    """The numpy reference of :func:`formed_agents`."""
     i, j = nbrs.i, nbrs.j
     out = np.zeros(len(q), dtype=bool)
-    if backend == "numba":
-        from flocking.fast import kernels
-
-        kernels.formed_pairs(q, p, i, j, nbrs.radius, d, delta_d, delta_v, out)
-        return out
     dist = np.linalg.norm(q[j] - q[i], axis=1)
     dv = np.linalg.norm(p[j] - p[i], axis=1)
     ok = (np.abs(dist - d) <= delta_d) & (dv <= delta_v)

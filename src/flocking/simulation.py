@@ -1,8 +1,12 @@
-"""The fixed-step loop: state -> control -> integrate -> record.
+"""The fixed-step loop: state -> control -> plant -> record, until a duration or the stop rule.
 
-Agents are double integrators, ``q' = p``, ``p' = u``, integrated with semi-implicit Euler:
+:func:`simulate` drives a :class:`~flocking.stepper.Stepper` (law + plant + neighbour cache, with
+the per-step safety bookkeeping) with two observers of its own: a :class:`Recorder` of frames and
+the :class:`SettleStop` rule. The default plant is the paper's double integrator,
+``q' = p``, ``p' = u``, with semi-implicit Euler (:class:`~flocking.plant.DoubleIntegrator`):
 ``p_{k+1} = p_k + u_k dt`` (then the law's redirect, and the optional speed cap),
-``q_{k+1} = q_k + p_{k+1} dt``.
+``q_{k+1} = q_k + p_{k+1} dt``. Another plant (a batch of quadrotors), another observer or a law
+with per-agent goals plugs in without changing this module.
 
 Speed at large ``n`` (none of it changes the results beyond rounding): the loop keeps Verlet
 lists between steps in a :class:`~flocking.core.neighborhood.VerletCache` that it owns and passes
@@ -21,8 +25,17 @@ from numpy.typing import NDArray
 
 from flocking.algorithms.base import FlockingLaw
 from flocking.core.neighborhood import Neighborhood, VerletCache
-from flocking.obstacles import near_clearance
+from flocking.plant import INTEGRATORS, DoubleIntegrator, Plant
 from flocking.settle import SettleRule, settled_frame, target_reached
+from flocking.stepper import (
+    REORDER_MIN,
+    SAFETY_REACH,
+    StepObserver,
+    Stepper,
+    cached_neighborhood,
+    make_cache,
+    morton_order,
+)
 from flocking.trajectory import Trajectory
 from flocking.world import SwarmState, World
 
@@ -58,16 +71,20 @@ class SimConfig:
     reorder : bool or None
         Store agents internally in Morton (Z-curve) order of their start cells; None means for
         ``n >= REORDER_MIN`` agents. Results do not depend on it (beyond rounding).
+    integrator : {"explicit", "implicit-damping"}
+        How the double integrator treats the law's velocity damping (see
+        :class:`~flocking.plant.DoubleIntegrator`).
     """
 
     dt: float = 0.01
-    duration: float = 300.0
-    record_every: int = 10
+    duration: float = 400.0
+    record_every: int = 25
     max_speed: float | None = None
     stop_when_settled: bool = True
     settle: SettleRule = field(default_factory=SettleRule)
     skin: float = 1.0
     reorder: bool | None = None
+    integrator: str = "explicit"
 
     def __post_init__(self) -> None:
         if not (np.isfinite(self.dt) and self.dt > 0):
@@ -80,45 +97,14 @@ class SimConfig:
             raise SimulationError(f"max_speed must be > 0, got {self.max_speed}")
         if not (np.isfinite(self.skin) and self.skin >= 0):
             raise SimulationError(f"skin must be >= 0, got {self.skin}")
-
-
-SAFETY_REACH = 10.0  # [m] clearances beyond this are not tracked per step
-REORDER_MIN = 1024  # agents from which SimConfig.reorder=None reorders
-
-
-def make_cache(law: FlockingLaw, world: World, skin: float = 1.0) -> VerletCache:
-    """A :class:`VerletCache` for ``law`` in ``world``: pairs within ``law.r``, and agent-sphere
-    candidates as far as the law (and the loop's safety bookkeeping) look at obstacles."""
-    reach = max(float(getattr(law, "obstacle_reach", 0.0)), SAFETY_REACH)
-    return VerletCache(law.r, skin, reach if world.obstacles.n_spheres else 0.0)
-
-
-def cached_neighborhood(cache: VerletCache, q: FloatArray, world: World) -> Neighborhood:
-    """The Verlet lists of ``cache`` valid at ``q`` (n, dim) [m], with the world's spheres."""
-    obs = world.obstacles
-    if obs.n_spheres:
-        return cache.get(q, obs.centers, obs.radii)
-    return cache.get(q)
-
-
-def morton_order(q: FloatArray, cell: float) -> NDArray[np.intp]:
-    """A permutation of agents ``q`` (n, dim) [m] along the Z-order curve of cells of ``cell`` [m].
-
-    Agents close in space get close indices, so the pair loops touch memory mostly in order.
-    """
-    n, dim = q.shape
-    if n == 0:
-        return np.empty(0, dtype=np.intp)
-    bits = 63 // dim
-    c = np.floor((q - q.min(axis=0)) / cell).astype(np.int64)
-    c = np.minimum(c, (1 << bits) - 1).astype(np.uint64)
-    key = np.zeros(n, dtype=np.uint64)
-    for b in range(bits):
-        for d in range(dim):
-            key |= ((c[:, d] >> np.uint64(b)) & np.uint64(1)) << np.uint64(b * dim + d)
-        if not (c >> np.uint64(b + 1)).any():
-            break
-    return np.argsort(key, kind="stable").astype(np.intp)
+        if self.integrator not in INTEGRATORS:
+            raise SimulationError(
+                f"integrator must be one of {INTEGRATORS}, got {self.integrator!r}"
+            )
+        if int(round(self.duration / self.dt)) < 1:
+            raise SimulationError(
+                f"duration {self.duration:g} s is shorter than one step dt = {self.dt:g} s"
+            )
 
 
 def step(
@@ -130,7 +116,7 @@ def step(
     nbrs: Neighborhood | None = None,
     cache: VerletCache | None = None,
 ) -> tuple[SwarmState, NDArray[np.int8] | None]:
-    """One semi-implicit Euler step for all agents; returns the new state and the law's cases.
+    """One semi-implicit Euler step of the double integrator; the new state and the law's labels.
 
     Parameters
     ----------
@@ -149,138 +135,191 @@ def step(
             nbrs = cached_neighborhood(cache, state.q, world)
         else:
             nbrs = Neighborhood.build(state.q, law.r)
-    u = law.control(state, world, nbrs)
-    p_next = state.p + u * dt
-    p_next, case = law.redirect(state, world, nbrs, p_next)
-    if max_speed is not None:
-        speed = np.linalg.norm(p_next, axis=1, keepdims=True)
-        p_next = np.where(
-            speed > max_speed, p_next * (max_speed / np.maximum(speed, 1e-300)), p_next
+    return DoubleIntegrator(max_speed).advance(state, law, world, nbrs, dt, state.t + dt)
+
+
+class Recorder:
+    """Frames of a run, in the caller's agent order: state, path, labels, goal track, channels."""
+
+    def __init__(self, stepper: Stepper, track_goal: bool) -> None:
+        self.stepper = stepper
+        self.track_goal = track_goal
+        self.ts: list[float] = []
+        self.qs: list[FloatArray] = []
+        self.ps: list[FloatArray] = []
+        self.paths: list[FloatArray] = []
+        self.labels: list[NDArray[np.int8] | None] = []
+        self.goals: list[tuple[FloatArray, FloatArray]] = []
+        self.channels: dict[str, list[np.ndarray]] = {}
+
+    def record(self, state, labels: NDArray[np.int8] | None, path: FloatArray) -> None:
+        """One frame: plant ``state`` and ``labels``, ``path`` (n,) [m], all internal order."""
+        st = self.stepper
+        view = st.plant.view(state)
+        self.ts.append(view.t)
+        self.qs.append(st.user(view.q).copy())
+        self.ps.append(st.user(view.p).copy())
+        self.paths.append(st.user(path).copy())
+        self.labels.append(None if labels is None else st.user(labels).copy())
+        if self.track_goal:
+            goal = st.world.navigation(view)
+            n, dim = view.q.shape
+            self.goals.append(tuple(np.broadcast_to(g, (n, dim)).copy() for g in goal))
+        for name, values in st.plant.channels(state).items():
+            self.channels.setdefault(name, []).append(st.user(values).copy())
+
+    def trajectory(self, stop_reason: str, dt: float) -> Trajectory:
+        st = self.stepper
+        world = st.world
+        n = st.path.shape[0]
+        labels = None
+        if any(c is not None for c in self.labels):
+            labels = np.stack([np.zeros(n, np.int8) if c is None else c for c in self.labels])
+        tq = tp = None
+        if world.target is not None:
+            tq = np.stack([np.broadcast_to(world.target.at(t)[0], world.target.position.shape)
+                           for t in self.ts])  # fmt: skip
+            tp = np.stack([np.broadcast_to(world.target.at(t)[1], world.target.position.shape)
+                           for t in self.ts])  # fmt: skip
+        channels = {k: np.stack(v) for k, v in self.channels.items()}
+        if self.track_goal:
+            channels["goal_q"] = np.stack([g[0] for g in self.goals])
+            channels["goal_p"] = np.stack([g[1] for g in self.goals])
+        mon = st.obstacle_monitor
+        return Trajectory(
+            t=np.array(self.ts),
+            q=np.stack(self.qs),
+            p=np.stack(self.ps),
+            path=np.stack(self.paths),
+            labels=labels,
+            target_q=tq,
+            target_p=tp,
+            stop_reason=stop_reason,
+            dt=dt,
+            min_clearance_steps=st.user(mon.clearance),
+            inside_steps=st.user(mon.inside_steps),
+            label_names=dict(st.law.label_names),
+            channels=channels,
         )
-    return SwarmState(state.t + dt, state.q + p_next * dt, p_next), case
+
+
+class SettleStop:
+    """The settle/stop rule, judged at recorded frames against the destination."""
+
+    def __init__(self, stepper: Stepper, rule: SettleRule, enabled: bool) -> None:
+        self.stepper = stepper
+        self.rule = rule
+        self.enabled = enabled
+        self.radius = max(rule.r, rule.d + rule.delta_d)
+        self.run_start: float | None = None
+
+    def settled(self, s: SwarmState) -> bool:
+        """Whether frame ``s`` (internal order) is settled."""
+        if not self.enabled:
+            return False
+        world, cache = self.stepper.world, self.stepper.cache
+        if world.target is not None:
+            q_r, p_r = world.target.at(s.t)
+            # the cheap tests first: most frames of a long run fail here
+            if not target_reached(s.q, s.p, q_r, p_r, self.rule):
+                return False
+        else:
+            q_r = p_r = None
+        nbrs = None
+        if self.radius <= cache.radius:
+            nbrs = cached_neighborhood(cache, s.q, world).exact_pairs(s.q, self.radius)
+        return settled_frame(s.q, s.p, q_r, p_r, self.rule, nbrs)
+
+    def should_stop(self, t: float, settled: bool) -> bool:
+        """After a frame at ``t`` [s]: has the settled condition held for ``rule.hold``?"""
+        if not settled:
+            self.run_start = None
+            return False
+        if self.run_start is None:
+            self.run_start = t
+        return self.enabled and t - self.run_start >= self.rule.hold - 1e-9
 
 
 def simulate(
     law: FlockingLaw,
-    initial: SwarmState,
+    initial,
     world: World,
     config: SimConfig,
     progress: ProgressFn | None = None,
+    plant: Plant | None = None,
+    observers: tuple[StepObserver, ...] = (),
 ) -> Trajectory:
     """Run the loop from ``initial`` until ``config.duration`` or until the flock settles.
 
     Parameters
     ----------
     law : FlockingLaw
-    initial : SwarmState
+    initial : SwarmState or the plant's state
         ``q``, ``p`` of shape (n, dim).
     world : World
     config : SimConfig
     progress : callable(t, duration), optional
         Called at every recorded frame; it must not change anything.
+    plant : Plant, optional
+        Default: the double integrator with ``config.max_speed`` and ``config.integrator``.
+    observers : sequence of StepObserver
+        Called before every step (internal agent order), e.g. an extra safety monitor.
 
     Returns
     -------
     Trajectory
     """
     n_steps = int(round(config.duration / config.dt))
-    n = initial.n
-    reorder = n >= REORDER_MIN if config.reorder is None else config.reorder
-    # internal agent a is the caller's agent perm[a]; caller's arrays are internal[inv]
-    perm = morton_order(initial.q, law.r) if reorder and n > 1 else None
-    inv = None if perm is None else np.argsort(perm).astype(np.intp)
-
-    def user(x):
-        return x if inv is None or x is None else x[inv]
-
-    state = initial if perm is None else SwarmState(initial.t, initial.q[perm], initial.p[perm])
-    cache = make_cache(law, world, config.skin)
-    path = np.zeros(n)
-    clearance = np.full(n, np.inf)
-    inside_steps = np.zeros(n, dtype=np.int64)
-    has_obstacles = world.obstacles.n_spheres + world.obstacles.n_walls > 0
-    settle_radius = max(config.settle.r, config.settle.d + config.settle.delta_d)
-    run_start: int | None = None
-    ts, qs, ps, paths, cases, settled = [], [], [], [], [], []
-    case = None
-
-    def settled_now(s: SwarmState) -> bool:
-        if not config.stop_when_settled:
-            return False
-        if world.target is not None:
-            q_r, p_r = world.target.at(s.t)
-            # the cheap tests first: most frames of a long run fail here
-            if not target_reached(s.q, s.p, q_r, p_r, config.settle):
-                return False
-        else:
-            q_r = p_r = None
-        nbrs = None
-        if settle_radius <= cache.radius:
-            nbrs = cached_neighborhood(cache, s.q, world).exact_pairs(s.q, settle_radius)
-        return settled_frame(s.q, s.p, q_r, p_r, config.settle, nbrs)
-
-    def record(s: SwarmState, c: NDArray[np.int8] | None) -> None:
-        ts.append(s.t)
-        qs.append(user(s.q).copy())
-        ps.append(user(s.p).copy())
-        paths.append(user(path).copy())
-        cases.append(None if c is None else user(c).copy())
-        settled.append(settled_now(s))
-
-    def check_safety(q: FloatArray, nbrs: Neighborhood | None) -> None:
-        if has_obstacles:
-            c = near_clearance(q, world.obstacles, SAFETY_REACH, nbrs=nbrs)
-            np.minimum(clearance, c, out=clearance)
-            inside_steps[c < 0] += 1
-
+    if n_steps < 1:
+        raise SimulationError(
+            f"duration {config.duration:g} s is shorter than one step dt = {config.dt:g} s"
+        )
+    if plant is None:
+        plant = DoubleIntegrator(config.max_speed, config.integrator)
+    stepper = Stepper(law, plant, world, initial, config.dt, config.skin, config.reorder, observers)
+    track_goal = world.guide is not None or (world.target is not None and world.target.per_agent)
+    recorder = Recorder(stepper, track_goal)
+    stop = SettleStop(stepper, config.settle, config.stop_when_settled)
     stop_reason = "duration"
-    first_case_recorded = False
+    settled_flags: list[bool] = []
+
+    def record(state, labels, path) -> bool:
+        recorder.record(state, labels, path)
+        flag = stop.settled(plant.view(state))
+        settled_flags.append(flag)
+        return flag
+
     for k in range(1, n_steps + 1):
-        nbrs = cached_neighborhood(cache, state.q, world)
-        check_safety(state.q, nbrs)
-        new_state, case = step(law, state, world, config.dt, config.max_speed, nbrs)
-        if not first_case_recorded:
-            # frame 0 carries the case the law found for the initial state
-            record(state, case)
-            first_case_recorded = True
-        path += np.linalg.norm(new_state.p, axis=1) * config.dt
-        state = SwarmState(k * config.dt, new_state.q, new_state.p)
+        before = stepper.internal_state
+        path_before = stepper.path.copy() if k == 1 else None
+        stepper.step()
+        if k == 1:
+            # frame 0 carries the labels the law gave for the initial state
+            record(before, stepper.labels, path_before)
         if k % config.record_every == 0 or k == n_steps:
-            record(state, case)
+            flag = record(stepper.internal_state, stepper.labels, stepper.path)
             if progress is not None:
-                progress(state.t, config.duration)
-            if not settled[-1]:
-                run_start = None
-            elif run_start is None:
-                run_start = len(ts) - 1
-            if (
-                config.stop_when_settled
-                and run_start is not None
-                and ts[-1] - ts[run_start] >= config.settle.hold - 1e-9
-            ):
+                progress(plant.view(stepper.internal_state).t, config.duration)
+            if stop.should_stop(recorder.ts[-1], flag):
                 stop_reason = "settled"
                 break
-    check_safety(state.q, cached_neighborhood(cache, state.q, world))
-    clearance = user(clearance)
-    inside_steps = user(inside_steps)
+    stepper.finish()
+    return recorder.trajectory(stop_reason, config.dt)
 
-    case_arr = None
-    if any(c is not None for c in cases):
-        case_arr = np.stack([np.zeros(n, np.int8) if c is None else c for c in cases])
-    tq = tp = None
-    if world.target is not None:
-        tq = np.stack([world.target.at(t)[0] for t in ts])
-        tp = np.stack([world.target.at(t)[1] for t in ts])
-    return Trajectory(
-        t=np.array(ts),
-        q=np.stack(qs),
-        p=np.stack(ps),
-        path=np.stack(paths),
-        case=case_arr,
-        target_q=tq,
-        target_p=tp,
-        stop_reason=stop_reason,
-        dt=config.dt,
-        min_clearance_steps=clearance,
-        inside_steps=inside_steps,
-    )
+
+__all__ = [
+    "REORDER_MIN",
+    "SAFETY_REACH",
+    "ProgressFn",
+    "Recorder",
+    "SettleStop",
+    "SimConfig",
+    "SimulationError",
+    "StepObserver",
+    "Stepper",
+    "cached_neighborhood",
+    "make_cache",
+    "morton_order",
+    "simulate",
+    "step",
+]

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 from numpy.typing import NDArray
@@ -22,10 +22,11 @@ class Trajectory:
     path : (T, n) ndarray, [m]
         Distance each agent has travelled since ``t = 0``, summed every step
         (``sum_k ||p_{k+1}|| dt``), so it does not depend on the recording interval.
-    case : (T, n) ndarray of int8 or None
-        The law's per-agent case code at each frame (FMOA: see ``flocking.algorithms.fmoa.Case``).
+    labels : (T, n) ndarray of int8 or None
+        The law's per-agent label at each frame (FMOA: its case, see
+        :class:`flocking.algorithms.fmoa_cases.Case`); named by ``label_names``.
     target_q : (T, dim) ndarray or None, [m]
-        Position of the gamma-agent at each frame.
+        Position of the destination at each frame.
     target_p : (T, dim) ndarray or None, [m/s]
     stop_reason : str
         ``"settled"`` or ``"duration"``.
@@ -36,19 +37,32 @@ class Trajectory:
         recorded frames); ``inf`` when it never came within 10 m of one.
     inside_steps : (n,) ndarray of int
         Steps each agent spent inside an obstacle.
+    label_names : dict of int to str
+        What each label code means (empty when the law gives none).
+    channels : dict of str to ndarray
+        Extra per-frame arrays, each with the frame axis first, e.g. ``goal_q`` (T, n, dim) [m]
+        (the navigation target's track), a plant's attitude or rotor speeds, estimated positions.
+        :mod:`flocking.io` saves and loads them without knowing them.
     """
 
     t: FloatArray
     q: FloatArray
     p: FloatArray
     path: FloatArray
-    case: NDArray[np.int8] | None
+    labels: NDArray[np.int8] | None
     target_q: FloatArray | None
     target_p: FloatArray | None
     stop_reason: str
     dt: float
     min_clearance_steps: FloatArray
     inside_steps: NDArray[np.int64]
+    label_names: dict[int, str] = field(default_factory=dict)
+    channels: dict[str, np.ndarray] = field(default_factory=dict)
+
+    @property
+    def case(self) -> NDArray[np.int8] | None:
+        """FMOA's name for :attr:`labels`."""
+        return self.labels
 
     @property
     def n_frames(self) -> int:

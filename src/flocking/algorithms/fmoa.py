@@ -47,11 +47,12 @@ it is inside cover everything it heads straight away from the one it avoids
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from enum import IntEnum
 
 import numpy as np
 from numpy.typing import NDArray
 
+from flocking.algorithms.backend import Backend, get_backend
+from flocking.algorithms.fmoa_cases import CASE_NAMES, Case
 from flocking.algorithms.fmoa_geometry import (
     DangerPairs,
     danger_pairs,
@@ -61,28 +62,16 @@ from flocking.algorithms.fmoa_geometry import (
     perpendicular_unit,
 )
 from flocking.algorithms.params import OlfatiSaberParams, ParameterError
-from flocking.algorithms.terms import alpha_term, beta_term, gamma_term
+from flocking.algorithms.terms import alpha_damping, alpha_term, beta_term, gamma_term
 from flocking.core.geometry import ray_hits_disc_after
 from flocking.core.neighborhood import Neighborhood
 from flocking.core.potentials import sigma_norm_of_length
-from flocking.fast import resolve_backend
 from flocking.settle import formed_agents
 from flocking.world import SwarmState, World
 
 FloatArray = NDArray[np.float64]
 
 MAGNITUDES = ("euclidean", "sigma")
-
-
-class Case(IntEnum):
-    """Per-agent FMOA case at a step, as recorded in ``Trajectory.case``."""
-
-    NONE = 0  # not formed, no obstacle in the way
-    A = 1  # eq. (6): head for the destination
-    B = 2  # destination in front of the obstacle: unchanged
-    C = 3  # eq. (7): nearer tangent, destination behind the obstacle
-    D = 4  # eq. (8): tangent on p's side, p outside the cone
-    FORMED = 5  # eq. (9) regime: flocking formed
 
 
 @dataclass(frozen=True)
@@ -160,8 +149,8 @@ def decide(
         Flocking-formed status of each agent.
     pairs : DangerPairs
         Detected danger circles.
-    q_gamma : (dim,) ndarray or None, [m]
-        The destination.
+    q_gamma : (dim,) or (n, dim) ndarray, or None, [m]
+        The destination: one for every agent, or each agent's own.
     detect_range : float, [m]
         ``r``: a danger circle is detected when ``d' <= r``.
 
@@ -182,7 +171,7 @@ def decide(
     p_pair = p[a]
     p_in = in_cone(p_pair, pairs.unit, pairs.alpha)
     if q_gamma is not None:
-        g_pair = q_gamma - q[a]
+        g_pair = np.broadcast_to(q_gamma, q.shape)[a] - q[a]
         g_norm = np.linalg.norm(g_pair, axis=1)
         g_in = in_cone(g_pair, pairs.unit, pairs.alpha)
         g_unit = g_pair / np.maximum(g_norm, 1e-300)[:, None]
@@ -263,11 +252,18 @@ def apply_magnitude(p: FloatArray, redirect: Redirect, magnitude: str, eps: floa
 @dataclass(frozen=True)
 class FMOA:
     """The FMOA law: Olfati-Saber's alpha, beta (no velocity matching) and gamma terms, then
-    the velocity rule of Sec. 3."""
+    the velocity rule of Sec. 3.
+
+    The navigation target may be one goal for every agent or one per agent (a formation's
+    slots); FMOA's destination tests then use each agent's own goal.
+    """
 
     params: FMOAParams = field(default_factory=FMOAParams)
     name: str = "fmoa"
-    backend: str | None = None  # see flocking.fast.resolve_backend; same results to rounding
+    backend: Backend | str | None = None  # resolved once; same results to rounding
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "backend", get_backend(self.backend))
 
     @property
     def r(self) -> float:
@@ -278,34 +274,37 @@ class FMOA:
         """Largest distance to a sphere's surface at which the law looks at it, [m]."""
         return max(self.params.r_prime, self.params.r + self.params.r_safe)
 
+    @property
+    def label_names(self) -> dict[int, str]:
+        return CASE_NAMES
+
     def control(self, state: SwarmState, world: World, nbrs: Neighborhood) -> FloatArray:
         """Accelerations (n, dim) [m/s^2]: ``u_alpha + u_beta (c2_beta = 0) + u_gamma``."""
         prm = self.params
-        be = resolve_backend(self.backend)
+        be = self.backend
         u = alpha_term(state.q, state.p, nbrs, prm, backend=be)
         u += beta_term(state.q, state.p, world.obstacles, nbrs, prm, c2_beta=0.0, backend=be)
-        if world.target is not None:
-            u += gamma_term(state.q, state.p, world.target, state.t, prm, backend=be)
+        goal = world.navigation(state)
+        if goal is not None:
+            u += gamma_term(state.q, state.p, goal, state.t, prm, backend=be)
         return u
+
+    def damping(self, state: SwarmState, world: World, nbrs: Neighborhood) -> FloatArray:
+        """``c2_alpha sum_j a_ij + c2_gamma`` (n,) [1/s] (the beta term has no damping here)."""
+        w = alpha_damping(state.q, nbrs, self.params)
+        if world.steers:
+            w += self.params.c2_gamma
+        return w
 
     def redirect(
         self, state: SwarmState, world: World, nbrs: Neighborhood, p_next: FloatArray
     ) -> tuple[FloatArray, NDArray[np.int8]]:
         """Turn the velocities ``p_next`` (n, dim) [m/s] by the cases of Sec. 3."""
         prm = self.params
-        be = resolve_backend(self.backend)
+        be = self.backend
         formed = formed_agents(state.q, state.p, nbrs, prm.d, prm.delta_d, prm.delta_v, backend=be)
         pairs = danger_pairs(state.q, world.obstacles, prm.r_safe, prm.r, nbrs=nbrs)
-        q_gamma = None if world.target is None else world.target.at(state.t)[0]
-        if be == "numba":
-            from flocking.fast.fmoa_kernel import fmoa_decide
-
-            has_target = q_gamma is not None
-            red = Redirect(
-                *fmoa_decide(state.q, p_next, formed, pairs.agent, pairs.unit, pairs.rho,
-                             pairs.danger_radius, pairs.alpha,
-                             q_gamma if has_target else np.zeros(state.dim), has_target, prm.r)
-            )  # fmt: skip
-        else:
-            red = decide(state.q, p_next, formed, pairs, q_gamma, prm.r)
+        goal = world.navigation(state)
+        q_gamma = None if goal is None else goal[0]
+        red = be.fmoa_decide(state.q, p_next, formed, pairs, q_gamma, prm.r)
         return apply_magnitude(p_next, red, prm.magnitude, prm.eps), red.case

@@ -15,6 +15,7 @@ import numpy as np
 from numpy.typing import NDArray
 from scipy.spatial import cKDTree
 
+from flocking.algorithms.fmoa_cases import CONE_TOL, EDGE_TOL, ESCAPE_MARGIN, PERP_TOL
 from flocking.core.geometry import cone_half_angle
 from flocking.core.neighborhood import Neighborhood
 from flocking.obstacles import Obstacles, sphere_pairs
@@ -91,7 +92,7 @@ def in_cone(v: FloatArray, unit: FloatArray, alpha: FloatArray) -> NDArray[np.bo
     The cones have axes ``unit`` (m, dim) and half-angles ``alpha`` (m,) [rad].
     """
     norm = np.linalg.norm(v, axis=1)
-    return (norm > 0) & (np.einsum("ij,ij->i", v, unit) > norm * np.cos(alpha) + 1e-12 * norm)
+    return (norm > 0) & (np.einsum("ij,ij->i", v, unit) > norm * np.cos(alpha) + CONE_TOL * norm)
 
 
 def perpendicular_unit(axis: FloatArray, *candidates: FloatArray) -> FloatArray:
@@ -109,7 +110,7 @@ def perpendicular_unit(axis: FloatArray, *candidates: FloatArray) -> FloatArray:
         perp = cand - np.einsum("ij,ij->i", cand, axis)[:, None] * axis
         norm = np.linalg.norm(perp, axis=1)
         cand_norm = np.linalg.norm(cand, axis=1)
-        ok = todo & (norm > 1e-9 * np.maximum(cand_norm, 1e-300)) & (cand_norm > 0)
+        ok = todo & (norm > PERP_TOL * np.maximum(cand_norm, 1e-300)) & (cand_norm > 0)
         out[ok] = perp[ok] / norm[ok, None]
         todo &= ~ok
     if todo.any():
@@ -145,7 +146,7 @@ def escape_cones(
     e1: FloatArray,
     agents: IntArray,
     pairs: DangerPairs,
-    margin: float = 1e-9,
+    margin: float = ESCAPE_MARGIN,
 ) -> tuple[FloatArray, NDArray[np.bool_]]:
     """Turn directions out of every detected danger cone, always away from ``e1``.
 
@@ -196,7 +197,7 @@ def escape_cones(
     blocked = np.zeros(k, dtype=bool)
     for _ in range(len(center) + 1):
         offset = np.angle(np.exp(1j * (theta[row] - center)))
-        inside = np.abs(offset) < half - 1e-12
+        inside = np.abs(offset) < half - EDGE_TOL
         if not inside.any():
             break
         need = np.zeros(k)

@@ -7,10 +7,16 @@ from dataclasses import dataclass, field
 import numpy as np
 from numpy.typing import NDArray
 
+from flocking.algorithms.backend import Backend, get_backend
 from flocking.algorithms.params import OlfatiSaberParams
-from flocking.algorithms.terms import alpha_term, beta_term, gamma_term
+from flocking.algorithms.terms import (
+    alpha_damping,
+    alpha_term,
+    beta_damping,
+    beta_term,
+    gamma_term,
+)
 from flocking.core.neighborhood import Neighborhood
-from flocking.fast import resolve_backend
 from flocking.world import SwarmState, World
 
 FloatArray = NDArray[np.float64]
@@ -26,17 +32,21 @@ class OlfatiSaber:
     obstacle_term : bool
         Include ``u_beta`` (Algorithm 3); False gives Algorithm 1 when there is no target.
     navigation_term : bool
-        Include ``u_gamma`` when the world has a target.
-    backend : {"auto", "numpy", "numba"} or None
-        Who computes the sums (see :func:`flocking.fast.resolve_backend`); None reads
-        ``FLOCKING_BACKEND``. Every backend gives the same results to rounding.
+        Include ``u_gamma`` when the world has a navigation target (one goal, or one per agent).
+    backend : Backend, {"auto", "numpy", "numba"} or None
+        Who computes the sums, resolved once when the law is built (see
+        :func:`flocking.algorithms.backend.get_backend`); None reads ``FLOCKING_BACKEND``. Every
+        backend gives the same results to rounding.
     """
 
     params: OlfatiSaberParams = field(default_factory=OlfatiSaberParams)
     obstacle_term: bool = True
     navigation_term: bool = True
     name: str = "olfati-saber"
-    backend: str | None = None
+    backend: Backend | str | None = None
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "backend", get_backend(self.backend))
 
     @property
     def r(self) -> float:
@@ -47,15 +57,30 @@ class OlfatiSaber:
         """Largest distance to a sphere's surface at which the law looks at it, [m]."""
         return self.params.r_prime if self.obstacle_term else 0.0
 
+    @property
+    def label_names(self) -> dict[int, str]:
+        return {}
+
     def control(self, state: SwarmState, world: World, nbrs: Neighborhood) -> FloatArray:
         """Accelerations (n, dim) [m/s^2] for all agents."""
-        be = resolve_backend(self.backend)
+        be = self.backend
         u = alpha_term(state.q, state.p, nbrs, self.params, backend=be)
         if self.obstacle_term:
             u += beta_term(state.q, state.p, world.obstacles, nbrs, self.params, backend=be)
-        if self.navigation_term and world.target is not None:
-            u += gamma_term(state.q, state.p, world.target, state.t, self.params, backend=be)
+        goal = world.navigation(state) if self.navigation_term else None
+        if goal is not None:
+            u += gamma_term(state.q, state.p, goal, state.t, self.params, backend=be)
         return u
+
+    def damping(self, state: SwarmState, world: World, nbrs: Neighborhood) -> FloatArray:
+        """``c2_alpha sum_j a_ij + c2_beta sum_k b_ik + c2_gamma`` (n,) [1/s]."""
+        prm = self.params
+        w = alpha_damping(state.q, nbrs, prm)
+        if self.obstacle_term:
+            w += beta_damping(state.q, world.obstacles, nbrs, prm, prm.c2_beta)
+        if self.navigation_term and world.steers:
+            w += prm.c2_gamma
+        return w
 
     def redirect(
         self, state: SwarmState, world: World, nbrs: Neighborhood, p_next: FloatArray

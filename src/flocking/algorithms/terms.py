@@ -1,10 +1,11 @@
 """The three interaction terms of Olfati-Saber's law, vectorised over all agents (eq. 2 of the
 FMOA paper; Olfati-Saber 2006, eqs. 23, 59 and 67).
 
-Each term has two implementations with the same results (to rounding): ``backend="numpy"``, the
-vectorised code below, and ``backend="numba"``, the compiled loops of
-:mod:`flocking.fast.kernels`. Pair lists may be supersets (Verlet lists): pairs beyond ``r`` add
-exactly zero (``rho_h`` vanishes there) in the numpy code and are skipped by the kernels.
+Each term has two implementations with the same results (to rounding), behind a
+:class:`~flocking.algorithms.backend.Backend`: the vectorised numpy code below (``*_numpy``, the
+reference) and the compiled loops of :mod:`flocking.fast.kernels`. Pair lists may be supersets
+(Verlet lists): pairs beyond ``r`` add exactly zero (``rho_h`` vanishes there) in the numpy code
+and are skipped by the kernels.
 """
 
 from __future__ import annotations
@@ -12,10 +13,11 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import NDArray
 
+from flocking.algorithms.backend import Backend, get_backend
 from flocking.algorithms.params import OlfatiSaberParams
 from flocking.core.neighborhood import Neighborhood, scatter_add, scatter_antisymmetric
 from flocking.core.potentials import bump, phi_alpha, phi_beta, sigma_1_vec, sigma_grad, sigma_norm
-from flocking.obstacles import BetaAgents, Obstacles, beta_agents, sphere_pairs
+from flocking.obstacles import BetaAgents, Obstacles, beta_agents
 from flocking.world import Target
 
 FloatArray = NDArray[np.float64]
@@ -26,7 +28,7 @@ def alpha_term(
     p: FloatArray,
     nbrs: Neighborhood,
     prm: OlfatiSaberParams,
-    backend: str = "numpy",
+    backend: Backend | str = "numpy",
 ) -> FloatArray:
     """Lattice term ``u_alpha``.
 
@@ -39,22 +41,20 @@ def alpha_term(
     p : (n, dim) ndarray, [m/s]
     nbrs : Neighborhood
         Pairs within ``prm.r`` (or a superset).
-    backend : {"numpy", "numba"}
+    backend : Backend or {"numpy", "numba"}
 
     Returns
     -------
     (n, dim) ndarray, [m/s^2]
     """
-    i, j = nbrs.i, nbrs.j
-    if backend == "numba":
-        from flocking.fast import kernels
+    return get_backend(backend).alpha(q, p, nbrs, prm)
 
-        out = np.zeros(q.shape)
-        kernels.alpha_pairs(
-            q, p, i, j, prm.r, prm.eps, prm.r_alpha, prm.d_alpha, prm.h_alpha, prm.a, prm.b,
-            prm.c1_alpha, prm.c2_alpha, out,
-        )  # fmt: skip
-        return out
+
+def alpha_numpy(
+    q: FloatArray, p: FloatArray, nbrs: Neighborhood, prm: OlfatiSaberParams
+) -> FloatArray:
+    """The numpy reference of :func:`alpha_term`."""
+    i, j = nbrs.i, nbrs.j
     diff = q[j] - q[i]
     z = sigma_norm(diff, prm.eps)
     grad = phi_alpha(z, prm.r_alpha, prm.d_alpha, prm.h_alpha, prm.a, prm.b)[:, None] * sigma_grad(
@@ -63,6 +63,18 @@ def alpha_term(
     a_ij = bump(z / prm.r_alpha, prm.h_alpha)
     f = prm.c1_alpha * grad + prm.c2_alpha * a_ij[:, None] * (p[j] - p[i])
     return scatter_antisymmetric(i, j, f, len(q))
+
+
+def alpha_damping(q: FloatArray, nbrs: Neighborhood, prm: OlfatiSaberParams) -> FloatArray:
+    """Diagonal of the alpha term's velocity stiffness, ``c2_alpha sum_j a_ij`` (n,) [1/s]:
+    ``-d u_alpha,i / d p_i``, which the implicit-damping integrator treats implicitly."""
+    i, j = nbrs.i, nbrs.j
+    z = sigma_norm(q[j] - q[i], prm.eps)
+    a_ij = bump(z / prm.r_alpha, prm.h_alpha)
+    n = len(q)
+    return prm.c2_alpha * (
+        np.bincount(i, weights=a_ij, minlength=n) + np.bincount(j, weights=a_ij, minlength=n)
+    )
 
 
 def beta_term_from_agents(
@@ -105,30 +117,26 @@ def beta_term(
     nbrs: Neighborhood,
     prm: OlfatiSaberParams,
     c2_beta: float | None = None,
-    backend: str = "numpy",
+    backend: Backend | str = "numpy",
 ) -> FloatArray:
     """``u_beta`` for the beta-agents within ``r'`` (see :func:`beta_term_from_agents`).
 
-    With ``backend="numba"`` the beta-agents are formed inside the kernel, from the agent-sphere
+    With the numba backend the beta-agents are formed inside the kernel, from the agent-sphere
     candidates of ``nbrs`` (or a tree search when it has none).
     """
     c2 = prm.c2_beta if c2_beta is None else c2_beta
-    if backend == "numba":
-        from flocking.fast import kernels
+    return get_backend(backend).beta(q, p, obstacles, nbrs, prm, c2)
 
-        out = np.zeros(q.shape)
-        if obstacles.n_spheres + obstacles.n_walls == 0:
-            return out
-        if nbrs.has_sphere_candidates(prm.r_prime):
-            agent, sphere = nbrs.sphere_agent, nbrs.sphere_index
-        else:
-            agent, sphere, _ = sphere_pairs(q, obstacles, prm.r_prime, nbrs.tree)
-        kernels.beta_obstacles(
-            q, p, agent, sphere, obstacles.centers, obstacles.radii, obstacles.wall_points,
-            obstacles.wall_normals, prm.r_prime, prm.eps, prm.d_beta, prm.h_beta, prm.c1_beta,
-            c2, out,
-        )  # fmt: skip
-        return out
+
+def beta_numpy(
+    q: FloatArray,
+    p: FloatArray,
+    obstacles: Obstacles,
+    nbrs: Neighborhood,
+    prm: OlfatiSaberParams,
+    c2: float,
+) -> FloatArray:
+    """The numpy reference of :func:`beta_term`."""
     beta = beta_agents(q, p, obstacles, prm.r_prime, nbrs=nbrs)
     return beta_term_from_agents(q, p, beta, prm, c2)
 
@@ -136,24 +144,46 @@ def beta_term(
 def gamma_term(
     q: FloatArray,
     p: FloatArray,
-    target: Target,
+    goal: tuple[FloatArray, FloatArray] | Target,
     t: float,
     prm: OlfatiSaberParams,
-    backend: str = "numpy",
+    backend: Backend | str = "numpy",
 ) -> FloatArray:
     """Navigational feedback ``u_gamma = -c1_gamma sigma_1(q_i - q_r) - c2_gamma (p_i - p_r)``.
+
+    Parameters
+    ----------
+    goal : (q_r, p_r) or Target
+        The navigation target: ``q_r`` [m], ``p_r`` [m/s], each (dim,) (one goal for every agent)
+        or (n, dim) (one per agent); a :class:`Target` is evaluated at ``t``.
+    t : float, [s]
 
     Returns
     -------
     (n, dim) ndarray, [m/s^2]
     """
-    q_r, p_r = target.at(t)
-    if backend == "numba":
-        from flocking.fast import kernels
+    q_r, p_r = goal.at(t) if isinstance(goal, Target) else goal
+    return get_backend(backend).gamma(q, p, q_r, p_r, prm)
 
-        out = np.zeros(q.shape)
-        q_r = np.ascontiguousarray(q_r, dtype=np.float64)
-        p_r = np.ascontiguousarray(p_r, dtype=np.float64)
-        kernels.gamma_all(q, p, q_r, p_r, prm.c1_gamma, prm.c2_gamma, out)
-        return out
+
+def gamma_numpy(
+    q: FloatArray, p: FloatArray, q_r: FloatArray, p_r: FloatArray, prm: OlfatiSaberParams
+) -> FloatArray:
+    """The numpy reference of :func:`gamma_term`."""
     return -prm.c1_gamma * sigma_1_vec(q - q_r) - prm.c2_gamma * (p - p_r)
+
+
+def beta_damping(
+    q: FloatArray, obstacles: Obstacles, nbrs: Neighborhood, prm: OlfatiSaberParams, c2: float
+) -> FloatArray:
+    """Diagonal of the beta term's velocity stiffness, ``c2 sum_k b_ik`` (n,) [1/s]."""
+    out = np.zeros(len(q))
+    if not c2 or obstacles.n_spheres + obstacles.n_walls == 0:
+        return out
+    beta = beta_agents(q, np.zeros_like(q), obstacles, prm.r_prime, nbrs=nbrs)
+    if len(beta.agent):
+        z = sigma_norm(beta.q_hat - q[beta.agent], prm.eps)
+        out += c2 * np.bincount(
+            beta.agent, weights=bump(z / prm.d_beta, prm.h_beta), minlength=len(q)
+        )
+    return out

@@ -122,6 +122,9 @@ class VerletCache:
         Extra range listed; 0 rebuilds at every step.
     sphere_reach : float, [m]
         Surface distance the agent-sphere candidates must cover.
+    compiled : bool
+        Compute the rebuild test with the numba kernel (the law's backend decides; the result is
+        the same).
     rebuilds : int
         How many times the lists were built (a diagnostic).
     """
@@ -129,6 +132,7 @@ class VerletCache:
     radius: float
     skin: float = 1.0
     sphere_reach: float = 0.0
+    compiled: bool = False
     rebuilds: int = 0
     _q_ref: FloatArray | None = field(default=None, repr=False)
     _nbrs: Neighborhood | None = field(default=None, repr=False)
@@ -144,7 +148,7 @@ class VerletCache:
             return True
         if self.skin == 0:
             return not np.array_equal(q, self._q_ref)
-        return max_sq_displacement(q, self._q_ref) > (0.5 * self.skin) ** 2
+        return max_sq_displacement(q, self._q_ref, self.compiled) > (0.5 * self.skin) ** 2
 
     def get(
         self, q: FloatArray, centers: FloatArray | None = None, radii: FloatArray | None = None
@@ -188,11 +192,10 @@ class VerletCache:
         return self._nbrs
 
 
-def max_sq_displacement(q: FloatArray, q_ref: FloatArray) -> float:
-    """``max_i ||q_i - q_ref_i||^2`` [m^2] over agents, (n, dim) each."""
-    from flocking.fast import numba_available
-
-    if numba_available() and len(q) > 256:
+def max_sq_displacement(q: FloatArray, q_ref: FloatArray, compiled: bool = False) -> float:
+    """``max_i ||q_i - q_ref_i||^2`` [m^2] over agents, (n, dim) each; ``compiled`` uses the
+    numba kernel for large ``n``."""
+    if compiled and len(q) > 256:
         from flocking.fast.kernels import max_sq_displacement as kernel
 
         return float(kernel(q, q_ref))

@@ -17,10 +17,18 @@ import math
 import numpy as np
 from numba import njit
 
+from flocking.algorithms.fmoa_cases import (  # noqa: E402  (plain ints and floats)
+    CONE_TOL,
+    EDGE_TOL,
+    FORMED,
+    PERP_TOL,
+    A,
+    B,
+    C,
+    D,
+)
+from flocking.algorithms.fmoa_cases import ESCAPE_MARGIN as MARGIN
 from flocking.fast.kernels import JIT
-
-NONE, A, B, C, D, FORMED = 0, 1, 2, 3, 4, 5
-MARGIN = 1e-9  # [rad] past a cone's edge, as in escape_cones
 
 
 @njit(**JIT)
@@ -40,7 +48,7 @@ def _norm(x):
 def _in_cone(v, unit, alpha):
     """``fmoa_geometry.in_cone`` for one vector."""
     nv = _norm(v)
-    return nv > 0 and _dot(v, unit) > nv * math.cos(alpha) + 1e-12 * nv
+    return nv > 0 and _dot(v, unit) > nv * math.cos(alpha) + CONE_TOL * nv
 
 
 @njit(**JIT)
@@ -56,7 +64,7 @@ def _perp_unit(axis, cand1, cand2, n_cand, out):
             nn += out[c] * out[c]
         nn = math.sqrt(nn)
         cn = _norm(cand)
-        if nn > 1e-9 * max(cn, 1e-300) and cn > 0:
+        if nn > PERP_TOL * max(cn, 1e-300) and cn > 0:
             for c in range(dim):
                 out[c] = out[c] / nn
             return
@@ -127,7 +135,7 @@ def _escape(rows, start, order, unit, alpha, gap, limit, direction, e1, out, blo
             for v in range(ivl_start[t], ivl_start[t + 1]):
                 x = theta - cen[v]
                 offset = math.atan2(math.sin(x), math.cos(x))
-                if abs(offset) < half[v] - 1e-12:
+                if abs(offset) < half[v] - EDGE_TOL:
                     inside = True
                     need = max(need, half[v] - offset + MARGIN)
             if not inside:
@@ -155,7 +163,7 @@ def fmoa_decide(q, p, formed, agent, unit, rho, danger, alpha, q_gamma, has_targ
     q, p : (n, dim) ndarray, [m], [m/s]
     formed : (n,) bool ndarray
     agent, unit, rho, danger, alpha : the :class:`DangerPairs` arrays, (m,) and (m, dim)
-    q_gamma : (dim,) ndarray, [m]; ignored unless ``has_target``
+    q_gamma : (n, dim) ndarray, [m], each agent's destination; ignored unless ``has_target``
     r : float, [m], detection range
 
     Returns
@@ -203,7 +211,7 @@ def fmoa_decide(q, p, formed, agent, unit, rho, danger, alpha, q_gamma, has_targ
             continue
         if has_target:
             for c in range(dim):
-                g[c] = q_gamma[c] - q[i, c]
+                g[c] = q_gamma[i, c] - q[i, c]
         g_norm = _norm(g)
         for c in range(dim):
             g_unit[c] = g[c] / max(g_norm, 1e-300)

@@ -153,15 +153,17 @@ def beta_obstacles(
 
 @njit(**JIT)
 def gamma_all(q, p, q_r, p_r, c1, c2, out):
-    """Add ``u_gamma = -c1 sigma_1(q_i - q_r) - c2 (p_i - p_r)`` into ``out``; eq. 2."""
+    """Add ``u_gamma = -c1 sigma_1(q_i - q_r,i) - c2 (p_i - p_r,i)`` into ``out``; eq. 2.
+
+    ``q_r``, ``p_r`` are (n, dim): one goal per agent (broadcast a common one before the call)."""
     n, dim = q.shape
     for ii in range(n):
         s2 = 0.0
         for d in range(dim):
-            s2 += (q[ii, d] - q_r[d]) ** 2
+            s2 += (q[ii, d] - q_r[ii, d]) ** 2
         root = math.sqrt(1.0 + s2)
         for d in range(dim):
-            out[ii, d] += -c1 * ((q[ii, d] - q_r[d]) / root) - c2 * (p[ii, d] - p_r[d])
+            out[ii, d] += -c1 * ((q[ii, d] - q_r[ii, d]) / root) - c2 * (p[ii, d] - p_r[ii, d])
 
 
 @njit(**JIT)

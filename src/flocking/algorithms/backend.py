@@ -1,0 +1,169 @@
+"""Who computes the per-step sums: plain numpy or compiled numba loops, chosen once per law.
+
+A law holds one :class:`Backend` object, resolved when the law is built (from its ``backend``
+argument, else ``FLOCKING_BACKEND``, else numba when importable): the loop, the neighbour cache
+and the outputs (``metrics.json``, ``runs.jsonl``) all read ``law.backend.name``. Both backends
+implement the same formulas term by term, so their results agree to rounding (well within 1e-9);
+the numpy code is the reference the numba kernels are tested against.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Protocol
+
+import numpy as np
+from numpy.typing import NDArray
+
+from flocking.core.neighborhood import Neighborhood
+from flocking.fast import BACKENDS, BackendError, resolve_backend
+from flocking.obstacles import Obstacles, sphere_pairs
+
+FloatArray = NDArray[np.float64]
+
+
+class Backend(Protocol):
+    """The kernels a law calls; every array is (n, dim) unless said otherwise."""
+
+    name: str
+
+    def alpha(self, q, p, nbrs: Neighborhood, prm) -> FloatArray:
+        """``u_alpha`` [m/s^2]; see :func:`flocking.algorithms.terms.alpha_term`."""
+        ...
+
+    def beta(self, q, p, obstacles: Obstacles, nbrs: Neighborhood, prm, c2: float) -> FloatArray:
+        """``u_beta`` [m/s^2]; see :func:`flocking.algorithms.terms.beta_term`."""
+        ...
+
+    def gamma(self, q, p, q_r, p_r, prm) -> FloatArray:
+        """``u_gamma`` [m/s^2] toward ``q_r``, ``p_r`` ((dim,) or (n, dim))."""
+        ...
+
+    def formed(self, q, p, nbrs: Neighborhood, d, delta_d, delta_v) -> NDArray[np.bool_]:
+        """Per-agent flocking-formed status (n,); see :func:`flocking.settle.formed_agents`."""
+        ...
+
+    def fmoa_decide(self, q, p, formed, pairs, q_gamma, detect_range):
+        """FMOA's decision; see :func:`flocking.algorithms.fmoa.decide`."""
+        ...
+
+
+@dataclass(frozen=True)
+class NumpyBackend:
+    """The vectorised numpy reference."""
+
+    name: str = "numpy"
+
+    def alpha(self, q, p, nbrs, prm):
+        from flocking.algorithms.terms import alpha_numpy
+
+        return alpha_numpy(q, p, nbrs, prm)
+
+    def beta(self, q, p, obstacles, nbrs, prm, c2):
+        from flocking.algorithms.terms import beta_numpy
+
+        return beta_numpy(q, p, obstacles, nbrs, prm, c2)
+
+    def gamma(self, q, p, q_r, p_r, prm):
+        from flocking.algorithms.terms import gamma_numpy
+
+        return gamma_numpy(q, p, q_r, p_r, prm)
+
+    def formed(self, q, p, nbrs, d, delta_d, delta_v):
+        from flocking.settle import formed_numpy
+
+        return formed_numpy(q, p, nbrs, d, delta_d, delta_v)
+
+    def fmoa_decide(self, q, p, formed, pairs, q_gamma, detect_range):
+        from flocking.algorithms.fmoa import decide
+
+        return decide(q, p, formed, pairs, q_gamma, detect_range)
+
+
+@dataclass(frozen=True)
+class NumbaBackend:
+    """The compiled loops of :mod:`flocking.fast.kernels` (the ``fast`` extra)."""
+
+    name: str = "numba"
+
+    def alpha(self, q, p, nbrs, prm):
+        from flocking.fast import kernels
+
+        out = np.zeros(q.shape)
+        kernels.alpha_pairs(
+            q, p, nbrs.i, nbrs.j, prm.r, prm.eps, prm.r_alpha, prm.d_alpha, prm.h_alpha, prm.a,
+            prm.b, prm.c1_alpha, prm.c2_alpha, out,
+        )  # fmt: skip
+        return out
+
+    def beta(self, q, p, obstacles, nbrs, prm, c2):
+        from flocking.fast import kernels
+
+        out = np.zeros(q.shape)
+        if obstacles.n_spheres + obstacles.n_walls == 0:
+            return out
+        if nbrs.has_sphere_candidates(prm.r_prime):
+            agent, sphere = nbrs.sphere_agent, nbrs.sphere_index
+        else:
+            agent, sphere, _ = sphere_pairs(q, obstacles, prm.r_prime, nbrs.tree)
+        kernels.beta_obstacles(
+            q, p, agent, sphere, obstacles.centers, obstacles.radii, obstacles.wall_points,
+            obstacles.wall_normals, prm.r_prime, prm.eps, prm.d_beta, prm.h_beta, prm.c1_beta,
+            c2, out,
+        )  # fmt: skip
+        return out
+
+    def gamma(self, q, p, q_r, p_r, prm):
+        from flocking.fast import kernels
+
+        out = np.zeros(q.shape)
+        q_r = np.ascontiguousarray(np.broadcast_to(q_r, q.shape), dtype=np.float64)
+        p_r = np.ascontiguousarray(np.broadcast_to(p_r, q.shape), dtype=np.float64)
+        kernels.gamma_all(q, p, q_r, p_r, prm.c1_gamma, prm.c2_gamma, out)
+        return out
+
+    def formed(self, q, p, nbrs, d, delta_d, delta_v):
+        from flocking.fast import kernels
+
+        out = np.zeros(len(q), dtype=bool)
+        kernels.formed_pairs(q, p, nbrs.i, nbrs.j, nbrs.radius, d, delta_d, delta_v, out)
+        return out
+
+    def fmoa_decide(self, q, p, formed, pairs, q_gamma, detect_range):
+        from flocking.algorithms.fmoa import Redirect
+        from flocking.fast.fmoa_kernel import fmoa_decide
+
+        has_target = q_gamma is not None
+        goal = np.zeros(q.shape) if q_gamma is None else np.broadcast_to(q_gamma, q.shape)
+        return Redirect(
+            *fmoa_decide(q, p, formed, pairs.agent, pairs.unit, pairs.rho, pairs.danger_radius,
+                         pairs.alpha, np.ascontiguousarray(goal, dtype=np.float64), has_target,
+                         detect_range)
+        )  # fmt: skip
+
+
+NUMPY = NumpyBackend()
+NUMBA = NumbaBackend()
+
+
+def get_backend(spec: str | Backend | None = None) -> Backend:
+    """The backend object for ``spec``.
+
+    Parameters
+    ----------
+    spec : {"auto", "numpy", "numba"}, Backend or None
+        A backend object is returned as it is; a name is resolved by
+        :func:`flocking.fast.resolve_backend` (None reads ``FLOCKING_BACKEND``).
+
+    Raises
+    ------
+    BackendError
+        An unknown name, or numba asked for but not importable.
+    """
+    if spec is not None and not isinstance(spec, str):
+        return spec
+    name = resolve_backend(spec)
+    return NUMBA if name == "numba" else NUMPY
+
+
+__all__ = ["BACKENDS", "NUMBA", "NUMPY", "Backend", "BackendError", "get_backend"]

@@ -1,0 +1,122 @@
+"""What the law's output moves: the plant protocol, and the double integrator of the paper.
+
+A plant takes the state, the law's output and a step, and returns the state one step later, at
+its own internal rate. The loop (:class:`flocking.stepper.Stepper`) only reads ``t``, ``q`` and
+``p`` of a plant's state; anything else (attitude, rotor speeds, controller memory) is the
+plant's own business, reported through :meth:`Plant.channels` for recording.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any, Protocol
+
+import numpy as np
+from numpy.typing import NDArray
+
+from flocking.algorithms.base import FlockingLaw
+from flocking.core.neighborhood import Neighborhood
+from flocking.world import SwarmState, World
+
+FloatArray = NDArray[np.float64]
+
+INTEGRATORS = ("explicit", "implicit-damping")
+
+
+class PlantState(Protocol):
+    """The part of a plant's state the loop reads: time [s], positions and velocities (n, dim)."""
+
+    t: float
+    q: FloatArray
+    p: FloatArray
+
+
+class Plant(Protocol):
+    """Moves the agents one step under a law."""
+
+    def advance(
+        self,
+        state: Any,
+        law: FlockingLaw,
+        world: World,
+        nbrs: Neighborhood,
+        dt: float,
+        t_next: float,
+    ) -> tuple[Any, NDArray[np.int8] | None]:
+        """The state at ``t_next = t + dt`` [s], and the law's labels (n,) or None.
+
+        ``nbrs`` lists the pairs within ``law.r`` at ``state.q`` (a superset is allowed).
+        """
+        ...
+
+    def view(self, state: Any) -> SwarmState:
+        """The kinematic view ``(t, q, p)`` of ``state`` that laws and observers see."""
+        ...
+
+    def channels(self, state: Any) -> dict[str, np.ndarray]:
+        """Extra per-agent arrays to record at a frame (may be empty)."""
+        ...
+
+
+@dataclass(frozen=True)
+class DoubleIntegrator:
+    """Point agents ``q' = p``, ``p' = u`` (the FMOA paper's model), semi-implicit Euler.
+
+    ``explicit``: ``p+ = p + u dt``; ``implicit-damping``: the velocity stiffness ``w_i`` the law
+    reports (:meth:`FlockingLaw.damping`) is taken implicitly,
+    ``p+ = (p + u dt + w p dt) / (1 + w dt)``, which keeps the consensus update a convex
+    combination of velocities at any neighbour count (explicit Euler is unstable once
+    ``w dt > 2``). Then the law's redirect, the optional ``velocity_filter`` (a safety layer), the
+    optional speed cap, and ``q+ = q + p+ dt``.
+
+    Attributes
+    ----------
+    max_speed : float or None, [m/s]
+        Cap on ``||p_i||`` after each step.
+    integrator : {"explicit", "implicit-damping"}
+    velocity_filter : callable or None
+        ``f(state, p_next, nbrs, world, dt) -> p_next``, applied after the redirect and before
+        the speed cap.
+    """
+
+    max_speed: float | None = None
+    integrator: str = "explicit"
+    velocity_filter: Any = None
+
+    def __post_init__(self) -> None:
+        if self.integrator not in INTEGRATORS:
+            raise ValueError(f"integrator must be one of {INTEGRATORS}, got {self.integrator!r}")
+
+    def advance(
+        self,
+        state: SwarmState,
+        law: FlockingLaw,
+        world: World,
+        nbrs: Neighborhood,
+        dt: float,
+        t_next: float,
+    ) -> tuple[SwarmState, NDArray[np.int8] | None]:
+        u = law.control(state, world, nbrs)
+        if self.integrator == "implicit-damping":
+            w = law.damping(state, world, nbrs)[:, None]
+            # (p+ - p) / dt = u + w p - w p+
+            p_next = (state.p + u * dt + w * state.p * dt) / (1.0 + w * dt)
+        else:
+            p_next = state.p + u * dt
+        p_next, labels = law.redirect(state, world, nbrs, p_next)
+        if self.velocity_filter is not None:
+            p_next = self.velocity_filter(state, p_next, nbrs, world, dt)
+        if self.max_speed is not None:
+            speed = np.linalg.norm(p_next, axis=1, keepdims=True)
+            p_next = np.where(
+                speed > self.max_speed,
+                p_next * (self.max_speed / np.maximum(speed, 1e-300)),
+                p_next,
+            )
+        return SwarmState(t_next, state.q + p_next * dt, p_next), labels
+
+    def view(self, state: SwarmState) -> SwarmState:
+        return state
+
+    def channels(self, state: SwarmState) -> dict[str, np.ndarray]:
+        return {}
