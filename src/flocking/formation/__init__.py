@@ -1,0 +1,18 @@
+"""Quadrotor formation of the FMOA paper's Sec. 5.3: slot tables, assignment, CAPT trajectories.
+
+:mod:`.slots` holds the paper's slot tables (corrected, as printed, layered) and their
+placement; :mod:`.assignment` the paper's front-then-layers rule and optimal assignments;
+:mod:`.capt` synchronised straight-line trajectories (Turpin, Michael & Kumar 2014).
+"""
+
+from .errors import FormationError
+from .slots import TABLES, FormationSpec, is_alpha_lattice, lattice_report, nearest_spacing
+
+__all__ = [
+    "TABLES",
+    "FormationError",
+    "FormationSpec",
+    "is_alpha_lattice",
+    "lattice_report",
+    "nearest_spacing",
+]
