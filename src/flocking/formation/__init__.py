@@ -5,14 +5,21 @@ placement; :mod:`.assignment` the paper's front-then-layers rule and optimal ass
 :mod:`.capt` synchronised straight-line trajectories (Turpin, Michael & Kumar 2014).
 """
 
+from .assignment import RULES, Assignment, assign
+from .capt import CaptPlan, plan_capt
 from .errors import FormationError
 from .slots import TABLES, FormationSpec, is_alpha_lattice, lattice_report, nearest_spacing
 
 __all__ = [
+    "RULES",
     "TABLES",
+    "Assignment",
+    "CaptPlan",
     "FormationError",
     "FormationSpec",
+    "assign",
     "is_alpha_lattice",
     "lattice_report",
     "nearest_spacing",
+    "plan_capt",
 ]

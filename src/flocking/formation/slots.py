@@ -8,17 +8,14 @@ the reference level ``centre[2]`` of :func:`place`. Slot ``i`` of every table is
 destination ``(x_{i+1}, y_{i+1})``; slot 0 is the front vehicle (layer 1), slots 1-2 layer 2
 (left, right), slots 3-5 layer 3 (left, middle, right). :data:`SLOT_LAYERS` holds that labelling.
 
-Tables (``t = tan(beta)``)
---------------------------
-==============  ======================================================  =======================
-name            slots ``(x, y)`` [m]                                    height ``z`` [m]
-==============  ======================================================  =======================
-paper           (0, L), (-Lt, 0), (Lt, 0), (-2Lt, -L), (0, -L), (2Lt, -L)  H0 (all)
-paper-literal   (0, L), (-Lt, 0), (Lt, 0), (-2Lt, 0),  (0, -L), (2Lt, 0)   H0 (all)
-layers          (0, L1), (-L2/2, 0), (L2/2, 0), (-L2, -L1), (0, -L1), (L2, -L1)
-                                                                        H0, H0 - H (x2),
-                                                                        H0 - 2H (x3)
-==============  ======================================================  =======================
+Tables (``t = tan(beta)``, slots ``(x, y)`` [m], front first)
+--------------------------------------------------------------
+``paper``
+    (0, L), (-Lt, 0), (Lt, 0), (-2Lt, -L), (0, -L), (2Lt, -L); all at height H0.
+``paper-literal``
+    (0, L), (-Lt, 0), (Lt, 0), (-2Lt, 0), (0, -L), (2Lt, 0); all at height H0.
+``layers``
+    (0, L1) at H0; (-L2/2, 0), (L2/2, 0) at H0 - H; (-L2, -L1), (0, -L1), (L2, -L1) at H0 - 2H.
 
 ``paper`` is the corrected table and the default. As printed, slots 4 and 6 sit at ``y = 0``,
 putting four of the six slots on one line between the front and the rear vehicle; with
@@ -224,6 +221,10 @@ class LatticeReport:
     The table is an alpha-lattice when every pair of slots closer than the interaction range
     ``r = kappa d`` is exactly ``d`` apart (within ``tol``) and the proximity graph at ``r`` is
     connected (so that the alpha term holds the whole formation, not disjoint pieces).
+    The answer depends on ``kappa``: the ``paper`` table is a lattice at ``beta = 30 deg``;
+    for ``sin(beta) >= kappa / 2`` (36.9 deg for ``kappa = 1.2``) its within-row pairs leave
+    the range and it passes at the diagonal spacing ``L / cos(beta)``, held by six
+    pairs only (not rigid); for ``sin(beta) <= 1 / (2 kappa)`` the front slot has no neighbour.
 
     Attributes
     ----------
