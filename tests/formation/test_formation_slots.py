@@ -163,6 +163,7 @@ def test_row_tables_generalise_to_triangular_counts(count):
         ({"table": "wedge"}, "table"),
         ({"L": 0.0}, "L"),
         ({"L": float("nan")}, "L"),
+        ({"L": True}, "L"),
         ({"beta": math.pi / 2}, "beta"),
         ({"beta": -0.1}, "beta"),
         ({"H": -1.0}, "H"),

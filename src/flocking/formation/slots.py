@@ -307,7 +307,8 @@ def is_alpha_lattice(
 
 
 def _positive(key: str, value: float) -> None:
-    if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
+    number = isinstance(value, (int, float)) and not isinstance(value, bool)
+    if not (number and math.isfinite(value) and value > 0):
         raise FormationError(f"{key}: must be a finite number > 0, got {value!r}")
 
 
