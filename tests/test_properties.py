@@ -11,6 +11,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
+import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
@@ -18,6 +19,9 @@ from flocking.algorithms import FMOA, FMOAParams, OlfatiSaber, OlfatiSaberParams
 from flocking.core.neighborhood import Neighborhood
 from flocking.obstacles import Obstacles
 from flocking.world import SwarmState, Target, World
+
+# every test here runs on each backend (a law reads FLOCKING_BACKEND when it is built)
+pytestmark = pytest.mark.usefixtures("each_backend")
 
 TOL = {"rtol": 1e-9, "atol": 1e-9}
 SETTINGS = settings(max_examples=120, deadline=None)

@@ -18,6 +18,9 @@ from flocking.core.neighborhood import Neighborhood
 from flocking.obstacles import Obstacles
 from flocking.world import SwarmState, Target, World
 
+# every test here runs on each backend (a law reads FLOCKING_BACKEND when it is built)
+pytestmark = pytest.mark.usefixtures("each_backend")
+
 RTOL = 1e-9
 ATOL = 1e-9
 

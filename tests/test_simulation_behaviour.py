@@ -149,7 +149,7 @@ def test_different_seeds_give_different_trajectories(algorithm):
 
 
 @pytest.mark.parametrize("algorithm", ["olfati-saber", "fmoa"])
-def test_golden_trajectory(algorithm):
+def test_golden_trajectory(algorithm, each_backend):
     """Bit-for-bit (to 1e-9) the stored results; see tests/golden/make_golden.py to regenerate."""
     mg = _load_make_golden()
     path = mg.golden_path(algorithm)
