@@ -6,6 +6,7 @@ reference to rounding. Importing this module requires numba.
 from __future__ import annotations
 
 import math
+from functools import lru_cache
 
 import numpy as np
 from numba import njit
@@ -115,6 +116,7 @@ def _integrate(x, cmd, dt, steps, c, r, spin, jmat, jinv):
     return out
 
 
+@lru_cache(maxsize=32)  # QuadParams hash by identity; the arrays are read-only
 def _constants(params: QuadParams):
     c = np.array(
         [
