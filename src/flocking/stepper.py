@@ -177,6 +177,13 @@ class Stepper:
             return s
         return SwarmState(s.t, s.q[self.inv], s.p[self.inv])
 
+    def reset(self, state: SwarmState) -> None:
+        """Replace the state (given in the caller's agent order) without touching the counters:
+        for loops that correct the agents between steps (a guidance reference on a leash)."""
+        if self.perm is not None:
+            state = SwarmState(state.t, state.q[self.perm], state.p[self.perm])
+        self._state = state
+
     def neighborhood(self) -> Neighborhood:
         """The pairs within ``law.r`` at the current positions (internal order)."""
         return cached_neighborhood(self.cache, self.plant.view(self._state).q, self.world)

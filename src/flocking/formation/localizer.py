@@ -1,0 +1,75 @@
+"""WSN positions in the loop: the vehicles' positions as the room's range nodes estimate them.
+
+At each update (the localization rate), ranges from every vehicle's true position to the room's
+reference nodes are drawn with the ranging model (:func:`flocking.localization.simulate_ranges`)
+and each vehicle's position is estimated with the chosen estimator (the paper's C(N,4)
+algorithm, LLS or NLS; :func:`flocking.localization.estimate`). Between updates the last
+estimate is held, as a position source at a fixed rate would be. An estimator that fails (too
+few ranges received) keeps the previous estimate.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+from numpy.typing import NDArray
+
+from flocking.localization import (
+    Layout,
+    LocalizationError,
+    RangingModel,
+    estimate,
+    simulate_ranges,
+)
+
+FloatArray = NDArray[np.float64]
+
+
+@dataclass
+class Localizer:
+    """Estimated positions of n vehicles from WSN ranges.
+
+    Attributes
+    ----------
+    layout : Layout
+        Reference nodes and their noise ``sigma`` [m].
+    method : str
+        Estimator, one of :data:`flocking.localization.METHODS`.
+    rate : float, [Hz]
+        Updates per second.
+    rng : numpy.random.Generator
+    model : RangingModel
+    """
+
+    layout: Layout
+    method: str
+    rate: float
+    rng: np.random.Generator
+    model: RangingModel = field(default_factory=RangingModel)
+    estimate_q: FloatArray | None = None
+    next_update: float = 0.0
+    updates: int = 0
+
+    def observe(self, t: float, q_true: FloatArray) -> FloatArray:
+        """The estimate valid at time ``t`` [s] for vehicles at ``q_true`` (n, 3) [m]."""
+        if self.estimate_q is None or t >= self.next_update - 1e-12:
+            self.estimate_q = self._estimate(q_true)
+            self.next_update = t + 1.0 / self.rate
+            self.updates += 1
+        return self.estimate_q
+
+    def _estimate(self, q_true: FloatArray) -> FloatArray:
+        anchors, sigmas = self.layout.anchors, self.layout.sigmas
+        ranges = simulate_ranges(q_true, anchors, sigmas, self.model, self.rng).ranges
+        out = np.empty_like(q_true) if self.estimate_q is None else self.estimate_q.copy()
+        for i in range(len(q_true)):  # 6 vehicles at 10 Hz: the estimators solve one at a time
+            try:
+                position = estimate(self.method, anchors, ranges[i], sigmas).position
+            except LocalizationError:
+                position = np.full(3, np.nan)
+            if np.all(np.isfinite(position)):
+                out[i] = position
+            elif self.estimate_q is None:
+                out[i] = q_true[i] + np.nan  # no estimate yet: the mission sees the vehicle lost
+        return out

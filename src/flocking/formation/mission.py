@@ -1,0 +1,162 @@
+"""The formation mission of the paper's Sec. 5.3, written once against the :class:`Fleet`
+protocol, so that simulation and flight run the same code.
+
+The steps, as the paper gives them: all vehicles hover; the station reads their positions (WSN
+estimates); it chooses the slots (the paper's front-then-layers rule, or an optimal assignment);
+it sends each vehicle its destination, and each flies there by the guidance law; the formation
+is held; then (optionally) every vehicle lands.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+from numpy.typing import NDArray
+
+from flocking.formation.assignment import Assignment, assign
+from flocking.formation.capt import plan_capt
+from flocking.formation.fleet import Fleet
+from flocking.formation.guidance import CaptGuidance, Guidance, LawGuidance, formation_law
+from flocking.formation.slots import lattice_report
+from flocking.obstacles import Obstacles
+
+FloatArray = NDArray[np.float64]
+
+
+@dataclass(frozen=True)
+class MissionPlan:
+    """Everything the mission needs besides the fleet.
+
+    Attributes
+    ----------
+    slots : (n, 3) ndarray, [m]
+        World-frame slots (room ENU).
+    layers : (n,) ndarray of int
+        Layer of each slot (0 = front), for the paper's assignment rule.
+    assignment : {"paper", "sum", "sumsq", "bottleneck"}
+    guidance : {"fmoa", "olfati-saber", "direct", "capt"}
+    law_params : dict
+        Overrides of the law's parameters (``c1_gamma``, ``r_safe``, ...).
+    guidance_hz : float, [Hz]
+    obstacles : Obstacles
+        3D spheres.
+    max_speed : float, [m/s]
+        Cap on commanded speeds (and CAPT's cruise speed).
+    max_accel : float, [m/s^2]
+        CAPT's acceleration bound.
+    duration : float, [s]
+        Time from the assignment to the end of the mission (transit and hold).
+    tolerance : float, [m]
+        Formation RMS under which the formation counts as reached.
+    hold : float, [s]
+        With ``stop_when_held``: how long the formation must stay reached before the mission
+        ends early.
+    stop_when_held : bool
+    takeoff_altitude : (n,) ndarray or None, [m]
+        Climb to these altitudes first (a fleet already hovering does nothing).
+    land : bool
+        Land every vehicle at the end.
+    """
+
+    slots: FloatArray
+    layers: NDArray[np.intp]
+    assignment: str = "paper"
+    guidance: str = "fmoa"
+    law_params: dict = field(default_factory=dict)
+    guidance_hz: float = 50.0
+    obstacles: Obstacles = field(default_factory=lambda: Obstacles.none(3))
+    max_speed: float = 2.0
+    max_accel: float = 2.0
+    duration: float = 40.0
+    tolerance: float = 0.1
+    hold: float = 5.0
+    stop_when_held: bool = False
+    takeoff_altitude: FloatArray | None = None
+    land: bool = False
+
+
+@dataclass(frozen=True)
+class MissionLog:
+    """What the mission saw and decided, at the guidance rate.
+
+    Attributes
+    ----------
+    t : (K,) ndarray, [s]
+    q : (K, n, 3) ndarray, [m]
+        Observed positions (WSN estimates when localization is on).
+    goals : (n, 3) ndarray, [m]
+        Each vehicle's slot.
+    labels : (K, n) ndarray of int8 or None
+        The law's labels (FMOA's cases) at each guidance step.
+    assignment : Assignment
+    t_start : float, [s]
+        When the slots were assigned and the transit began.
+    t_reached : float or None, [s]
+        First time the observed formation RMS fell below ``tolerance``.
+    """
+
+    t: FloatArray
+    q: FloatArray
+    goals: FloatArray
+    labels: NDArray[np.int8] | None
+    assignment: Assignment
+    t_start: float
+    t_reached: float | None
+
+
+def make_guidance(plan: MissionPlan, q0: FloatArray, t0: float) -> tuple[Guidance, Assignment]:
+    """The guidance of ``plan`` for vehicles observed at ``q0`` (n, 3) [m] at ``t0`` [s]."""
+    if plan.guidance == "capt":
+        capt = plan_capt(
+            q0, plan.slots, plan.max_speed, plan.max_accel, t0=t0, objective=_capt_objective(plan)
+        )
+        return CaptGuidance(capt), capt.assignment
+    chosen = assign(q0, plan.slots, plan.assignment, plan.layers)
+    report = lattice_report(plan.slots)
+    law = formation_law(plan.guidance, report.spacing, report.is_lattice, plan.law_params)
+    goals = chosen.goals(plan.slots)
+    return LawGuidance(law, goals, plan.obstacles, 1.0 / plan.guidance_hz, plan.max_speed), chosen
+
+
+def _capt_objective(plan: MissionPlan) -> str:
+    # CAPT's guarantee holds for the sum of squares; the paper rule has no CAPT form
+    return "sumsq" if plan.assignment == "paper" else plan.assignment
+
+
+def formation_rms(q: FloatArray, goals: FloatArray) -> float:
+    """Root mean square distance of vehicles ``q`` (n, 3) from their slots, [m]."""
+    return float(np.sqrt(np.mean(np.sum((q - goals) ** 2, axis=1))))
+
+
+def fly_formation(fleet: Fleet, plan: MissionPlan) -> MissionLog:
+    """Fly ``plan`` with ``fleet``: hover or take off, assign, transit, hold, land."""
+    if plan.takeoff_altitude is not None:
+        fleet.takeoff(plan.takeoff_altitude)
+    obs = fleet.observe()
+    guidance, chosen = make_guidance(plan, obs.q, obs.t)
+    goals = chosen.goals(plan.slots)
+    dt = 1.0 / plan.guidance_hz
+    t_start = obs.t
+    steps = int(round(plan.duration * plan.guidance_hz))
+    ts, qs, labels = [], [], []
+    t_reached = None
+    for _ in range(steps):
+        obs = fleet.observe()
+        setpoint, lab = guidance.setpoints(obs.t, obs.q, obs.p)
+        fleet.command(setpoint)
+        ts.append(obs.t)
+        qs.append(obs.q)
+        labels.append(lab)
+        reached = formation_rms(obs.q, goals) < plan.tolerance
+        if reached and t_reached is None:
+            t_reached = obs.t
+        if not reached and plan.stop_when_held:
+            t_reached = None
+        if plan.stop_when_held and t_reached is not None and obs.t - t_reached >= plan.hold:
+            break
+        fleet.wait(dt)
+    if plan.land:
+        fleet.land()
+    lab_arr = None if labels[0] is None else np.stack(labels).astype(np.int8)
+    return MissionLog(np.array(ts), np.stack(qs), goals, lab_arr, chosen, t_start, t_reached)

@@ -1,0 +1,135 @@
+"""Simulated vehicles for the formation mission: quadrotors under their cascade, on a simulated
+clock, with WSN positions in the loop, and a truthful record of the flight.
+
+The mission only sees :meth:`SimFleet.observe`: WSN estimates of the positions when a
+:class:`~flocking.formation.localizer.Localizer` is given, and the velocities the vehicles'
+own estimators report (the true velocity plus ``velocity_noise``). The vehicles fly on their
+estimate too: a position target ``x`` handed to a vehicle whose estimate is off by ``e`` brings
+its true position to ``x - e`` (the cascade of :mod:`flocking.quad` reads the true state, so the
+target is shifted by ``-e`` before it is handed over). The metrics are computed on the truth,
+which :class:`FlightRecord` keeps at ``monitor_hz``, together with the estimates.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+from numpy.typing import NDArray
+
+from flocking.formation.fleet import Observation
+from flocking.formation.localizer import Localizer
+from flocking.quad.fleet import FleetState, QuadFleet
+from flocking.quad.setpoint import Setpoint
+
+FloatArray = NDArray[np.float64]
+
+
+@dataclass
+class FlightRecord:
+    """Frames of a simulated flight at the monitor rate (lists; stacked by :meth:`arrays`)."""
+
+    t: list[float] = field(default_factory=list)
+    q: list[FloatArray] = field(default_factory=list)
+    p: list[FloatArray] = field(default_factory=list)
+    q_est: list[FloatArray] = field(default_factory=list)
+    att: list[FloatArray] = field(default_factory=list)
+    rotor: list[FloatArray] = field(default_factory=list)
+
+    def append(self, state: FleetState, q_est: FloatArray) -> None:
+        self.t.append(state.t)
+        self.q.append(np.array(state.q))
+        self.p.append(np.array(state.p))
+        self.q_est.append(np.array(q_est))
+        self.att.append(np.array(state.att))
+        self.rotor.append(np.array(state.rotor))
+
+    def arrays(self) -> dict[str, np.ndarray]:
+        """``t`` (T,), ``q``, ``p``, ``q_est`` (T, n, 3), ``att`` (T, n, 4), ``rotor`` (T, n, 4)."""
+        return {k: np.array(v) for k, v in vars(self).items()}
+
+
+class SimFleet:
+    """n simulated quadrotors the mission flies.
+
+    Parameters
+    ----------
+    quads : QuadFleet
+    initial : FleetState
+        Vehicles hovering at their starts.
+    localizer : Localizer or None
+        WSN position estimates; None: the mission sees the true positions.
+    velocity_noise : float, [m/s]
+        Standard deviation of the reported velocity's noise, per axis.
+    rng : numpy.random.Generator
+    monitor_hz : int
+        Rate of the flight record (and of the safety counts made from it); divides the
+        physics rate.
+    """
+
+    def __init__(
+        self,
+        quads: QuadFleet,
+        initial: FleetState,
+        localizer: Localizer | None,
+        velocity_noise: float,
+        rng: np.random.Generator,
+        monitor_hz: int = 50,
+    ) -> None:
+        self.quads = quads
+        self.state = initial
+        self.localizer = localizer
+        self.velocity_noise = float(velocity_noise)
+        self.rng = rng
+        self.monitor_dt = 1.0 / monitor_hz
+        self.setpoint = Setpoint(position=np.array(initial.q))
+        self.record = FlightRecord()
+        self.record.append(self.state, self._estimate())
+
+    @property
+    def n(self) -> int:
+        return self.state.n
+
+    def _estimate(self) -> FloatArray:
+        if self.localizer is None:
+            return np.array(self.state.q)
+        return self.localizer.observe(self.state.t, self.state.q)
+
+    def observe(self) -> Observation:
+        q = self._estimate()
+        p = np.array(self.state.p)
+        if self.velocity_noise:
+            p = p + self.rng.normal(0.0, self.velocity_noise, size=p.shape)
+        return Observation(self.state.t, q, p, np.all(np.isfinite(q), axis=1))
+
+    def command(self, setpoint: Setpoint) -> None:
+        if setpoint.position is not None and self.localizer is not None:
+            # the vehicle flies on its estimate: its true position goes to target - error
+            error = self._estimate() - self.state.q
+            setpoint = Setpoint(
+                position=setpoint.position - np.nan_to_num(error),
+                velocity=setpoint.velocity,
+                acceleration=setpoint.acceleration,
+                yaw=setpoint.yaw,
+            )
+        self.setpoint = setpoint
+
+    def wait(self, duration: float) -> None:
+        end = self.state.t + duration
+        while self.state.t < end - 1e-9:
+            chunk = min(self.monitor_dt, end - self.state.t)
+            self.state = self.quads.advance(self.state, self.setpoint, chunk)
+            self.record.append(self.state, self._estimate())
+
+    def takeoff(self, altitude: FloatArray) -> None:
+        """The simulated vehicles start hovering: climb (or descend) to ``altitude`` (n,) [m]."""
+        target = np.array(self.state.q)
+        target[:, 2] = altitude
+        self.command(Setpoint(position=target))
+        self.wait(5.0)
+
+    def land(self) -> None:
+        target = np.array(self.state.q)
+        target[:, 2] = 0.0
+        self.command(Setpoint(position=target, velocity=np.zeros_like(target)))
+        self.wait(8.0)
