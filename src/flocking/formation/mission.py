@@ -45,6 +45,8 @@ class MissionPlan:
         Cap on commanded speeds (and CAPT's cruise speed).
     max_accel : float, [m/s^2]
         CAPT's acceleration bound.
+    leash : float, [m]
+        How far a law's reference may run ahead of its vehicle (see :class:`LawGuidance`).
     duration : float, [s]
         Time from the assignment to the end of the mission (transit and hold).
     tolerance : float, [m]
@@ -68,6 +70,7 @@ class MissionPlan:
     obstacles: Obstacles = field(default_factory=lambda: Obstacles.none(3))
     max_speed: float = 2.0
     max_accel: float = 2.0
+    leash: float = 0.5
     duration: float = 40.0
     tolerance: float = 0.1
     hold: float = 5.0
@@ -116,7 +119,10 @@ def make_guidance(plan: MissionPlan, q0: FloatArray, t0: float) -> tuple[Guidanc
     report = lattice_report(plan.slots)
     law = formation_law(plan.guidance, report.spacing, report.is_lattice, plan.law_params)
     goals = chosen.goals(plan.slots)
-    return LawGuidance(law, goals, plan.obstacles, 1.0 / plan.guidance_hz, plan.max_speed), chosen
+    guidance = LawGuidance(
+        law, goals, plan.obstacles, 1.0 / plan.guidance_hz, plan.max_speed, plan.leash
+    )
+    return guidance, chosen
 
 
 def _capt_objective(plan: MissionPlan) -> str:

@@ -1,0 +1,143 @@
+"""Fly a formation scenario in simulation and measure it: the result every front end consumes."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from flocking.formation.localizer import Localizer
+from flocking.formation.metrics import flight_metrics
+from flocking.formation.mission import MissionLog, MissionPlan, fly_formation
+from flocking.formation.scenario import FormationScenario
+from flocking.formation.sim_fleet import SimFleet
+from flocking.localization import builtin_layout
+from flocking.obstacles import Obstacles
+from flocking.quad.fleet import LoopRates, QuadFleet
+from flocking.quad.params import preset
+from flocking.scenarios.placement import PlacementError, place_agents
+from flocking.scenarios.schema import AgentsSpec, ScenarioError
+from flocking.trajectory import Trajectory
+
+
+@dataclass(frozen=True)
+class FormationResult:
+    """A formation scenario, what the mission saw, the flight's truth and its metrics."""
+
+    scenario: FormationScenario
+    plan: MissionPlan
+    log: MissionLog
+    trajectory: Trajectory
+    metrics: dict[str, Any]
+
+
+def law_defaults(diameter: float) -> dict[str, float]:
+    """Obstacle distances at a vehicle's scale: the beta term's desired distance ``d'`` and
+    FMOA's margin ``r_safe`` are the body radius plus 0.2 m (the flocking defaults, ``0.6 d``
+    and 2 m, would hold a vehicle off a slot near an obstacle)."""
+    margin = 0.5 * diameter + 0.2
+    return {"d_prime": margin, "r_safe": margin}
+
+
+def mission_plan(scenario: FormationScenario) -> MissionPlan:
+    """The :class:`MissionPlan` of ``scenario`` (shared by simulation and the ground station)."""
+    spec = scenario.formation.spec(scenario.vehicles.count)
+    g = scenario.guidance
+    params = {**law_defaults(preset(scenario.vehicles.preset).diameter), **g.params}
+    obstacles = Obstacles.from_lists(3, [(list(c), r) for c, r in scenario.spheres])
+    return MissionPlan(
+        slots=spec.slots(),
+        layers=spec.layers(),
+        assignment=scenario.assignment,
+        guidance=g.law,
+        law_params=params,
+        guidance_hz=g.rate,
+        obstacles=obstacles,
+        max_speed=g.max_speed,
+        max_accel=g.max_accel,
+        duration=scenario.simulation.duration,
+        tolerance=scenario.simulation.tolerance,
+        leash=g.leash,
+    )
+
+
+def start_positions(scenario: FormationScenario, rng: np.random.Generator) -> np.ndarray:
+    """Hover positions (n, 3) [m], uniform in the start region at the minimum separation."""
+    v = scenario.vehicles
+    spec = AgentsSpec(
+        count=v.count, region=v.region, min_separation=v.min_separation, velocity=(0.0,) * 3
+    )
+    try:
+        q, _ = place_agents(spec, rng)
+    except PlacementError as exc:
+        raise ScenarioError(f"{scenario.name}: vehicles: {exc}") from None
+    return q
+
+
+def run_formation(scenario: FormationScenario) -> FormationResult:
+    """Fly ``scenario`` with simulated quadrotors.
+
+    The starts, the ranging noise and the velocity noise come from one
+    ``numpy.random.Generator`` seeded with ``scenario.seed``: the same seed gives the same flight
+    for every guidance law.
+    """
+    rng = np.random.default_rng(scenario.seed)
+    starts = start_positions(scenario, rng)
+    params = preset(scenario.vehicles.preset)
+    sim = scenario.simulation
+    quads = QuadFleet(params, rates=_rates(sim.physics_hz))
+    loc = scenario.localization
+    localizer = None
+    if loc.enabled:
+        layout = builtin_layout(loc.layout).with_sigma(loc.sigma)
+        localizer = Localizer(layout, loc.estimator, loc.rate, rng)
+    fleet = SimFleet(
+        quads, quads.hover(starts), localizer, scenario.vehicles.velocity_noise, rng, sim.monitor_hz
+    )
+    plan = mission_plan(scenario)
+    log = fly_formation(fleet, plan)
+    rec = fleet.record.arrays()
+    metrics = flight_metrics(
+        rec["t"], rec["q"], rec["p"], rec["att"], log.goals, plan.obstacles, params.diameter,
+        plan.tolerance, rec["q_est"] if localizer is not None else None,
+    )  # fmt: skip
+    metrics = {
+        "scenario": scenario.name,
+        "guidance": plan.guidance,
+        "seed": scenario.seed,
+        "preset": scenario.vehicles.preset,
+        "assignment_objective": log.assignment.objective,
+        "assignment_value": float(log.assignment.value),
+        "assignment_total_distance": float(log.assignment.total),
+        "time_reached_observed": log.t_reached,
+        "localization": loc.enabled,
+        **metrics,
+    }
+    return FormationResult(scenario, plan, log, _trajectory(rec, log, localizer), metrics)
+
+
+def _rates(physics_hz: int) -> LoopRates:
+    default = LoopRates()
+    if physics_hz == default.physics_hz:
+        return default
+    return LoopRates(physics_hz, default.rate_hz, default.attitude_hz, default.position_hz)
+
+
+def _trajectory(rec: dict, log: MissionLog, localizer: Localizer | None) -> Trajectory:
+    t, q, p = rec["t"], rec["q"], rec["p"]
+    step_len = np.linalg.norm(np.diff(q, axis=0), axis=2)
+    path = np.concatenate([np.zeros((1, q.shape[1])), np.cumsum(step_len, axis=0)])
+    channels = {
+        "goal_q": np.broadcast_to(log.goals, q.shape).copy(),
+        "att": rec["att"],
+        "rotor": rec["rotor"],
+    }
+    if localizer is not None:
+        channels["q_est"] = rec["q_est"]
+    return Trajectory(
+        t=t, q=q, p=p, path=path, labels=None, target_q=None, target_p=None,
+        stop_reason="duration", dt=float(t[1] - t[0]) if len(t) > 1 else 0.0,
+        min_clearance_steps=np.full(q.shape[1], np.inf), inside_steps=np.zeros(q.shape[1], int),
+        channels=channels,
+    )  # fmt: skip

@@ -1,0 +1,270 @@
+"""Formation scenarios: the TOML format of ``flocking formation``, validated and fully resolved.
+
+Every field has its default filled in, so that writing a scenario back out and reading it again
+gives the same flight. Lengths in metres, angles in degrees in the file (radians inside), rates in
+hertz. Bad input raises :class:`~flocking.scenarios.ScenarioError` with one line naming the
+source, the key and the problem, as flocking scenarios do.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import asdict, dataclass, field, fields
+from typing import Any
+
+import numpy as np
+
+from flocking.formation.errors import FormationError
+from flocking.formation.guidance import LAWS
+from flocking.formation.slots import TABLES, FormationSpec
+from flocking.localization import METHODS
+from flocking.quad.params import PRESETS
+from flocking.scenarios.schema import ScenarioError, _Reader
+
+OBJECTIVES = ("paper", "sum", "sumsq", "bottleneck")
+ROOM_LAYOUTS = ("paper-room", "box")  # the 3D layouts of flocking.localization
+TOP_KEYS = {
+    "name", "description", "seed", "formation", "vehicles", "guidance", "assignment",
+    "localization", "obstacles", "simulation",
+}  # fmt: skip
+
+
+@dataclass(frozen=True)
+class FormationTable:
+    """``[formation]``: the slot table and where it is placed (see :class:`FormationSpec`)."""
+
+    table: str = "paper"
+    L: float = 2.0
+    beta_deg: float = 30.0
+    H0: float = 2.0
+    H: float = 0.5
+    L1: float = 2.0
+    L2: float = 4.0 * math.tan(math.radians(30.0))
+    centre: tuple[float, float, float] = (5.0, 4.0, 0.0)
+    heading_deg: float = 90.0
+
+    def spec(self, count: int) -> FormationSpec:
+        return FormationSpec(
+            table=self.table, L=self.L, beta=math.radians(self.beta_deg), H0=self.H0, H=self.H,
+            L1=self.L1, L2=self.L2, centre=self.centre, heading=math.radians(self.heading_deg),
+            count=count,
+        )  # fmt: skip
+
+
+@dataclass(frozen=True)
+class VehiclesTable:
+    """``[vehicles]``: how many, which airframe, where they hover at the start."""
+
+    count: int = 6
+    preset: str = "iris"
+    region: tuple[tuple[float, ...], tuple[float, ...]] = ((1.0, 0.0, 1.0), (9.0, 8.0, 3.0))
+    min_separation: float = 1.5
+    velocity_noise: float = 0.0
+
+
+@dataclass(frozen=True)
+class GuidanceTable:
+    """``[guidance]``: the law that flies the vehicles to their slots."""
+
+    law: str = "fmoa"
+    rate: float = 50.0
+    max_speed: float = 2.0
+    max_accel: float = 2.0
+    leash: float = 0.5
+    params: dict[str, float] = field(default_factory=dict)
+
+
+@dataclass(frozen=True)
+class LocalizationTable:
+    """``[localization]``: WSN positions in the loop."""
+
+    enabled: bool = False
+    layout: str = "paper-room"
+    estimator: str = "nls"
+    sigma: float = 0.1
+    rate: float = 10.0
+
+
+@dataclass(frozen=True)
+class SimulationTable:
+    """``[simulation]``: rates and the mission's length."""
+
+    duration: float = 30.0
+    physics_hz: int = 1000
+    monitor_hz: int = 50
+    tolerance: float = 0.1
+
+
+@dataclass(frozen=True)
+class FormationScenario:
+    """A complete, resolved formation scenario."""
+
+    name: str
+    description: str
+    seed: int
+    formation: FormationTable
+    vehicles: VehiclesTable
+    guidance: GuidanceTable
+    assignment: str
+    localization: LocalizationTable
+    spheres: tuple[tuple[tuple[float, float, float], float], ...]
+    simulation: SimulationTable
+
+    def to_dict(self) -> dict[str, Any]:
+        """The TOML-shaped dictionary (every default present)."""
+        return {
+            "name": self.name,
+            "description": self.description,
+            "seed": self.seed,
+            "formation": _lists(asdict(self.formation)),
+            "vehicles": _lists(asdict(self.vehicles)),
+            "guidance": _lists(asdict(self.guidance)),
+            "assignment": {"objective": self.assignment},
+            "localization": asdict(self.localization),
+            "obstacles": {"spheres": [{"center": list(c), "radius": r} for c, r in self.spheres]},
+            "simulation": asdict(self.simulation),
+        }
+
+
+def _lists(x: Any) -> Any:
+    if isinstance(x, dict):
+        return {k: _lists(v) for k, v in x.items()}
+    if isinstance(x, (tuple, list)):
+        return [_lists(v) for v in x]
+    return x
+
+
+def _numbers(rd: _Reader, d: dict, cls: type, prefix: str, skip: set[str]) -> dict[str, Any]:
+    default = cls()
+    out = {}
+    for f in fields(cls):
+        if f.name in skip:
+            continue
+        v = getattr(default, f.name)
+        if isinstance(v, bool):
+            out[f.name] = rd.boolean(d, f.name, f"{prefix}.{f.name}", v)
+        elif isinstance(v, int):
+            out[f.name] = rd.integer(d, f.name, f"{prefix}.{f.name}", v, minimum=1)
+        elif isinstance(v, float):
+            out[f.name] = rd.number(d, f.name, f"{prefix}.{f.name}", v)
+    return out
+
+
+def formation_from_dict(d: dict[str, Any], source: str) -> FormationScenario:
+    """Validate a TOML dictionary and return the resolved :class:`FormationScenario`."""
+    rd = _Reader(source)
+    rd.table(d, "", TOP_KEYS)
+    name = rd.string(d, "name", "name", "unnamed")
+    description = rd.string(d, "description", "description", "")
+    seed = rd.integer(d, "seed", "seed", 0, minimum=0)
+
+    f = rd.table(d.get("formation", {}), "formation", {x.name for x in fields(FormationTable)})
+    ft = FormationTable(
+        table=rd.string(f, "table", "formation.table", "paper", choices=TABLES),
+        centre=rd.vector(f, "centre", "formation.centre", 3, FormationTable.centre),
+        **_numbers(rd, f, FormationTable, "formation", {"table", "centre"}),
+    )
+
+    v = rd.table(d.get("vehicles", {}), "vehicles", {x.name for x in fields(VehiclesTable)})
+    vd = VehiclesTable()
+    region = v.get("region", [list(vd.region[0]), list(vd.region[1])])
+    if not isinstance(region, list) or len(region) != 2:
+        raise rd.fail(
+            "vehicles.region", f"must be [[lower corner], [upper corner]], got {region!r}"
+        )
+    lo = rd.vector({"v": region[0]}, "v", "vehicles.region[0]", 3)
+    hi = rd.vector({"v": region[1]}, "v", "vehicles.region[1]", 3)
+    if any(h <= lo_ for lo_, h in zip(lo, hi, strict=True)):
+        raise rd.fail("vehicles.region", f"upper corner {list(hi)} must exceed lower {list(lo)}")
+    if lo[2] <= 0:
+        raise rd.fail(
+            "vehicles.region", "vehicles start hovering: the lower corner's z must be > 0"
+        )
+    vt = VehiclesTable(
+        count=rd.integer(v, "count", "vehicles.count", vd.count, minimum=1),
+        preset=rd.string(v, "preset", "vehicles.preset", vd.preset, choices=tuple(PRESETS)),
+        region=(lo, hi),
+        min_separation=rd.number(
+            v, "min_separation", "vehicles.min_separation", vd.min_separation, nonneg=True
+        ),
+        velocity_noise=rd.number(
+            v, "velocity_noise", "vehicles.velocity_noise", vd.velocity_noise, nonneg=True
+        ),
+    )
+
+    g = rd.table(d.get("guidance", {}), "guidance", {x.name for x in fields(GuidanceTable)})
+    gd = GuidanceTable()
+    params = rd.table(g.get("params", {}), "guidance.params", _law_param_names())
+    gt = GuidanceTable(
+        law=rd.string(g, "law", "guidance.law", gd.law, choices=LAWS),
+        rate=rd.number(g, "rate", "guidance.rate", gd.rate, positive=True),
+        max_speed=rd.number(g, "max_speed", "guidance.max_speed", gd.max_speed, positive=True),
+        max_accel=rd.number(g, "max_accel", "guidance.max_accel", gd.max_accel, positive=True),
+        leash=rd.number(g, "leash", "guidance.leash", gd.leash, positive=True),
+        params={k: rd.number(params, k, f"guidance.params.{k}") for k in params},
+    )
+
+    a = rd.table(d.get("assignment", {}), "assignment", {"objective"})
+    objective = rd.string(a, "objective", "assignment.objective", "paper", choices=OBJECTIVES)
+
+    lo_ = rd.table(
+        d.get("localization", {}), "localization", {x.name for x in fields(LocalizationTable)}
+    )
+    ld = LocalizationTable()
+    lt = LocalizationTable(
+        enabled=rd.boolean(lo_, "enabled", "localization.enabled", ld.enabled),
+        layout=rd.string(lo_, "layout", "localization.layout", ld.layout, choices=ROOM_LAYOUTS),
+        estimator=rd.string(
+            lo_, "estimator", "localization.estimator", ld.estimator, choices=tuple(METHODS)
+        ),
+        sigma=rd.number(lo_, "sigma", "localization.sigma", ld.sigma, positive=True),
+        rate=rd.number(lo_, "rate", "localization.rate", ld.rate, positive=True),
+    )
+
+    o = rd.table(d.get("obstacles", {}), "obstacles", {"spheres"})
+    spheres = []
+    raw = o.get("spheres", [])
+    if not isinstance(raw, list) or not all(isinstance(x, dict) for x in raw):
+        raise rd.fail("obstacles.spheres", "must be an array of tables ([[obstacles.spheres]])")
+    for k, s in enumerate(raw):
+        path = f"obstacles.spheres[{k}]"
+        rd.table(s, path, {"center", "radius"})
+        spheres.append(
+            (rd.vector(s, "center", f"{path}.center", 3),
+             rd.number(s, "radius", f"{path}.radius", positive=True))
+        )  # fmt: skip
+
+    s = rd.table(d.get("simulation", {}), "simulation", {x.name for x in fields(SimulationTable)})
+    sd = SimulationTable()
+    st = SimulationTable(
+        duration=rd.number(s, "duration", "simulation.duration", sd.duration, positive=True),
+        physics_hz=rd.integer(s, "physics_hz", "simulation.physics_hz", sd.physics_hz, minimum=1),
+        monitor_hz=rd.integer(s, "monitor_hz", "simulation.monitor_hz", sd.monitor_hz, minimum=1),
+        tolerance=rd.number(s, "tolerance", "simulation.tolerance", sd.tolerance, positive=True),
+    )
+    if st.physics_hz % st.monitor_hz:
+        raise rd.fail("simulation.monitor_hz", f"must divide physics_hz = {st.physics_hz}")
+    if st.duration * gt.rate < 1:
+        raise rd.fail("simulation.duration", f"shorter than one guidance step 1/{gt.rate:g} s")
+
+    scenario = FormationScenario(
+        name, description, seed, ft, vt, gt, objective, lt, tuple(spheres), st
+    )
+    try:
+        slots = scenario.formation.spec(vt.count).slots()
+    except FormationError as exc:
+        raise ScenarioError(f"{source}: formation.{exc}") from None
+    for k, (c, r) in enumerate(scenario.spheres):
+        gap = np.linalg.norm(slots - np.asarray(c), axis=1) - r
+        if gap.min() < 0:
+            raise rd.fail(
+                f"obstacles.spheres[{k}]",
+                f"slot {int(gap.argmin())} is inside it: the formation could never be reached",
+            )
+    return scenario
+
+
+def _law_param_names() -> set[str]:
+    from flocking.algorithms import all_param_names
+
+    return all_param_names()
