@@ -344,6 +344,9 @@ def build_parser() -> argparse.ArgumentParser:
         localization_cli = None
     if localization_cli is not None and hasattr(localization_cli, "add_parser"):
         localization_cli.add_parser(sub)
+    from flocking.formation import cli as formation_cli
+
+    formation_cli.add_parser(sub)
     return parser
 
 

@@ -25,7 +25,7 @@ Laws (``[guidance] law``):
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, fields
 from typing import Protocol
 
 import numpy as np
@@ -153,11 +153,13 @@ def formation_law(
     """
     values = {"d": spacing, "r": 1.2 * spacing if lattice else spacing}
     values.update(overrides or {})
-    if name == "fmoa":
-        return FMOA(FMOAParams(**values))
-    if name == "olfati-saber":
-        return OlfatiSaber(OlfatiSaberParams(**values))
+    if name not in ("fmoa", "olfati-saber", "direct"):
+        raise ValueError(f"unknown guidance law {name!r}; choose from {', '.join(LAWS)}")
+    cls = FMOAParams if name == "fmoa" else OlfatiSaberParams
+    own = {f.name for f in fields(cls)}
+    # parameters of the other laws (FMOA's r_safe for olfati-saber) do not apply
+    values = {k: v for k, v in values.items() if k in own}
     if name == "direct":
         values.update(c1_alpha=0.0, c2_alpha=0.0)
         return OlfatiSaber(OlfatiSaberParams(**values), obstacle_term=False)
-    raise ValueError(f"unknown guidance law {name!r}; choose from {', '.join(LAWS)}")
+    return FMOA(FMOAParams(**values)) if name == "fmoa" else OlfatiSaber(cls(**values))

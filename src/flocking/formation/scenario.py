@@ -254,6 +254,15 @@ def formation_from_dict(d: dict[str, Any], source: str) -> FormationScenario:
         slots = scenario.formation.spec(vt.count).slots()
     except FormationError as exc:
         raise ScenarioError(f"{source}: formation.{exc}") from None
+    if gt.law != "capt":
+        from flocking.algorithms.params import ParameterError
+        from flocking.formation.guidance import formation_law
+        from flocking.formation.slots import nearest_spacing
+
+        try:
+            formation_law(gt.law, nearest_spacing(slots), True, gt.params)
+        except ParameterError as exc:
+            raise rd.fail("guidance.params", str(exc)) from None
     for k, (c, r) in enumerate(scenario.spheres):
         gap = np.linalg.norm(slots - np.asarray(c), axis=1) - r
         if gap.min() < 0:

@@ -1,0 +1,43 @@
+"""Formation run folders: the resolved scenario, the flight (truth, estimates, attitude, rotor
+speeds) as ``trajectory.npz``, ``metrics.json`` and the figure. Written atomically."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from flocking.formation.run import FormationResult
+from flocking.io import METRICS, SCENARIO, TRAJECTORY, _atomic, save_trajectory, write_json
+from flocking.scenarios.toml_io import dumps
+
+FIGURE = "flight.png"
+
+
+def save_formation_run(out: Path, result: FormationResult, figures: bool = True) -> list[Path]:
+    """Write ``result`` into ``out``; the written paths, figure last.
+
+    ``trajectory.npz`` holds ``t`` (T,), true ``q``, ``p`` (T, n, 3) at the monitor rate, and the
+    channels ``goal_q`` (T, n, 3), ``att`` (T, n, 4), ``rotor`` (T, n, 4) [rad/s] and, with
+    localization on, ``q_est`` (T, n, 3).
+    """
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    text = dumps(result.scenario.to_dict())
+    _atomic(out / SCENARIO, lambda p: p.write_text(text))
+    save_trajectory(result.trajectory, out / TRAJECTORY)
+    write_json(result.metrics, out / METRICS)
+    written = [out / SCENARIO, out / TRAJECTORY, out / METRICS]
+    if figures:
+        from flocking.formation.plots import flight_figure
+        from flocking.plots import save_figure
+
+        tr = result.trajectory
+        s = result.scenario
+        fig = flight_figure(
+            tr.t, tr.q, result.log.goals, result.plan.obstacles, result.plan.tolerance,
+            tr.channels.get("q_est"),
+            title=f"{s.name}: {s.guidance.law}, {s.vehicles.count} x {s.vehicles.preset}, "
+            f"seed {s.seed}",
+        )  # fmt: skip
+        save_figure(fig, out / FIGURE)
+        written.append(out / FIGURE)
+    return written
