@@ -179,6 +179,8 @@ class _CellGrid:
         offs = np.stack(
             np.meshgrid(*[np.arange(-reach, reach + 1)] * dim, indexing="ij"), axis=-1
         ).reshape(-1, dim)
+        # nearest cells first: most rejected candidates are rejected by the first few
+        offs = offs[np.argsort(np.sum(np.maximum(np.abs(offs) - 1, 0) ** 2, axis=1), kind="stable")]
         self.deltas = offs @ self.strides
 
     def cells(self, x: FloatArray) -> NDArray[np.int64]:
@@ -188,12 +190,16 @@ class _CellGrid:
 
     def free(self, x: FloatArray) -> NDArray[np.bool_]:
         """Whether each point ``x`` (k, dim) is at least ``sep`` from every stored point."""
-        c = self.cells(x)
-        ok = np.ones(len(x), dtype=bool)
+        alive = np.arange(len(x))  # not yet found near a stored point
+        c, y = self.cells(x), x
         sep2 = self.sep**2
         for dlt in self.deltas:
-            d = self.pos[c + dlt] - x
-            ok &= np.einsum("ij,ij->i", d, d) >= sep2
+            d = self.pos[c + dlt] - y
+            keep = np.einsum("ij,ij->i", d, d) >= sep2
+            if not keep.all():
+                alive, c, y = alive[keep], c[keep], y[keep]
+        ok = np.zeros(len(x), dtype=bool)
+        ok[alive] = True
         return ok
 
     def add(self, x: FloatArray) -> None:
@@ -207,9 +213,6 @@ class _CellGrid:
         if not self.order:
             return np.empty((0, self.lo.shape[0]))
         return self.pos[np.concatenate(self.order)]
-
-    def count(self) -> int:
-        return sum(len(c) for c in self.order)
 
 
 def _first_apart(x: FloatArray, sep: float) -> NDArray[np.bool_]:
@@ -233,7 +236,8 @@ def _sequential_fill(
 
     Candidates come in batches; one is kept if it is ``sep`` from every point kept so far and
     from every earlier free candidate of its batch. Gives up (None) after about ``40 n``
-    candidates, near the jamming density (about 0.55 of the area covered by the discs of
+    candidates, or sooner once the rate of the last batch could not reach ``n`` in them: near the
+    jamming density (about 0.55 of the area covered by the discs of
     diameter ``sep`` in 2D, 0.38 in 3D).
     """
     dim = lo.shape[0]
@@ -247,6 +251,8 @@ def _sequential_fill(
         x = x[_first_apart(x, sep)][: n - have]
         grid.add(x)
         have += len(x)
+        if have < n and len(x) * (budget - drawn) < (n - have) * k:
+            return None  # even at this batch's (falling) rate the budget would run out
     return grid.points() if have == n else None
 
 
@@ -338,7 +344,7 @@ def _spread_lattice(
     """
     extent = hi - lo
     spacing = sep * (1 + 1e-9)
-    options = [(s, b) for s, b in _lattices(lo.shape[0])]
+    options = _lattices(lo.shape[0])
     counts = [len(_lattice_points(s, b, spacing, extent)) for s, b in options]
     best = int(np.argmax(counts))
     if counts[best] < n:
