@@ -180,10 +180,37 @@ def test_advance_in_pieces_equals_one_call():
     assert piece.t == pytest.approx(0.3)
 
 
-def test_numpy_and_numba_fleets_agree():
+@pytest.mark.parametrize("params", [IRIS, CF2X], ids=["iris", "cf2x"])
+def test_numpy_and_numba_fleets_agree(params):
+    """The compiled inner loops (attitude, rate, mixer, physics) fly as the numpy references,
+    through saturation (a 2 m/s^2 climb feed-forward and a big tilt) and partial segments."""
     pytest.importorskip("numba")
-    sp = Setpoint(position=np.array([[1.0, 0.0, 0.5], [0.0, 1.0, 0.0]]))
-    a = QuadFleet(IRIS, backend="numpy")
-    b = QuadFleet(IRIS, backend="numba")
-    s = _mixed_fleet_state(a, 2)
-    np.testing.assert_allclose(a.advance(s, sp, 0.4).q, b.advance(s, sp, 0.4).q, atol=1e-9)
+    from flocking.quad.tuning import gains_for
+
+    gains = gains_for(params)
+    a = QuadFleet(params, gains, backend="numpy")
+    b = QuadFleet(params, gains, backend="numba")
+    s = _mixed_fleet_state(a, 3)
+    tilt = rotation.from_axis_angle(
+        np.array([[1.0, 0.0, 0.0], [1.0, 1.0, 0.0], [0, 1.0, 0]]), np.radians([40.0, -20.0, 10.0])
+    )
+    s = a.initial_state(
+        s.vehicles.replace(att=tilt, omega=[[1.0, 0, 0], [0, -1.0, 0.5], [0, 0, 2.0]])
+    )
+    sp = Setpoint(
+        position=np.array([[1.0, 0.0, 0.5], [0.0, 1.0, np.nan], [5.0, 5.0, 5.0]]),
+        acceleration=np.array([[0, 0, 0], [0, 0, 2.0], [0, 0, 0]]),
+        yaw=np.array([np.nan, 1.0, -2.0]),
+    )
+    sa, sb = s, s
+    saturated = False
+    for d in (0.013, 0.1, 0.4, 0.987):
+        sa, sb = a.advance(sa, sp, d), b.advance(sb, sp, d)
+        w = sa.control.w_cmd
+        saturated |= bool(np.any(w >= params.rotor_speed_max - 1e-9) or np.any(w <= 1e-9))
+    for name in ("q", "p", "att", "omega"):
+        np.testing.assert_allclose(getattr(sa, name), getattr(sb, name), rtol=0, atol=1e-8)
+    np.testing.assert_allclose(sa.rotor, sb.rotor, rtol=1e-9)
+    np.testing.assert_allclose(sa.control.rate.integral, sb.control.rate.integral, atol=1e-9)
+    np.testing.assert_allclose(sa.control.w_cmd, sb.control.w_cmd, rtol=1e-9)
+    assert saturated  # the mixer's limits were met on the way

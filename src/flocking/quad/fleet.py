@@ -30,7 +30,7 @@ from flocking.quad.position_control import (
     velocity_control,
     velocity_setpoint,
 )
-from flocking.quad.rate_control import RateLoopMemory, rate_control, rate_gains
+from flocking.quad.rate_control import I_FACTOR_RATE, RateLoopMemory, rate_control, rate_gains
 from flocking.quad.setpoint import Setpoint
 from flocking.quad.state import QuadState, hover_state
 
@@ -142,7 +142,8 @@ class QuadFleet:
     gains : CascadeGains
     rates : LoopRates
     backend : {"auto", "numpy", "numba"} or None
-        Physics integrator (:func:`flocking.quad.dynamics.integrate`).
+        ``"numba"`` runs everything between two position ticks (attitude, rate, mixer, physics)
+        in :mod:`flocking.quad.cascade_kernel`; ``"numpy"`` runs the numpy references.
     """
 
     def __init__(
@@ -160,6 +161,47 @@ class QuadFleet:
         self.backend = resolve_backend(backend)
         self._torque_unit = torque_unit(params)
         self._rate_table = rate_gains(gains)
+        self._kernel_args = None
+
+    def _run_compiled(self, x, w_cmd, att_sp, collective, rate_sp, rate_arrays, k0, k1) -> None:
+        """Ticks ``k0 .. k1 - 1`` (no position tick among them but ``k0``) in the numba kernel,
+        updating ``x``, ``w_cmd``, ``rate_sp`` and the rate-loop arrays in place."""
+        from flocking.quad.cascade_kernel import run_inner
+        from flocking.quad.physics_kernel import constants
+
+        g, p, rates = self.gains, self.params, self.rates
+        d_rate, d_att, _ = rates.divisors()
+        if self._kernel_args is None:
+            yaw_w = float(np.clip(g.mc_yaw_weight, 0.0, 1.0))
+            yaw_p = g.mc_yaw_p / yaw_w if yaw_w > 1e-4 else g.mc_yaw_p
+            rate_dt = d_rate * rates.dt
+            self._kernel_args = (
+                np.array([g.mc_roll_p, g.mc_pitch_p, yaw_p]),
+                yaw_w,
+                np.radians([g.mc_rollrate_max, g.mc_pitchrate_max, g.mc_yawrate_max]),
+                np.ascontiguousarray(self._rate_table),
+                rate_dt / (rate_dt + 1.0 / (2.0 * np.pi * g.imu_dgyro_cutoff)),
+                float(I_FACTOR_RATE),
+                np.ascontiguousarray(self._torque_unit),
+                np.ascontiguousarray(p.allocation_inverse),
+                p.rotor_thrust_min,
+                p.rotor_thrust_max,
+                *constants(p),
+            )
+        run_inner(
+            x,
+            w_cmd,
+            np.ascontiguousarray(att_sp),
+            np.ascontiguousarray(collective),
+            rate_sp,
+            *rate_arrays,
+            k0,
+            k1,
+            d_rate,
+            d_att,
+            rates.dt,
+            *self._kernel_args,
+        )
 
     def initial_state(self, vehicles: QuadState) -> FleetState:
         """Fresh controller memory for ``vehicles``: setpoints = the current attitude and rotor
@@ -198,6 +240,13 @@ class QuadFleet:
         rate_sp, w_cmd = mem.rate_sp, mem.w_cmd
         x = dynamics.pack(state.vehicles)
         k, k_end = state.tick, state.tick + steps
+        compiled = self.backend == "numba"
+        if compiled:  # the kernel updates these in place
+            w_cmd, rate_sp = np.array(w_cmd), np.array(rate_sp)
+            rate_arrays = [
+                np.array(a)
+                for a in (rate_mem.integral, rate_mem.last_rate, rate_mem.rate_derivative)
+            ]
         while k < k_end:
             if k % d_pos == 0:
                 v_sp, controlled = velocity_setpoint(self.gains, x[:, 0:3], pos_sp, vel_ff)
@@ -213,16 +262,29 @@ class QuadFleet:
                 )
                 yaw = np.where(np.isfinite(yaw_sp), yaw_sp, rotation.yaw_of(x[:, 6:10]))
                 att_sp, collective = attitude_setpoint(thrust, yaw)
-            if k % d_att == 0:
-                rate_sp = rate_setpoint(self.gains, x[:, 6:10], att_sp)
-            if k % d_rate == 0:
-                u, rate_mem = rate_control(
-                    self.gains, rate_mem, x[:, 10:13], rate_sp, d_rate * dt, self._rate_table
-                )
-                w_cmd = mix(self.params, collective, u * self._torque_unit)
-            nxt = min(k_end, (k // d_rate + 1) * d_rate)
-            x = dynamics.integrate(self.params, x, w_cmd, dt, nxt - k, self.backend)
-            k = nxt
+            seg_end = min(k_end, (k // d_pos + 1) * d_pos)
+            if compiled:
+                self._run_compiled(x, w_cmd, att_sp, collective, rate_sp, rate_arrays, k, seg_end)
+                k = seg_end
+                continue
+            while k < seg_end:
+                if k % d_att == 0:
+                    rate_sp = rate_setpoint(self.gains, x[:, 6:10], att_sp)
+                if k % d_rate == 0:
+                    u, rate_mem = rate_control(
+                        self.gains,
+                        rate_mem,
+                        x[:, 10:13],
+                        rate_sp,
+                        d_rate * dt,
+                        self._rate_table,
+                    )
+                    w_cmd = mix(self.params, collective, u * self._torque_unit)
+                nxt = min(seg_end, (k // d_rate + 1) * d_rate)
+                x = dynamics.integrate(self.params, x, w_cmd, dt, nxt - k, "numpy")
+                k = nxt
+        if compiled:
+            rate_mem = RateLoopMemory(*rate_arrays)
         vehicles = dynamics.unpack(x, k * dt)
         memory = ControllerMemory(vel_mem, rate_mem, att_sp, collective, rate_sp, w_cmd)
         return FleetState(vehicles, memory, k)

@@ -17,7 +17,7 @@ from flocking.quad.params import QuadParams
 
 @njit(**JIT)
 def _deriv(x, cmd, c, r, spin, jmat, jinv, out):
-    """``dx/dt`` of one vehicle (17,) into ``out``; constants ``c`` as packed by ``_constants``."""
+    """``dx/dt`` of one vehicle (17,) into ``out``; constants ``c`` as packed by ``constants``."""
     mass, g, kf, km, tau_up, tau_down, dxy, dz = c[0], c[1], c[2], c[3], c[4], c[5], c[6], c[7]
     vx, vy, vz = x[3], x[4], x[5]
     qw, qx, qy, qz = x[6], x[7], x[8], x[9]
@@ -86,6 +86,26 @@ def _deriv(x, cmd, c, r, spin, jmat, jinv, out):
 
 
 @njit(**JIT)
+def rk4_step_one(xa, ca, dt, c, r, spin, jmat, jinv, k1, k2, k3, k4, tmp):
+    """One RK4 step of one vehicle, ``xa`` (17,) updated in place; ``k1..tmp`` scratch (17,)."""
+    _deriv(xa, ca, c, r, spin, jmat, jinv, k1)
+    for k in range(17):
+        tmp[k] = xa[k] + 0.5 * dt * k1[k]
+    _deriv(tmp, ca, c, r, spin, jmat, jinv, k2)
+    for k in range(17):
+        tmp[k] = xa[k] + 0.5 * dt * k2[k]
+    _deriv(tmp, ca, c, r, spin, jmat, jinv, k3)
+    for k in range(17):
+        tmp[k] = xa[k] + dt * k3[k]
+    _deriv(tmp, ca, c, r, spin, jmat, jinv, k4)
+    for k in range(17):
+        xa[k] = xa[k] + (dt / 6.0) * (k1[k] + 2.0 * k2[k] + 2.0 * k3[k] + k4[k])
+    nq = math.sqrt(xa[6] ** 2 + xa[7] ** 2 + xa[8] ** 2 + xa[9] ** 2)
+    for k in range(6, 10):
+        xa[k] /= nq
+
+
+@njit(**JIT)
 def _integrate(x, cmd, dt, steps, c, r, spin, jmat, jinv):
     n = x.shape[0]
     out = x.copy()
@@ -95,29 +115,14 @@ def _integrate(x, cmd, dt, steps, c, r, spin, jmat, jinv):
     k4 = np.empty(17)
     tmp = np.empty(17)
     for a in range(n):
-        xa = out[a]
-        ca = cmd[a]
         for _ in range(steps):
-            _deriv(xa, ca, c, r, spin, jmat, jinv, k1)
-            for k in range(17):
-                tmp[k] = xa[k] + 0.5 * dt * k1[k]
-            _deriv(tmp, ca, c, r, spin, jmat, jinv, k2)
-            for k in range(17):
-                tmp[k] = xa[k] + 0.5 * dt * k2[k]
-            _deriv(tmp, ca, c, r, spin, jmat, jinv, k3)
-            for k in range(17):
-                tmp[k] = xa[k] + dt * k3[k]
-            _deriv(tmp, ca, c, r, spin, jmat, jinv, k4)
-            for k in range(17):
-                xa[k] = xa[k] + (dt / 6.0) * (k1[k] + 2.0 * k2[k] + 2.0 * k3[k] + k4[k])
-            nq = math.sqrt(xa[6] ** 2 + xa[7] ** 2 + xa[8] ** 2 + xa[9] ** 2)
-            for k in range(6, 10):
-                xa[k] /= nq
+            rk4_step_one(out[a], cmd[a], dt, c, r, spin, jmat, jinv, k1, k2, k3, k4, tmp)
     return out
 
 
 @lru_cache(maxsize=32)  # QuadParams hash by identity; the arrays are read-only
-def _constants(params: QuadParams):
+def constants(params: QuadParams):
+    """The kernels' constants of ``params``: (c, r, spin, J, J^-1) arrays."""
     c = np.array(
         [
             params.mass,
@@ -146,7 +151,7 @@ def integrate_numba(
     """``steps`` RK4 steps of ``dt`` [s]; ``x`` (n, 17), ``w_cmd`` (n, 4) already clipped."""
     x = np.ascontiguousarray(x, dtype=float)
     w_cmd = np.ascontiguousarray(w_cmd, dtype=float)
-    return _integrate(x, w_cmd, float(dt), int(steps), *_constants(params))
+    return _integrate(x, w_cmd, float(dt), int(steps), *constants(params))
 
 
-__all__ = ["integrate_numba"]
+__all__ = ["constants", "integrate_numba", "rk4_step_one"]
