@@ -12,6 +12,8 @@ $(PY):
 $(STAMP): $(PY) pyproject.toml
 	$(PY) -m pip install --quiet --upgrade pip
 	$(PY) -m pip install --quiet -e '.[dev,distributed,fast]'
+	# test oracle of flocking.quad's dynamics (needs only numpy/scipy, so no deps pulled)
+	$(PY) -m pip install --quiet --no-deps rotorpy==3.0.0
 	touch $(STAMP)
 
 demo: $(STAMP)
