@@ -39,16 +39,17 @@ def test_hover_is_an_equilibrium(name, positions, yaw):
     params = {"iris": IRIS, "cf2x": CF2X}[name]
     s0 = hover_state(params, np.array(positions), yaw)
     s1 = dynamics.advance_open_loop(params, s0, s0.rotor, 0.2, backend="numpy")
-    # the asymmetric Iris arms give a small hover torque: check the thrust balance in z
-    assert np.max(np.abs(s1.q[:, 2] - s0.q[:, 2])) < 1e-9
-    assert np.max(np.abs(s1.p[:, 2])) < 1e-9
+    # Iris's arms differ front/rear (0.22 / 0.20 m) but the torques still cancel at equal speeds
+    assert np.max(np.abs(s1.q - s0.q)) < 1e-9
+    assert np.max(np.abs(s1.p)) < 1e-9
+    assert np.max(np.abs(s1.att - s0.att)) < 1e-12
     x0 = dynamics.pack(s0)
     dx = dynamics.derivative(params, x0, x0[:, 13:17])
     assert np.max(np.abs(dx[:, 5])) < 1e-12  # vertical acceleration
 
 
-def test_symmetric_hover_stays_put_entirely():
-    params = CF2X  # symmetric arms: zero net torque at equal rotor speeds
+def test_hover_stays_put_for_two_seconds():
+    params = IRIS
     s0 = hover_state(params, [[1.0, 2.0, 3.0], [0.0, 0.0, 0.0]], [0.3, -1.0])
     s1 = dynamics.advance_open_loop(params, s0, s0.rotor, 2.0)
     assert np.max(np.abs(s1.q - s0.q)) < 1e-9

@@ -115,7 +115,7 @@ def derivative(params: QuadParams, x: np.ndarray, w_cmd: np.ndarray) -> np.ndarr
     dx[:, ATT] = 0.5 * rotation.multiply(att, np.concatenate([np.zeros((x.shape[0], 1)), omega], 1))
     j = params.inertia
     gyro = np.cross(omega, omega @ j.T)  # omega x J omega
-    dx[:, OMEGA] = np.linalg.solve(j, (moment - gyro).T).T
+    dx[:, OMEGA] = (moment - gyro) @ params.inertia_inverse.T
     tau = np.where(w_cmd > w, params.tau_up, params.tau_down)
     dx[:, ROTOR] = (w_cmd - w) / tau
     return dx

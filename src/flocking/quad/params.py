@@ -140,6 +140,13 @@ class QuadParams:
         return 2.0 * (arm + self.prop_radius)
 
     @cached_property
+    def inertia_inverse(self) -> np.ndarray:
+        """(3, 3) ``J^-1`` [1/(kg m^2)]."""
+        inv = np.linalg.inv(self.inertia)
+        inv.setflags(write=False)
+        return inv
+
+    @cached_property
     def allocation(self) -> np.ndarray:
         """(4, 4) matrix ``A`` with ``[T, tau_x, tau_y, tau_z] = A f``, f the rotor thrusts [N].
 
