@@ -42,9 +42,9 @@ def attitude_setpoint(thrust: np.ndarray, yaw: np.ndarray) -> tuple[np.ndarray, 
     collective = np.linalg.norm(thrust, axis=1)
     b3 = np.where(collective[:, None] > 1e-9, thrust / np.maximum(collective, 1e-12)[:, None], E_Z)
     c = np.stack([-np.sin(yaw), np.cos(yaw), np.zeros_like(yaw)], axis=1)
-    b1 = np.cross(c, b3)
+    b1 = rotation.cross(c, b3)
     b1 /= np.linalg.norm(b1, axis=1, keepdims=True)
-    b2 = np.cross(b3, b1)
+    b2 = rotation.cross(b3, b1)
     rot = np.stack([b1, b2, b3], axis=2)  # columns b1, b2, b3
     return rotation.from_matrix(rot), collective
 

@@ -83,10 +83,10 @@ def body_wrench(
     moment[:, 2] = -params.k_m * (w2 @ params.rotor_spin)
     if params.rotor_drag_xy or params.rotor_drag_z:
         drag = np.array([params.rotor_drag_xy, params.rotor_drag_xy, params.rotor_drag_z])
-        local = v_body[:, None, :] + np.cross(omega[:, None, :], r[None, :, :])  # (n, 4, 3)
+        local = v_body[:, None, :] + rotation.cross(omega[:, None, :], r[None, :, :])  # (n, 4, 3)
         h = -w[:, :, None] * local * drag  # H_i, (n, 4, 3)
         force += h.sum(axis=1)
-        moment += np.cross(r[None, :, :], h).sum(axis=1)
+        moment += rotation.cross(r[None, :, :], h).sum(axis=1)
     return force, moment
 
 
@@ -114,7 +114,7 @@ def derivative(params: QuadParams, x: np.ndarray, w_cmd: np.ndarray) -> np.ndarr
     dx[:, 5] -= params.gravity
     dx[:, ATT] = 0.5 * rotation.multiply(att, np.concatenate([np.zeros((x.shape[0], 1)), omega], 1))
     j = params.inertia
-    gyro = np.cross(omega, omega @ j.T)  # omega x J omega
+    gyro = rotation.cross(omega, omega @ j.T)  # omega x J omega
     dx[:, OMEGA] = (moment - gyro) @ params.inertia_inverse.T
     tau = np.where(w_cmd > w, params.tau_up, params.tau_down)
     dx[:, ROTOR] = (w_cmd - w) / tau

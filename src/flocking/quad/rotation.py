@@ -36,6 +36,13 @@ def multiply(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     )
 
 
+def cross(u: np.ndarray, v: np.ndarray) -> np.ndarray:
+    """``u x v`` over the last axis (..., 3), broadcasting; cheaper than ``np.cross``."""
+    ux, uy, uz = u[..., 0], u[..., 1], u[..., 2]
+    vx, vy, vz = v[..., 0], v[..., 1], v[..., 2]
+    return np.stack([uy * vz - uz * vy, uz * vx - ux * vz, ux * vy - uy * vx], axis=-1)
+
+
 def conjugate(a: np.ndarray) -> np.ndarray:
     """``(w, -x, -y, -z)``, the inverse of a unit quaternion; (..., 4)."""
     return a * np.array([1.0, -1.0, -1.0, -1.0])
@@ -149,14 +156,14 @@ def between(u: np.ndarray, v: np.ndarray) -> np.ndarray:
     ``q = normalize((1 + u.v, u x v))``; for (nearly) opposite vectors the half-turn about an
     axis perpendicular to ``u``.
     """
-    c = np.cross(u, v)
+    c = cross(u, v)
     d = np.sum(u * v, axis=-1)
     q = np.concatenate([(1.0 + d)[..., None], c], axis=-1)
     opposite = 1.0 + d < 1e-12
     if np.any(opposite):
-        perp = np.cross(u, np.array([1.0, 0.0, 0.0]))
+        perp = cross(u, np.array([1.0, 0.0, 0.0]))
         small = np.linalg.norm(perp, axis=-1) < 1e-6
-        perp = np.where(small[..., None], np.cross(u, np.array([0.0, 1.0, 0.0])), perp)
+        perp = np.where(small[..., None], cross(u, np.array([0.0, 1.0, 0.0])), perp)
         half = np.concatenate([np.zeros(d.shape + (1,)), perp], axis=-1)
         q = np.where(opposite[..., None], half, q)
     return normalize(q)
@@ -166,6 +173,7 @@ __all__ = [
     "between",
     "body_z",
     "conjugate",
+    "cross",
     "from_axis_angle",
     "from_matrix",
     "from_yaw",
