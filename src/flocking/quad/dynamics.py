@@ -70,23 +70,34 @@ def body_wrench(
     moment : (n, 3) ndarray, [N m]
         ``sum_i r_i x (T_i + H_i) - spin_i k_m w_i^2 e_z``.
     """
-    r = params.rotor_positions
+    rx, ry, rz = params.rotor_positions.T  # (4,) each
     w2 = w * w
     thrust = params.k_f * w2  # (n, 4)
+    fz = thrust
+    fx = fy = None
+    if params.rotor_drag_xy or params.rotor_drag_z:
+        ox, oy, oz = omega[:, 0:1], omega[:, 1:2], omega[:, 2:3]
+        # local airspeed of each rotor, v_b + omega x r_i, components (n, 4)
+        lx = v_body[:, 0:1] + oy * rz - oz * ry
+        ly = v_body[:, 1:2] + oz * rx - ox * rz
+        lz = v_body[:, 2:3] + ox * ry - oy * rx
+        fx = -params.rotor_drag_xy * w * lx
+        fy = -params.rotor_drag_xy * w * ly
+        fz = thrust - params.rotor_drag_z * w * lz
     n = w.shape[0]
     force = np.zeros((n, 3))
-    force[:, 2] = thrust.sum(axis=1)
     moment = np.empty((n, 3))
-    # r_i x (0, 0, T_i) = (y_i T_i, -x_i T_i, 0)
-    moment[:, 0] = thrust @ r[:, 1]
-    moment[:, 1] = -(thrust @ r[:, 0])
+    force[:, 2] = fz.sum(axis=1)
+    # sum_i r_i x (fx_i, fy_i, fz_i)
+    moment[:, 0] = fz @ ry
+    moment[:, 1] = -(fz @ rx)
     moment[:, 2] = -params.k_m * (w2 @ params.rotor_spin)
-    if params.rotor_drag_xy or params.rotor_drag_z:
-        drag = np.array([params.rotor_drag_xy, params.rotor_drag_xy, params.rotor_drag_z])
-        local = v_body[:, None, :] + rotation.cross(omega[:, None, :], r[None, :, :])  # (n, 4, 3)
-        h = -w[:, :, None] * local * drag  # H_i, (n, 4, 3)
-        force += h.sum(axis=1)
-        moment += rotation.cross(r[None, :, :], h).sum(axis=1)
+    if fx is not None:
+        force[:, 0] = fx.sum(axis=1)
+        force[:, 1] = fy.sum(axis=1)
+        moment[:, 0] -= fy @ rz
+        moment[:, 1] += fx @ rz
+        moment[:, 2] += fy @ rx - fx @ ry
     return force, moment
 
 
