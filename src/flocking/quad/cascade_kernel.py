@@ -110,12 +110,13 @@ def _mix(collective, tx, ty, tz, inv, f_min, f_max, k_f, out):
         hi = min(hi, (f_max - f_rp[i]) / inv[i, 0])
     base = min(max(collective, lo), hi) if lo <= hi else 0.5 * (lo + hi)
     s_y = np.inf
+    eps = 1e-12 * f_max
     for i in range(4):
         f0 = base * inv[i, 0] + f_rp[i]
         f_rp[i] = f0
-        if f_y[i] > 0:
+        if f_y[i] > eps:
             s_y = min(s_y, (f_max - f0) / f_y[i])
-        elif f_y[i] < 0:
+        elif f_y[i] < -eps:
             s_y = min(s_y, (f_min - f0) / f_y[i])
     s_y = min(max(s_y, 0.0), 1.0)
     for i in range(4):

@@ -63,8 +63,9 @@ def mix(params: QuadParams, collective: np.ndarray, torque: np.ndarray) -> np.nd
     hi = np.min((f_max - f_rp) / u_t, axis=1)
     base = np.where(lo <= hi, np.clip(collective, lo, hi), 0.5 * (lo + hi))
     f0 = base[:, None] * u_t + f_rp
-    room = np.where(f_y > 0, f_max - f0, np.where(f_y < 0, f_min - f0, np.inf))
-    ratio = np.where(f_y != 0, room / np.where(f_y != 0, f_y, 1.0), np.inf)
+    eps = 1e-12 * f_max  # [N] yaw parts below this take no room
+    room = np.where(f_y > eps, f_max - f0, np.where(f_y < -eps, f_min - f0, np.inf))
+    ratio = np.where(np.abs(f_y) > eps, room / np.where(np.abs(f_y) > eps, f_y, 1.0), np.inf)
     s_y = np.clip(ratio.min(axis=1), 0.0, 1.0)
     f = np.clip(f0 + s_y[:, None] * f_y, f_min, f_max)
     return np.sqrt(f / params.k_f)
