@@ -37,6 +37,8 @@ format: $(STAMP)
 
 bench: $(STAMP)
 	$(PY) benchmarks/bench_step.py
+	$(PY) benchmarks/bench_quad.py
+	$(PY) benchmarks/bench_formation.py
 
 clean:
 	rm -rf $(VENV) out build src/*.egg-info
