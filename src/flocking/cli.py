@@ -30,6 +30,7 @@ COMMANDS = (
     "flocking.run_cli",  # run, scenarios, animate
     "flocking.experiments.cli",  # compare, sweep, demo
     "flocking.localization.cli",  # localize
+    "flocking.formation.cli",  # formation
 )
 
 TRACEBACK_ENV = "FLOCKING_TRACEBACK"

@@ -30,6 +30,7 @@ TRAJECTORY = "trajectory.npz"
 SCENARIO = "scenario.toml"
 METRICS = "metrics.json"
 COMPLETE = "complete.json"
+CHANNEL_PREFIX = "channel."  # extra named arrays of a trajectory, saved as channel.NAME
 
 
 def jsonable(x: Any) -> Any:
@@ -68,6 +69,8 @@ def save_trajectory(traj: Trajectory, path: Path) -> None:
     if traj.target_q is not None:
         arrays["target_q"] = traj.target_q
         arrays["target_p"] = traj.target_p
+    for name, values in traj.channels.items():
+        arrays[CHANNEL_PREFIX + name] = values
 
     def write(p: Path) -> None:
         with open(p, "wb") as fh:
@@ -91,13 +94,18 @@ def load_trajectory(path: Path) -> Trajectory:
                 q=z["q"],
                 p=z["p"],
                 path=z["path"],
-                case=z.get("case"),
+                labels=z.get("case"),
                 target_q=z.get("target_q"),
                 target_p=z.get("target_p"),
                 stop_reason=str(z["stop_reason"]),
                 dt=float(z["dt"]),
                 min_clearance_steps=z["min_clearance_steps"],
                 inside_steps=z["inside_steps"],
+                channels={
+                    k[len(CHANNEL_PREFIX) :]: z[k]
+                    for k in z.files
+                    if k.startswith(CHANNEL_PREFIX)
+                },
             )
     except KeyError as exc:
         raise ScenarioError(f"{path}: no array {exc}; not a flocking trajectory") from None
