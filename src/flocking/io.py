@@ -33,6 +33,12 @@ COMPLETE = "complete.json"
 CHANNEL_PREFIX = "channel."  # extra named arrays of a trajectory, saved as channel.NAME
 
 
+def _atomic(path: Path, write) -> None:
+    """``write(tmp)`` then rename onto ``path`` (kept for callers of the former helper)."""
+    Path(path).parent.mkdir(parents=True, exist_ok=True)
+    atomic_write(Path(path), write)
+
+
 def jsonable(x: Any) -> Any:
     """NaN and infinities become null; numpy scalars become Python numbers."""
     if isinstance(x, dict):
@@ -102,9 +108,7 @@ def load_trajectory(path: Path) -> Trajectory:
                 min_clearance_steps=z["min_clearance_steps"],
                 inside_steps=z["inside_steps"],
                 channels={
-                    k[len(CHANNEL_PREFIX) :]: z[k]
-                    for k in z.files
-                    if k.startswith(CHANNEL_PREFIX)
+                    k[len(CHANNEL_PREFIX) :]: z[k] for k in z.files if k.startswith(CHANNEL_PREFIX)
                 },
             )
     except KeyError as exc:
