@@ -77,7 +77,7 @@ def test_library_plotting_does_not_choose_a_backend(tmp_path):
         "from flocking.trajectory import Trajectory\n"
         "n=3; T=2\n"
         "tr=Trajectory(t=np.arange(T)*1.0,q=np.random.default_rng(0).uniform(0,9,(T,n,2)),"
-        "p=np.ones((T,n,2)),path=np.zeros((T,n)),target_q=None,target_p=None,"
+        "p=np.ones((T,n,2)),path=np.zeros((T,n)),labels=None,target_q=None,target_p=None,"
         "stop_reason='duration',dt=0.01,min_clearance_steps=np.full(n,np.inf),"
         "inside_steps=np.zeros(n,dtype=np.int64))\n"
         "save_figure(panels_figure(tr, Obstacles.from_lists(2, [], []), 7.0, 1.0), 'p.png')\n"
