@@ -19,7 +19,7 @@ from flocking.experiments.sweep_spec import load_sweep_spec
 from flocking.scenarios import ScenarioError, dumps, load_scenario
 from flocking.scenarios.resolve import Override, resolve_raw
 from flocking.scenarios.toml_io import read_toml
-from hostile_helpers import assert_refused, cli
+from hostile_helpers import WarmCLI, assert_refused
 
 BASE = tomllib.loads(TINY)
 RESOLVED = load_scenario("paper").to_dict()
@@ -110,19 +110,35 @@ def test_an_accepted_random_scenario_round_trips():
     assert math.isclose(again.params["c2_alpha"], 2 * math.sqrt(3.0))
 
 
-@pytest.mark.slow
-@settings(
-    max_examples=8, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture]
-)
+@pytest.fixture(scope="module")
+def warm(tmp_path_factory):
+    runner = WarmCLI(tmp_path_factory.mktemp("warm-io"))
+    yield runner
+    runner.close()
+
+
+QUIET_HEALTH = [HealthCheck.function_scoped_fixture, HealthCheck.too_slow]
+
+
+@settings(max_examples=30, deadline=None, suppress_health_check=QUIET_HEALTH)
 @given(key=st.sampled_from(KEYS), value=values)
-def test_random_values_through_the_command_line(tmp_path, key, value):
-    """The same property through `flocking scenarios FILE` in a fresh interpreter."""
+def test_random_values_through_the_command_line(warm, tmp_path_factory, key, value):
+    """The same property through `flocking scenarios FILE` and `run --set` in processes."""
+    folder = tmp_path_factory.mktemp("values")
     try:
         text = dumps(_set(BASE, key, value))
     except (TypeError, ValueError):
-        return  # not writable as TOML (NaN, None in a list): the parser would never yield it
-    path = tmp_path / "r.toml"
-    path.write_text(text)
-    res = cli("scenarios", "r.toml", cwd=tmp_path)
-    if res.returncode != 0:
-        assert_refused(res, "r.toml")
+        text = None  # not writable as TOML (NaN, None in a list): no file can hold it
+    if text is not None:
+        (folder / "r.toml").write_text(text)
+        res = warm("scenarios", "r.toml", cwd=folder)
+        if res.returncode != 0:
+            assert_refused(res, "r.toml")
+        else:
+            assert tomllib.loads(res.stdout)  # the resolved scenario, as TOML
+    (folder / "t.toml").write_text(TINY)
+    item = f"{key}={value!r}"
+    res = warm("run", "t.toml", "--set", item, "--set", "simulation.duration=0.0001",
+               "--out", "o", cwd=folder)  # fmt: skip
+    assert_refused(res)  # the duration alone makes every run refusable before it starts
+    assert not (folder / "o").exists()
