@@ -30,9 +30,10 @@ VALID = {
     "sweep": ["sweep.toml", "--out", "o", "--quiet", "--workers", "1"],
     "demo": ["--out", "o", "--quiet"],
     "localize": ["--trials", "5", "--no-map", "--out", "o", "--quiet"],
+    "formation": ["formation-same-height", "--out", "o", "--no-plot"],
 }
 #: Positional arguments that name an input path, per subcommand (index in VALID).
-PATH_ARG = {"run": 0, "scenarios": 0, "animate": 0, "compare": 0, "sweep": 0}
+PATH_ARG = {"run": 0, "scenarios": 0, "animate": 0, "compare": 0, "sweep": 0, "formation": 0}
 
 
 @pytest.fixture(scope="module")
@@ -78,10 +79,17 @@ def test_unknown_flag_is_one_line(warm, workspace, name):
     _refused(warm, workspace, [name, *VALID.get(name, []), "--no-such-flag"], "unrecognized")
 
 
-@pytest.mark.parametrize("name", [c for c in COMMANDS if "--out" in VALID.get(c, [])])
+def _has_out(name):
+    from flocking.cli import build_parser
+
+    sub = next(a for a in build_parser()._actions if hasattr(a, "choices") and a.choices)
+    return any("--out" in act.option_strings for act in sub.choices[name]._actions)
+
+
+@pytest.mark.parametrize("name", [c for c in COMMANDS if _has_out(c)])
 @pytest.mark.parametrize("bad", ["", "afile", "afile/below"])
 def test_bad_out_is_refused_before_any_work(warm, workspace, name, bad):
-    args = [name, *VALID[name]]
+    args = [name, *VALID.get(name, ["--out", "o"])]  # a new command: at least its --out
     i = args.index("--out")
     if name == "animate" and bad == "afile":
         bad = "adir"  # animate writes a file: a folder is the bad --out

@@ -5,6 +5,10 @@ Each module of :data:`COMMANDS` has ``add_parser(subparsers)``, which adds its s
 the non-interactive Agg backend is chosen here, never in library code). Adding a subsystem's
 commands is one line in :data:`COMMANDS`.
 
+An ``--out`` option is checked here before the command starts, for every subcommand: as an
+output folder, or as an output file when the subcommand sets ``out_kind="file"`` (``None``
+skips the check).
+
 Every refusal is one line on stderr, ``flocking: error: SOURCE: PROBLEM``, and exit code 2:
 argparse's usage errors too. Interrupted: exit 130. Every run of a comparison raised: exit 1.
 """
@@ -66,6 +70,20 @@ def subcommands() -> list[str]:
     return list(action.choices)
 
 
+def _check_out(args: argparse.Namespace) -> None:
+    """Refuse a bad ``--out`` before any subcommand spends its work (see the module doc)."""
+    from flocking.outdir import check_out_dir, check_out_file
+
+    out = getattr(args, "out", None)
+    kind = getattr(args, "out_kind", "dir")
+    if out is None or kind is None:
+        return
+    if kind == "file":
+        check_out_file(out)
+    else:
+        check_out_dir(out)
+
+
 def _use_agg() -> None:
     import matplotlib
 
@@ -76,6 +94,7 @@ def main(argv: list[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
     try:
+        _check_out(args)
         if getattr(args, "plots", False):
             _use_agg()
         return int(args.func(args) or 0)

@@ -263,4 +263,6 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     p.add_argument("run_dir")
     p.add_argument("--out", help="output file (.gif or .mp4); default RUN_DIR/animation.mp4")
     p.add_argument("--fps", type=int, default=15, help=f"frames per second, 1-{MAX_FPS}")
-    p.set_defaults(func=lambda a: animate_command(a.run_dir, a.out, a.fps), plots=True)
+    p.set_defaults(
+        func=lambda a: animate_command(a.run_dir, a.out, a.fps), plots=True, out_kind="file"
+    )

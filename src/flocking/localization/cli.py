@@ -251,6 +251,11 @@ def run(args: argparse.Namespace) -> int:
             out.mkdir(parents=True, exist_ok=True)
         except OSError as exc:
             raise _BadInput(f"cannot create --out {out}: {exc.strerror or exc}") from None
+        from flocking.atomic import remove_stale_temporaries
+        from flocking.io import begin_folder
+
+        remove_stale_temporaries(out)
+        begin_folder(out)  # complete.json again only once every file is written
     except (_BadInput, LocalizationError) as exc:
         print(ERROR_PREFIX + " ".join(str(exc).split()), file=sys.stderr)
         return 2
@@ -283,8 +288,12 @@ def run(args: argparse.Namespace) -> int:
     if map_opts is not None:
         m = error_map(layout, config, rng, progress=_Progress("map", args.quiet), **map_opts)
         written.append(whole(out / "error_map.png", lambda p: plot_error_map(m, layout, p)))
+    from flocking.io import COMPLETE, write_marker
+
+    write_marker(out, [p.name for p in written], seed=seed, trials=config.n_trials)
     for p in written:
         print(f"wrote {p}")
+    print(f"wrote {out / COMPLETE}")
     return 0
 
 
