@@ -240,13 +240,11 @@ def _relabel(rows: list[dict[str, Any]], tasks: list[Task]) -> list[dict[str, An
     out = []
     for row, task in zip(rows, tasks, strict=True):
         row = dict(row)
-        if row.get("status") == "ok":
-            row["scenario"] = task.payload["label"]
-            row.update(task.payload["labels"])
-        else:
-            row.setdefault("scenario", task.payload["label"])
-            row.setdefault("algorithm", task.payload["scenario"]["algorithm"])
-            row.setdefault("seed", task.payload["scenario"]["seed"])
+        # the id hashes the algorithm, the seed and the labels: the task's values are the truth
+        row["scenario"] = task.payload["label"]
+        row["algorithm"] = task.payload["scenario"]["algorithm"]
+        row["seed"] = task.payload["scenario"]["seed"]
+        row.update(task.payload["labels"])
         out.append(row)
     return out
 
