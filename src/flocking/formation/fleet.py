@@ -19,6 +19,10 @@ from flocking.quad.setpoint import Setpoint
 FloatArray = NDArray[np.float64]
 
 
+class FleetError(RuntimeError):
+    """A fleet could not do what the mission asked (a takeoff or landing that timed out)."""
+
+
 @dataclass(frozen=True)
 class Observation:
     """What the mission knows of the vehicles at one instant (room frame, ENU, z up).
@@ -29,16 +33,19 @@ class Observation:
         Mission time.
     q : (n, 3) ndarray, [m]
         Positions as the mission sees them: WSN estimates when localization is on, else what
-        the vehicles report.
+        the vehicles report; the last known position of a vehicle not heard from.
     p : (n, 3) ndarray, [m/s]
         Velocities as the vehicles report them.
+    age : (n,) ndarray, [s]
+        Time since each vehicle's position was last updated.
     ok : (n,) bool ndarray
-        Vehicles heard from and flying (False: lost or landed).
+        Vehicles heard from recently and flying (False: lost, landed or without a position).
     """
 
     t: float
     q: FloatArray
     p: FloatArray
+    age: FloatArray
     ok: NDArray[np.bool_]
 
 
@@ -48,22 +55,33 @@ class Fleet(Protocol):
     @property
     def n(self) -> int: ...
 
+    def clock(self) -> float:
+        """Mission time now, [s]."""
+        ...
+
     def observe(self) -> Observation:
         """The vehicles now."""
         ...
 
     def command(self, setpoint: Setpoint) -> None:
-        """Hand every vehicle its targets (held until the next command)."""
+        """Hand every vehicle its targets (held until the next command); rows of vehicles that
+        are not ``ok`` are ignored."""
         ...
 
-    def wait(self, duration: float) -> None:
-        """Let ``duration`` [s] of mission time pass (simulated, or the wall clock scaled)."""
+    def wait_until(self, t: float) -> None:
+        """Return at mission time ``t`` [s] (simulated time, or the wall clock scaled)."""
         ...
 
-    def takeoff(self, altitude: FloatArray) -> None:
-        """Arm and climb each vehicle to its ``altitude`` (n,) [m]; no-op for one in the air."""
+    def takeoff(self, altitude: FloatArray, timeout: float) -> None:
+        """Arm and climb each vehicle to its ``altitude`` (n,) [m]; a vehicle already in the air
+        climbs or descends to it. Raises :class:`FleetError` after ``timeout`` [s]."""
         ...
 
-    def land(self) -> None:
-        """Land every vehicle and wait until all are down."""
+    def hold(self) -> None:
+        """Hold every vehicle where it is: a position-only target, no feed-forward."""
+        ...
+
+    def land(self, timeout: float) -> None:
+        """Land every vehicle and wait until all are down (:class:`FleetError` after
+        ``timeout`` [s])."""
         ...

@@ -113,9 +113,13 @@ class LawGuidance:
             )
             st.reset(SwarmState(ref.t, pulled, ref.p))
             ref = st.state
-        st.step()
+        # the reference keeps one guidance step ahead of mission time: t_ref = t + dt after the
+        # call, whatever the time between calls
+        steps = max(1, int(round((t + self.dt - ref.t) / self.dt)))
+        for _ in range(steps):
+            st.step()
         nxt = st.state
-        acc = (nxt.p - ref.p) / self.dt
+        acc = (nxt.p - ref.p) / (steps * self.dt)
         return Setpoint(position=nxt.q, velocity=nxt.p, acceleration=acc), st.labels
 
 

@@ -49,12 +49,14 @@ class Localizer:
     model: RangingModel = field(default_factory=RangingModel)
     estimate_q: FloatArray | None = None
     next_update: float = 0.0
+    last_update: float = 0.0
     updates: int = 0
 
     def observe(self, t: float, q_true: FloatArray) -> FloatArray:
         """The estimate valid at time ``t`` [s] for vehicles at ``q_true`` (n, 3) [m]."""
         if self.estimate_q is None or t >= self.next_update - 1e-12:
             self.estimate_q = self._estimate(q_true)
+            self.last_update = t
             self.next_update = t + 1.0 / self.rate
             self.updates += 1
         return self.estimate_q

@@ -63,6 +63,7 @@ def flight_metrics(
     Parameters
     ----------
     t : (T,) ndarray, [s]
+        The mission's frames, from the assignment on: times are reported from ``t[0]``.
     q, p : (T, n, 3) ndarray, [m], [m/s]
         True positions and velocities at the monitor rate.
     att : (T, n, 4) ndarray
@@ -85,10 +86,11 @@ def flight_metrics(
         "duration": float(t[-1] - t[0]),
         "formation_rms_final": float(rms[-1]),
         "formation_tolerance": float(tolerance),
-        "time_to_formation": time_below(t, rms, tolerance),
+        "time_to_formation": time_below(t - t[0], rms, tolerance),
         "min_separation": float(closest.min()),
         "collision_diameter": float(diameter),
         "collision_steps": int((closest < diameter).sum()),
+        "collision_time": float((closest < diameter).sum() * (t[1] - t[0])) if len(t) > 1 else 0.0,
         "inside_steps": int((obstacles.clearance(q.reshape(-1, 3)) < 0).sum())
         if obstacles.n_spheres
         else 0,

@@ -16,7 +16,7 @@ from numpy.typing import NDArray
 
 from flocking.formation.assignment import Assignment, assign
 from flocking.formation.capt import plan_capt
-from flocking.formation.fleet import Fleet
+from flocking.formation.fleet import Fleet, FleetError
 from flocking.formation.guidance import CaptGuidance, Guidance, LawGuidance, formation_law
 from flocking.formation.slots import lattice_report
 from flocking.obstacles import Obstacles
@@ -57,8 +57,11 @@ class MissionPlan:
     stop_when_held : bool
     takeoff_altitude : (n,) ndarray or None, [m]
         Climb to these altitudes first (a fleet already hovering does nothing).
+    takeoff_timeout, land_timeout : float, [s]
     land : bool
         Land every vehicle at the end.
+    on_loss : {"hold", "land"}
+        What the others do when a vehicle is lost: hold where they are, or land.
     """
 
     slots: FloatArray
@@ -76,7 +79,10 @@ class MissionPlan:
     hold: float = 5.0
     stop_when_held: bool = False
     takeoff_altitude: FloatArray | None = None
+    takeoff_timeout: float = 20.0
     land: bool = False
+    land_timeout: float = 30.0
+    on_loss: str = "hold"
 
 
 @dataclass(frozen=True)
@@ -96,7 +102,10 @@ class MissionLog:
     t_start : float, [s]
         When the slots were assigned and the transit began.
     t_reached : float or None, [s]
-        First time the observed formation RMS fell below ``tolerance``.
+        When the observed formation RMS fell below ``tolerance`` (with ``stop_when_held``: the
+        start of the last stretch below it).
+    lost : tuple of int
+        Vehicles that stopped being ``ok`` during the transit (it ended there).
     """
 
     t: FloatArray
@@ -106,6 +115,7 @@ class MissionLog:
     assignment: Assignment
     t_start: float
     t_reached: float | None
+    lost: tuple[int, ...] = ()
 
 
 def make_guidance(plan: MissionPlan, q0: FloatArray, t0: float) -> tuple[Guidance, Assignment]:
@@ -136,10 +146,19 @@ def formation_rms(q: FloatArray, goals: FloatArray) -> float:
 
 
 def fly_formation(fleet: Fleet, plan: MissionPlan) -> MissionLog:
-    """Fly ``plan`` with ``fleet``: hover or take off, assign, transit, hold, land."""
+    """Fly ``plan`` with ``fleet``: take off (or hover), assign, transit, hold, land.
+
+    The guidance runs on deadlines ``t_start + k / guidance_hz``, so a slow step on a wall-clock
+    fleet does not stretch the mission. A vehicle that is not ``ok`` (lost, landed) ends the
+    transit: the others hold where they are (``on_loss = "hold"``) or every vehicle lands
+    (``"land"``). Whatever ends the mission, an error or Ctrl-C included, the last command is a
+    position-only hold (no velocity or acceleration feed-forward left in force).
+    """
     if plan.takeoff_altitude is not None:
-        fleet.takeoff(plan.takeoff_altitude)
+        fleet.takeoff(plan.takeoff_altitude, plan.takeoff_timeout)
     obs = fleet.observe()
+    if not obs.ok.all():
+        raise FleetError(f"no position for vehicles {np.flatnonzero(~obs.ok).tolist()}")
     guidance, chosen = make_guidance(plan, obs.q, obs.t)
     goals = chosen.goals(plan.slots)
     dt = 1.0 / plan.guidance_hz
@@ -147,22 +166,32 @@ def fly_formation(fleet: Fleet, plan: MissionPlan) -> MissionLog:
     steps = int(round(plan.duration * plan.guidance_hz))
     ts, qs, labels = [], [], []
     t_reached = None
-    for _ in range(steps):
-        obs = fleet.observe()
-        setpoint, lab = guidance.setpoints(obs.t, obs.q, obs.p)
-        fleet.command(setpoint)
-        ts.append(obs.t)
-        qs.append(obs.q)
-        labels.append(lab)
-        reached = formation_rms(obs.q, goals) < plan.tolerance
-        if reached and t_reached is None:
-            t_reached = obs.t
-        if not reached and plan.stop_when_held:
-            t_reached = None
-        if plan.stop_when_held and t_reached is not None and obs.t - t_reached >= plan.hold:
-            break
-        fleet.wait(dt)
-    if plan.land:
-        fleet.land()
-    lab_arr = None if labels[0] is None else np.stack(labels).astype(np.int8)
-    return MissionLog(np.array(ts), np.stack(qs), goals, lab_arr, chosen, t_start, t_reached)
+    lost: list[int] = []
+    try:
+        for k in range(steps):
+            fleet.wait_until(t_start + k * dt)
+            obs = fleet.observe()
+            ts.append(obs.t)
+            qs.append(obs.q)
+            if not obs.ok.all():
+                lost = np.flatnonzero(~obs.ok).tolist()
+                labels.append(labels[-1] if labels else None)
+                break
+            setpoint, lab = guidance.setpoints(obs.t, obs.q, obs.p)
+            fleet.command(setpoint)
+            labels.append(lab)
+            reached = formation_rms(obs.q, goals) < plan.tolerance
+            if reached and t_reached is None:
+                t_reached = obs.t
+            if not reached and plan.stop_when_held:
+                t_reached = None
+            if plan.stop_when_held and t_reached is not None and obs.t - t_reached >= plan.hold:
+                break
+    finally:
+        fleet.hold()
+    if plan.land or (lost and plan.on_loss == "land"):
+        fleet.land(plan.land_timeout)
+    lab_arr = None if not labels or labels[0] is None else np.stack(labels).astype(np.int8)
+    return MissionLog(
+        np.array(ts), np.stack(qs), goals, lab_arr, chosen, t_start, t_reached, tuple(lost)
+    )

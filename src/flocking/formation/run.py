@@ -98,6 +98,8 @@ def run_formation(scenario: FormationScenario) -> FormationResult:
     plan = mission_plan(scenario)
     log = fly_formation(fleet, plan)
     rec = fleet.record.arrays()
+    keep = rec["t"] >= log.t_start - 1e-9  # the mission, from the assignment on
+    rec = {k: v[keep] for k, v in rec.items()}
     metrics = flight_metrics(
         rec["t"], rec["q"], rec["p"], rec["att"], log.goals, plan.obstacles, params.diameter,
         plan.tolerance, rec["q_est"] if localizer is not None else None,

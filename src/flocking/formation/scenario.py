@@ -18,6 +18,7 @@ from flocking.formation.errors import FormationError
 from flocking.formation.guidance import LAWS
 from flocking.formation.slots import TABLES, FormationSpec
 from flocking.localization import METHODS
+from flocking.quad.fleet import LoopRates
 from flocking.quad.params import PRESETS
 from flocking.scenarios.schema import ScenarioError, _Reader
 
@@ -159,6 +160,9 @@ def formation_from_dict(d: dict[str, Any], source: str) -> FormationScenario:
     seed = rd.integer(d, "seed", "seed", 0, minimum=0)
 
     f = rd.table(d.get("formation", {}), "formation", {x.name for x in fields(FormationTable)})
+    beta = rd.number(f, "beta_deg", "formation.beta_deg", FormationTable.beta_deg)
+    if not 0.0 < beta < 90.0:
+        raise rd.fail("formation.beta_deg", f"must lie in (0, 90) degrees, got {beta:g}")
     ft = FormationTable(
         table=rd.string(f, "table", "formation.table", "paper", choices=TABLES),
         centre=rd.vector(f, "centre", "formation.centre", 3, FormationTable.centre),
@@ -181,7 +185,7 @@ def formation_from_dict(d: dict[str, Any], source: str) -> FormationScenario:
             "vehicles.region", "vehicles start hovering: the lower corner's z must be > 0"
         )
     vt = VehiclesTable(
-        count=rd.integer(v, "count", "vehicles.count", vd.count, minimum=1),
+        count=rd.integer(v, "count", "vehicles.count", vd.count, minimum=2),
         preset=rd.string(v, "preset", "vehicles.preset", vd.preset, choices=tuple(PRESETS)),
         region=(lo, hi),
         min_separation=rd.number(
@@ -242,8 +246,14 @@ def formation_from_dict(d: dict[str, Any], source: str) -> FormationScenario:
         monitor_hz=rd.integer(s, "monitor_hz", "simulation.monitor_hz", sd.monitor_hz, minimum=1),
         tolerance=rd.number(s, "tolerance", "simulation.tolerance", sd.tolerance, positive=True),
     )
+    try:
+        LoopRates(st.physics_hz, LoopRates.rate_hz, LoopRates.attitude_hz, LoopRates.position_hz)
+    except ValueError as exc:
+        raise rd.fail("simulation.physics_hz", str(exc)) from None
     if st.physics_hz % st.monitor_hz:
         raise rd.fail("simulation.monitor_hz", f"must divide physics_hz = {st.physics_hz}")
+    if gt.rate != int(gt.rate) or st.physics_hz % int(gt.rate):
+        raise rd.fail("guidance.rate", f"must divide physics_hz = {st.physics_hz}, got {gt.rate:g}")
     if st.duration * gt.rate < 1:
         raise rd.fail("simulation.duration", f"shorter than one guidance step 1/{gt.rate:g} s")
 
@@ -263,7 +273,12 @@ def formation_from_dict(d: dict[str, Any], source: str) -> FormationScenario:
             formation_law(gt.law, nearest_spacing(slots), True, gt.params)
         except ParameterError as exc:
             raise rd.fail("guidance.params", str(exc)) from None
+    lo, hi = np.asarray(vt.region[0]), np.asarray(vt.region[1])
     for k, (c, r) in enumerate(scenario.spheres):
+        if np.linalg.norm(np.clip(c, lo, hi) - np.asarray(c)) < r:
+            raise rd.fail(
+                f"obstacles.spheres[{k}]", "overlaps vehicles.region: a vehicle could start inside"
+            )
         gap = np.linalg.norm(slots - np.asarray(c), axis=1) - r
         if gap.min() < 0:
             raise rd.fail(

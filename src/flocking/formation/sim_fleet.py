@@ -6,8 +6,9 @@ The mission only sees :meth:`SimFleet.observe`: WSN estimates of the positions w
 own estimators report (the true velocity plus ``velocity_noise``). The vehicles fly on their
 estimate too: a position target ``x`` handed to a vehicle whose estimate is off by ``e`` brings
 its true position to ``x - e`` (the cascade of :mod:`flocking.quad` reads the true state, so the
-target is shifted by ``-e`` before it is handed over). The metrics are computed on the truth,
-which :class:`FlightRecord` keeps at ``monitor_hz``, together with the estimates.
+target is shifted by ``-e`` before it is handed over; the vehicle holds each fix until the next,
+with no estimator propagating between them). The metrics are computed on the truth, which
+:class:`FlightRecord` keeps at ``monitor_hz``, together with the estimates.
 """
 
 from __future__ import annotations
@@ -17,7 +18,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from numpy.typing import NDArray
 
-from flocking.formation.fleet import Observation
+from flocking.formation.fleet import FleetError, Observation
 from flocking.formation.localizer import Localizer
 from flocking.quad.fleet import FleetState, QuadFleet
 from flocking.quad.setpoint import Setpoint
@@ -76,12 +77,15 @@ class SimFleet:
         rng: np.random.Generator,
         monitor_hz: int = 50,
     ) -> None:
+        physics_hz = quads.rates.physics_hz
+        if physics_hz % monitor_hz:
+            raise ValueError(f"monitor rate {monitor_hz} Hz does not divide {physics_hz} Hz")
         self.quads = quads
         self.state = initial
         self.localizer = localizer
         self.velocity_noise = float(velocity_noise)
         self.rng = rng
-        self.monitor_dt = 1.0 / monitor_hz
+        self.ticks_per_frame = physics_hz // monitor_hz
         self.setpoint = Setpoint(position=np.array(initial.q))
         self.record = FlightRecord()
         self.record.append(self.state, self._estimate())
@@ -89,6 +93,9 @@ class SimFleet:
     @property
     def n(self) -> int:
         return self.state.n
+
+    def clock(self) -> float:
+        return self.state.t
 
     def _estimate(self) -> FloatArray:
         if self.localizer is None:
@@ -100,7 +107,10 @@ class SimFleet:
         p = np.array(self.state.p)
         if self.velocity_noise:
             p = p + self.rng.normal(0.0, self.velocity_noise, size=p.shape)
-        return Observation(self.state.t, q, p, np.all(np.isfinite(q), axis=1))
+        age = np.zeros(self.n)
+        if self.localizer is not None:
+            age += self.state.t - self.localizer.last_update
+        return Observation(self.state.t, q, p, age, np.all(np.isfinite(q), axis=1))
 
     def command(self, setpoint: Setpoint) -> None:
         if setpoint.position is not None and self.localizer is not None:
@@ -114,22 +124,38 @@ class SimFleet:
             )
         self.setpoint = setpoint
 
-    def wait(self, duration: float) -> None:
-        end = self.state.t + duration
-        while self.state.t < end - 1e-9:
-            chunk = min(self.monitor_dt, end - self.state.t)
-            self.state = self.quads.advance(self.state, self.setpoint, chunk)
+    def wait_until(self, t: float) -> None:
+        """Advance the physics in whole ticks, one record frame at a time, until ``t`` [s]
+        (rounded to the nearest physics tick)."""
+        hz = self.quads.rates.physics_hz
+        target_tick = round(t * hz)
+        while self.state.tick < target_tick:
+            ticks = min(self.ticks_per_frame, target_tick - self.state.tick)
+            self.state = self.quads.advance(self.state, self.setpoint, ticks / hz)
             self.record.append(self.state, self._estimate())
 
-    def takeoff(self, altitude: FloatArray) -> None:
+    def takeoff(self, altitude: FloatArray, timeout: float = 10.0) -> None:
         """The simulated vehicles start hovering: climb (or descend) to ``altitude`` (n,) [m]."""
         target = np.array(self.state.q)
         target[:, 2] = altitude
         self.command(Setpoint(position=target))
-        self.wait(5.0)
+        start = self.state.t
+        while np.abs(self.state.q[:, 2] - altitude).max() > 0.05:
+            if self.state.t - start > timeout:
+                raise FleetError(f"takeoff: not at altitude after {timeout:g} s")
+            self.wait_until(self.state.t + 0.5)
 
-    def land(self) -> None:
-        target = np.array(self.state.q)
+    def hold(self) -> None:
+        self.command(Setpoint(position=self._estimate()))
+
+    def land(self, timeout: float = 20.0) -> None:
+        """Descend to the floor (z = 0; the model has no ground contact, so the vehicles end
+        hovering there: a landing in all but the touchdown)."""
+        target = np.array(self._estimate())
         target[:, 2] = 0.0
-        self.command(Setpoint(position=target, velocity=np.zeros_like(target)))
-        self.wait(8.0)
+        self.command(Setpoint(position=target))
+        start = self.state.t
+        while self.state.q[:, 2].max() > 0.05:
+            if self.state.t - start > timeout:
+                raise FleetError(f"land: not down after {timeout:g} s")
+            self.wait_until(self.state.t + 0.5)
