@@ -50,7 +50,7 @@ class Carrot:
     """A planner's carrot: ``lead`` metres ahead of the flock's centre toward ``destination``."""
 
     destination: np.ndarray
-    lead: float = 10.0
+    lead: float = 5.0  # less than the settle radius: judging the carrot would settle
 
     def steer(self, state: SwarmState):
         c = state.q.mean(axis=0)
@@ -147,3 +147,20 @@ def test_driving_the_stepper_by_hand_is_simulate():
         np.testing.assert_array_equal(stepper.state.q, traj.q[k])
         np.testing.assert_array_equal(stepper.state.p, traj.p[k])
     assert stepper.state.t == traj.t[-1]
+
+
+def test_per_agent_goals_keep_their_agents_when_the_stepper_would_reorder():
+    """Large flocks are stored in Morton order inside the stepper; goals given per agent in the
+    caller's order must still belong to the same agents (reorder is refused for them)."""
+    rng = np.random.default_rng(4)
+    q0 = rng.uniform(0.0, 40.0, size=(30, 2))
+    goals = q0[::-1] + 5.0  # each agent's own goal, far from its start
+    world = World(target=Target(goals, np.zeros_like(goals)))
+    config = SimConfig(
+        dt=0.01, duration=1.0, record_every=100, stop_when_settled=False, reorder=True
+    )
+    law = OlfatiSaber(OlfatiSaberParams(c1_alpha=0.0, c2_alpha=0.0), obstacle_term=False)
+    traj = simulate(law, SwarmState(0.0, q0, np.zeros_like(q0)), world, config)
+    moved = traj.q[-1] - q0
+    toward = np.einsum("ij,ij->i", moved, goals - q0)
+    assert (toward > 0).all()

@@ -158,3 +158,28 @@ def test_backends_agree(name, per_agent):
     for x, y in zip(a, b, strict=True):
         if x is not None:
             np.testing.assert_allclose(x, y, rtol=TOL, atol=TOL)
+
+
+def test_damping_is_the_velocity_stiffness_of_the_control(law):
+    """``damping`` is the diagonal of ``-du_i/dp_i`` (finite differences), except Olfati-Saber's
+    beta term, whose virtual agents move with ``p_i``: there it bounds the diagonal from above."""
+    state, world = scene(5, 2, n=30)
+    nbrs = Neighborhood.build(state.q, law.r)
+    w = law.damping(state, world, nbrs)
+    h = 1e-6
+    fd = np.zeros(state.n)
+    for i in range(state.n):  # one agent at a time: a common shift leaves consensus unchanged
+        for c in range(2):
+            dp = np.zeros_like(state.p)
+            dp[i, c] = h
+            up = law.control(SwarmState(state.t, state.q, state.p + dp), world, nbrs)
+            down = law.control(SwarmState(state.t, state.q, state.p - dp), world, nbrs)
+            fd[i] += -(up[i, c] - down[i, c]) / (2 * h) / 2
+    beta_agents = law.__dict__.get("obstacle_term") and law.params.c2_beta > 0
+    if beta_agents:
+        assert (fd <= w + 1e-6).all()
+        near = world.obstacles.clearance(state.q) > law.params.r_prime
+        np.testing.assert_allclose(fd[near], w[near], rtol=1e-6, atol=1e-6)
+    else:
+        np.testing.assert_allclose(fd, w, rtol=1e-6, atol=1e-6)
+    assert w.max() > 0
