@@ -48,7 +48,10 @@ def run_time(tmp_path_factory):
 
 def _check_run_folder(folder, code, err, sig):
     assert "Traceback" not in err, err
-    if sig == signal.SIGINT and code != 0:
+    if sig == signal.SIGINT and code == -signal.SIGINT:
+        # the interrupt hit the interpreter's exit, after the command had finished
+        assert (folder / "complete.json").exists(), err
+    elif sig == signal.SIGINT and code != 0:
         assert code == 130 and "interrupted" in err
         assert not temporaries(folder), "SIGINT left a temporary file"
     if folder.exists():
