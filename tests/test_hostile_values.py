@@ -142,3 +142,16 @@ def test_random_values_through_the_command_line(warm, tmp_path_factory, key, val
                "--out", "o", cwd=folder)  # fmt: skip
     assert_refused(res)  # the duration alone makes every run refusable before it starts
     assert not (folder / "o").exists()
+
+
+@settings(max_examples=300, deadline=None)
+@given(item=st.text(max_size=30))
+def test_any_set_string_is_an_override_or_a_refusal_naming_it(item):
+    from flocking.scenarios.resolve import parse_set
+
+    try:
+        override = parse_set(item)
+        resolve_raw(BASE, "f.toml", [override], check=True)
+    except ScenarioError as exc:
+        assert "\n" not in str(exc).strip("\n") or "\n" in item  # only the user's own text
+        assert str(exc).startswith(f"--set {item}"), str(exc)

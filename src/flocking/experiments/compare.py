@@ -160,7 +160,8 @@ def plan_comparison(
                 for k, seed in enumerate(seeds):
                     save = None
                     if runs_dir is not None and k == 0 and not point:
-                        save = str(Path(runs_dir) / f"{stem}-{alg}")
+                        # absolute: a worker may run in another working directory
+                        save = str(Path(runs_dir).absolute() / f"{stem}-{alg}")
                     tasks.append(
                         make_task(
                             {**resolved, "seed": seed},
