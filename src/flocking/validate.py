@@ -148,11 +148,12 @@ def check_runnable(scenario: Scenario, source: str, memory: int | None = None) -
     budget = physical_memory_bytes() if memory is None else memory
     need = run_memory_bytes(scenario)
     if budget is not None and need > budget:
+        fits = int(budget / (need / scenario.agents.count))
         raise ScenarioError(
             f"{source}: agents.count: {scenario.agents.count} agents over "
             f"{math.floor(round(steps) / sim.record_every) + 2} recorded frames need about "
-            f"{_gb(need)}; this machine has {_gb(budget)} (lower agents.count or raise "
-            "simulation.record_every)"
+            f"{_gb(need)}; this machine has {_gb(budget)}, enough for about {fits} agents "
+            "with this recording (lower agents.count or raise simulation.record_every)"
         )
     from flocking.scenarios.build import check_region_clear
 
