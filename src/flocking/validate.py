@@ -14,7 +14,7 @@ Decisions (each refused, not warned about):
 - a coordinate, radius or speed beyond :data:`MAX_COORDINATE` (``1e9`` m or m/s): float64 steps
   of a centimetre are meaningless out there;
 - a run whose recorded frames and working arrays would not fit in this machine's physical memory
-  (:func:`run_memory_bytes`); the 50-step million-agent example needs about 1.7 GB;
+  (:func:`run_memory_bytes`); the 50-step million-agent example is estimated at 1.7 GB;
 - a start region that overlaps an obstacle (as :func:`flocking.scenarios.build.build_run` does).
 """
 
@@ -30,6 +30,9 @@ from flocking.scenarios.schema import Scenario, ScenarioError
 MAX_STEPS = 10**10
 MAX_COORDINATE = 1e9
 #: Working memory per agent besides the recording (state, neighbour pairs, law terms), [bytes].
+#: Measured: a 400 000-agent, 50-step grid run (4 neighbours each) peaks 208 MB above a
+#: 1000-agent one, 520 B per agent of which 330 B are its recorded frames; denser flocks have
+#: more neighbour pairs, so the estimate allows 1400 B.
 WORK_BYTES_PER_AGENT = 1400
 
 
