@@ -11,7 +11,11 @@ $(PY):
 
 $(STAMP): $(PY) pyproject.toml
 	$(PY) -m pip install --quiet --upgrade pip
-	$(PY) -m pip install --quiet -e '.[dev,distributed,fast]'
+	$(PY) -m pip install --quiet -e '.[dev,distributed,fast,mavlink]'
+	# Independent MAVLink clients the simulated vehicles are tested against (tests/gcs).
+	# MAVProxy without its declared GUI dependencies (vtk, opencv: hundreds of MB).
+	$(PY) -m pip install --quiet --no-deps mavproxy==1.8.75 pyserial
+	$(PY) -m pip install --quiet mavsdk==4.1.0 dronekit2==3.0.0
 	touch $(STAMP)
 
 demo: $(STAMP)
