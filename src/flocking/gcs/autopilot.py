@@ -132,6 +132,7 @@ class CopterAutopilot:
         self.goal_v = np.zeros(3)
         self.goal_a = np.zeros(3)
         self.rtl_phase = "climb"
+        self.rtl_loiter_until = 0.0
         self.last_target_t = 0.0
         self.guided_timed_out = False
         self.last_gcs_heartbeat: float | None = None
@@ -675,7 +676,7 @@ class CopterAutopilot:
                     # the target keeps sinking below ground until touchdown is detected
                     self.cmd_p[2] = min(self.cmd_p[2], self.ground_d + 1.0)
                 elif kind == "rtl":
-                    self._rtl_step(h, up, dn)
+                    self._rtl_step(h, up, dn, now)
                 else:  # hold, pos, takeoff
                     self.cmd_p = _step_towards(self.cmd_p, self.goal, h, up, dn)
                     if kind == "takeoff" and np.allclose(self.cmd_p, self.goal):
@@ -688,15 +689,21 @@ class CopterAutopilot:
                 )
             return False, self.cmd_p.copy(), out_v, out_a, self.cmd_yaw
 
-    def _rtl_step(self, h: float, up: float, dn: float) -> None:
+    def _rtl_step(self, h: float, up: float, dn: float, now: float) -> None:
+        """RTL: climb to RTL_ALT (if lower), fly home, loiter RTL_LOIT_TIME, then land."""
         rtl_d = self.home[2] - self.params["RTL_ALT"] / 100.0
         if self.rtl_phase == "climb":
             goal = np.array([self.cmd_p[0], self.cmd_p[1], min(rtl_d, self.cmd_p[2])])
-            self.cmd_p = _step_towards(self.cmd_p, goal, h, up, dn)
-            if np.allclose(self.cmd_p, goal):
-                self.rtl_phase = "return"
-        elif self.rtl_phase == "return":
+        else:
             goal = np.array([self.home[0], self.home[1], self.cmd_p[2]])
-            self.cmd_p = _step_towards(self.cmd_p, goal, h, up, dn)
-            if np.allclose(self.cmd_p, goal):
-                self.rtl_phase = "land"
+        self.cmd_p = _step_towards(self.cmd_p, goal, h, up, dn)
+        arrived = np.allclose(self.cmd_p, goal) and np.linalg.norm(self.p - goal) < 0.2
+        if self.rtl_phase == "climb" and arrived:
+            self.rtl_phase = "return"
+        elif self.rtl_phase == "return" and arrived:
+            self.rtl_phase, self.rtl_loiter_until = (
+                "loiter",
+                now + self.params["RTL_LOIT_TIME"] / 1000.0,
+            )
+        elif self.rtl_phase == "loiter" and now >= self.rtl_loiter_until:
+            self.rtl_phase = "land"

@@ -24,6 +24,7 @@ DEFAULTS: dict[str, tuple[float, int]] = {
     "WPNAV_ACCEL": (250.0, REAL32),  # [cm/s^2]
     "LAND_SPEED": (50.0, REAL32),  # [cm/s] final descent
     "RTL_ALT": (1500.0, REAL32),  # [cm]
+    "RTL_LOIT_TIME": (5000.0, REAL32),  # [ms] over home before the final descent
     "DISARM_DELAY": (10, INT8),  # [s] auto-disarm on the ground, 0 = never
     "PILOT_TKOFF_ALT": (0.0, REAL32),  # [cm]
     "ARMING_CHECK": (1, INT16),

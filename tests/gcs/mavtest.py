@@ -1,0 +1,151 @@
+"""Helpers for the MAVLink tests: free loopback ports and a plain pymavlink ground station
+(independent of flocking.gcs.link). Importing it skips the test module without pymavlink."""
+
+from __future__ import annotations
+
+import os
+import socket
+import time
+
+import pytest
+
+os.environ.setdefault("MAVLINK20", "1")
+mavutil = pytest.importorskip("pymavlink.mavutil")
+
+M = mavutil.mavlink
+SCALE = 10.0  # simulated seconds per wall-clock second in these tests
+ORIGIN = (47.3977, 8.5456, 488.0)
+
+
+def free_udp_port() -> int:
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def free_tcp_port() -> int:
+    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+class PlainStation:
+    """A ground station written directly on pymavlink, one connection per URL, one thread.
+
+    It sends a GCS heartbeat every ``1 / scale`` wall seconds (1 Hz in simulated time) while
+    ``heartbeats`` is true, and remembers the latest message of each type per system.
+    """
+
+    def __init__(self, urls, scale: float = SCALE, sysid: int = 255, compid: int = 190):
+        urls = [urls] if isinstance(urls, str) else urls
+        self.conns = [
+            mavutil.mavlink_connection(u, source_system=sysid, source_component=compid)
+            for u in urls
+        ]
+        self.route: dict[int, object] = {}
+        self.latest: dict[tuple[int, str], object] = {}
+        self.history: list = []
+        self.scale = scale
+        self.heartbeats = True
+        self._next_hb = 0.0
+
+    def close(self):
+        for c in self.conns:
+            c.close()
+
+    def pump(self, seconds: float = 0.0, until=None, what: str = "condition") -> bool:
+        end = time.monotonic() + seconds
+        while True:
+            for c in self.conns:
+                while True:
+                    m = c.recv_msg()
+                    if m is None:
+                        break
+                    if m.get_type() == "BAD_DATA":
+                        continue
+                    s = m.get_srcSystem()
+                    self.route.setdefault(s, c)
+                    self.latest[(s, m.get_type())] = m
+                    self.history.append(m)
+            now = time.monotonic()
+            if self.heartbeats and now >= self._next_hb:
+                for c in self.conns:
+                    c.mav.heartbeat_send(M.MAV_TYPE_GCS, M.MAV_AUTOPILOT_INVALID, 0, 0, 0)
+                self._next_hb = now + 1.0 / self.scale
+            if until is not None and until():
+                return True
+            if now > end:
+                if until is not None:
+                    raise AssertionError(f"timed out waiting for {what}")
+                return False
+            time.sleep(0.002)
+
+    def wait_vehicles(self, sysids, seconds=10.0):
+        self.pump(seconds, lambda: all(s in self.route for s in sysids), "heartbeats")
+
+    def mav(self, sysid):
+        return self.route[sysid].mav
+
+    def command(self, sysid, cmd, *params, seconds=5.0) -> int:
+        p = list(params) + [0.0] * (7 - len(params))
+        n0 = len(self.history)
+        self.mav(sysid).command_long_send(sysid, 1, cmd, 0, *p)
+
+        def acked():
+            return any(
+                m.get_type() == "COMMAND_ACK" and m.get_srcSystem() == sysid and m.command == cmd
+                for m in self.history[n0:]
+            )
+
+        self.pump(seconds, acked, f"COMMAND_ACK {cmd} from {sysid}")
+        ack = [
+            m
+            for m in self.history[n0:]
+            if m.get_type() == "COMMAND_ACK" and m.get_srcSystem() == sysid and m.command == cmd
+        ][0]
+        return ack.result
+
+    def set_mode(self, sysid, name) -> int:
+        num = {v: k for k, v in mavutil.mode_mapping_acm.items()}[name]
+        return self.command(sysid, M.MAV_CMD_DO_SET_MODE, M.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, num)
+
+    def set_origin(self, sysid, origin=ORIGIN):
+        lat, lon, alt = origin
+        self.mav(sysid).set_gps_global_origin_send(
+            sysid, int(lat * 1e7), int(lon * 1e7), int(alt * 1e3)
+        )
+        self.pump(5.0, lambda: (sysid, "GPS_GLOBAL_ORIGIN") in self.latest, "GPS_GLOBAL_ORIGIN")
+
+    def position_target(self, sysid, ned, mask=3576, vel=(0, 0, 0), target=None):
+        self.mav(sysid).set_position_target_local_ned_send(
+            0,
+            sysid if target is None else target,
+            1,
+            M.MAV_FRAME_LOCAL_NED,
+            mask,
+            *ned,
+            *vel,
+            0,
+            0,
+            0,
+            0,
+            0,
+        )
+
+    def local(self, sysid):
+        return self.latest.get((sysid, "LOCAL_POSITION_NED"))
+
+    def heartbeat_of(self, sysid):
+        return self.latest.get((sysid, "HEARTBEAT"))
+
+    def armed(self, sysid) -> bool:
+        hb = self.heartbeat_of(sysid)
+        return bool(hb and hb.base_mode & M.MAV_MODE_FLAG_SAFETY_ARMED)
+
+    def mode(self, sysid) -> str | None:
+        hb = self.heartbeat_of(sysid)
+        return None if hb is None else mavutil.mode_mapping_acm.get(hb.custom_mode)
+
+    def fresh_local(self, sysid, after_ms: int):
+        m = self.local(sysid)
+        return m if m is not None and m.time_boot_ms > after_ms else None
