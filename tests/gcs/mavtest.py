@@ -3,6 +3,7 @@
 
 from __future__ import annotations
 
+import contextlib
 import os
 import socket
 import time
@@ -149,3 +150,62 @@ class PlainStation:
     def fresh_local(self, sysid, after_ms: int):
         m = self.local(sysid)
         return m if m is not None and m.time_boot_ms > after_ms else None
+
+
+class LossyRelay:
+    """A UDP radio stand-in between vehicles and a station: drops a fraction of packets in
+    each direction and delays the rest. Vehicles send to ``relay.port``; the relay forwards to
+    the station's ``udpin`` port and sends the station's packets to every vehicle it heard."""
+
+    def __init__(self, station_port: int, drop: float = 0.2, delay: float = 0.1, seed: int = 0):
+        import heapq
+        import random
+        import threading
+
+        self._heapq = heapq
+        self.rng = random.Random(seed)
+        self.drop, self.delay = drop, delay
+        self.station = ("127.0.0.1", station_port)
+        self.vside = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        self.vside.bind(("127.0.0.1", 0))
+        self.port = self.vside.getsockname()[1]
+        self.sside = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        self.sside.bind(("127.0.0.1", 0))
+        self.vehicles: set = set()
+        self.queue: list = []
+        self.passed = self.dropped = 0
+        self._n = 0
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._run, name="lossy relay", daemon=True)
+        self._thread.start()
+
+    def _run(self):
+        import select
+
+        while not self._stop.is_set():
+            r, _, _ = select.select([self.vside, self.sside], [], [], 0.005)
+            now = time.monotonic()
+            for s in r:
+                data, addr = s.recvfrom(65536)
+                if s is self.vside:
+                    self.vehicles.add(addr)
+                    dests = [(self.sside, self.station)]
+                else:
+                    dests = [(self.vside, a) for a in self.vehicles]
+                if self.rng.random() < self.drop:
+                    self.dropped += 1
+                    continue
+                self.passed += 1
+                for sock, dest in dests:
+                    self._n += 1
+                    self._heapq.heappush(self.queue, (now + self.delay, self._n, sock, dest, data))
+            while self.queue and self.queue[0][0] <= now:
+                _, _, sock, dest, data = self._heapq.heappop(self.queue)
+                with contextlib.suppress(OSError):
+                    sock.sendto(data, dest)
+
+    def close(self):
+        self._stop.set()
+        self._thread.join(2.0)
+        self.vside.close()
+        self.sside.close()

@@ -91,6 +91,24 @@ class MavEndpoint:
         """Queue a message for the I/O thread to send (safe from any thread)."""
         self._outbox.put(msg)
 
+    def call(self, fn, timeout: float = 5.0) -> None:
+        """Run ``fn(endpoint)`` in the I/O thread and wait for it (e.g. to change signing)."""
+        done = threading.Event()
+        result: list = []
+
+        def run(ep):
+            try:
+                fn(ep)
+            except Exception as exc:
+                result.append(exc)
+            done.set()
+
+        self._outbox.put(run)
+        if not done.wait(timeout):
+            raise TimeoutError(f"{self.name}: the I/O thread did not run the call")
+        if result:
+            raise result[0]
+
     def send(self, msg) -> None:
         """Write a message now. Only from the I/O thread (inside on_message / on_tick)."""
         self.conn.mav.send(msg)
@@ -134,7 +152,10 @@ class MavEndpoint:
                         out = self._outbox.get_nowait()
                     except queue.Empty:
                         break
-                    self.send(out)
+                    if callable(out):
+                        out(self)
+                    else:
+                        self.send(out)
                 if self.on_tick is not None:
                     self.on_tick(self)
         except Exception as exc:  # the thread must not die silently

@@ -1,0 +1,302 @@
+"""One vehicle as the ground station sees it: its latest messages, and commands sent with
+their acknowledgement, timeouts and retries. A handle only queues messages on its link; the
+link's I/O thread does all reading and writing."""
+
+from __future__ import annotations
+
+import threading
+import time
+from collections import deque
+from dataclasses import dataclass
+
+from flocking.gcs import signing
+from flocking.gcs.mav import COPTER_MODE_NAMES, COPTER_MODES, FORCE_MAGIC, mavlink
+
+M = mavlink
+
+
+class CommandTimeout(TimeoutError):
+    """No COMMAND_ACK (or reply) after every retry."""
+
+
+class CommandRefused(RuntimeError):
+    """The vehicle answered, with a result other than MAV_RESULT_ACCEPTED."""
+
+    def __init__(self, command: int, result: int):
+        name = M.enums["MAV_RESULT"][result].name if result in M.enums["MAV_RESULT"] else result
+        super().__init__(f"command {command} refused: {name}")
+        self.command = command
+        self.result = result
+
+
+@dataclass(frozen=True)
+class CommandResult:
+    command: int
+    result: int
+    attempts: int
+    seconds: float  # wall time from the first send to the ACK
+
+    @property
+    def accepted(self) -> bool:
+        return self.result == M.MAV_RESULT_ACCEPTED
+
+
+class VehicleHandle:
+    """The station's view of vehicle ``sysid`` heard on ``link``.
+
+    Parameters
+    ----------
+    link : Link
+    sysid : int
+    """
+
+    def __init__(self, link, sysid: int, compid: int = M.MAV_COMP_ID_AUTOPILOT1):
+        self.link = link
+        self.sysid = sysid
+        self.compid = compid
+        self._cond = threading.Condition()
+        self.latest: dict[str, object] = {}
+        self.params: dict[str, float] = {}
+        self._acks: deque = deque(maxlen=64)
+        self._seq = 0  # counts deliveries, so waits see only what came after them
+        self.last_heard = time.monotonic()
+        self.received = 0
+
+    def __repr__(self) -> str:
+        return f"VehicleHandle(sysid={self.sysid}, link={self.link.url!r})"
+
+    # --- from the I/O thread ------------------------------------------------------------
+    def deliver(self, msg) -> None:
+        with self._cond:
+            kind = msg.get_type()
+            self.latest[kind] = msg
+            self.last_heard = time.monotonic()
+            self.received += 1
+            self._seq += 1
+            if kind == "COMMAND_ACK":
+                self._acks.append((self._seq, msg))
+            elif kind == "PARAM_VALUE":
+                self.params[msg.param_id] = float(msg.param_value)
+            self._cond.notify_all()
+
+    # --- state --------------------------------------------------------------------------
+    @property
+    def heartbeat(self):
+        return self.latest.get("HEARTBEAT")
+
+    @property
+    def armed(self) -> bool:
+        hb = self.heartbeat
+        return bool(hb is not None and hb.base_mode & M.MAV_MODE_FLAG_SAFETY_ARMED)
+
+    @property
+    def mode(self) -> str | None:
+        hb = self.heartbeat
+        return None if hb is None else COPTER_MODE_NAMES.get(hb.custom_mode, str(hb.custom_mode))
+
+    @property
+    def silence(self) -> float:
+        """Wall seconds since anything was heard from the vehicle."""
+        return time.monotonic() - self.last_heard
+
+    def wait(self, predicate, timeout: float) -> bool:
+        """Wait (wall seconds) until ``predicate(handle)`` holds after a delivery."""
+        end = time.monotonic() + timeout
+        with self._cond:
+            while not predicate(self):
+                left = end - time.monotonic()
+                if left <= 0:
+                    return False
+                self._cond.wait(left)
+        return True
+
+    # --- sending ------------------------------------------------------------------------
+    def send(self, msg) -> None:
+        self.link.send(msg)
+
+    def command(
+        self,
+        command: int,
+        *params: float,
+        timeout: float = 1.0,
+        retries: int = 3,
+        check: bool = True,
+    ) -> CommandResult:
+        """COMMAND_LONG and wait for its COMMAND_ACK, resending (confirmation + 1) on timeout.
+
+        Parameters
+        ----------
+        command : int, MAV_CMD
+        params : up to 7 floats
+        timeout : float, [s] wall time per attempt
+        retries : int, extra attempts after the first
+        check : bool, raise CommandRefused unless the result is ACCEPTED
+
+        Returns
+        -------
+        CommandResult
+        """
+        p = list(params) + [0.0] * (7 - len(params))
+        t0 = time.monotonic()
+        for attempt in range(retries + 1):
+            with self._cond:
+                mark = self._seq
+            self.send(M.MAVLink_command_long_message(self.sysid, self.compid, command, attempt, *p))
+            ack = self._wait_ack(command, mark, timeout)
+            if ack is not None:
+                res = CommandResult(command, ack.result, attempt + 1, time.monotonic() - t0)
+                if check and not res.accepted:
+                    raise CommandRefused(command, ack.result)
+                return res
+        raise CommandTimeout(
+            f"vehicle {self.sysid}: no ACK for command {command} after {retries + 1} attempts"
+        )
+
+    def _wait_ack(self, command: int, mark: int, timeout: float):
+        end = time.monotonic() + timeout
+        with self._cond:
+            while True:
+                for seq, ack in self._acks:
+                    if seq > mark and ack.command == command:
+                        if ack.result == M.MAV_RESULT_IN_PROGRESS:
+                            end = time.monotonic() + timeout
+                            mark = seq
+                            continue
+                        return ack
+                left = end - time.monotonic()
+                if left <= 0:
+                    return None
+                self._cond.wait(left)
+
+    def _request(self, msg, got, timeout: float, retries: int, what: str):
+        """Send ``msg`` until ``got(handle)`` holds after a delivery that followed the send."""
+        for _ in range(retries + 1):
+            with self._cond:
+                mark = self._seq
+            self.send(msg)
+            if self.wait(lambda h: h._seq > mark and got(h), timeout):
+                return
+        raise CommandTimeout(f"vehicle {self.sysid}: no {what} after {retries + 1} attempts")
+
+    def set_mode(self, name: str, **kw) -> CommandResult:
+        return self.command(
+            M.MAV_CMD_DO_SET_MODE, M.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, COPTER_MODES[name], **kw
+        )
+
+    def arm(self, force: bool = False, **kw) -> CommandResult:
+        return self.command(M.MAV_CMD_COMPONENT_ARM_DISARM, 1, FORCE_MAGIC if force else 0, **kw)
+
+    def disarm(self, force: bool = False, **kw) -> CommandResult:
+        return self.command(M.MAV_CMD_COMPONENT_ARM_DISARM, 0, FORCE_MAGIC if force else 0, **kw)
+
+    def takeoff(self, altitude: float, **kw) -> CommandResult:
+        """MAV_CMD_NAV_TAKEOFF to ``altitude`` [m] above home (GUIDED, armed)."""
+        return self.command(M.MAV_CMD_NAV_TAKEOFF, 0, 0, 0, 0, 0, 0, altitude, **kw)
+
+    def land(self, **kw) -> CommandResult:
+        return self.set_mode("LAND", **kw)
+
+    def set_message_interval(self, message_id: int, hz: float, **kw) -> CommandResult:
+        """Rate of ``message_id`` [Hz]; 0 stops it."""
+        return self.command(
+            M.MAV_CMD_SET_MESSAGE_INTERVAL, message_id, 1e6 / hz if hz > 0 else -1, **kw
+        )
+
+    def set_origin(
+        self, lat: float, lon: float, alt: float, timeout: float = 1.0, retries: int = 3
+    ) -> None:
+        """SET_GPS_GLOBAL_ORIGIN [deg, deg, m], until the vehicle reports GPS_GLOBAL_ORIGIN."""
+        msg = M.MAVLink_set_gps_global_origin_message(
+            self.sysid, int(round(lat * 1e7)), int(round(lon * 1e7)), int(round(alt * 1e3))
+        )
+
+        def same(h):
+            o = h.latest.get("GPS_GLOBAL_ORIGIN")
+            return (
+                o is not None
+                and abs(o.latitude - msg.latitude) <= 1
+                and abs(o.longitude - msg.longitude) <= 1
+            )
+
+        self._request(msg, same, timeout, retries, "GPS_GLOBAL_ORIGIN")
+
+    def param(self, name: str, timeout: float = 1.0, retries: int = 3) -> float:
+        """Read parameter ``name`` (PARAM_REQUEST_READ, waiting for its PARAM_VALUE)."""
+        self.params.pop(name, None)
+        msg = M.MAVLink_param_request_read_message(self.sysid, self.compid, name.encode(), -1)
+        self._request(msg, lambda h: name in h.params, timeout, retries, f"PARAM_VALUE {name}")
+        return self.params[name]
+
+    def set_param(
+        self,
+        name: str,
+        value: float,
+        param_type: int = M.MAV_PARAM_TYPE_REAL32,
+        timeout: float = 1.0,
+        retries: int = 3,
+    ) -> float:
+        """PARAM_SET until the vehicle echoes ``value``; returns the echoed value."""
+        self.params.pop(name, None)
+        msg = M.MAVLink_param_set_message(
+            self.sysid, self.compid, name.encode(), float(value), param_type
+        )
+        self._request(
+            msg,
+            lambda h: abs(h.params.get(name, float("nan")) - value) < 1e-6,
+            timeout,
+            retries,
+            f"PARAM_VALUE {name}={value}",
+        )
+        return self.params[name]
+
+    def set_position_target(
+        self, p_ned, v_ned=None, yaw: float | None = None, time_boot_ms: int = 0
+    ) -> None:
+        """Stream one SET_POSITION_TARGET_LOCAL_NED (no ACK in MAVLink; send at a rate).
+
+        Parameters
+        ----------
+        p_ned : (3,) [m] local NED position
+        v_ned : (3,) [m/s] or None, velocity feed-forward
+        yaw : float [rad] NED heading, or None to leave it
+        """
+        mask = (
+            M.POSITION_TARGET_TYPEMASK_AX_IGNORE
+            | M.POSITION_TARGET_TYPEMASK_AY_IGNORE
+            | M.POSITION_TARGET_TYPEMASK_AZ_IGNORE
+            | M.POSITION_TARGET_TYPEMASK_YAW_RATE_IGNORE
+        )
+        if v_ned is None:
+            mask |= (
+                M.POSITION_TARGET_TYPEMASK_VX_IGNORE
+                | M.POSITION_TARGET_TYPEMASK_VY_IGNORE
+                | M.POSITION_TARGET_TYPEMASK_VZ_IGNORE
+            )
+            v_ned = (0.0, 0.0, 0.0)
+        if yaw is None:
+            mask |= M.POSITION_TARGET_TYPEMASK_YAW_IGNORE
+            yaw = 0.0
+        self.send(
+            M.MAVLink_set_position_target_local_ned_message(
+                time_boot_ms,
+                self.sysid,
+                self.compid,
+                M.MAV_FRAME_LOCAL_NED,
+                mask,
+                *map(float, p_ned),
+                *map(float, v_ned),
+                0.0,
+                0.0,
+                0.0,
+                float(yaw),
+                0.0,
+            )
+        )
+
+    def setup_signing(self, key: signing.SecretKey) -> None:
+        """Give the vehicle the fleet key (SETUP_SIGNING; no reply exists, so no ACK).
+
+        Send it over a link you trust, while the vehicle is disarmed, then call
+        ``link.enable_signing(key)``.
+        """
+        self.send(signing.setup_signing_message(self.sysid, key))

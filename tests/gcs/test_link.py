@@ -1,0 +1,212 @@
+"""The station's link against simulated vehicles: routing by system id, commands with ACKs and
+retries (also through a lossy, slow relay), the .tlog read back by pymavlink, the budget."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from mavtest import ORIGIN, SCALE, LossyRelay, M, free_udp_port, mavutil
+
+from flocking.gcs.budget import packed_size, radio_budget
+from flocking.gcs.link import Link, Station
+from flocking.gcs.signing import SecretKey
+from flocking.gcs.tlog import TlogWriter
+from flocking.gcs.vehicle_handle import CommandRefused, CommandTimeout
+
+HB = 1.0 / SCALE  # the station's heartbeat: 1 Hz in simulated time
+
+
+@pytest.fixture
+def stations():
+    made = []
+
+    def make(links):
+        s = Station(links).start()
+        made.append(s)
+        return s
+
+    yield make
+    for s in made:
+        s.stop()
+    for s in made:
+        for link in s.links:
+            assert not link.endpoint.alive and link.endpoint.error is None
+
+
+def at(h, ned, tol=0.05):
+    m = h.latest.get("LOCAL_POSITION_NED")
+    return m is not None and np.linalg.norm([m.x - ned[0], m.y - ned[1], m.z - ned[2]]) < tol
+
+
+def fly_and_land(handles, alt=2.0):
+    for h in handles.values():
+        h.set_origin(*ORIGIN)
+        h.set_mode("GUIDED")
+        h.arm()
+        h.takeoff(alt)
+    for h in handles.values():
+        home = h.latest["LOCAL_POSITION_NED"]
+        assert h.wait(lambda h, home=home: at(h, (home.x, home.y, -alt)), 15)
+    for s, h in handles.items():
+        h.set_position_target((float(s), -float(s), -alt - 0.5))
+    for s, h in handles.items():
+        assert h.wait(lambda h, s=s: at(h, (float(s), -float(s), -alt - 0.5)), 15)
+    for h in handles.values():
+        h.land()
+    for h in handles.values():
+        assert h.wait(lambda h: not h.armed, 20)
+
+
+@pytest.mark.parametrize("topology", ["shared port", "port each"])
+def test_six_vehicles_through_the_link(fleets, stations, tmp_path, topology):
+    n = 6
+    tlog = TlogWriter(tmp_path / "flight.tlog")
+    if topology == "shared port":
+        port = free_udp_port()
+        links = [Link(f"udpin:127.0.0.1:{port}", tlog=tlog, heartbeat_period=HB)]
+        fleets(f"udpout:127.0.0.1:{port}", count=n)
+    else:
+        ports = [free_udp_port() for _ in range(n)]
+        links = [Link(f"udpin:127.0.0.1:{p}", tlog=tlog, heartbeat_period=HB) for p in ports]
+        fleets([f"udpout:127.0.0.1:{p}" for p in ports], count=n)
+    station = stations(links)
+    handles = station.wait_for(range(1, n + 1), 10)
+    assert station.duplicates() == []
+    assert handles[1].param("FS_GCS_ENABLE") == 0
+    fly_and_land(handles)
+    station.stop()
+    tlog.close()
+    # read back with pymavlink: the same messages, same count, same order
+    back = mavutil.mavlink_connection(str(tmp_path / "flight.tlog"))
+    read = []
+    while (m := back.recv_match()) is not None:
+        read.append(m)
+    back.close()
+    assert len(read) == tlog.count
+    assert len(read) > 1000
+    types = {m.get_type() for m in read}
+    assert {
+        "HEARTBEAT",
+        "COMMAND_LONG",
+        "COMMAND_ACK",
+        "SET_POSITION_TARGET_LOCAL_NED",
+        "LOCAL_POSITION_NED",
+    } <= types
+    stamps = [m._timestamp for m in read]
+    assert stamps == sorted(stamps)
+
+
+def test_tlog_count_and_order_match_what_went_over_the_link(fleets, stations, tmp_path):
+    port = free_udp_port()
+    path = tmp_path / "one.tlog"
+    tlog = TlogWriter(path)
+    record = []
+    link = Link(f"udpin:127.0.0.1:{port}", tlog=tlog, heartbeat_period=HB)
+    inner = tlog.write
+
+    def write(msg):  # what the link hands the writer, in order
+        record.append((msg.get_type(), msg.get_srcSystem(), msg.get_seq()))
+        inner(msg)
+
+    tlog.write = write
+    fleets(f"udpout:127.0.0.1:{port}", count=1, origin=ORIGIN)
+    station = stations([link])
+    h = station.wait_for([1], 10)[1]
+    h.set_mode("GUIDED")
+    h.param("GUID_TIMEOUT")
+    station.stop()
+    tlog.close()
+    back = mavutil.mavlink_connection(str(path))
+    read = []
+    while (m := back.recv_match()) is not None:
+        read.append((m.get_type(), m.get_srcSystem(), m.get_seq()))
+    assert read == record
+    assert ("COMMAND_LONG", 255, read[[r[0] for r in read].index("COMMAND_LONG")][2]) in read
+
+
+def test_commands_through_a_lossy_slow_relay(fleets, stations):
+    """20% of packets dropped each way, 100 ms delay: retries get every command through."""
+    station_port = free_udp_port()
+    relay = LossyRelay(station_port, drop=0.2, delay=0.1, seed=1)
+    try:
+        fleets(f"udpout:127.0.0.1:{relay.port}", count=2, origin=ORIGIN)
+        station = stations([Link(f"udpin:127.0.0.1:{station_port}", heartbeat_period=HB)])
+        handles = station.wait_for([1, 2], 10)
+        results = []
+        for h in handles.values():
+            results.append(h.set_mode("GUIDED", timeout=0.5, retries=8))
+            results.append(h.arm(timeout=0.5, retries=8))
+            results.append(h.takeoff(1.5, timeout=0.5, retries=8))
+        assert all(r.accepted for r in results)
+        for h in handles.values():
+            home = h.latest["LOCAL_POSITION_NED"]
+            assert h.wait(lambda h, home=home: at(h, (home.x, home.y, -1.5)), 15)
+        for h in handles.values():
+            h.land(timeout=0.5, retries=8)
+        for h in handles.values():
+            assert h.wait(lambda h: not h.armed, 20)
+        assert relay.dropped > 0
+    finally:
+        relay.close()
+
+
+def test_refusals_and_timeouts_are_reported(fleets, stations):
+    port = free_udp_port()
+    fleets(f"udpout:127.0.0.1:{port}", count=1)
+    link = Link(f"udpin:127.0.0.1:{port}", heartbeat_period=HB)
+    station = stations([link])
+    h = station.wait_for([1], 10)[1]
+    with pytest.raises(CommandRefused):
+        h.set_mode("GUIDED")  # no EKF origin yet
+    res = h.set_mode("GUIDED", check=False)
+    assert res.result == M.MAV_RESULT_FAILED and res.attempts == 1
+    # a vehicle that never answers: every retry times out
+    from flocking.gcs.vehicle_handle import VehicleHandle
+
+    ghost = VehicleHandle(link, 42)
+    with pytest.raises(CommandTimeout):
+        ghost.arm(timeout=0.1, retries=2)
+
+
+def test_signed_link_flies_and_keeps_the_key_out_of_the_tlog(fleets, stations, tmp_path):
+    key = SecretKey.from_passphrase("link test key")
+    port = free_udp_port()
+    fleet = fleets(f"udpout:127.0.0.1:{port}", count=2)
+    tlog = TlogWriter(tmp_path / "signed.tlog")
+    link = Link(f"udpin:127.0.0.1:{port}", tlog=tlog, heartbeat_period=HB)
+    station = stations([link])
+    handles = station.wait_for([1, 2], 10)
+    for h in handles.values():
+        h.setup_signing(key)
+    assert handles[1].wait(lambda h: all(v.signed for v in fleet.vehicles), 5)
+    link.enable_signing(key)
+    handles[1].latest.clear()
+    assert handles[1].wait(lambda h: "HEARTBEAT" in h.latest, 5)  # signed traffic accepted
+    fly_and_land(handles, alt=1.0)
+    station.stop()
+    tlog.close()
+    data = (tmp_path / "signed.tlog").read_bytes()
+    assert key.value not in data
+    back = mavutil.mavlink_connection(str(tmp_path / "signed.tlog"))
+    setups = []
+    while (m := back.recv_match()) is not None:
+        if m.get_type() == "SETUP_SIGNING":
+            setups.append(m)
+    assert len(setups) == 2 and all(not any(m.secret_key) for m in setups)
+
+
+def test_radio_budget_from_packed_sizes():
+    assert packed_size("HEARTBEAT") == 21
+    assert packed_size("SET_POSITION_TARGET_LOCAL_NED") == 65
+    assert packed_size("SET_POSITION_TARGET_LOCAL_NED", signed=True) == 78
+    b = radio_budget(
+        6, uplink={"SET_POSITION_TARGET_LOCAL_NED": 10.0}, downlink={}, station_heartbeat=1.0
+    )
+    assert b.uplink == 6 * 10 * 65 + 21
+    assert b.downlink == 0
+    full = radio_budget(6)
+    assert full.total == pytest.approx(sum(full.per_message.values()))
+    assert full.fits(2 * full.total) and not full.fits(2 * full.total - 1)  # 50% headroom
+    assert not full.fits(57600 / 8)  # six vehicles at these rates overload a 57.6 kbit/s radio
+    assert radio_budget(6, signed=True).total > full.total
+    assert radio_budget(6, shared=False).total < full.total / 5
