@@ -174,7 +174,7 @@ class VehicleHandle:
             with self._cond:
                 mark = self._seq
             self.send(msg)
-            if self.wait(lambda h: h._seq > mark and got(h), timeout):
+            if self.wait(lambda h, mark=mark: h._seq > mark and got(h), timeout):
                 return
         raise CommandTimeout(f"vehicle {self.sysid}: no {what} after {retries + 1} attempts")
 
