@@ -1,0 +1,191 @@
+"""``flocking sitl``: simulated ArduCopter-compatible vehicles for a ground station to fly.
+
+Wire into the CLI with ``sitl_cli.add_parser(subparsers)``; pymavlink is imported only when
+the command runs, so the CLI works without the ``mavlink`` extra.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import sys
+import time
+
+
+def add_parser(subparsers) -> argparse.ArgumentParser:
+    p = subparsers.add_parser(
+        "sitl",
+        help="simulated ArduCopter-compatible vehicles behind MAVLink 2 endpoints",
+        description=(
+            "Run N simulated ArduCopters in this process. Each connects to the ground station "
+            "as a vehicle does: all to one shared port (default) or one port each "
+            "(--port-each). Ctrl-C stops them."
+        ),
+    )
+    p.add_argument("--count", type=int, default=1, help="number of vehicles (default 1)")
+    p.add_argument(
+        "--connect",
+        default="udpout:127.0.0.1:14550",
+        metavar="URL",
+        help="where the vehicles connect, as pymavlink spells it: udpout:HOST:PORT (send to a "
+        "station listening there), udpin:HOST:PORT (listen), tcpin:HOST:PORT "
+        "(default udpout:127.0.0.1:14550, shared by all vehicles)",
+    )
+    p.add_argument(
+        "--port-each", action="store_true", help="vehicle i uses the URL's port + i"
+    )
+    p.add_argument("--sysid", type=int, default=1, help="first system id (default 1)")
+    p.add_argument(
+        "--time-scale",
+        type=float,
+        default=1.0,
+        help="simulated seconds per wall second (default 1; rates and timeouts are simulated)",
+    )
+    p.add_argument(
+        "--spacing", type=float, default=1.5, help="[m] between vehicles on the ground grid"
+    )
+    p.add_argument(
+        "--origin",
+        metavar="LAT,LON,ALT",
+        help="a configured EKF origin (as with GPS). Default: none, as indoors: the station "
+        "must send SET_GPS_GLOBAL_ORIGIN before GUIDED",
+    )
+    p.add_argument(
+        "--room-yaw",
+        type=float,
+        default=0.0,
+        metavar="DEG",
+        help="angle from East to the room's x-axis, counter-clockwise (default 0)",
+    )
+    p.add_argument(
+        "--param",
+        action="append",
+        default=[],
+        metavar="NAME=VALUE",
+        help="set a parameter on every vehicle, e.g. FS_GCS_ENABLE=5 (repeatable)",
+    )
+    p.add_argument(
+        "--signing-key-file",
+        metavar="PATH",
+        help="start with this fleet signing key (64 hex digits, or a passphrase as MAVProxy "
+        "hashes it); otherwise vehicles accept SETUP_SIGNING while disarmed",
+    )
+    p.add_argument(
+        "--plant",
+        choices=["auto", "quad", "point"],
+        default="auto",
+        help="vehicle model: the quadrotor cascade (quad), the point-mass stand-in (point), "
+        "or quad when flocking.quad is available (auto)",
+    )
+    p.add_argument(
+        "--duration", type=float, default=None, help="stop after this many wall seconds"
+    )
+    p.add_argument(
+        "--status-every",
+        type=float,
+        default=2.0,
+        metavar="S",
+        help="wall seconds between status lines (0: none)",
+    )
+    p.set_defaults(func=run)
+    return p
+
+
+def _params(items: list[str]) -> dict[str, float]:
+    out = {}
+    for item in items:
+        name, sep, value = item.partition("=")
+        if not sep:
+            raise SystemExit(f"flocking sitl: --param wants NAME=VALUE, got {item!r}")
+        out[name.strip().upper()] = float(value)
+    return out
+
+
+def make_plant(choice: str):
+    """The vehicle model named by ``--plant``."""
+    from flocking.gcs.plant import PointMassPlant
+
+    if choice == "point":
+        return PointMassPlant(), "point-mass stand-in"
+    try:
+        from flocking.gcs.quad_plant import QuadPlant
+
+        return QuadPlant(), "quadrotor cascade (flocking.quad)"
+    except ImportError:
+        if choice == "quad":
+            raise SystemExit("flocking sitl: flocking.quad is not available") from None
+        return PointMassPlant(), "point-mass stand-in (flocking.quad not available)"
+
+
+def status_lines(fleet) -> list[str]:
+    snap = fleet.snapshot()
+    lines = []
+    for i, ap in enumerate(fleet.autopilots):
+        x, y, z = snap.p[i]
+        lines.append(
+            f"  sysid {ap.sysid:3d}  {snap.mode[i]:9s} {'ARMED   ' if snap.armed[i] else 'disarmed'}"
+            f"  room x {x:6.2f} y {y:6.2f} z {z:5.2f} m"
+        )
+    return lines
+
+
+def run(args) -> int:
+    try:
+        from flocking.gcs.frames import RoomFrame
+        from flocking.gcs.signing import SecretKey
+        from flocking.gcs.sim_vehicle import SimFleet, grid_positions, port_each
+    except ImportError as exc:
+        print(
+            f"flocking sitl: needs pymavlink (pip install 'flocking[mavlink]'): {exc}",
+            file=sys.stderr,
+        )
+        return 2
+    origin = None
+    if args.origin:
+        try:
+            lat, lon, alt = (float(v) for v in args.origin.split(","))
+        except ValueError:
+            print("flocking sitl: --origin wants LAT,LON,ALT", file=sys.stderr)
+            return 2
+        origin = (lat, lon, alt)
+    urls = port_each(args.connect, args.count) if args.port_each else args.connect
+    key = SecretKey.from_file(args.signing_key_file) if args.signing_key_file else None
+    plant, plant_name = make_plant(args.plant)
+    fleet = SimFleet(
+        urls,
+        count=args.count,
+        sysids=range(args.sysid, args.sysid + args.count),
+        positions=grid_positions(args.count, args.spacing),
+        plant=plant,
+        time_scale=args.time_scale,
+        room=RoomFrame(yaw=math.radians(args.room_yaw)),
+        origin=origin,
+        params=_params(args.param),
+        key=key,
+    )
+    where = ", ".join(urls) if isinstance(urls, list) else f"{urls} (shared)"
+    print(
+        f"flocking sitl: {args.count} simulated ArduCopter(s), sysid {args.sysid}.."
+        f"{args.sysid + args.count - 1}, {plant_name}, time x{args.time_scale:g}, "
+        f"signing {'on' if key else 'off (SETUP_SIGNING accepted while disarmed)'}, "
+        f"connecting to {where}",
+        flush=True,
+    )
+    fleet.start()
+    t0 = time.monotonic()
+    next_status = t0
+    try:
+        while args.duration is None or time.monotonic() - t0 < args.duration:
+            if fleet.error is not None:
+                print(f"flocking sitl: physics stopped: {fleet.error}", file=sys.stderr)
+                return 1
+            if args.status_every and time.monotonic() >= next_status:
+                print(f"t = {fleet.now():7.1f} s (simulated)", flush=True)
+                print("\n".join(status_lines(fleet)), flush=True)
+                next_status += args.status_every
+            time.sleep(0.05)
+    except KeyboardInterrupt:
+        pass
+    finally:
+        fleet.stop()
+    return 0
