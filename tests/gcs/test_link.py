@@ -9,6 +9,7 @@ from mavtest import ORIGIN, SCALE, LossyRelay, M, free_udp_port, mavutil
 
 from flocking.gcs.budget import packed_size, radio_budget
 from flocking.gcs.link import Link, Station
+from flocking.gcs.plant import PointMassPlant
 from flocking.gcs.signing import SecretKey
 from flocking.gcs.tlog import TlogWriter
 from flocking.gcs.vehicle_handle import CommandRefused, CommandTimeout
@@ -45,6 +46,7 @@ def fly_and_land(handles, alt=2.0):
         h.arm()
         h.takeoff(alt)
     for h in handles.values():
+        assert h.wait(lambda h: "LOCAL_POSITION_NED" in h.latest, 5)
         home = h.latest["LOCAL_POSITION_NED"]
         assert h.wait(lambda h, home=home: at(h, (home.x, home.y, -alt)), 15)
     for s, h in handles.items():
@@ -57,7 +59,9 @@ def fly_and_land(handles, alt=2.0):
         assert h.wait(lambda h: not h.armed, 20)
 
 
-@pytest.mark.parametrize("topology", ["shared port", "port each"])
+@pytest.mark.parametrize(
+    "topology", ["shared port", pytest.param("port each", marks=pytest.mark.slow)]
+)
 def test_six_vehicles_through_the_link(fleets, stations, tmp_path, topology):
     n = 6
     tlog = TlogWriter(tmp_path / "flight.tlog")
@@ -109,7 +113,7 @@ def test_tlog_count_and_order_match_what_went_over_the_link(fleets, stations, tm
         inner(msg)
 
     tlog.write = write
-    fleets(f"udpout:127.0.0.1:{port}", count=1, origin=ORIGIN)
+    fleets(f"udpout:127.0.0.1:{port}", plant=PointMassPlant(), count=1, origin=ORIGIN)
     station = stations([link])
     h = station.wait_for([1], 10)[1]
     h.set_mode("GUIDED")
@@ -139,6 +143,7 @@ def test_commands_through_a_lossy_slow_relay(fleets, stations):
             results.append(h.takeoff(1.5, timeout=0.5, retries=8))
         assert all(r.accepted for r in results)
         for h in handles.values():
+            assert h.wait(lambda h: "LOCAL_POSITION_NED" in h.latest, 5)
             home = h.latest["LOCAL_POSITION_NED"]
             assert h.wait(lambda h, home=home: at(h, (home.x, home.y, -1.5)), 15)
         for h in handles.values():
@@ -152,7 +157,7 @@ def test_commands_through_a_lossy_slow_relay(fleets, stations):
 
 def test_refusals_and_timeouts_are_reported(fleets, stations):
     port = free_udp_port()
-    fleets(f"udpout:127.0.0.1:{port}", count=1)
+    fleets(f"udpout:127.0.0.1:{port}", plant=PointMassPlant(), count=1)
     link = Link(f"udpin:127.0.0.1:{port}", heartbeat_period=HB)
     station = stations([link])
     h = station.wait_for([1], 10)[1]
@@ -171,7 +176,7 @@ def test_refusals_and_timeouts_are_reported(fleets, stations):
 def test_signed_link_flies_and_keeps_the_key_out_of_the_tlog(fleets, stations, tmp_path):
     key = SecretKey.from_passphrase("link test key")
     port = free_udp_port()
-    fleet = fleets(f"udpout:127.0.0.1:{port}", count=2)
+    fleet = fleets(f"udpout:127.0.0.1:{port}", plant=PointMassPlant(), count=2)
     tlog = TlogWriter(tmp_path / "signed.tlog")
     link = Link(f"udpin:127.0.0.1:{port}", tlog=tlog, heartbeat_period=HB)
     station = stations([link])

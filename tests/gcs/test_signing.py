@@ -11,6 +11,7 @@ import pytest
 from mavtest import M, free_udp_port
 
 from flocking.gcs import signing
+from flocking.gcs.plant import PointMassPlant
 from flocking.gcs.signing import SecretKey
 
 KEY = SecretKey.from_passphrase("fleet secret for the tests")
@@ -55,7 +56,7 @@ def settled(fleet, room_p, tol=0.05):
 def signed_flight(fleets, station_factory):
     """One vehicle serving udpin; the station signs up the vehicle and takes off to 2 m."""
     port = free_udp_port()
-    fleet = fleets(f"udpin:127.0.0.1:{port}", count=1)
+    fleet = fleets(f"udpin:127.0.0.1:{port}", plant=PointMassPlant(), count=1)
     st = station_factory(f"udpout:127.0.0.1:{port}")
     st.wait_vehicles([1])
     assert not fleet.vehicles[0].signed
@@ -136,7 +137,7 @@ def test_forged_future_timestamp_does_not_lock_the_station_out(signed_flight):
 def test_key_is_not_in_logs_or_reprs(fleets, station_factory, caplog):
     caplog.set_level(logging.DEBUG)
     port = free_udp_port()
-    fleet = fleets(f"udpin:127.0.0.1:{port}", count=1)
+    fleet = fleets(f"udpin:127.0.0.1:{port}", plant=PointMassPlant(), count=1)
     st = station_factory(f"udpout:127.0.0.1:{port}")
     st.wait_vehicles([1])
     send_raw(st.conns[0], signing.setup_signing_message(1, KEY))
@@ -149,7 +150,7 @@ def test_key_is_not_in_logs_or_reprs(fleets, station_factory, caplog):
 
 def test_key_change_refused_while_armed(fleets, station_factory):
     port = free_udp_port()
-    fleet = fleets(f"udpin:127.0.0.1:{port}", count=1)
+    fleet = fleets(f"udpin:127.0.0.1:{port}", plant=PointMassPlant(), count=1)
     st = station_factory(f"udpout:127.0.0.1:{port}")
     st.wait_vehicles([1])
     st.set_origin(1)

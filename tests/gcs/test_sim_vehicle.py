@@ -6,6 +6,8 @@ import numpy as np
 import pytest
 from mavtest import ORIGIN, SCALE, M, free_udp_port
 
+from flocking.gcs.plant import PointMassPlant
+
 ALT = 2.0
 
 
@@ -33,7 +35,7 @@ def land_and_disarm(st, sysids, seconds=15.0):
 def test_heartbeat_identifies_an_arducopter(fleets, station_factory):
     port = free_udp_port()
     st = station_factory(f"udpin:127.0.0.1:{port}")
-    fleets(f"udpout:127.0.0.1:{port}", count=1)
+    fleets(f"udpout:127.0.0.1:{port}", plant=PointMassPlant(), count=1)
     st.wait_vehicles([1])
     hb = st.heartbeat_of(1)
     assert hb.type == M.MAV_TYPE_QUADROTOR
@@ -69,7 +71,9 @@ def test_one_vehicle_guided_takeoff_goto_land(fleets, station_factory):
     )
 
 
-@pytest.mark.parametrize("topology", ["shared port", "port each"])
+@pytest.mark.parametrize(
+    "topology", ["shared port", pytest.param("port each", marks=pytest.mark.slow)]
+)
 def test_six_vehicles_fly_their_own_setpoints(fleets, station_factory, topology):
     n = 6
     if topology == "shared port":
@@ -109,7 +113,7 @@ def test_six_vehicles_fly_their_own_setpoints(fleets, station_factory, topology)
 def test_setpoint_for_another_system_moves_nothing(fleets, station_factory):
     port = free_udp_port()
     st = station_factory(f"udpin:127.0.0.1:{port}")
-    fleet = fleets(f"udpout:127.0.0.1:{port}", count=2)
+    fleet = fleets(f"udpout:127.0.0.1:{port}", plant=PointMassPlant(), count=2)
     st.wait_vehicles([1, 2])
     take_off(st, 1)
     st.pump(15, lambda: settled_at(st, 1, (0, 0, -ALT), 0.005), "takeoff")
@@ -127,7 +131,7 @@ def test_setpoint_for_another_system_moves_nothing(fleets, station_factory):
 def test_arming_and_takeoff_rules(fleets, station_factory):
     port = free_udp_port()
     st = station_factory(f"udpin:127.0.0.1:{port}")
-    fleets(f"udpout:127.0.0.1:{port}", count=1)
+    fleets(f"udpout:127.0.0.1:{port}", plant=PointMassPlant(), count=1)
     st.wait_vehicles([1])
     st.set_origin(1)
     takeoff = (M.MAV_CMD_NAV_TAKEOFF, *[0] * 6, ALT)
@@ -149,7 +153,7 @@ def test_arming_and_takeoff_rules(fleets, station_factory):
 def test_every_command_is_acked_unsupported_ones_as_such(fleets, station_factory):
     port = free_udp_port()
     st = station_factory(f"udpin:127.0.0.1:{port}")
-    fleets(f"udpout:127.0.0.1:{port}", count=1)
+    fleets(f"udpout:127.0.0.1:{port}", plant=PointMassPlant(), count=1)
     st.wait_vehicles([1])
     assert st.command(1, M.MAV_CMD_PREFLIGHT_REBOOT_SHUTDOWN, 1) == M.MAV_RESULT_UNSUPPORTED
     assert st.command(1, M.MAV_CMD_DO_PARACHUTE, 2) == M.MAV_RESULT_UNSUPPORTED
@@ -161,7 +165,7 @@ def test_every_command_is_acked_unsupported_ones_as_such(fleets, station_factory
 def test_parameter_protocol(fleets, station_factory):
     port = free_udp_port()
     st = station_factory(f"udpin:127.0.0.1:{port}")
-    fleets(f"udpout:127.0.0.1:{port}", count=1, sysids=[7])
+    fleets(f"udpout:127.0.0.1:{port}", plant=PointMassPlant(), count=1, sysids=[7])
     st.wait_vehicles([7])
     mav = st.mav(7)
     mav.param_request_list_send(7, 1)
@@ -194,7 +198,7 @@ def test_parameter_protocol(fleets, station_factory):
 def test_message_interval_sets_rates_in_simulated_time(fleets, station_factory):
     port = free_udp_port()
     st = station_factory(f"udpin:127.0.0.1:{port}")
-    fleets(f"udpout:127.0.0.1:{port}", count=1, origin=ORIGIN)
+    fleets(f"udpout:127.0.0.1:{port}", plant=PointMassPlant(), count=1, origin=ORIGIN)
     st.wait_vehicles([1])
     mid = M.MAVLINK_MSG_ID_LOCAL_POSITION_NED
     assert st.command(1, M.MAV_CMD_SET_MESSAGE_INTERVAL, mid, 50_000) == 0  # 20 Hz
@@ -214,7 +218,7 @@ def test_message_interval_sets_rates_in_simulated_time(fleets, station_factory):
 def test_velocity_target_stops_after_guid_timeout_position_target_does_not(fleets, station_factory):
     port = free_udp_port()
     st = station_factory(f"udpin:127.0.0.1:{port}")
-    fleet = fleets(f"udpout:127.0.0.1:{port}", count=1)
+    fleet = fleets(f"udpout:127.0.0.1:{port}", plant=PointMassPlant(), count=1)
     st.wait_vehicles([1])
     take_off(st, 1)
     st.pump(15, lambda: settled_at(st, 1, (0, 0, -ALT), 0.05), "takeoff")
@@ -236,7 +240,9 @@ def test_velocity_target_stops_after_guid_timeout_position_target_does_not(fleet
 def test_brake_stops_and_rtl_comes_home_and_lands(fleets, station_factory):
     port = free_udp_port()
     st = station_factory(f"udpin:127.0.0.1:{port}")
-    fleet = fleets(f"udpout:127.0.0.1:{port}", count=1, params={"RTL_ALT": 300})
+    fleet = fleets(
+        f"udpout:127.0.0.1:{port}", plant=PointMassPlant(), count=1, params={"RTL_ALT": 300}
+    )
     st.wait_vehicles([1])
     take_off(st, 1)
     st.pump(15, lambda: settled_at(st, 1, (0, 0, -ALT), 0.05), "takeoff")
@@ -276,7 +282,7 @@ def test_gcs_failsafe_lands_when_the_station_goes_quiet(fleets, station_factory)
 def test_no_gcs_failsafe_by_default(fleets, station_factory):
     port = free_udp_port()
     st = station_factory(f"udpin:127.0.0.1:{port}")
-    fleet = fleets(f"udpout:127.0.0.1:{port}", count=1)
+    fleet = fleets(f"udpout:127.0.0.1:{port}", plant=PointMassPlant(), count=1)
     st.wait_vehicles([1])
     take_off(st, 1)
     st.pump(15, lambda: settled_at(st, 1, (0, 0, -ALT), 0.05), "takeoff")
@@ -291,7 +297,7 @@ def test_no_gcs_failsafe_by_default(fleets, station_factory):
 def test_garbage_bytes_are_ignored(fleets, station_factory):
     port = free_udp_port()
     st = station_factory(f"udpin:127.0.0.1:{port}")
-    fleet = fleets(f"udpout:127.0.0.1:{port}", count=1)
+    fleet = fleets(f"udpout:127.0.0.1:{port}", plant=PointMassPlant(), count=1)
     st.wait_vehicles([1])
     rng = np.random.default_rng(3)
     for _ in range(50):
@@ -308,7 +314,7 @@ def test_garbage_bytes_are_ignored(fleets, station_factory):
 def test_auto_disarm_on_the_ground(fleets, station_factory):
     port = free_udp_port()
     st = station_factory(f"udpin:127.0.0.1:{port}")
-    fleet = fleets(f"udpout:127.0.0.1:{port}", count=1, origin=ORIGIN)
+    fleet = fleets(f"udpout:127.0.0.1:{port}", plant=PointMassPlant(), count=1, origin=ORIGIN)
     st.wait_vehicles([1])
     assert st.set_mode(1, "GUIDED") == 0
     assert st.command(1, M.MAV_CMD_COMPONENT_ARM_DISARM, 1) == 0

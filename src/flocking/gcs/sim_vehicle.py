@@ -41,6 +41,16 @@ def port_each(url: str, count: int) -> list[str]:
     return [f"{head}:{int(port) + i}" for i in range(count)]
 
 
+def default_plant() -> Plant:
+    """The quadrotor cascade of :mod:`flocking.quad` (Iris); the point-mass stand-in only
+    where flocking.quad is not installed."""
+    try:
+        from flocking.gcs.quad_plant import QuadPlant
+    except ImportError:
+        return PointMassPlant()
+    return QuadPlant()
+
+
 class SimVehicle:
     """One simulated vehicle's MAVLink side: its endpoint, its autopilot, its signing.
 
@@ -70,7 +80,6 @@ class SimVehicle:
             self.sysid,
             autopilot.compid,
             self._on_message,
-            self._on_tick,
             name=f"sim vehicle {self.sysid}",
         )
         self.signed = False
@@ -104,9 +113,11 @@ class SimVehicle:
         self._enable_signing(signing.SecretKey(key), int(msg.initial_timestamp))
         log.info("vehicle %d: signing enabled", self.sysid)  # never the key
 
-    def _on_tick(self, ep: MavEndpoint) -> None:
-        for m in self.autopilot.telemetry(self.fleet.now()):
-            ep.send(m)
+    def emit_telemetry(self, now: float) -> None:
+        """Queue the telemetry due at simulated time ``now`` (called by the physics loop, so
+        rates hold in simulated time; the I/O thread writes it out)."""
+        for m in self.autopilot.telemetry(now):
+            self.endpoint.post(m)
 
     @property
     def rejected(self) -> int:
@@ -148,7 +159,7 @@ class SimFleet:
     positions : (count, 3) array_like or None
         Room positions on the ground [m]; a 1.5 m grid when None.
     plant : Plant or None
-        The vehicle model; :class:`PointMassPlant` when None.
+        The vehicle model; :func:`default_plant` (the quadrotor cascade) when None.
     time_scale : float
         Simulated seconds per wall-clock second.
     dt : float, [s]
@@ -183,7 +194,7 @@ class SimFleet:
             raise ValueError("give one URL for all vehicles or one per vehicle")
         sysids = list(range(1, count + 1)) if sysids is None else list(sysids)
         self.room = room or RoomFrame()
-        self.plant = plant or PointMassPlant()
+        self.plant = plant if plant is not None else default_plant()
         self.time_scale = float(time_scale)
         self.dt = float(dt)
         p0 = grid_positions(count) if positions is None else np.asarray(positions, float)
@@ -262,9 +273,13 @@ class SimFleet:
                 yaw=room.yaw_to_room(np.array([o[4] for o in outs])),
             )
             state = self.plant.advance(self.state, sp, self.dt)
-            self.state = self.plant.rest(state, rest)
+            # the ground: vehicles not flying, and any that reach it, stand at rest on it
+            below = self.plant.observe(state).p[:, 2] < 0.0
+            self.state = self.plant.rest(state, rest | below)
             self.t = t
             self._observe()
+            for v in self.vehicles:
+                v.emit_telemetry(t)
 
     def _observe(self) -> None:
         obs = self.plant.observe(self.state)

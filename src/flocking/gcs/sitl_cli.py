@@ -31,9 +31,7 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
         "station listening there), udpin:HOST:PORT (listen), tcpin:HOST:PORT "
         "(default udpout:127.0.0.1:14550, shared by all vehicles)",
     )
-    p.add_argument(
-        "--port-each", action="store_true", help="vehicle i uses the URL's port + i"
-    )
+    p.add_argument("--port-each", action="store_true", help="vehicle i uses the URL's port + i")
     p.add_argument("--sysid", type=int, default=1, help="first system id (default 1)")
     p.add_argument(
         "--time-scale",
@@ -77,9 +75,7 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
         help="vehicle model: the quadrotor cascade (quad), the point-mass stand-in (point), "
         "or quad when flocking.quad is available (auto)",
     )
-    p.add_argument(
-        "--duration", type=float, default=None, help="stop after this many wall seconds"
-    )
+    p.add_argument("--duration", type=float, default=None, help="stop after this many wall seconds")
     p.add_argument(
         "--status-every",
         type=float,
