@@ -120,7 +120,8 @@ def status_lines(fleet) -> list[str]:
         x, y, z = snap.p[i]
         armed = "ARMED   " if snap.armed[i] else "disarmed"
         lines.append(
-            f"  sysid {ap.sysid:3d}  {snap.mode[i]:9s} {armed}  room x {x:6.2f} y {y:6.2f} z {z:5.2f} m"
+            f"  sysid {ap.sysid:3d}  {snap.mode[i]:9s} {armed}"
+            f"  room x {x:6.2f} y {y:6.2f} z {z:5.2f} m"
         )
     return lines
 
