@@ -9,7 +9,9 @@ time (``now``, [s]). The facts it reproduces are ArduCopter 4.x's:
   BRAKE need a position estimate, which indoors means an EKF origin (SET_GPS_GLOBAL_ORIGIN);
 - arming only in GUIDED, LOITER or STABILIZE (unless forced with 21196), disarming in flight
   only when forced; MAV_CMD_NAV_TAKEOFF only in GUIDED and armed on the ground;
-- SET_POSITION_TARGET_LOCAL_NED only for this system (or broadcast), honouring type_mask;
+- SET_POSITION_TARGET_LOCAL_NED only for this system (or broadcast), only in GUIDED and
+  airborne (a target during the takeoff replaces the takeoff, as in ArduCopter), honouring
+  type_mask;
   velocity and acceleration targets stop after GUID_TIMEOUT, position targets do not;
 - the GCS failsafe: once a heartbeat from SYSID_MYGCS has been seen, FS_GCS_TIMEOUT without one
   while armed triggers FS_GCS_ENABLE's action (land for 4/5/7, RTL otherwise); FS_GCS_ENABLE 0
@@ -48,12 +50,14 @@ DEFAULT_RATES = {
     M.MAVLINK_MSG_ID_ATTITUDE: 4.0,
     M.MAVLINK_MSG_ID_LOCAL_POSITION_NED: 4.0,
     M.MAVLINK_MSG_ID_GLOBAL_POSITION_INT: 4.0,
+    M.MAVLINK_MSG_ID_GPS_RAW_INT: 1.0,
 }
 #: REQUEST_DATA_STREAM groups -> messages (ArduPilot's stream grouping)
 STREAMS = {
     M.MAV_DATA_STREAM_EXTENDED_STATUS: [
         M.MAVLINK_MSG_ID_SYS_STATUS,
         M.MAVLINK_MSG_ID_EXTENDED_SYS_STATE,
+        M.MAVLINK_MSG_ID_GPS_RAW_INT,
     ],
     M.MAV_DATA_STREAM_POSITION: [
         M.MAVLINK_MSG_ID_LOCAL_POSITION_NED,
@@ -69,16 +73,51 @@ def _rot_yaw(yaw: float, v: np.ndarray) -> np.ndarray:
     return np.array([c * v[0] - s * v[1], s * v[0] + c * v[1], v[2]])
 
 
-def _step_towards(
-    cur: np.ndarray, goal: np.ndarray, h_max: float, up_max: float, dn_max: float
-) -> np.ndarray:
-    """Move ``cur`` towards ``goal`` (NED) by at most h_max horizontally, up_max up, dn_max down."""
-    d = goal - cur
-    dh = d[:2]
-    nh = float(np.hypot(*dh))
-    step_h = dh if nh <= h_max else dh * (h_max / nh)
-    step_z = float(np.clip(d[2], -up_max, dn_max))  # NED: negative z is up
-    return cur + np.array([step_h[0], step_h[1], step_z])
+def _shaped_speed(dist: float, v_max: float, accel: float, dt: float) -> float:
+    """Speed towards a goal ``dist`` away: at most v_max, and slow enough to stop in time,
+    ``v = min(v_max, sqrt(2 a d), d / dt)``."""
+    return min(v_max, math.sqrt(2.0 * accel * dist), dist / dt)
+
+
+def shape_towards(
+    p: np.ndarray, v: np.ndarray, goal: np.ndarray, limits: tuple, dt: float
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """One step of a kinematic target moving to ``goal`` (NED) under ArduCopter-like limits.
+
+    Horizontal and vertical velocities each move towards the speed that still stops at the
+    goal (:func:`_shaped_speed`), changing by at most ``accel * dt`` per step.
+
+    Parameters
+    ----------
+    p, v : (3,) ndarray, NED [m], [m/s]
+        The target's position and velocity.
+    goal : (3,) ndarray, NED [m]
+    limits : (v_xy, a_xy, v_up, v_down, a_z), [m/s], [m/s^2]
+    dt : float, [s]
+
+    Returns
+    -------
+    p, v, a : (3,) ndarray, the target's new position, velocity and acceleration
+    """
+    v_xy, a_xy, v_up, v_dn, a_z = limits
+    d = goal - p
+    dist_h = float(np.hypot(d[0], d[1]))
+    want = np.zeros(3)
+    if dist_h > 1e-9:
+        want[:2] = d[:2] / dist_h * _shaped_speed(dist_h, v_xy, a_xy, dt)
+    if abs(d[2]) > 1e-9:  # NED: negative z is up
+        want[2] = math.copysign(_shaped_speed(abs(d[2]), v_dn if d[2] > 0 else v_up, a_z, dt), d[2])
+    dv = want - v
+    dv_h = dv[:2]
+    n = float(np.hypot(*dv_h))
+    if n > a_xy * dt:
+        dv_h = dv_h * (a_xy * dt / n)
+    dv_z = float(np.clip(dv[2], -a_z * dt, a_z * dt))
+    v_new = v + np.array([dv_h[0], dv_h[1], dv_z])
+    p_new = p + v_new * dt
+    if np.linalg.norm(goal - p_new) < 1e-4 and np.linalg.norm(v_new) < a_z * dt:
+        return goal.copy(), np.zeros(3), (np.zeros(3) - v) / dt
+    return p_new, v_new, (v_new - v) / dt
 
 
 class CopterAutopilot:
@@ -110,6 +149,7 @@ class CopterAutopilot:
         self.params.set("SYSID_THISMAV", sysid)
         self.lock = threading.RLock()
         self.origin = origin
+        self.gps = origin is not None  # a configured origin stands for a GPS with a 3D fix
         self.mode = STABILIZE
         self.armed = False
         self.airborne = False
@@ -172,7 +212,7 @@ class CopterAutopilot:
 
     def _enter_mode(self, now: float) -> None:
         self.cmd_p = self.p.copy() if self.airborne else self.cmd_p
-        self.cmd_v = np.zeros(3)
+        self.cmd_v = self.v.copy() if self.airborne else np.zeros(3)
         self.cmd_a = np.zeros(3)
         self.cmd_yaw = float(self.euler[2])
         self.cmd_yaw_rate = 0.0
@@ -229,6 +269,8 @@ class CopterAutopilot:
         self.ground_since = None
         self.kind = "takeoff"
         self.cmd_p = self.p.copy()
+        self.cmd_v = np.zeros(3)
+        self.cmd_a = np.zeros(3)
         self.goal = np.array([self.p[0], self.p[1], self.home[2] - alt])
         self.last_target_t = now
         return M.MAV_RESULT_ACCEPTED
@@ -367,7 +409,7 @@ class CopterAutopilot:
     def _on_set_position_target_local_ned(self, msg, now):
         if not self._for_me(msg.target_system, msg.target_component):
             return []
-        if self.mode != GUIDED or not self.armed or not self.airborne or self.kind == "takeoff":
+        if self.mode != GUIDED or not self.armed or not self.airborne:
             self.setpoints_ignored += 1
             return []
         mask = msg.type_mask
@@ -522,6 +564,18 @@ class CopterAutopilot:
             int(round(lat0 * 1e7)), int(round(lon0 * 1e7)), int(round(alt0 * 1e3))
         )
 
+    def _gps_raw(self, now: float):
+        """GPS_RAW_INT: a 3D fix where the origin stands for GPS, NO_GPS indoors."""
+        if self.gps and self.origin is not None:
+            lat, lon, alt = self._geodetic(self.p)
+            speed = int(round(float(np.hypot(self.v[0], self.v[1])) * 100))
+            return M.MAVLink_gps_raw_int_message(
+                int(now * 1e6), M.GPS_FIX_TYPE_3D_FIX, lat, lon, alt, 80, 120, speed, 65535, 12
+            )
+        return M.MAVLink_gps_raw_int_message(
+            int(now * 1e6), M.GPS_FIX_TYPE_NO_GPS, 0, 0, 0, 65535, 65535, 65535, 65535, 0
+        )
+
     def _autopilot_version(self):
         caps = (
             M.MAV_PROTOCOL_CAPABILITY_MAVLINK2
@@ -548,6 +602,8 @@ class CopterAutopilot:
             return M.MAVLink_attitude_message(t, *map(float, self.euler), *map(float, self.rates))
         if mid == M.MAVLINK_MSG_ID_AUTOPILOT_VERSION:
             return self._autopilot_version()
+        if mid == M.MAVLINK_MSG_ID_GPS_RAW_INT:
+            return self._gps_raw(now)
         if mid in (
             M.MAVLINK_MSG_ID_LOCAL_POSITION_NED,
             M.MAVLINK_MSG_ID_GLOBAL_POSITION_INT,
@@ -644,10 +700,14 @@ class CopterAutopilot:
         with self.lock:
             if not self.armed or not self.airborne:
                 return True, self.p.copy(), np.zeros(3), np.zeros(3), float(self.euler[2])
-            h = self.params["WPNAV_SPEED"] / 100.0 * dt
-            up = self.params["WPNAV_SPEED_UP"] / 100.0 * dt
-            dn = self.params["WPNAV_SPEED_DN"] / 100.0 * dt
-            prev = self.cmd_p.copy()
+            P = self.params
+            limits = (
+                P["WPNAV_SPEED"] / 100.0,
+                P["WPNAV_ACCEL"] / 100.0,
+                P["WPNAV_SPEED_UP"] / 100.0,
+                P["WPNAV_SPEED_DN"] / 100.0,
+                P["WPNAV_ACCEL_Z"] / 100.0,
+            )
             kind = self.kind
             if kind in ("vel", "acc"):
                 if now - self.last_target_t > self.params["GUID_TIMEOUT"]:
@@ -670,33 +730,35 @@ class CopterAutopilot:
                         if self.altitude < 10.0
                         else self.params["WPNAV_SPEED_DN"]
                     ) / 100.0
-                    self.cmd_p = np.array(
-                        [self.cmd_p[0], self.cmd_p[1], self.cmd_p[2] + speed * dt]
-                    )
-                    # the target keeps sinking below ground until touchdown is detected
-                    self.cmd_p[2] = min(self.cmd_p[2], self.ground_d + 1.0)
+                    # descend at the landing speed, horizontal target held; the target keeps
+                    # sinking below ground until touchdown is detected
+                    goal = np.array([self.cmd_p[0], self.cmd_p[1], self.ground_d + 1.0])
+                    land_limits = limits[:3] + (speed,) + limits[4:]
+                    self._shape(goal, land_limits, dt)
                 elif kind == "rtl":
-                    self._rtl_step(h, up, dn, now)
+                    self._rtl_step(limits, dt, now)
                 else:  # hold, pos, takeoff
-                    self.cmd_p = _step_towards(self.cmd_p, self.goal, h, up, dn)
+                    self._shape(self.goal, limits, dt)
                     if kind == "takeoff" and np.allclose(self.cmd_p, self.goal):
                         self.kind = "pos"
-                out_v = (self.cmd_p - prev) / dt
-                out_a = np.zeros(3)
+                out_v, out_a = self.cmd_v.copy(), self.cmd_a.copy()
             if self.cmd_yaw_rate:
                 self.cmd_yaw = float(
                     (self.cmd_yaw + self.cmd_yaw_rate * dt + np.pi) % (2 * np.pi) - np.pi
                 )
             return False, self.cmd_p.copy(), out_v, out_a, self.cmd_yaw
 
-    def _rtl_step(self, h: float, up: float, dn: float, now: float) -> None:
+    def _shape(self, goal: np.ndarray, limits: tuple, dt: float) -> None:
+        self.cmd_p, self.cmd_v, self.cmd_a = shape_towards(self.cmd_p, self.cmd_v, goal, limits, dt)
+
+    def _rtl_step(self, limits: tuple, dt: float, now: float) -> None:
         """RTL: climb to RTL_ALT (if lower), fly home, loiter RTL_LOIT_TIME, then land."""
         rtl_d = self.home[2] - self.params["RTL_ALT"] / 100.0
         if self.rtl_phase == "climb":
             goal = np.array([self.cmd_p[0], self.cmd_p[1], min(rtl_d, self.cmd_p[2])])
         else:
             goal = np.array([self.home[0], self.home[1], self.cmd_p[2]])
-        self.cmd_p = _step_towards(self.cmd_p, goal, h, up, dn)
+        self._shape(goal, limits, dt)
         arrived = np.allclose(self.cmd_p, goal) and np.linalg.norm(self.p - goal) < 0.2
         if self.rtl_phase == "climb" and arrived:
             self.rtl_phase = "return"

@@ -21,7 +21,8 @@ DEFAULTS: dict[str, tuple[float, int]] = {
     "WPNAV_SPEED": (1000.0, REAL32),  # [cm/s] horizontal
     "WPNAV_SPEED_UP": (250.0, REAL32),  # [cm/s]
     "WPNAV_SPEED_DN": (150.0, REAL32),  # [cm/s]
-    "WPNAV_ACCEL": (250.0, REAL32),  # [cm/s^2]
+    "WPNAV_ACCEL": (250.0, REAL32),  # [cm/s^2] horizontal
+    "WPNAV_ACCEL_Z": (100.0, REAL32),  # [cm/s^2] vertical
     "LAND_SPEED": (50.0, REAL32),  # [cm/s] final descent
     "RTL_ALT": (1500.0, REAL32),  # [cm]
     "RTL_LOIT_TIME": (5000.0, REAL32),  # [ms] over home before the final descent
