@@ -215,3 +215,32 @@ def test_radio_budget_from_packed_sizes():
     assert not full.fits(57600 / 8)  # six vehicles at these rates overload a 57.6 kbit/s radio
     assert radio_budget(6, signed=True).total > full.total
     assert radio_budget(6, shared=False).total < full.total / 5
+
+
+def test_a_refused_retry_counts_when_the_first_attempt_worked(fleets, stations):
+    """Lose every ACK of the first takeoff: the retry is refused (already flying, as on
+    ArduCopter), and the handle reports success because the vehicle is seen in the air."""
+    port = free_udp_port()
+    fleets(f"udpout:127.0.0.1:{port}", plant=PointMassPlant(), count=1, origin=ORIGIN)
+    link = Link(f"udpin:127.0.0.1:{port}", heartbeat_period=HB)
+    station = stations([link])
+    h = station.wait_for([1], 10)[1]
+    h.set_mode("GUIDED")
+    h.arm()
+    deliver = h.deliver
+    dropped = []
+
+    def lose_first_takeoff_ack(msg):
+        if msg.get_type() == "COMMAND_ACK" and msg.command == M.MAV_CMD_NAV_TAKEOFF and not dropped:
+            dropped.append(msg)
+            return
+        deliver(msg)
+
+    h.deliver = lose_first_takeoff_ack
+    res = h.takeoff(1.0, timeout=0.3)
+    assert dropped and dropped[0].result == M.MAV_RESULT_ACCEPTED
+    assert res.attempts == 2 and res.result == M.MAV_RESULT_FAILED
+    assert res.effect_seen and res.accepted
+    with pytest.raises(CommandRefused):  # without a known effect, a refusal is a refusal
+        h.takeoff(1.0, timeout=0.3, effect=None)
+    h.land()

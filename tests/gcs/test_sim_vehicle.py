@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from mavtest import ORIGIN, SCALE, M, free_udp_port
+from mavtest import ORIGIN, M, free_udp_port
 
 from flocking.gcs.plant import PointMassPlant
 
@@ -324,4 +324,13 @@ def test_auto_disarm_on_the_ground(fleets, station_factory):
     assert fleet.now() - t0 == pytest.approx(10.0, abs=1.5)  # DISARM_DELAY
 
 
-assert SCALE >= 5  # the timings above assume a time-scaled simulation
+def test_tcp_vehicle_serves_a_station(fleets, station_factory):
+    from mavtest import free_tcp_port
+
+    port = free_tcp_port()
+    fleet = fleets(f"tcpin:127.0.0.1:{port}", plant=PointMassPlant(), count=1, origin=ORIGIN)
+    st = station_factory(f"tcp:127.0.0.1:{port}")
+    st.wait_vehicles([1])
+    assert st.set_mode(1, "GUIDED") == M.MAV_RESULT_ACCEPTED
+    assert st.command(1, M.MAV_CMD_COMPONENT_ARM_DISARM, 1) == M.MAV_RESULT_ACCEPTED
+    assert fleet.snapshot().armed[0]

@@ -265,17 +265,18 @@ class SimFleet:
             t = self.t + self.dt
             outs = [ap.setpoint(t, self.dt) for ap in self.autopilots]
             rest = np.array([o[0] for o in outs])
-            room = self.room
-            sp = Setpoint(
-                p=room.pos_to_room(np.array([o[1] for o in outs])),
-                v=room.vec_to_room(np.array([o[2] for o in outs])),
-                a=room.vec_to_room(np.array([o[3] for o in outs])),
-                yaw=room.yaw_to_room(np.array([o[4] for o in outs])),
-            )
-            state = self.plant.advance(self.state, sp, self.dt)
-            # the ground: vehicles not flying, and any that reach it, stand at rest on it
-            below = self.plant.observe(state).p[:, 2] < 0.0
-            self.state = self.plant.rest(state, rest | below)
+            if not rest.all():  # all on the ground: nothing moves, the plant is not stepped
+                room = self.room
+                sp = Setpoint(
+                    p=room.pos_to_room(np.array([o[1] for o in outs])),
+                    v=room.vec_to_room(np.array([o[2] for o in outs])),
+                    a=room.vec_to_room(np.array([o[3] for o in outs])),
+                    yaw=room.yaw_to_room(np.array([o[4] for o in outs])),
+                )
+                state = self.plant.advance(self.state, sp, self.dt)
+                # the ground: vehicles not flying, and any that reach it, rest on it
+                below = self.plant.observe(state).p[:, 2] < 0.0
+                self.state = self.plant.rest(state, rest | below)
             self.t = t
             self._observe()
             for v in self.vehicles:

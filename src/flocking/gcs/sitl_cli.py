@@ -185,4 +185,10 @@ def run(args) -> int:
         pass
     finally:
         fleet.stop()
+        wall = time.monotonic() - t0
+        print(
+            f"flocking sitl: stopped at t = {fleet.now():.1f} s simulated after {wall:.1f} s "
+            f"wall (x{fleet.now() / max(wall, 1e-9):.1f} achieved)",
+            flush=True,
+        )
     return 0

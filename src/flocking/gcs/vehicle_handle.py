@@ -35,10 +35,11 @@ class CommandResult:
     result: int
     attempts: int
     seconds: float  # wall time from the first send to the ACK
+    effect_seen: bool = False  # a retry was refused, but the first attempt's effect is seen
 
     @property
     def accepted(self) -> bool:
-        return self.result == M.MAV_RESULT_ACCEPTED
+        return self.result == M.MAV_RESULT_ACCEPTED or self.effect_seen
 
 
 class VehicleHandle:
@@ -95,6 +96,15 @@ class VehicleHandle:
         return None if hb is None else COPTER_MODE_NAMES.get(hb.custom_mode, str(hb.custom_mode))
 
     @property
+    def in_air(self) -> bool:
+        """Taking off or flying, per EXTENDED_SYS_STATE's landed state."""
+        ext = self.latest.get("EXTENDED_SYS_STATE")
+        return ext is not None and ext.landed_state in (
+            M.MAV_LANDED_STATE_TAKEOFF,
+            M.MAV_LANDED_STATE_IN_AIR,
+        )
+
+    @property
     def silence(self) -> float:
         """Wall seconds since anything was heard from the vehicle."""
         return time.monotonic() - self.last_heard
@@ -121,8 +131,13 @@ class VehicleHandle:
         timeout: float = 1.0,
         retries: int = 3,
         check: bool = True,
+        effect=None,
     ) -> CommandResult:
         """COMMAND_LONG and wait for its COMMAND_ACK, resending (confirmation + 1) on timeout.
+
+        ArduPilot does not recognise a resent command: when an ACK is lost, the retry may be
+        refused because the first attempt worked (a second NAV_TAKEOFF in the air fails). So a
+        refusal of a retry counts as success when ``effect(handle)`` holds within ``timeout``.
 
         Parameters
         ----------
@@ -130,7 +145,9 @@ class VehicleHandle:
         params : up to 7 floats
         timeout : float, [s] wall time per attempt
         retries : int, extra attempts after the first
-        check : bool, raise CommandRefused unless the result is ACCEPTED
+        check : bool, raise CommandRefused unless the result is ACCEPTED (or its effect seen)
+        effect : callable(VehicleHandle) -> bool, or None
+            The command's observable effect (armed, in the mode, taking off).
 
         Returns
         -------
@@ -144,7 +161,15 @@ class VehicleHandle:
             self.send(M.MAVLink_command_long_message(self.sysid, self.compid, command, attempt, *p))
             ack = self._wait_ack(command, mark, timeout)
             if ack is not None:
-                res = CommandResult(command, ack.result, attempt + 1, time.monotonic() - t0)
+                seen = (
+                    attempt > 0
+                    and ack.result != M.MAV_RESULT_ACCEPTED
+                    and effect is not None
+                    and self.wait(effect, timeout)
+                )
+                res = CommandResult(
+                    command, ack.result, attempt + 1, time.monotonic() - t0, bool(seen)
+                )
                 if check and not res.accepted:
                     raise CommandRefused(command, ack.result)
                 return res
@@ -179,18 +204,22 @@ class VehicleHandle:
         raise CommandTimeout(f"vehicle {self.sysid}: no {what} after {retries + 1} attempts")
 
     def set_mode(self, name: str, **kw) -> CommandResult:
+        kw.setdefault("effect", lambda h: h.mode == name)
         return self.command(
             M.MAV_CMD_DO_SET_MODE, M.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, COPTER_MODES[name], **kw
         )
 
     def arm(self, force: bool = False, **kw) -> CommandResult:
+        kw.setdefault("effect", lambda h: h.armed)
         return self.command(M.MAV_CMD_COMPONENT_ARM_DISARM, 1, FORCE_MAGIC if force else 0, **kw)
 
     def disarm(self, force: bool = False, **kw) -> CommandResult:
+        kw.setdefault("effect", lambda h: not h.armed)
         return self.command(M.MAV_CMD_COMPONENT_ARM_DISARM, 0, FORCE_MAGIC if force else 0, **kw)
 
     def takeoff(self, altitude: float, **kw) -> CommandResult:
         """MAV_CMD_NAV_TAKEOFF to ``altitude`` [m] above home (GUIDED, armed)."""
+        kw.setdefault("effect", lambda h: h.in_air)
         return self.command(M.MAV_CMD_NAV_TAKEOFF, 0, 0, 0, 0, 0, 0, altitude, **kw)
 
     def land(self, **kw) -> CommandResult:
