@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 from mavtest import ORIGIN, SCALE, LossyRelay, M, free_udp_port, mavutil
 
-from flocking.gcs.budget import packed_size, radio_budget
+from flocking.gcs.budget import DOWNLINK_DEFAULT, packed_size, radio_budget
 from flocking.gcs.link import Link, Station
 from flocking.gcs.plant import PointMassPlant
 from flocking.gcs.signing import SecretKey
@@ -59,9 +59,8 @@ def fly_and_land(handles, alt=2.0):
         assert h.wait(lambda h: not h.armed, 20)
 
 
-@pytest.mark.parametrize(
-    "topology", ["shared port", pytest.param("port each", marks=pytest.mark.slow)]
-)
+@pytest.mark.slow  # the same flight as test_sim_vehicle's six, through Link/Station
+@pytest.mark.parametrize("topology", ["shared port", "port each"])
 def test_six_vehicles_through_the_link(fleets, stations, tmp_path, topology):
     n = 6
     tlog = TlogWriter(tmp_path / "flight.tlog")
@@ -244,3 +243,31 @@ def test_a_refused_retry_counts_when_the_first_attempt_worked(fleets, stations):
     with pytest.raises(CommandRefused):  # without a known effect, a refusal is a refusal
         h.takeoff(1.0, timeout=0.3, effect=None)
     h.land()
+
+
+def test_budget_bounds_the_bytes_on_the_wire(fleets, station_factory):
+    """Six vehicles at their default rates: per simulated second the station receives each
+    message type at the budget's rate, and no more bytes than the budget (which packs every
+    message at full length; MAVLink 2 trims trailing zeros, so the wire carries less)."""
+    port = free_udp_port()
+    st = station_factory(f"udpin:127.0.0.1:{port}")
+    fleet = fleets(f"udpout:127.0.0.1:{port}", plant=PointMassPlant(), count=6, origin=ORIGIN)
+    st.wait_vehicles(range(1, 7))
+    st.pump(0.5)
+    conn = st.conns[0]
+    rx0, tx0, t0, n0 = (
+        conn.mav.total_bytes_received,
+        conn.mav.total_bytes_sent,
+        fleet.now(),
+        len(st.history),
+    )
+    st.pump(2.0)  # twenty simulated seconds
+    rx, tx, t = conn.mav.total_bytes_received, conn.mav.total_bytes_sent, fleet.now()
+    budget = radio_budget(6, uplink={}, station_heartbeat=1.0)
+    counts = {}
+    for m in st.history[n0:]:
+        counts[m.get_type()] = counts.get(m.get_type(), 0) + 1
+    for name, hz in DOWNLINK_DEFAULT.items():
+        assert counts[name] / (t - t0) == pytest.approx(6 * hz, rel=0.1), name
+    assert 0.6 * budget.downlink < (rx - rx0) / (t - t0) <= budget.downlink
+    assert (tx - tx0) / (t - t0) <= budget.uplink * 1.15  # heartbeats on the wall clock

@@ -5,21 +5,17 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from flocking.gcs import mav
+from flocking.gcs import autopilot, mav
 from flocking.gcs.mav import mavlink
 
 SIGNATURE_BYTES = mavlink.MAVLINK_SIGNATURE_BLOCK_LEN
 
 #: what the ground station sends each vehicle [Hz]
 UPLINK_DEFAULT = {"SET_POSITION_TARGET_LOCAL_NED": 10.0}
-#: what each vehicle sends [Hz] (the simulated vehicles' default rates)
+#: what each vehicle sends [Hz]: the simulated vehicles' default rates (a real ArduCopter's
+#: depend on its SRn_ parameters and on the station's SET_MESSAGE_INTERVAL requests)
 DOWNLINK_DEFAULT = {
-    "HEARTBEAT": 1.0,
-    "SYS_STATUS": 1.0,
-    "EXTENDED_SYS_STATE": 1.0,
-    "ATTITUDE": 4.0,
-    "LOCAL_POSITION_NED": 4.0,
-    "GLOBAL_POSITION_INT": 4.0,
+    mavlink.mavlink_map[mid].msgname: hz for mid, hz in autopilot.DEFAULT_RATES.items()
 }
 
 
