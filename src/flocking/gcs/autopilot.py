@@ -74,9 +74,11 @@ def _rot_yaw(yaw: float, v: np.ndarray) -> np.ndarray:
 
 
 def _shaped_speed(dist: float, v_max: float, accel: float, dt: float) -> float:
-    """Speed towards a goal ``dist`` away: at most v_max, and slow enough to stop in time,
-    ``v = min(v_max, sqrt(2 a d), d / dt)``."""
-    return min(v_max, math.sqrt(2.0 * accel * dist), dist / dt)
+    """Speed towards a goal ``dist`` away: at most v_max, and slow enough to stop on it when
+    braking at ``accel`` in steps of ``dt``: ``v = -a dt / 2 + sqrt((a dt / 2)^2 + 2 a d)``
+    (the discrete form of sqrt(2 a d)), and at most ``d / dt``."""
+    h = 0.5 * accel * dt
+    return min(v_max, -h + math.sqrt(h * h + 2.0 * accel * dist), dist / dt)
 
 
 def shape_towards(
@@ -115,6 +117,11 @@ def shape_towards(
     dv_z = float(np.clip(dv[2], -a_z * dt, a_z * dt))
     v_new = v + np.array([dv_h[0], dv_h[1], dv_z])
     p_new = p + v_new * dt
+    # never past the goal: a step that would cross it (horizontally or vertically) ends on it
+    if np.dot(goal[:2] - p_new[:2], d[:2]) < 0.0:
+        p_new[:2], v_new[:2] = goal[:2], 0.0
+    if (goal[2] - p_new[2]) * d[2] < 0.0:
+        p_new[2], v_new[2] = goal[2], 0.0
     if np.linalg.norm(goal - p_new) < 1e-4 and np.linalg.norm(v_new) < a_z * dt:
         return goal.copy(), np.zeros(3), (np.zeros(3) - v) / dt
     return p_new, v_new, (v_new - v) / dt
