@@ -3,6 +3,8 @@ retries (also through a lossy, slow relay), the .tlog read back by pymavlink, th
 
 from __future__ import annotations
 
+import threading
+
 import numpy as np
 import pytest
 from mavtest import ORIGIN, SCALE, LossyRelay, M, free_udp_port, mavutil
@@ -271,3 +273,56 @@ def test_budget_bounds_the_bytes_on_the_wire(fleets, station_factory):
         assert counts[name] / (t - t0) == pytest.approx(6 * hz, rel=0.1), name
     assert 0.6 * budget.downlink < (rx - rx0) / (t - t0) <= budget.downlink
     assert (tx - tx0) / (t - t0) <= budget.uplink * 1.15  # heartbeats on the wall clock
+
+
+def test_a_killed_station_lands_every_vehicle(fleets, stations):
+    """FS_GCS_ENABLE=5 on three vehicles; the station's link stops: all land and disarm."""
+    port = free_udp_port()
+    fleet = fleets(
+        f"udpout:127.0.0.1:{port}",
+        plant=PointMassPlant(),
+        count=3,
+        origin=ORIGIN,
+        params={"FS_GCS_ENABLE": 5},
+    )
+    link = Link(f"udpin:127.0.0.1:{port}", heartbeat_period=HB)
+    station = stations([link])
+    handles = station.wait_for([1, 2, 3], 10)
+    for h in handles.values():
+        assert h.param("FS_GCS_ENABLE") == 5
+        h.set_mode("GUIDED")
+        h.arm()
+        h.takeoff(1.5)
+    for h in handles.values():
+        assert h.wait(lambda h: h.in_air and h.mode == "GUIDED", 5)
+    t0 = fleet.now()
+    link.stop()  # the station dies: no more heartbeats
+    end = fleet.now() + 40
+    while fleet.snapshot().armed.any():
+        assert fleet.now() < end, "vehicles still armed"
+        threading.Event().wait(0.05)
+    snap = fleet.snapshot()
+    assert snap.mode == ("LAND",) * 3 and (snap.p[:, 2] == 0).all()
+    first = min(t for ap in fleet.autopilots for t, text in ap.events if text == "GCS Failsafe")
+    assert 5.0 < first - t0 < 6.5  # FS_GCS_TIMEOUT after the last heartbeat
+
+
+def test_a_silent_link_is_seen_and_picked_up_again(fleets, stations):
+    """A relay that drops everything for a while: the handle's silence grows past 3 s
+    (simulated), then traffic resumes on the same handle."""
+    station_port = free_udp_port()
+    relay = LossyRelay(station_port, drop=0.0, delay=0.0)
+    try:
+        fleets(f"udpout:127.0.0.1:{relay.port}", plant=PointMassPlant(), count=1)
+        station = stations([Link(f"udpin:127.0.0.1:{station_port}", heartbeat_period=HB)])
+        h = station.wait_for([1], 10)[1]
+        relay.drop = 1.0
+        threading.Event().wait(3.0 / SCALE + 0.2)
+        assert h.silence > 3.0 / SCALE
+        relay.drop = 0.0
+        n0 = h.received
+        assert h.wait(lambda h: h.received > n0 + 5, 5)
+        assert h.silence < 0.2
+        assert station.vehicles()[1] is h
+    finally:
+        relay.close()

@@ -334,3 +334,30 @@ def test_tcp_vehicle_serves_a_station(fleets, station_factory):
     assert st.set_mode(1, "GUIDED") == M.MAV_RESULT_ACCEPTED
     assert st.command(1, M.MAV_CMD_COMPONENT_ARM_DISARM, 1) == M.MAV_RESULT_ACCEPTED
     assert fleet.snapshot().armed[0]
+
+
+def test_a_turned_room_reports_ned_through_the_one_conversion(fleets, station_factory):
+    """Room x-axis pointing North (yaw 90 deg): a vehicle at room (3, 1, 0) is NED (3, -1, 0);
+    a NED target (0, 2, -2) is room (0, -2, 2)."""
+    from flocking.gcs.frames import RoomFrame
+
+    port = free_udp_port()
+    st = station_factory(f"udpin:127.0.0.1:{port}")
+    fleet = fleets(
+        f"udpout:127.0.0.1:{port}",
+        plant=PointMassPlant(),
+        count=1,
+        positions=[[3.0, 1.0, 0.0]],
+        room=RoomFrame(yaw=np.pi / 2),
+        origin=ORIGIN,
+    )
+    st.wait_vehicles([1])
+    st.pump(2, lambda: st.local(1) is not None, "position")
+    np.testing.assert_allclose([st.local(1).x, st.local(1).y, st.local(1).z], [3, -1, 0], atol=1e-6)
+    take_off(st, 1)
+    st.position_target(1, (0.0, 2.0, -2.0))
+    st.pump(20, lambda: settled_at(st, 1, (0.0, 2.0, -2.0), 0.05), "target")
+    np.testing.assert_allclose(fleet.snapshot().p[0], [0.0, -2.0, 2.0], atol=0.06)
+    # facing the room's x-axis (North) is NED yaw 0
+    assert abs(st.latest[(1, "ATTITUDE")].yaw) < 1e-6
+    land_and_disarm(st, [1])
