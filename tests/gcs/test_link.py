@@ -61,7 +61,6 @@ def fly_and_land(handles, alt=2.0):
         assert h.wait(lambda h: not h.armed, 20)
 
 
-@pytest.mark.slow  # the same flight as test_sim_vehicle's six, through Link/Station
 @pytest.mark.parametrize("topology", ["shared port", "port each"])
 def test_six_vehicles_through_the_link(fleets, stations, tmp_path, topology):
     n = 6

@@ -71,9 +71,7 @@ def test_one_vehicle_guided_takeoff_goto_land(fleets, station_factory):
     )
 
 
-@pytest.mark.parametrize(
-    "topology", ["shared port", pytest.param("port each", marks=pytest.mark.slow)]
-)
+@pytest.mark.parametrize("topology", ["shared port", "port each"])
 def test_six_vehicles_fly_their_own_setpoints(fleets, station_factory, topology):
     n = 6
     if topology == "shared port":
