@@ -294,6 +294,11 @@ def test_a_killed_station_lands_every_vehicle(fleets, stations):
         h.takeoff(1.5)
     for h in handles.values():
         assert h.wait(lambda h: h.in_air and h.mode == "GUIDED", 5)
+    # ArduCopter arms its GCS failsafe only once it has heard SYSID_MYGCS
+    end = fleet.now() + 5
+    while any(ap.last_gcs_heartbeat is None for ap in fleet.autopilots):
+        assert fleet.now() < end, "the station's heartbeat never reached the vehicles"
+        threading.Event().wait(0.01)
     t0 = fleet.now()
     link.stop()  # the station dies: no more heartbeats
     end = fleet.now() + 40
@@ -302,8 +307,11 @@ def test_a_killed_station_lands_every_vehicle(fleets, stations):
         threading.Event().wait(0.05)
     snap = fleet.snapshot()
     assert snap.mode == ("LAND",) * 3 and (snap.p[:, 2] == 0).all()
-    first = min(t for ap in fleet.autopilots for t, text in ap.events if text == "GCS Failsafe")
-    assert 5.0 < first - t0 < 6.5  # FS_GCS_TIMEOUT after the last heartbeat
+    for ap in fleet.autopilots:  # FS_GCS_TIMEOUT after the last heartbeat it heard
+        when = [t for t, text in ap.events if text == "GCS Failsafe"]
+        assert len(when) == 1
+        assert 5.0 < when[0] - ap.last_gcs_heartbeat <= 5.0 + 2 * fleet.dt
+        assert t0 - 1.5 < ap.last_gcs_heartbeat <= t0 + 0.5
 
 
 def test_a_silent_link_is_seen_and_picked_up_again(fleets, stations):

@@ -124,6 +124,7 @@ class Link:
             if h is None:
                 h = self._handles[sysid] = VehicleHandle(self, sysid)
                 self._heard.notify_all()
+                self._next_heartbeat = 0.0  # a new vehicle hears the station at once
         h.deliver(msg)
 
     def _on_tick(self, ep) -> None:
