@@ -132,12 +132,14 @@ class VehicleHandle:
         retries: int = 3,
         check: bool = True,
         effect=None,
+        effect_timeout: float = 3.0,
     ) -> CommandResult:
         """COMMAND_LONG and wait for its COMMAND_ACK, resending (confirmation + 1) on timeout.
 
         ArduPilot does not recognise a resent command: when an ACK is lost, the retry may be
         refused because the first attempt worked (a second NAV_TAKEOFF in the air fails). So a
-        refusal of a retry counts as success when ``effect(handle)`` holds within ``timeout``.
+        refusal of a retry counts as success when ``effect(handle)`` holds within
+        ``effect_timeout`` (telemetry such as the heartbeat may come only once a second).
 
         Parameters
         ----------
@@ -148,6 +150,7 @@ class VehicleHandle:
         check : bool, raise CommandRefused unless the result is ACCEPTED (or its effect seen)
         effect : callable(VehicleHandle) -> bool, or None
             The command's observable effect (armed, in the mode, taking off).
+        effect_timeout : float, [s] wall time to wait for the effect after a refused retry
 
         Returns
         -------
@@ -165,7 +168,7 @@ class VehicleHandle:
                     attempt > 0
                     and ack.result != M.MAV_RESULT_ACCEPTED
                     and effect is not None
-                    and self.wait(effect, timeout)
+                    and self.wait(effect, effect_timeout)
                 )
                 res = CommandResult(
                     command, ack.result, attempt + 1, time.monotonic() - t0, bool(seen)
