@@ -129,12 +129,16 @@ def test_tlog_count_and_order_match_what_went_over_the_link(fleets, stations, tm
 
 
 def test_commands_through_a_lossy_slow_relay(fleets, stations):
-    """20% of packets dropped each way, 100 ms delay: retries get every command through."""
+    """20% of packets dropped each way, 100 ms delay: retries get every command through.
+
+    Run at x2 only: the relay's delay and the retry timeouts are wall-clock times, and at x10
+    a 0.5 s timeout would be 5 simulated seconds (long enough for DISARM_DELAY to disarm a
+    vehicle waiting for its takeoff, as ArduCopter would)."""
     station_port = free_udp_port()
     relay = LossyRelay(station_port, drop=0.2, delay=0.1, seed=1)
     try:
-        fleets(f"udpout:127.0.0.1:{relay.port}", count=2, origin=ORIGIN)
-        station = stations([Link(f"udpin:127.0.0.1:{station_port}", heartbeat_period=HB)])
+        fleets(f"udpout:127.0.0.1:{relay.port}", count=2, origin=ORIGIN, time_scale=2.0)
+        station = stations([Link(f"udpin:127.0.0.1:{station_port}", heartbeat_period=0.5)])
         handles = station.wait_for([1, 2], 10)
         results = []
         for h in handles.values():

@@ -18,6 +18,9 @@ import pytest
 from mavtest import ORIGIN, free_udp_port
 
 SCALE = 3.0  # these clients keep wall-clock timeouts; a mild speed-up only
+# ArduCopter disarms a vehicle left armed on the ground for DISARM_DELAY (10 s: 3.3 s wall at
+# x3); give slow client start-ups the same 10 wall seconds between arming and takeoff
+PARAMS = {"DISARM_DELAY": 30}
 ALT = 2.0
 
 
@@ -51,7 +54,9 @@ def test_mavsdk_arms_takes_off_and_lands(fleets):
     sdk = Mavsdk(Configuration.create_with_component_type(ComponentType.GROUND_STATION))
     try:
         sdk.add_any_connection(f"udpin://127.0.0.1:{port}")
-        fleet = fleets(f"udpout:127.0.0.1:{port}", count=1, time_scale=SCALE, origin=ORIGIN)
+        fleet = fleets(
+            f"udpout:127.0.0.1:{port}", count=1, time_scale=SCALE, origin=ORIGIN, params=PARAMS
+        )
         system = sdk.first_autopilot(10.0)
         assert system is not None
         assert system.autopilot_type().name.lower().startswith("ardupilot")
@@ -78,7 +83,9 @@ def test_mavsdk_arms_takes_off_and_lands(fleets):
 def test_dronekit_guided_arm_takeoff_land(fleets):
     dronekit = pytest.importorskip("dronekit")
     port = free_udp_port()
-    fleet = fleets(f"udpout:127.0.0.1:{port}", count=1, time_scale=SCALE, origin=ORIGIN)
+    fleet = fleets(
+        f"udpout:127.0.0.1:{port}", count=1, time_scale=SCALE, origin=ORIGIN, params=PARAMS
+    )
     vehicle = dronekit.connect(
         f"udpin:127.0.0.1:{port}", wait_ready=True, timeout=30, heartbeat_timeout=30
     )
@@ -168,7 +175,9 @@ def test_mavproxy_guided_arm_takeoff_land(fleets, tmp_path):
     port = free_udp_port()
     mp = MavproxyProcess(port, tmp_path)
     try:
-        fleet = fleets(f"udpout:127.0.0.1:{port}", count=1, time_scale=SCALE, origin=ORIGIN)
+        fleet = fleets(
+            f"udpout:127.0.0.1:{port}", count=1, time_scale=SCALE, origin=ORIGIN, params=PARAMS
+        )
         mp.expect("online system 1", 60)
         mp.send("mode GUIDED")
         mp.expect("DO_SET_MODE: ACCEPTED", 10)
