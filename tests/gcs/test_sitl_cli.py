@@ -72,3 +72,26 @@ def test_sitl_rejects_a_bad_param():
     args = parse(["--param", "FS_GCS_ENABLE", "--duration", "0"])
     with pytest.raises(SystemExit):
         args.func(args)
+
+
+def test_sitl_refuses_vehicles_sharing_a_listening_port(capsys):
+    args = parse(
+        [
+            "--count",
+            "2",
+            "--connect",
+            f"udpin:127.0.0.1:{free_udp_port()}",
+            "--duration",
+            "0",
+            "--plant",
+            "point",
+        ]
+    )
+    assert args.func(args) == 2
+    assert "--port-each" in capsys.readouterr().err
+
+
+def test_sitl_reports_an_unknown_parameter(capsys):
+    args = parse(["--param", "NO_SUCH_PARAM=1", "--duration", "0", "--plant", "point"])
+    assert args.func(args) == 2
+    assert "NO_SUCH_PARAM" in capsys.readouterr().err

@@ -192,6 +192,12 @@ class SimFleet:
         urls = [urls] * count if isinstance(urls, str) else list(urls)
         if len(urls) != count:
             raise ValueError("give one URL for all vehicles or one per vehicle")
+        listening = [u for u in urls if u.startswith(("udpin:", "tcpin:"))]
+        if len(set(listening)) != len(listening):
+            raise ValueError(
+                "vehicles cannot share a listening port (udpin:/tcpin:): give one port each "
+                "(flocking sitl --port-each), or let them connect out to the station (udpout:)"
+            )
         sysids = list(range(1, count + 1)) if sysids is None else list(sysids)
         self.room = room or RoomFrame()
         self.plant = plant if plant is not None else default_plant()

@@ -148,18 +148,22 @@ def run(args) -> int:
     urls = port_each(args.connect, args.count) if args.port_each else args.connect
     key = SecretKey.from_file(args.signing_key_file) if args.signing_key_file else None
     plant, plant_name = make_plant(args.plant)
-    fleet = SimFleet(
-        urls,
-        count=args.count,
-        sysids=range(args.sysid, args.sysid + args.count),
-        positions=grid_positions(args.count, args.spacing),
-        plant=plant,
-        time_scale=args.time_scale,
-        room=RoomFrame(yaw=math.radians(args.room_yaw)),
-        origin=origin,
-        params=_params(args.param),
-        key=key,
-    )
+    try:
+        fleet = SimFleet(
+            urls,
+            count=args.count,
+            sysids=range(args.sysid, args.sysid + args.count),
+            positions=grid_positions(args.count, args.spacing),
+            plant=plant,
+            time_scale=args.time_scale,
+            room=RoomFrame(yaw=math.radians(args.room_yaw)),
+            origin=origin,
+            params=_params(args.param),
+            key=key,
+        )
+    except (ValueError, KeyError, OSError) as exc:
+        print(f"flocking sitl: {exc}", file=sys.stderr)
+        return 2
     where = ", ".join(urls) if isinstance(urls, list) else f"{urls} (shared)"
     print(
         f"flocking sitl: {args.count} simulated ArduCopter(s), sysid {args.sysid}.."
