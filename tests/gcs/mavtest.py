@@ -8,6 +8,7 @@ import os
 import socket
 import time
 
+import numpy as np
 import pytest
 
 os.environ.setdefault("MAVLINK20", "1")
@@ -30,6 +31,15 @@ def free_tcp_port() -> int:
         return s.getsockname()[1]
 
 
+def settled_at(st, sysid, ned, tol):
+    """Vehicle ``sysid`` reports LOCAL_POSITION_NED within ``tol`` of ``ned``, at rest."""
+    m = st.local(sysid)
+    if m is None:
+        return False
+    err = np.hypot(np.hypot(m.x - ned[0], m.y - ned[1]), m.z - ned[2])
+    return err < tol and np.linalg.norm([m.vx, m.vy, m.vz]) < 0.05
+
+
 class PlainStation:
     """A ground station written directly on pymavlink, one connection per URL, one thread.
 
@@ -49,6 +59,7 @@ class PlainStation:
         self.scale = scale
         self.heartbeats = True
         self._next_hb = 0.0
+        self.on_pump = None  # called on every pump iteration (e.g. to stream a message)
 
     def close(self):
         for c in self.conns:
@@ -68,6 +79,8 @@ class PlainStation:
                     self.route.setdefault(s, c)
                     self.latest[(s, m.get_type())] = m
                     self.history.append(m)
+            if self.on_pump is not None:
+                self.on_pump()
             now = time.monotonic()
             if self.heartbeats and now >= self._next_hb:
                 for c in self.conns:

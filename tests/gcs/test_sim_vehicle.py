@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from mavtest import ORIGIN, M, free_udp_port
+from mavtest import ORIGIN, M, free_udp_port, settled_at
 
 from flocking.gcs.plant import PointMassPlant
 
@@ -16,14 +16,6 @@ def take_off(st, sysid, alt=ALT):
     assert st.set_mode(sysid, "GUIDED") == M.MAV_RESULT_ACCEPTED
     assert st.command(sysid, M.MAV_CMD_COMPONENT_ARM_DISARM, 1) == M.MAV_RESULT_ACCEPTED
     assert st.command(sysid, M.MAV_CMD_NAV_TAKEOFF, *[0] * 6, alt) == M.MAV_RESULT_ACCEPTED
-
-
-def settled_at(st, sysid, ned, tol):
-    m = st.local(sysid)
-    if m is None:
-        return False
-    err = np.hypot(np.hypot(m.x - ned[0], m.y - ned[1]), m.z - ned[2])
-    return err < tol and np.linalg.norm([m.vx, m.vy, m.vz]) < 0.05
 
 
 def land_and_disarm(st, sysids, seconds=15.0):

@@ -16,7 +16,12 @@ time (``now``, [s]). The facts it reproduces are ArduCopter 4.x's:
 - the GCS failsafe: once a heartbeat from SYSID_MYGCS has been seen, FS_GCS_TIMEOUT without one
   while armed triggers FS_GCS_ENABLE's action (land for 4/5/7, RTL otherwise); FS_GCS_ENABLE 0
   (ArduCopter's default) keeps flying;
-- LAND disarms on touchdown; a vehicle armed on the ground disarms after DISARM_DELAY.
+- LAND disarms on touchdown; a vehicle armed on the ground disarms after DISARM_DELAY;
+- position source EK3_SRC1_POSXY: 3 (GPS, or here any configured/sent origin) or 6 (external
+  navigation): then a position estimate also needs VISION_POSITION_ESTIMATE or ODOMETRY within
+  EXTNAV_TIMEOUT; the vehicle reports and flies its estimate (the last fix, dead-reckoned with
+  the true velocity as the EKF would with its IMU), so a biased fix moves the real vehicle;
+  losing it in flight for EKF_FAILSAFE_TIME lands it (FS_EKF_ACTION 1, ArduCopter's default).
 """
 
 from __future__ import annotations
@@ -41,6 +46,9 @@ ARMABLE_MODES = {STABILIZE, GUIDED, LOITER}
 EARTH_RADIUS = 6378137.0  # [m]
 LANDED_ALT = 0.05  # [m] above ground: touchdown
 LANDED_VZ = 0.25  # [m/s]
+SOURCE_EXTNAV = 6  # EK3_SRC1_POSXY value for external navigation
+EXTNAV_TIMEOUT = 0.5  # [s] an external fix older than this is no position estimate
+EKF_FAILSAFE_TIME = 1.0  # [s] without a position estimate in flight: EKF failsafe
 
 #: default message rates [Hz] (ArduPilot's SRn_ defaults are of this order)
 DEFAULT_RATES = {
@@ -191,11 +199,27 @@ class CopterAutopilot:
         self.setpoints_accepted = 0
         self.setpoints_ignored = 0
         self.events: list[tuple[float, str]] = []
+        self._now = 0.0
+        self.p_true = self.p.copy()  # where the plant really is; self.p is the estimate
+        self.nav_offset = np.zeros(3)  # p_true - p, carried into the plant's setpoints
+        self.extnav_p: np.ndarray | None = None
+        self.extnav_t: float | None = None
+        self.ekf_failsafe = False
 
     # ------------------------------------------------------------------ state summaries
     @property
+    def uses_extnav(self) -> bool:
+        return int(self.params["EK3_SRC1_POSXY"]) == SOURCE_EXTNAV
+
+    @property
     def has_position(self) -> bool:
-        return self.origin is not None
+        """A position estimate: an EKF origin, and a fresh external fix when that is the
+        source (as of the last call that told the time)."""
+        if self.origin is None:
+            return False
+        if not self.uses_extnav:
+            return True
+        return self.extnav_t is not None and self._now - self.extnav_t <= EXTNAV_TIMEOUT
 
     @property
     def altitude(self) -> float:
@@ -244,6 +268,7 @@ class CopterAutopilot:
                     return M.MAV_RESULT_FAILED
             self.armed = True
             self.airborne = False
+            self.ekf_failsafe = False
             self.home = self.p.copy()
             self.cmd_p = self.p.copy()
             self.goal = self.p.copy()
@@ -291,6 +316,7 @@ class CopterAutopilot:
     def handle(self, msg, now: float) -> list:
         """Answer one incoming message; returns the replies to send (possibly none)."""
         with self.lock:
+            self._now = now
             kind = msg.get_type()
             handler = getattr(self, "_on_" + kind.lower(), None)
             if handler is None:
@@ -463,6 +489,19 @@ class CopterAutopilot:
             self.cmd_a = acc if use_a else np.zeros(3)
             self.kind = "vel" if not use_a else "acc"
         return []
+
+    def _extnav_fix(self, ned, now) -> list:
+        self.extnav_p = np.asarray(ned, dtype=float)
+        self.extnav_t = now
+        return []
+
+    def _on_vision_position_estimate(self, msg, now):
+        return self._extnav_fix((msg.x, msg.y, msg.z), now)
+
+    def _on_odometry(self, msg, now):
+        if msg.frame_id not in (M.MAV_FRAME_LOCAL_NED, M.MAV_FRAME_LOCAL_FRD):
+            return []
+        return self._extnav_fix((msg.x, msg.y, msg.z), now)
 
     # parameters -------------------------------------------------------------------------
     def _param_value(self, name: str):
@@ -637,6 +676,7 @@ class CopterAutopilot:
     def telemetry(self, now: float) -> list:
         """Messages due at ``now`` (rates per SET_MESSAGE_INTERVAL), plus queued replies."""
         with self.lock:
+            self._now = now
             out = list(self.pending)
             self.pending.clear()
             for mid, hz in self.rates_hz.items():
@@ -655,11 +695,19 @@ class CopterAutopilot:
     def observe(self, now: float, p_ned, v_ned, euler_ned, rates) -> None:
         """Take the plant's latest state (NED) and run failsafes, timeouts and touchdown."""
         with self.lock:
-            self.p = np.asarray(p_ned, dtype=float)
+            self._now = now
+            self.p_true = np.asarray(p_ned, dtype=float)
             self.v = np.asarray(v_ned, dtype=float)
+            if self.uses_extnav and self.extnav_t is not None:
+                # the last external fix, carried forward with the velocity (the EKF's IMU)
+                self.p = self.extnav_p + self.v * (now - self.extnav_t)
+            else:
+                self.p = self.p_true
+            self.nav_offset = self.p_true - self.p
             self.euler = np.asarray(euler_ned, dtype=float)
             self.rates = np.asarray(rates, dtype=float)
             self._failsafe_gcs(now)
+            self._failsafe_ekf(now)
             if not self.armed:
                 return
             if self.airborne and self.kind in ("land", "rtl") and self._touched_down():
@@ -673,7 +721,22 @@ class CopterAutopilot:
                     self._disarm(now, "Auto disarm: on ground")
 
     def _touched_down(self) -> bool:
-        return self.altitude <= LANDED_ALT and abs(float(self.v[2])) < LANDED_VZ
+        # the land detector feels the ground (thrust, accelerations), not the estimate
+        height = self.ground_d - float(self.p_true[2])
+        return height <= LANDED_ALT and abs(float(self.v[2])) < LANDED_VZ
+
+    def _failsafe_ekf(self, now: float) -> None:
+        """No position estimate for EKF_FAILSAFE_TIME in flight: land (FS_EKF_ACTION 1)."""
+        if not self.uses_extnav or not (self.armed and self.airborne) or self.ekf_failsafe:
+            return
+        last = self.extnav_t if self.extnav_t is not None else -np.inf
+        if now - last <= EKF_FAILSAFE_TIME:
+            return
+        self.ekf_failsafe = True
+        self._event(now, "EKF Failsafe: lost position", M.MAV_SEVERITY_CRITICAL)
+        if self.mode != LAND:
+            self.mode = LAND
+            self._enter_mode(now)
 
     def _failsafe_gcs(self, now: float) -> None:
         enable = int(self.params["FS_GCS_ENABLE"])
@@ -705,8 +768,9 @@ class CopterAutopilot:
         yaw : float, NED [rad]
         """
         with self.lock:
+            self._now = now
             if not self.armed or not self.airborne:
-                return True, self.p.copy(), np.zeros(3), np.zeros(3), float(self.euler[2])
+                return True, self.p_true.copy(), np.zeros(3), np.zeros(3), float(self.euler[2])
             P = self.params
             limits = (
                 P["WPNAV_SPEED"] / 100.0,
@@ -753,7 +817,8 @@ class CopterAutopilot:
                 self.cmd_yaw = float(
                     (self.cmd_yaw + self.cmd_yaw_rate * dt + np.pi) % (2 * np.pi) - np.pi
                 )
-            return False, self.cmd_p.copy(), out_v, out_a, self.cmd_yaw
+            # the plant flies in truth what the autopilot commands in its estimated frame
+            return False, self.cmd_p + self.nav_offset, out_v, out_a, self.cmd_yaw
 
     def _shape(self, goal: np.ndarray, limits: tuple, dt: float) -> None:
         self.cmd_p, self.cmd_v, self.cmd_a = shape_towards(self.cmd_p, self.cmd_v, goal, limits, dt)

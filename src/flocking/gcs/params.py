@@ -29,6 +29,9 @@ DEFAULTS: dict[str, tuple[float, int]] = {
     "DISARM_DELAY": (10, INT8),  # [s] auto-disarm on the ground, 0 = never
     "PILOT_TKOFF_ALT": (0.0, REAL32),  # [cm]
     "ARMING_CHECK": (1, INT16),
+    "EK3_SRC1_POSXY": (3, INT8),  # 3 GPS, 6 external navigation (VISION_POSITION_ESTIMATE)
+    "EK3_SRC1_POSZ": (1, INT8),  # 1 baro
+    "FS_EKF_ACTION": (1, INT8),  # 1 land
     "FRAME_CLASS": (1, INT8),  # quad
 }
 
