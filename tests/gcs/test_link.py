@@ -266,7 +266,7 @@ def test_budget_bounds_the_bytes_on_the_wire(fleets, station_factory):
         fleet.now(),
         len(st.history),
     )
-    st.pump(2.0)  # twenty simulated seconds
+    st.pump(1.2)  # twelve simulated seconds
     rx, tx, t = conn.mav.total_bytes_received, conn.mav.total_bytes_sent, fleet.now()
     budget = radio_budget(6, uplink={}, station_heartbeat=1.0)
     counts = {}

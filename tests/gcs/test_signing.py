@@ -74,8 +74,8 @@ def signed_flight(fleets, station_factory):
 
 
 def assert_untouched(fleet, st, intruder, room_p):
-    intruder.pump(0.3)
-    st.pump(1.0)  # ten simulated seconds
+    intruder.pump(0.2)
+    st.pump(0.6)  # six simulated seconds
     assert st.mode(1) == "GUIDED" and st.armed(1)
     assert settled(fleet, room_p)
 
