@@ -35,6 +35,7 @@ COMMANDS = (
     "flocking.experiments.cli",  # compare, sweep, demo
     "flocking.localization.cli",  # localize
     "flocking.formation.cli",  # formation
+    "flocking.gcs.sitl_cli",  # sitl
 )
 
 TRACEBACK_ENV = "FLOCKING_TRACEBACK"
