@@ -119,9 +119,38 @@ def compare_command(
     _check_size(len(specs) * len(algs) * len(seed_list), "--seeds")
     folder = check_out_dir(out)
     _check_store(folder)
+    from flocking.formation.compare import is_formation_spec
+
+    kinds = {is_formation_spec(s) for s in specs}
+    if kinds == {True}:
+        return _compare_formations(specs, algs, seed_list, folder, overrides, workers,
+                                   scheduler, quiet)  # fmt: skip
+    if len(kinds) > 1:
+        from flocking.errors import UsageError
+
+        raise UsageError("scenarios", "mixes formation and flocking scenarios; compare each apart")
     plan = plan_comparison(specs, algs, seed_list, overrides, None, folder / "runs")
     check_scheduler(scheduler)
     return execute(plan, folder, workers, scheduler, quiet, "flocking compare")
+
+
+def _compare_formations(specs, laws, seeds, folder, overrides, workers, scheduler, quiet) -> int:
+    """``flocking compare`` of formation scenarios (see :mod:`flocking.formation.compare`)."""
+    from flocking.formation.compare import execute_formations, plan_formation_comparison
+    from flocking.io import write_marker
+    from flocking.outdir import writing_folder
+
+    plan = plan_formation_comparison(specs, laws, seeds, overrides)
+    check_scheduler(scheduler)
+    with writing_folder(folder):
+        cmp, md, written = execute_formations(plan, folder, workers, scheduler, quiet, warn)
+        write_marker(folder, written)
+    print(md)
+    print(f"\nwrote {folder}/{', '.join([*written, 'complete.json'])}")
+    failed = cmp.failed
+    if failed:
+        warn(f"{len(failed)} of {len(cmp.rows)} runs raised; see {folder}/runs.jsonl")
+    return 1 if failed and len(failed) == len(cmp.rows) else 0
 
 
 def sweep_command(

@@ -1,0 +1,171 @@
+"""Formation flights compared as flocking runs are: the same resumable task engine (process pool
+or Dask), the same starts for every guidance law (the seed), paired statistics.
+
+``flocking compare formation-same-height formation-obstacle --algorithms fmoa,direct,capt``
+comes here when every scenario named is a formation scenario; ``--algorithms`` are then guidance
+laws. A task carries the fully resolved formation scenario, and its id hashes it with the package
+version, so an edited file reruns and an unchanged run is kept.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import re
+from pathlib import Path
+from typing import Any
+
+from flocking.experiments.compare import Comparison, Plan
+from flocking.experiments.executor import Task
+
+METRICS = (
+    "formation_rms_final",
+    "time_to_formation",
+    "min_separation",
+    "path_length_total",
+    "max_tilt_deg",
+    "collision_steps",
+    "inside_steps",
+    "localization_rmse",
+)
+SUCCESS = ("success", "formed", "safe")
+KIND = "formation"
+
+
+def is_formation_spec(spec: str) -> bool:
+    """Whether ``spec`` names a built-in formation scenario or a TOML file with ``[formation]``
+    or ``[vehicles]`` (a flocking scenario has neither)."""
+    from flocking.formation.builtin_scenarios import builtin_formations
+    from flocking.scenarios.schema import ScenarioError
+    from flocking.scenarios.toml_io import read_toml
+
+    if spec in builtin_formations():
+        return True
+    path = Path(spec)
+    if not path.is_file():
+        return False
+    try:
+        raw = read_toml(path)
+    except ScenarioError:
+        return False
+    return "formation" in raw or "vehicles" in raw
+
+
+def run_formation_task(payload: dict[str, Any]) -> dict[str, Any]:
+    """One formation flight -> one flat row: its metrics, ``formed`` (the RMS fell below the
+    tolerance and stayed), ``safe`` (no collision, no vehicle inside an obstacle) and
+    ``success`` (both)."""
+    from flocking import __version__
+    from flocking.formation.run import run_formation
+    from flocking.formation.scenario import formation_from_dict
+
+    scenario = formation_from_dict(payload["scenario"], payload.get("source", "scenario"))
+    m = dict(run_formation(scenario).metrics)
+    m.pop("path_length", None)  # per vehicle: the total is the column
+    m["scenario"] = payload["label"]
+    m["algorithm"] = scenario.guidance.law
+    m["formed"] = m["time_to_formation"] is not None
+    m["safe"] = m["collision_steps"] == 0 and m["inside_steps"] == 0
+    m["success"] = m["formed"] and m["safe"]
+    m["version"] = __version__
+    return m
+
+
+def formation_task(resolved: dict[str, Any], source: str, label: str) -> Task:
+    from flocking import __version__
+
+    key = {"kind": KIND, "scenario": resolved, "version": __version__}
+    blob = json.dumps(key, sort_keys=True, allow_nan=False, separators=(",", ":"))
+    digest = hashlib.sha256(blob.encode("utf-8")).hexdigest()[:16]
+    name = re.sub(r"[^A-Za-z0-9_.-]+", "_", str(resolved.get("name", "formation")))[:40]
+    law, seed = resolved["guidance"]["law"], resolved["seed"]
+    tid = f"{name}-{law}-s{seed}-{digest}"
+    payload = {"kind": KIND, "scenario": resolved, "source": source, "label": label, "id": tid}
+    return Task(tid, payload)
+
+
+def plan_formation_comparison(
+    scenarios: list[str], laws: list[str], seeds: list[int], overrides: list[str] | None = None
+) -> Plan:
+    """Validate every formation scenario once and build every (scenario, law, seed) task."""
+    from flocking.errors import UsageError
+    from flocking.formation.builtin_scenarios import load_formation
+    from flocking.formation.guidance import LAWS
+
+    for law in laws:
+        if law not in LAWS:
+            raise UsageError("--algorithms", f"unknown guidance law {law!r}; choose from "
+                             f"{', '.join(LAWS)}")  # fmt: skip
+    tasks = []
+    for spec in scenarios:
+        for law in laws:
+            for seed in seeds:
+                items = [*(overrides or []), f"guidance.law={law}"]
+                scenario = load_formation(spec, items, seed)
+                tasks.append(formation_task(scenario.to_dict(), spec, spec))
+    return Plan(tasks, list(laws), [])
+
+
+def summarise_formations(rows: list[dict[str, Any]], laws: list[str]) -> Comparison:
+    from flocking.experiments.stats import compare_paired, summarize
+
+    summary = summarize(rows, ["scenario", "algorithm"], METRICS, success=SUCCESS)
+    ratios = compare_paired(
+        rows, ["scenario"], "algorithm", laws[-1], ["path_length_total", "time_to_formation"]
+    )
+    return Comparison(rows, summary, ratios, tuple(laws), ())
+
+
+def formation_markdown(cmp: Comparison) -> str:
+    """The summary table (mean and 95% CI per scenario and law) and the paired ratios."""
+    from flocking.experiments.stats import summary_markdown
+
+    cols = [
+        "scenario",
+        "algorithm",
+        "n",
+        ("formation_rms_final", "final RMS [m]"),
+        ("time_to_formation", "time to formation [s]"),
+        ("min_separation", "min separation [m]"),
+        ("path_length_total", "total path [m]"),
+        ("max_tilt_deg", "max tilt [deg]"),
+        ("success", "success rate"),
+    ]
+    base = cmp.algorithms[-1]
+    ratio_cols = [
+        "scenario",
+        "algorithm",
+        "n_pairs",
+        ("path_length_total_ratio", f"path / {base}"),
+        ("time_to_formation_ratio", f"time to formation / {base}"),
+    ]
+    return (
+        summary_markdown(cmp.summary, cols, digits=4)
+        + "\n\nPaired ratios (same seed, same start), geometric mean with 95% CI:\n\n"
+        + summary_markdown([r for r in cmp.ratios if r.get("algorithm") != base], ratio_cols)
+    )
+
+
+def execute_formations(
+    plan: Plan, out: Path, workers, scheduler, quiet: bool, warn
+) -> tuple[Comparison, str, list[str]]:
+    """Run (or resume) ``plan`` into ``out``: ``runs.jsonl``, ``runs.csv``, ``summary.md``."""
+    from flocking.atomic import write_text
+    from flocking.experiments.executor import run_tasks
+    from flocking.experiments.report import write_rows_csv
+    from flocking.experiments.store import RunStore
+
+    def defaults(task: Task) -> dict[str, Any]:
+        s = task.payload["scenario"]
+        return {"scenario": task.payload["label"], "algorithm": s["guidance"]["law"],
+                "seed": s["seed"]}  # fmt: skip
+
+    rows = run_tasks(
+        plan.tasks, run_formation_task, RunStore(out), workers=workers, scheduler=scheduler,
+        progress=not quiet, row_defaults=defaults,
+    )  # fmt: skip
+    cmp = summarise_formations(rows, plan.algorithms)
+    md = formation_markdown(cmp)
+    write_rows_csv(cmp.rows, out / "runs.csv")
+    write_text(out / "summary.md", "# flocking compare (formations)\n\n" + md)
+    return cmp, md, ["runs.jsonl", "runs.csv", "summary.md"]
