@@ -203,8 +203,18 @@ def animate_command(run_dir: str, out: str | None = None, fps: int = 15) -> int:
         raise UsageError("RUN_DIR", "empty; give a `flocking run` folder")
     if out is not None:
         check_out_file(out, "--out", ANIMATION_SUFFIXES)
-    scenario, traj, _ = load_run(Path(run_dir))
+    from flocking.formation.compare import is_formation_spec
+
     target = Path(out) if out is not None else Path(run_dir) / "animation.mp4"
+    if is_formation_spec(str(Path(run_dir) / "scenario.toml")):
+        from flocking.formation.io import load_formation_run
+
+        obstacles, traj, spacing, tolerance = load_formation_run(Path(run_dir))
+        check_out_file(animation_path(target), "--out", ANIMATION_SUFFIXES)
+        written = animate(traj, obstacles, spacing, tolerance, target, fps=fps)
+        print(f"wrote {written}")
+        return 0
+    scenario, traj, _ = load_run(Path(run_dir))
     check_out_file(animation_path(target), "--out", ANIMATION_SUFFIXES)
     written = animate(
         traj,

@@ -144,6 +144,12 @@ def test_the_command_writes_a_run_folder_and_refuses_bad_input(tmp_path):
         assert (out / name).is_file()
     again = load_formation(str(out / "scenario.toml"))
     assert again.simulation.duration == 1.0
+    gif = subprocess.run(
+        [sys.executable, "-m", "flocking.cli", "animate", str(out), "--out", str(out / "a.gif"),
+         "--fps", "5"], capture_output=True, text=True,
+    )  # fmt: skip
+    assert gif.returncode == 0, gif.stderr
+    assert (out / "a.gif").stat().st_size > 1000
     bad = subprocess.run(
         [*cmd, "--set", "guidance.law=warp", "--out", str(tmp_path / "x")],
         capture_output=True,

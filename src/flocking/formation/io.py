@@ -41,3 +41,19 @@ def save_formation_run(out: Path, result: FormationResult, figures: bool = True)
         save_figure(fig, out / FIGURE)
         written.append(out / FIGURE)
     return written
+
+
+def load_formation_run(folder: Path):
+    """``(obstacles, trajectory, slot spacing [m], tolerance [m])`` of a formation run folder,
+    for :func:`flocking.plots.animate` (a top view of the flight)."""
+    from flocking.formation.builtin_scenarios import load_formation
+    from flocking.formation.slots import nearest_spacing
+    from flocking.io import load_trajectory
+    from flocking.obstacles import Obstacles
+
+    folder = Path(folder)
+    scenario = load_formation(str(folder / SCENARIO))
+    traj = load_trajectory(folder / TRAJECTORY)
+    obstacles = Obstacles.from_lists(3, [(list(c), r) for c, r in scenario.spheres])
+    spacing = nearest_spacing(scenario.formation.spec(scenario.vehicles.count).slots())
+    return obstacles, traj, spacing, scenario.simulation.tolerance
