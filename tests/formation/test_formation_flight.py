@@ -99,6 +99,10 @@ def test_a_short_fmoa_flight_records_what_a_user_reads():
         assert np.isfinite(m[key])
     # the paper's rule is never better than the optimum it is compared with
     assert m["assignment_objective"] == "paper"
+    assert m["assignment_loss"] >= 1.0 - 1e-12
+    assert m["assignment_total_distance"] == pytest.approx(
+        m["assignment_loss"] * m["assignment_optimal_total"]
+    )
 
 
 BAD = [

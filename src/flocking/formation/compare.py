@@ -27,6 +27,7 @@ METRICS = (
     "collision_steps",
     "inside_steps",
     "localization_rmse",
+    "assignment_loss",
 )
 SUCCESS = ("success", "formed", "safe")
 KIND = "formation"

@@ -112,11 +112,20 @@ def run_formation(scenario: FormationScenario) -> FormationResult:
         "assignment_objective": log.assignment.objective,
         "assignment_value": float(log.assignment.value),
         "assignment_total_distance": float(log.assignment.total),
+        **_assignment_loss(starts, plan.slots, log.assignment.total),
         "time_reached_observed": log.t_reached,
         "localization": loc.enabled,
         **metrics,
     }
     return FormationResult(scenario, plan, log, _trajectory(rec, log, localizer), metrics)
+
+
+def _assignment_loss(starts, slots, total: float) -> dict[str, float]:
+    """The least total distance any assignment could fly, and how much longer this one is."""
+    from flocking.formation.assignment import optimal_assignment
+
+    best = optimal_assignment(starts, slots, "sum").total
+    return {"assignment_optimal_total": float(best), "assignment_loss": float(total / best)}
 
 
 def _rates(physics_hz: int) -> LoopRates:
