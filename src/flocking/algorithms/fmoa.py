@@ -66,7 +66,7 @@ from flocking.algorithms.terms import alpha_damping, alpha_term, beta_term, gamm
 from flocking.core.geometry import ray_hits_disc_after
 from flocking.core.neighborhood import Neighborhood
 from flocking.core.potentials import sigma_norm_of_length
-from flocking.settle import formed_agents
+from flocking.settle import SettleRule, formed_agents
 from flocking.world import SwarmState, World
 
 FloatArray = NDArray[np.float64]
@@ -92,8 +92,8 @@ class FMOAParams(OlfatiSaberParams):
     """
 
     r_safe: float = 2.0
-    delta_d: float = 1.0
-    delta_v: float = 0.5
+    delta_d: float = SettleRule.delta_d
+    delta_v: float = SettleRule.delta_v
     magnitude: str = "euclidean"
 
     def __post_init__(self) -> None:

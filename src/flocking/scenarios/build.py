@@ -11,7 +11,6 @@ from flocking.algorithms.base import FlockingLaw
 from flocking.obstacles import Obstacles
 from flocking.scenarios.placement import PlacementError, place_agents
 from flocking.scenarios.schema import Scenario, ScenarioError
-from flocking.settle import SettleRule
 from flocking.simulation import SimConfig
 from flocking.world import SwarmState, Target, World
 
@@ -79,15 +78,6 @@ def build_run(scenario: Scenario, source: str = "scenario") -> RunSetup:
     prm = make_params(scenario.algorithm, scenario.params)
     law = ALGORITHMS[scenario.algorithm].build(prm)
     st = scenario.stop
-    settle = SettleRule(
-        d=prm.d,
-        r=prm.r,
-        delta_d=st.delta_d,
-        delta_v=st.delta_v,
-        speed_tol=st.speed_tol,
-        radius=st.radius,
-        hold=st.hold,
-    )
     sim = scenario.simulation
     config = SimConfig(
         dt=sim.dt,
@@ -95,6 +85,6 @@ def build_run(scenario: Scenario, source: str = "scenario") -> RunSetup:
         record_every=sim.record_every,
         max_speed=sim.max_speed or None,
         stop_when_settled=st.when_settled,
-        settle=settle,
+        settle=st.rule,
     )
     return RunSetup(law, SwarmState(0.0, q, p), build_world(scenario), config)

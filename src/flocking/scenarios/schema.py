@@ -12,6 +12,8 @@ from typing import Any
 
 from flocking.algorithms import ALGORITHMS, all_param_names, make_params
 from flocking.algorithms.params import ParameterError
+from flocking.settle import SettleRule
+from flocking.simulation import SimConfig
 
 
 class ScenarioError(ValueError):
@@ -67,20 +69,36 @@ class TargetSpec:
 
 @dataclass(frozen=True)
 class SimulationSpec:
-    dt: float = 0.01
-    duration: float = 400.0
-    record_every: int = 25
-    max_speed: float = 0.0  # 0 = no cap
+    """The ``[simulation]`` table: the loop's settings, with :class:`SimConfig`'s defaults (one
+    source, so a scenario file and an API call with the same inputs give the same run)."""
+
+    dt: float = SimConfig.dt
+    duration: float = SimConfig.duration
+    record_every: int = SimConfig.record_every
+    max_speed: float = 0.0  # 0 = no cap (SimConfig.max_speed = None)
 
 
 @dataclass(frozen=True)
-class StopSpec:
+class StopSpec(SettleRule):
+    """The ``[stop]`` table: the settle rule itself (:class:`~flocking.settle.SettleRule`, whose
+    ``d`` and ``r`` come from the law's parameters) and whether a settled run ends early.
+
+    ``delta_d`` and ``delta_v`` default to ``params.delta_d`` / ``params.delta_v`` when the
+    scenario sets those (FMOA's formed tolerances), so ``--set delta_d=2`` moves FMOA's formed
+    test and the settle test together; an explicit ``stop.delta_d`` wins.
+    """
+
     when_settled: bool = True
-    delta_d: float = 1.0
-    delta_v: float = 0.5
-    speed_tol: float = 0.5
-    radius: float = 7.0
-    hold: float = 5.0
+
+    @property
+    def rule(self) -> SettleRule:
+        """The settle rule alone."""
+        return SettleRule(**{f.name: getattr(self, f.name) for f in fields(SettleRule)})
+
+
+STOP_KEYS = ("when_settled",) + tuple(
+    f.name for f in fields(SettleRule) if f.name not in ("d", "r")
+)
 
 
 @dataclass(frozen=True)
@@ -118,7 +136,8 @@ class Scenario:
             out["target"] = _listify(asdict(self.target))
         out["params"] = dict(self.params)
         out["simulation"] = asdict(self.simulation)
-        out["stop"] = asdict(self.stop)
+        stop = asdict(self.stop)
+        out["stop"] = {k: stop[k] for k in STOP_KEYS}
         return out
 
 
@@ -322,14 +341,18 @@ def scenario_from_dict(d: dict[str, Any], source: str) -> Scenario:
         ),
         max_speed=rd.number(s, "max_speed", "simulation.max_speed", 0.0, nonneg=True),
     )
-    st = rd.table(d.get("stop", {}), "stop", {f.name for f in fields(StopSpec)})
+    st = rd.table(d.get("stop", {}), "stop", set(STOP_KEYS))
     sd = StopSpec()
+    # the formed tolerances: one source, the law's params when given there
+    tol_default = {k: p.get(k, getattr(sd, k)) for k in ("delta_d", "delta_v")}
     stop = StopSpec(
+        d=float(params["d"]),
+        r=float(params["r"]),
         when_settled=rd.boolean(st, "when_settled", "stop.when_settled", sd.when_settled),
         **{
-            f.name: rd.number(st, f.name, f"stop.{f.name}", getattr(sd, f.name), positive=True)
-            for f in fields(StopSpec)
-            if f.name != "when_settled"
+            k: rd.number(st, k, f"stop.{k}", tol_default.get(k, getattr(sd, k)), positive=True)
+            for k in STOP_KEYS
+            if k != "when_settled"
         },
     )
     return Scenario(
