@@ -9,7 +9,11 @@ Definitions (n agents, neighbour graph with range ``r``, edges E):
 - cohesion radius ``max_i ||q_i - q_mean||``;
 - order parameter: mean cosine of the angle between neighbours' velocities (1 = aligned);
 - flocking path length: the sum over agents of the distance travelled from ``t = 0`` to the time
-  the run settled (see :mod:`flocking.settle`); undefined (NaN) for a run that never settled.
+  the run settled (see :mod:`flocking.settle`); undefined (NaN) for a run that never settled;
+- safety, checked at every integration step (``Trajectory.step_stats``, not only the recorded
+  frames): ``collision_steps``, the sum over steps of the agent pairs closer than ``d_safe``;
+  ``min_distance``, the smallest distance between two agents [m]; ``peak_speed`` [m/s] and
+  ``peak_accel`` ``max ||p_{k+1} - p_k|| / dt`` [m/s^2].
 """
 
 from __future__ import annotations
@@ -100,14 +104,24 @@ def summary(
 
     Keys: ``n, dim, t_end, stop_reason, settled, t_settled, t_formed, flocking_path_length,
     path_length_total, path_length_mean, path_length_max, min_distance, min_clearance,
-    agent_steps_inside, final_deviation_energy, final_velocity_mismatch,
-    final_relative_connectivity, final_largest_component, final_cohesion_radius, final_order``.
+    agent_steps_inside, collision_steps, peak_speed, peak_accel, final_deviation_energy,
+    final_velocity_mismatch, final_relative_connectivity, final_largest_component,
+    final_cohesion_radius, final_order``, and the safety filter's counters
+    (``safety_corrected``, ``safety_frozen``: agent-steps) when it ran.
+
+    ``collision_steps`` and ``peak_accel`` come from every step (``traj.step_stats``) and are
+    None for a trajectory without them (one loaded from disk); ``min_distance`` and
+    ``peak_speed`` cover the recorded frames and, when present, every step.
     """
     frames = frame_metrics(traj, obstacles, rule) if frames is None else frames
     k_settle = settle_index(frames.settled, traj.t, rule.hold)
     settled = k_settle is not None
     fpl = float(traj.path[k_settle].sum()) if settled else float("nan")
     min_clear = min(float(np.min(frames.min_clearance)), float(np.min(traj.min_clearance_steps)))
+    steps = traj.step_stats
+    min_dist = min(float(np.min(frames.min_distance)), float(steps.get("min_distance", np.inf)))
+    frame_speed = float(np.sqrt(np.einsum("tnd,tnd->tn", traj.p, traj.p).max())) if traj.n else 0.0
+    extra = {k: int(v) for k, v in steps.items() if k in ("safety_corrected", "safety_frozen")}
     return {
         "n": traj.n,
         "dim": traj.dim,
@@ -120,13 +134,35 @@ def summary(
         "path_length_total": float(traj.path[-1].sum()),
         "path_length_mean": float(traj.path[-1].mean()),
         "path_length_max": float(traj.path[-1].max()),
-        "min_distance": float(np.min(frames.min_distance)),
+        "min_distance": min_dist,
         "min_clearance": min_clear,
         "agent_steps_inside": int(traj.inside_steps.sum()),
+        "collision_steps": int(steps["collision_steps"]) if "collision_steps" in steps else None,
+        "peak_speed": max(frame_speed, float(steps.get("peak_speed", 0.0))),
+        "peak_accel": float(steps["peak_accel"]) if "peak_accel" in steps else None,
         "final_deviation_energy": float(frames.deviation_energy[-1]),
         "final_velocity_mismatch": float(frames.velocity_mismatch[-1]),
         "final_relative_connectivity": float(frames.relative_connectivity[-1]),
         "final_largest_component": float(frames.largest_component[-1]),
         "final_cohesion_radius": float(frames.cohesion_radius[-1]),
         "final_order": float(frames.order[-1]),
+        **extra,
     }
+
+
+def success_flags(metrics: dict[str, Any]) -> dict[str, bool]:
+    """The success rule of comparisons, from a run's :func:`summary`.
+
+    ``safe``: no agent-step inside an obstacle; ``collision_free``: no pair ever closer than
+    ``d_safe`` (``collision_steps == 0``; a run without per-step counts is not collision-free);
+    ``reached``: the run settled at the destination; ``connected``: one component at the end;
+    ``success``: all four.
+    """
+    flags = {
+        "safe": metrics["agent_steps_inside"] == 0,
+        "collision_free": metrics.get("collision_steps") == 0,
+        "reached": bool(metrics["settled"]),
+        "connected": metrics["final_largest_component"] == 1.0,
+    }
+    flags["success"] = all(flags.values())
+    return flags

@@ -66,8 +66,10 @@ class DoubleIntegrator:
     reports (:meth:`FlockingLaw.damping`) is taken implicitly,
     ``p+ = (p + u dt + w p dt) / (1 + w dt)``, which keeps the consensus update a convex
     combination of velocities at any neighbour count (explicit Euler is unstable once
-    ``w dt > 2``). Then the law's redirect, the optional ``velocity_filter`` (a safety layer), the
-    optional speed cap, and ``q+ = q + p+ dt``.
+    ``w dt > 2``). Then the law's redirect, the optional actuator limits (``max_accel`` on
+    ``||p+ - p|| / dt``, then ``max_speed`` on ``||p+||``), the optional ``velocity_filter`` (the
+    safety layer, which has the last word: a filter that must brake may exceed ``max_accel``),
+    and ``q+ = q + p+ dt``.
 
     Attributes
     ----------
@@ -75,17 +77,23 @@ class DoubleIntegrator:
         Cap on ``||p_i||`` after each step.
     integrator : {"explicit", "implicit-damping"}
     velocity_filter : callable or None
-        ``f(state, p_next, nbrs, world, dt) -> p_next``, applied after the redirect and before
-        the speed cap.
+        ``f(state, p_next, nbrs, world, dt) -> p_next``, applied last (after the limits).
+    max_accel : float or None, [m/s^2]
+        Cap on ``||p_i+ - p_i|| / dt``.
     """
 
     max_speed: float | None = None
     integrator: str = "explicit"
     velocity_filter: Any = None
+    max_accel: float | None = None
 
     def __post_init__(self) -> None:
         if self.integrator not in INTEGRATORS:
             raise ValueError(f"integrator must be one of {INTEGRATORS}, got {self.integrator!r}")
+        for name in ("max_speed", "max_accel"):
+            v = getattr(self, name)
+            if v is not None and not v > 0:
+                raise ValueError(f"{name} must be > 0, got {v}")
 
     def advance(
         self,
@@ -104,8 +112,14 @@ class DoubleIntegrator:
         else:
             p_next = state.p + u * dt
         p_next, labels = law.redirect(state, world, nbrs, p_next)
-        if self.velocity_filter is not None:
-            p_next = self.velocity_filter(state, p_next, nbrs, world, dt)
+        if self.max_accel is not None:
+            # ||p+ - p|| <= max_accel dt, direction of the change kept
+            dv = p_next - state.p
+            size = np.linalg.norm(dv, axis=1, keepdims=True)
+            limit = self.max_accel * dt
+            p_next = np.where(
+                size > limit, state.p + dv * (limit / np.maximum(size, 1e-300)), p_next
+            )
         if self.max_speed is not None:
             speed = np.linalg.norm(p_next, axis=1, keepdims=True)
             p_next = np.where(
@@ -113,6 +127,8 @@ class DoubleIntegrator:
                 p_next * (self.max_speed / np.maximum(speed, 1e-300)),
                 p_next,
             )
+        if self.velocity_filter is not None:
+            p_next = self.velocity_filter(state, p_next, nbrs, world, dt)
         return SwarmState(t_next, state.q + p_next * dt, p_next), labels
 
     def view(self, state: SwarmState) -> SwarmState:

@@ -26,6 +26,7 @@ from numpy.typing import NDArray
 from flocking.algorithms.base import FlockingLaw
 from flocking.core.neighborhood import Neighborhood, VerletCache
 from flocking.plant import INTEGRATORS, DoubleIntegrator, Plant
+from flocking.safety import D_SAFE, SAFETY_MODES, make_safety_filter
 from flocking.settle import SettleRule, settled_frame, target_reached
 from flocking.stepper import (
     REORDER_MIN,
@@ -74,6 +75,15 @@ class SimConfig:
     integrator : {"explicit", "implicit-damping"}
         How the double integrator treats the law's velocity damping (see
         :class:`~flocking.plant.DoubleIntegrator`).
+    safety : {"on", "off"}
+        The safety layer (:mod:`flocking.safety`) on the default plant: no two agents ever closer
+        than ``d_safe``, none closer than ``d_safe / 2`` to an obstacle; "off" flies the literal
+        law.
+    d_safe : float, [m]
+        Separation the safety layer keeps and the collision count measures.
+    max_accel : float or None, [m/s^2]
+        Optional cap on ``||p_i+ - p_i|| / dt`` (an actuator limit); the safety layer may exceed
+        it to brake.
     """
 
     dt: float = 0.01
@@ -85,6 +95,9 @@ class SimConfig:
     skin: float = 1.0
     reorder: bool | None = None
     integrator: str = "explicit"
+    safety: str = "on"
+    d_safe: float = D_SAFE
+    max_accel: float | None = None
 
     def __post_init__(self) -> None:
         if not (np.isfinite(self.dt) and self.dt > 0):
@@ -101,10 +114,26 @@ class SimConfig:
             raise SimulationError(
                 f"integrator must be one of {INTEGRATORS}, got {self.integrator!r}"
             )
+        if self.safety not in SAFETY_MODES:
+            raise SimulationError(f"safety must be one of {SAFETY_MODES}, got {self.safety!r}")
+        if not (np.isfinite(self.d_safe) and self.d_safe > 0):
+            raise SimulationError(f"d_safe must be > 0, got {self.d_safe}")
+        if self.max_accel is not None and not self.max_accel > 0:
+            raise SimulationError(f"max_accel must be > 0, got {self.max_accel}")
         if int(round(self.duration / self.dt)) < 1:
             raise SimulationError(
                 f"duration {self.duration:g} s is shorter than one step dt = {self.dt:g} s"
             )
+
+
+def default_plant(config: SimConfig) -> DoubleIntegrator:
+    """The double integrator of ``config``: its integrator, limits and safety layer."""
+    return DoubleIntegrator(
+        config.max_speed,
+        config.integrator,
+        velocity_filter=make_safety_filter(config.safety, config.d_safe, config.max_speed),
+        max_accel=config.max_accel,
+    )
 
 
 def step(
@@ -115,8 +144,10 @@ def step(
     max_speed: float | None = None,
     nbrs: Neighborhood | None = None,
     cache: VerletCache | None = None,
+    plant: Plant | None = None,
 ) -> tuple[SwarmState, NDArray[np.int8] | None]:
-    """One semi-implicit Euler step of the double integrator; the new state and the law's labels.
+    """One step of ``plant`` (default: the explicit double integrator with ``max_speed``, no
+    safety layer); the new state and the law's labels.
 
     Parameters
     ----------
@@ -129,13 +160,16 @@ def step(
         Pairs within ``law.r`` at ``state.q``; taken from ``cache`` or built when not given.
     cache : VerletCache, optional
         Verlet lists kept by the caller between steps (see :func:`make_cache`).
+    plant : Plant, optional
+        E.g. :func:`default_plant` of a :class:`SimConfig`.
     """
     if nbrs is None:
         if cache is not None:
             nbrs = cached_neighborhood(cache, state.q, world)
         else:
             nbrs = Neighborhood.build(state.q, law.r)
-    return DoubleIntegrator(max_speed).advance(state, law, world, nbrs, dt, state.t + dt)
+    plant = DoubleIntegrator(max_speed) if plant is None else plant
+    return plant.advance(state, law, world, nbrs, dt, state.t + dt)
 
 
 class Recorder:
@@ -200,6 +234,7 @@ class Recorder:
             inside_steps=st.user(mon.inside_steps),
             label_names=dict(st.law.label_names),
             channels=channels,
+            step_stats=st.step_stats(),
         )
 
 
@@ -261,7 +296,8 @@ def simulate(
     progress : callable(t, duration), optional
         Called at every recorded frame; it must not change anything.
     plant : Plant, optional
-        Default: the double integrator with ``config.max_speed`` and ``config.integrator``.
+        Default: :func:`default_plant` of ``config`` (the double integrator with the config's
+        limits, integrator and safety layer). A plant given here brings its own safety layer.
     observers : sequence of StepObserver
         Called before every step (internal agent order), e.g. an extra safety monitor.
 
@@ -275,8 +311,11 @@ def simulate(
             f"duration {config.duration:g} s is shorter than one step dt = {config.dt:g} s"
         )
     if plant is None:
-        plant = DoubleIntegrator(config.max_speed, config.integrator)
-    stepper = Stepper(law, plant, world, initial, config.dt, config.skin, config.reorder, observers)
+        plant = default_plant(config)
+    stepper = Stepper(
+        law, plant, world, initial, config.dt, config.skin, config.reorder, observers,
+        d_safe=config.d_safe,
+    )  # fmt: skip
     track_goal = world.guide is not None or (world.target is not None and world.target.per_agent)
     recorder = Recorder(stepper, track_goal)
     stop = SettleStop(stepper, config.settle, config.stop_when_settled)
@@ -315,6 +354,7 @@ __all__ = [
     "SettleStop",
     "SimConfig",
     "SimulationError",
+    "default_plant",
     "StepObserver",
     "Stepper",
     "cached_neighborhood",

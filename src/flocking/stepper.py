@@ -25,6 +25,7 @@ from flocking.algorithms.base import FlockingLaw
 from flocking.core.neighborhood import Neighborhood, VerletCache
 from flocking.obstacles import near_clearance
 from flocking.plant import DoubleIntegrator, Plant
+from flocking.safety import D_SAFE
 from flocking.world import SwarmState, World
 
 FloatArray = NDArray[np.float64]
@@ -102,6 +103,59 @@ class ObstacleMonitor:
             self.inside_steps[c < 0] += 1
 
 
+class CollisionMonitor:
+    """Agent pairs closer than ``d_safe`` at each step, and the smallest distance seen.
+
+    Attributes
+    ----------
+    d_safe : float, [m]
+    collision_steps : int
+        Sum over steps of the number of pairs closer than ``d_safe``.
+    min_distance : float, [m]
+        Smallest pair distance over the steps; ``inf`` while no pair came within the listed
+        range (``nbrs.radius``).
+    """
+
+    def __init__(self, d_safe: float) -> None:
+        self.d_safe = float(d_safe)
+        self.collision_steps = 0
+        self.min_distance = np.inf
+
+    def before_step(self, state: SwarmState, nbrs: Neighborhood) -> None:
+        q = state.q
+        if nbrs.radius < self.d_safe:
+            nbrs = Neighborhood.build(q, self.d_safe)
+        diff = q[nbrs.i] - q[nbrs.j]
+        d2 = np.einsum("ij,ij->i", diff, diff)
+        if len(d2) == 0:
+            return
+        self.collision_steps += int(np.count_nonzero(d2 < self.d_safe * self.d_safe))
+        m = float(np.sqrt(d2.min()))
+        if m <= nbrs.radius:
+            self.min_distance = min(self.min_distance, m)
+
+
+class MotionMonitor:
+    """Peak speed [m/s] and peak acceleration ``||p_k - p_{k-1}|| / dt`` [m/s^2] over the steps."""
+
+    def __init__(self, dt: float) -> None:
+        self.dt = float(dt)
+        self.peak_speed = 0.0
+        self.peak_accel = 0.0
+        self._p_prev: FloatArray | None = None
+
+    def before_step(self, state: SwarmState, nbrs: Neighborhood) -> None:
+        p = state.p
+        if len(p) == 0:
+            return
+        self.peak_speed = max(self.peak_speed, float(np.sqrt(np.einsum("ij,ij->i", p, p).max())))
+        if self._p_prev is not None:
+            dv = p - self._p_prev
+            a = float(np.sqrt(np.einsum("ij,ij->i", dv, dv).max())) / self.dt
+            self.peak_accel = max(self.peak_accel, a)
+        self._p_prev = p.copy()
+
+
 class Stepper:
     """A law flying a plant in a world, one fixed step at a time.
 
@@ -123,6 +177,8 @@ class Stepper:
         caller's order.
     observers : sequence of StepObserver
         Extra observers, called before every step after the built-in monitors.
+    d_safe : float, [m]
+        Separation the collision monitor counts against.
     """
 
     def __init__(
@@ -135,6 +191,7 @@ class Stepper:
         skin: float = 1.0,
         reorder: bool | None = None,
         observers: tuple[StepObserver, ...] = (),
+        d_safe: float = D_SAFE,
     ) -> None:
         self.law = law
         self.plant = DoubleIntegrator() if plant is None else plant
@@ -157,7 +214,14 @@ class Stepper:
         self.cache = make_cache(law, world, skin)
         self.path = np.zeros(n)
         self.obstacle_monitor = ObstacleMonitor(world, n)
-        self.observers: tuple[StepObserver, ...] = (self.obstacle_monitor, *observers)
+        self.collision_monitor = CollisionMonitor(d_safe)
+        self.motion_monitor = MotionMonitor(dt)
+        self.observers: tuple[StepObserver, ...] = (
+            self.obstacle_monitor,
+            self.collision_monitor,
+            self.motion_monitor,
+            *observers,
+        )
         self.labels: NDArray[np.int8] | None = None
 
     def user(self, x):
@@ -193,6 +257,20 @@ class Stepper:
             self._state, self.law, self.world, nbrs, self.dt, t_next
         )
         self.path += np.linalg.norm(self.plant.view(self._state).p, axis=1) * self.dt
+
+    def step_stats(self) -> dict[str, float]:
+        """What the built-in monitors saw over every step so far (see :class:`CollisionMonitor`,
+        :class:`MotionMonitor`), plus the safety filter's counters when the plant has one."""
+        out = {
+            "collision_steps": self.collision_monitor.collision_steps,
+            "min_distance": self.collision_monitor.min_distance,
+            "peak_speed": self.motion_monitor.peak_speed,
+            "peak_accel": self.motion_monitor.peak_accel,
+        }
+        stats = getattr(getattr(self.plant, "velocity_filter", None), "stats", None)
+        if stats:
+            out.update({f"safety_{k}": v for k, v in stats.items()})
+        return out
 
     def finish(self) -> None:
         """Let the observers see the final state (the safety counts include it)."""

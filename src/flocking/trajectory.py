@@ -43,6 +43,10 @@ class Trajectory:
         Extra per-frame arrays, each with the frame axis first, e.g. ``goal_q`` (T, n, dim) [m]
         (the navigation target's track), a plant's attitude or rotor speeds, estimated positions.
         :mod:`flocking.io` saves and loads them without knowing them.
+    step_stats : dict of str to float
+        What was checked at every integration step (not only the recorded frames):
+        ``collision_steps``, ``min_distance`` [m], ``peak_speed`` [m/s], ``peak_accel``
+        [m/s^2], and the safety filter's counters; empty for a trajectory loaded from disk.
     """
 
     t: FloatArray
@@ -58,6 +62,7 @@ class Trajectory:
     inside_steps: NDArray[np.int64]
     label_names: dict[int, str] = field(default_factory=dict)
     channels: dict[str, np.ndarray] = field(default_factory=dict)
+    step_stats: dict[str, float] = field(default_factory=dict)
 
     @property
     def case(self) -> NDArray[np.int8] | None:

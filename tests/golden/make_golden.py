@@ -40,7 +40,14 @@ WORLD = World(
     Obstacles.from_lists(2, [([16.0, 1.0], 3.0)]),
     Target(np.array([45.0, 0.0]), np.zeros(2)),
 )
-CONFIG = SimConfig(dt=0.02, duration=4.0, record_every=1, stop_when_settled=False)
+CONFIG = SimConfig(
+    dt=0.02,
+    duration=4.0,
+    record_every=1,
+    stop_when_settled=False,
+    integrator="explicit",
+    safety="off",
+)
 
 
 def golden_laws() -> dict:

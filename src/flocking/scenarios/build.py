@@ -84,6 +84,10 @@ def build_run(scenario: Scenario, source: str = "scenario") -> RunSetup:
         duration=sim.duration,
         record_every=sim.record_every,
         max_speed=sim.max_speed or None,
+        max_accel=sim.max_accel or None,
+        integrator=sim.integrator,
+        safety=sim.safety,
+        d_safe=sim.d_safe,
         stop_when_settled=st.when_settled,
         settle=st.rule,
     )

@@ -12,6 +12,8 @@ from typing import Any
 
 from flocking.algorithms import ALGORITHMS, all_param_names, make_params
 from flocking.algorithms.params import ParameterError
+from flocking.plant import INTEGRATORS
+from flocking.safety import SAFETY_MODES
 from flocking.settle import SettleRule
 from flocking.simulation import SimConfig
 
@@ -76,6 +78,10 @@ class SimulationSpec:
     duration: float = SimConfig.duration
     record_every: int = SimConfig.record_every
     max_speed: float = 0.0  # 0 = no cap (SimConfig.max_speed = None)
+    max_accel: float = 0.0  # 0 = no cap (SimConfig.max_accel = None)
+    integrator: str = SimConfig.integrator
+    safety: str = SimConfig.safety
+    d_safe: float = SimConfig.d_safe
 
 
 @dataclass(frozen=True)
@@ -340,6 +346,14 @@ def scenario_from_dict(d: dict[str, Any], source: str) -> Scenario:
             s, "record_every", "simulation.record_every", sim_default.record_every, minimum=1
         ),
         max_speed=rd.number(s, "max_speed", "simulation.max_speed", 0.0, nonneg=True),
+        max_accel=rd.number(s, "max_accel", "simulation.max_accel", 0.0, nonneg=True),
+        integrator=rd.string(
+            s, "integrator", "simulation.integrator", sim_default.integrator, choices=INTEGRATORS
+        ),
+        safety=rd.string(
+            s, "safety", "simulation.safety", sim_default.safety, choices=SAFETY_MODES
+        ),
+        d_safe=rd.number(s, "d_safe", "simulation.d_safe", sim_default.d_safe, positive=True),
     )
     st = rd.table(d.get("stop", {}), "stop", set(STOP_KEYS))
     sd = StopSpec()
