@@ -74,7 +74,10 @@ class SimConfig:
         ``n >= REORDER_MIN`` agents. Results do not depend on it (beyond rounding).
     integrator : {"explicit", "implicit-damping"}
         How the double integrator treats the law's velocity damping (see
-        :class:`~flocking.plant.DoubleIntegrator`).
+        :class:`~flocking.plant.DoubleIntegrator`). The default, implicit, keeps the consensus
+        update a convex combination of velocities at any neighbour count; explicit Euler is
+        unstable once ``dt (c2_alpha sum_j a_ij + c2_gamma) > 2`` (with the default gains
+        and ``dt = 0.01`` s, about 34 neighbours at full weight ``a_ij = 1``).
     safety : {"on", "off"}
         The safety layer (:mod:`flocking.safety`) on the default plant: no two agents ever closer
         than ``d_safe``, none closer than ``d_safe / 2`` to an obstacle; "off" flies the literal
@@ -94,7 +97,7 @@ class SimConfig:
     settle: SettleRule = field(default_factory=SettleRule)
     skin: float = 1.0
     reorder: bool | None = None
-    integrator: str = "explicit"
+    integrator: str = "implicit-damping"
     safety: str = "on"
     d_safe: float = D_SAFE
     max_accel: float | None = None

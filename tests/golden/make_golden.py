@@ -32,7 +32,9 @@ SHAPES = {
     "c1_beta": 100.0, "c2_beta": 20.0,
     "c1_gamma": 10.0, "c2_gamma": 2.0 * 10.0**0.5,
 }  # fmt: skip
-FMOA_EXTRA = {"r_safe": 2.0, "delta_d": 1.0, "delta_v": 0.5, "magnitude": "euclidean"}
+FMOA_EXTRA = {
+    "r_safe": 2.0, "delta_d": 1.0, "delta_v": 0.5, "magnitude": "euclidean", "stall": "literal",
+}  # fmt: skip
 
 Q0 = np.array([[0.0, 0.0], [7.0, 0.3], [3.4, 6.1], [-3.6, 5.9], [-0.2, -7.1], [6.6, -6.8]])
 P0 = np.array([[1.0, 0.1], [0.8, -0.2], [1.2, 0.0], [0.9, 0.3], [1.1, -0.1], [0.7, 0.2]])

@@ -37,6 +37,17 @@ literally this changes the speed, while the text says the agents keep their spee
 (``magnitude = "euclidean"``) keeps ``||p_i||`` and changes the direction only;
 ``magnitude = "sigma"`` is the literal formula.
 
+Stalled agents (this project's extension of the paper, ``stall = "pull"``, the default): the
+cases judge the direction of ``p``, and an agent at rest in front of an obstacle with the
+destination behind it (the gamma pull balanced by the beta repulsion) has none, so no case turns
+it and it stays there (measured before this rule: 6 of 10 ``sparse-field`` runs settled, 3
+``door`` runs failed). An agent slower than ``stall_speed`` is judged instead by the direction
+of its gamma pull (``u_gamma`` without its damping part, ``-c1_gamma sigma_1(q_i - q_r)``), at
+the speed ``stall_speed``: pulled into a cone, it turns to the tangent at that speed and slides
+round the obstacle; not turned, it keeps its own ``p_i``. ``stall = "literal"`` is the paper's
+rule. (The damping part is left out because it would turn the judged direction with the
+agent's own small velocity, and the side of the turn would flip every step.)
+
 Several obstacles (not in the paper): the turned direction is rotated further, in the same sense,
 out of every detected danger cone (see :func:`escape_cones`). An agent whose detected cones cover
 every direction (a pocket of obstacles) escapes the nearer ones first, and when even the circles
@@ -72,6 +83,7 @@ from flocking.world import SwarmState, World
 FloatArray = NDArray[np.float64]
 
 MAGNITUDES = ("euclidean", "sigma")
+STALL_RULES = ("pull", "literal")
 
 
 @dataclass(frozen=True)
@@ -89,12 +101,19 @@ class FMOAParams(OlfatiSaberParams):
         Flocking-formed tolerance on the velocity difference, ``||p_j - p_i|| <= delta_v``.
     magnitude : {"euclidean", "sigma"}
         Keep the Euclidean speed (default) or use the paper's literal sigma-norm formula.
+    stall : {"pull", "literal"}
+        How an agent too slow to give a direction is judged: by its gamma pull (this project's
+        extension, the default) or by its own velocity (the paper).
+    stall_speed : float, [m/s]
+        Below this speed an agent is stalled (``stall = "pull"``).
     """
 
     r_safe: float = 2.0
     delta_d: float = SettleRule.delta_d
     delta_v: float = SettleRule.delta_v
     magnitude: str = "euclidean"
+    stall: str = "pull"
+    stall_speed: float = 0.1
 
     def __post_init__(self) -> None:
         super().__post_init__()
@@ -106,6 +125,10 @@ class FMOAParams(OlfatiSaberParams):
                 raise ParameterError(f"{name} must be > 0, got {v}")
         if self.magnitude not in MAGNITUDES:
             raise ParameterError(f"magnitude must be one of {MAGNITUDES}, got {self.magnitude!r}")
+        if self.stall not in STALL_RULES:
+            raise ParameterError(f"stall must be one of {STALL_RULES}, got {self.stall!r}")
+        if not (np.isfinite(self.stall_speed) and self.stall_speed > 0):
+            raise ParameterError(f"stall_speed must be > 0, got {self.stall_speed}")
 
 
 @dataclass(frozen=True)
@@ -306,5 +329,35 @@ class FMOA:
         pairs = danger_pairs(state.q, world.obstacles, prm.r_safe, prm.r, nbrs=nbrs)
         goal = world.navigation(state)
         q_gamma = None if goal is None else goal[0]
-        red = be.fmoa_decide(state.q, p_next, formed, pairs, q_gamma, prm.r)
-        return apply_magnitude(p_next, red, prm.magnitude, prm.eps), red.case
+        judged, stalled = self.judged_velocities(state, goal, p_next)
+        red = be.fmoa_decide(state.q, judged, formed, pairs, q_gamma, prm.r)
+        out = apply_magnitude(judged, red, prm.magnitude, prm.eps)
+        if stalled is not None:
+            keep = stalled & ~red.turned
+            out[keep] = p_next[keep]
+        return out, red.case
+
+    def judged_velocities(
+        self, state: SwarmState, goal, p_next: FloatArray
+    ) -> tuple[FloatArray, NDArray[np.bool_] | None]:
+        """The velocities the cases judge (n, dim) [m/s], and which agents are stalled.
+
+        ``stall = "pull"``: an agent with ``||p_i|| < stall_speed`` is judged by the unit
+        direction of its gamma pull at the speed ``stall_speed`` (see the module docstring).
+        """
+        prm = self.params
+        if prm.stall == "literal" or goal is None or len(p_next) == 0:
+            return p_next, None
+        speed = np.linalg.norm(p_next, axis=1)
+        stalled = speed < prm.stall_speed
+        if not stalled.any():
+            return p_next, None
+        # the positional pull -c1_gamma sigma_1(q_i - q_r): u_gamma at the goal's velocity (its
+        # damping part would turn the judged direction with the agent's own small velocity)
+        p_goal = np.broadcast_to(goal[1], state.q.shape)
+        pull = gamma_term(state.q, p_goal, goal, state.t, prm, backend=self.backend)
+        size = np.linalg.norm(pull, axis=1)
+        stalled &= size > 0
+        judged = p_next.copy()
+        judged[stalled] = pull[stalled] * (prm.stall_speed / size[stalled])[:, None]
+        return judged, stalled

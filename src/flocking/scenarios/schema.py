@@ -23,6 +23,7 @@ class ScenarioError(ValueError):
 
 
 DISTRIBUTIONS = ("uniform", "grid")
+STRING_PARAMS = ("magnitude", "stall")
 
 
 @dataclass(frozen=True)
@@ -326,7 +327,7 @@ def scenario_from_dict(d: dict[str, Any], source: str) -> Scenario:
 
     p = rd.table(d.get("params", {}), "params", all_param_names())
     p = {
-        k: rd.string(p, k, f"params.{k}") if k == "magnitude" else rd.number(p, k, f"params.{k}")
+        k: rd.string(p, k, f"params.{k}") if k in STRING_PARAMS else rd.number(p, k, f"params.{k}")
         for k in p
     }
     try:
