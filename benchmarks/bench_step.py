@@ -15,8 +15,9 @@ Next to them, up to 10,000 agents, a plain dense-numpy reference step (all n x n
 alpha/beta/gamma law, in row blocks) is timed, and its accelerations checked against the fast
 step's. Whole runs of :func:`flocking.simulation.simulate` are timed for n = 100 and 1,000.
 
-Run: ``.venv/bin/python benchmarks/bench_step.py [--sizes 100,1000] [--steps N] [--runs/--no-runs]``
-(``make bench``). Prints a Markdown table with the date.
+Run: ``.venv/bin/python benchmarks/bench_step.py [--sizes 100,1000] [--steps N] [--no-runs]
+[--safety on|off] [--integrator implicit-damping|explicit]`` (``make bench``; the defaults are the
+loop's: the safety layer on, implicit damping). Prints a Markdown table with the date.
 """
 
 from __future__ import annotations
@@ -155,20 +156,35 @@ def peak_rss_mb() -> float:
     return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
 
 
-def worker_step(n: int, algorithm: str, world_name: str, steps: int, backend: str | None) -> dict:
+def loop_config(safety: str, integrator: str):
+    from flocking.simulation import SimConfig
+
+    return SimConfig(dt=0.01, safety=safety, integrator=integrator)
+
+
+def worker_step(
+    n: int,
+    algorithm: str,
+    world_name: str,
+    steps: int,
+    backend: str | None,
+    safety: str = "on",
+    integrator: str = "implicit-damping",
+) -> dict:
     from flocking.fast import resolve_backend
-    from flocking.simulation import make_cache, step
+    from flocking.simulation import default_plant, make_cache, step
 
     state, world = make_world(n, world_name)
     law = make_law(algorithm, backend)
     cache = make_cache(law, world)
+    plant = default_plant(loop_config(safety, integrator))
     for _ in range(3):  # warm-up: numba's first call loads its cache
-        state, _ = step(law, state, world, 0.01, cache=cache)
+        state, _ = step(law, state, world, 0.01, cache=cache, plant=plant)
     rebuilds0 = cache.rebuilds
     t0 = time.perf_counter()
     case = None
     for _ in range(steps):
-        state, case = step(law, state, world, 0.01, cache=cache)
+        state, case = step(law, state, world, 0.01, cache=cache, plant=plant)
     elapsed = time.perf_counter() - t0
     detecting = float("nan")
     if case is not None:
@@ -217,14 +233,22 @@ def worker_dense(n: int, steps: int) -> dict:
     }
 
 
-def worker_run(n: int, algorithm: str, duration: float, backend: str | None) -> dict:
+def worker_run(
+    n: int,
+    algorithm: str,
+    duration: float,
+    backend: str | None,
+    safety: str = "on",
+    integrator: str = "implicit-damping",
+) -> dict:
     from flocking.simulation import SimConfig, simulate
 
     state, world = make_world(n, "obstacles")
     law = make_law(algorithm, backend)
-    cfg = SimConfig(dt=0.01, duration=0.05, record_every=25, stop_when_settled=True)
+    extra = {"safety": safety, "integrator": integrator}
+    cfg = SimConfig(dt=0.01, duration=0.05, record_every=25, stop_when_settled=True, **extra)
     simulate(law, state, world, cfg)  # warm-up
-    cfg = SimConfig(dt=0.01, duration=duration, record_every=25, stop_when_settled=True)
+    cfg = SimConfig(dt=0.01, duration=duration, record_every=25, stop_when_settled=True, **extra)
     t0 = time.perf_counter()
     traj = simulate(law, state, world, cfg)
     elapsed = time.perf_counter() - t0
@@ -241,8 +265,11 @@ def worker_run(n: int, algorithm: str, duration: float, backend: str | None) -> 
     }
 
 
+LOOP = ["on", "implicit-damping"]  # safety, integrator: set by main from the options
+
+
 def spawn(args: list[str]) -> dict:
-    cmd = [sys.executable, os.path.abspath(__file__), "--worker", *args]
+    cmd = [sys.executable, os.path.abspath(__file__), "--worker", *args, *LOOP]
     out = subprocess.run(cmd, capture_output=True, text=True, check=False)
     if out.returncode != 0:
         sys.stderr.write(out.stderr)
@@ -262,22 +289,29 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--no-dense", action="store_true", help="skip the dense reference")
     ap.add_argument("--no-runs", action="store_true", help="skip the whole-run timings")
     ap.add_argument("--run-duration", type=float, default=20.0, help="[s] simulated per run")
+    ap.add_argument("--safety", default="on", choices=("on", "off"), help="the safety layer")
+    ap.add_argument(
+        "--integrator", default="implicit-damping", choices=("explicit", "implicit-damping")
+    )
     ap.add_argument("--worker", nargs="+", help=argparse.SUPPRESS)
     a = ap.parse_args(argv)
     if a.worker:
         kind, *rest = a.worker
+        loop = rest[-2:]
+        rest = rest[:-2]
         be = None if rest[-1] == "-" else rest[-1]
         if kind == "step":
-            res = worker_step(int(rest[0]), rest[1], rest[2], int(rest[3]), be)
+            res = worker_step(int(rest[0]), rest[1], rest[2], int(rest[3]), be, *loop)
         elif kind == "dense":
             res = worker_dense(int(rest[0]), int(rest[1]))
         else:
-            res = worker_run(int(rest[0]), rest[1], float(rest[2]), be)
+            res = worker_run(int(rest[0]), rest[1], float(rest[2]), be, *loop)
         print(json.dumps(res))
         return 0
 
     from flocking.fast import numba_available, resolve_backend
 
+    LOOP[:] = [a.safety, a.integrator]
     sizes = [int(s.replace("_", "")) for s in a.sizes.split(",") if s]
     worlds = [w for w in a.worlds.split(",") if w]
     be = a.backend or "-"
@@ -293,7 +327,8 @@ def main(argv: list[str] | None = None) -> int:
     print(
         f"{platform.processor() or platform.machine()}, {os.cpu_count()} cores, "
         f"Python {platform.python_version()}, numpy {np.__version__}, scipy {scipy.__version__}, "
-        f"numba {numba_v}; backend {resolve_backend(a.backend)}; dt = 0.01 s, grid spacing 7 m, "
+        f"numba {numba_v}; backend {resolve_backend(a.backend)}; safety {a.safety}, integrator "
+        f"{a.integrator}; dt = 0.01 s, grid spacing 7 m, "
         "Verlet skin 1 m. Times are means over the steps shown, rebuilds of the lists included; "
         "memory is the peak RSS of the process (one per row).\n"
     )

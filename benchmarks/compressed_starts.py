@@ -17,7 +17,7 @@ from concurrent.futures import ProcessPoolExecutor
 
 from flocking.scenarios import ScenarioError, load_scenario
 
-DURATION = 60.0
+DURATION = 30.0
 SEEDS = 10
 SEEDS_OFF = 2  # the literal laws, for contrast
 LAWS = ("fmoa", "olfati-saber")

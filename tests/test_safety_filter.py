@@ -11,7 +11,15 @@ from hypothesis import strategies as st
 
 from flocking.core.neighborhood import Neighborhood, VerletCache
 from flocking.obstacles import Obstacles
-from flocking.safety import TOL, SafetyFilter, filter_velocities, make_safety_filter
+from flocking.fast import numba_available
+from flocking.safety import (
+    TOL,
+    SafetyFilter,
+    candidates,
+    filter_velocities,
+    make_safety_filter,
+    might_bind,
+)
 
 D_SAFE = 1.0
 
@@ -68,10 +76,10 @@ def reference_filter(q, p_next, obstacles, dt, d_safe, rate, sweeps, max_speed=N
         if not count.any():
             break
         p = p + corr / np.maximum(count, 1)[:, None]
-    if max_speed is not None:
+    if max_speed is not None:  # on the agents the projections moved
         for a in range(n):
             s = np.linalg.norm(p[a])
-            if s > max_speed:
+            if s > max_speed and np.any(p[a] != p_next[a]):
                 p[a] *= max_speed / s
     if vmax_of(p) > vmax_of(p_next):
         pairs, obs = rows(vmax_of(p))
@@ -233,3 +241,33 @@ def test_make_safety_filter_modes():
         make_safety_filter("maybe", 1.0)
     with pytest.raises(ValueError):
         SafetyFilter(d_safe=0.0)
+
+
+@pytest.mark.skipif(not numba_available(), reason="numba not installed")
+@settings(max_examples=80, deadline=None)
+@given(
+    seed=st.integers(0, 10_000),
+    dim=st.sampled_from([2, 3]),
+    spacing=st.floats(0.9, 4.0),
+    speed=st.floats(0.0, 60.0),
+    dt=st.floats(0.001, 0.05),
+    walls=st.booleans(),
+)
+def test_compiled_screen_never_misses_a_candidate(seed, dim, spacing, speed, dt, walls):
+    """might_bind False implies the numpy candidate lists are empty."""
+    rng = np.random.default_rng(seed)
+    q = separated(rng, 30, dim, 6.0 * spacing, spacing)
+    p = rng.uniform(-speed, speed, q.shape)
+    normal = np.zeros(dim)
+    normal[0] = 1.0
+    obstacles = Obstacles.from_lists(
+        dim,
+        [(list(rng.uniform(0, 6 * spacing, dim)), 1.0)],
+        [([-rng.uniform(0, 3), *([0.0] * (dim - 1))], list(normal))] if walls else [],
+    )
+    cache = VerletCache(8.8, 1.0, 10.0)
+    nbrs = cache.get(q, obstacles.centers, obstacles.radii)
+    vmax = float(np.linalg.norm(p, axis=1).max())
+    if not might_bind(q, vmax, nbrs, obstacles, dt, D_SAFE):
+        cand = candidates(q, vmax, nbrs, obstacles, dt, D_SAFE)
+        assert len(cand.i) == 0 and len(cand.agent) == 0

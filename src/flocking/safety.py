@@ -41,6 +41,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from flocking.core.neighborhood import Neighborhood
+from flocking.fast import resolve_backend
 from flocking.obstacles import Obstacles, sphere_pairs
 from flocking.world import SwarmState, World
 
@@ -308,12 +309,47 @@ def obstacle_clearance(
     return out
 
 
-def max_speed_of(p: FloatArray) -> float:
+def max_speed_of(p: FloatArray, compiled: bool = False) -> float:
     """``max_i ||p_i||`` [m/s]; refuses non-finite velocities (a blown-up step)."""
-    v = float(np.sqrt(np.max(np.einsum("ij,ij->i", p, p))))
+    if compiled:
+        from flocking.fast.safety_kernel import max_speed
+
+        v = float(max_speed(p))
+    else:
+        v = float(np.sqrt(np.max(np.einsum("ij,ij->i", p, p))))
     if not np.isfinite(v):
         raise FloatingPointError("non-finite velocity reached the safety filter")
     return v
+
+
+def might_bind(
+    q: FloatArray, vmax: float, nbrs: Neighborhood, obstacles: Obstacles, dt: float, d_safe: float
+) -> bool:
+    """A compiled screen: False when :func:`candidates` is surely empty (no pair and no obstacle
+    row within reach), so the filter has nothing to do. Thresholds are a hair wider than the
+    numpy tests', so "False" is never wrong; True when it cannot tell (e.g. no sphere lists)."""
+    from flocking.fast import safety_kernel as k
+
+    wide = 1.0 + 1e-6
+    step = vmax * dt
+    reach = (d_safe * (1.0 + TOL) + 2.0 * step) * wide
+    if reach > nbrs.radius:
+        return True
+    if k.any_pair_within(q, nbrs.i, nbrs.j, reach):
+        return True
+    obs_reach = (0.5 * d_safe + step + TOL * d_safe) * wide
+    if obstacles.n_spheres:
+        if not nbrs.has_sphere_candidates(obs_reach):
+            return True
+        if k.any_sphere_within(
+            q, nbrs.sphere_agent, nbrs.sphere_index, obstacles.centers, obstacles.radii, obs_reach
+        ):
+            return True
+    if obstacles.n_walls and k.any_wall_within(
+        q, obstacles.wall_points, obstacles.wall_normals, obs_reach
+    ):
+        return True
+    return False
 
 
 def filter_velocities(
@@ -356,13 +392,20 @@ def filter_velocities(
         Agents the fallback stopped.
     """
     if len(q) == 0:
-        return p_next.copy(), 0, 0
-    cand = candidates(q, max_speed_of(p_next), nbrs, obstacles, dt, d_safe)
+        return p_next, 0, 0
+    compiled = resolve_backend() == "numba"
+    vmax = max_speed_of(p_next, compiled)
+    if compiled and not might_bind(q, vmax, nbrs, obstacles, dt, d_safe):
+        return p_next, 0, 0
+    cand = candidates(q, vmax, nbrs, obstacles, dt, d_safe)
+    if len(cand.i) + len(cand.agent) == 0:
+        return p_next, 0, 0
     c = build_constraints(cand, dt, d_safe, rate)
-    p = project(p_next, c, sweeps) if len(c.i) + len(c.agent) else p_next.copy()
-    p = cap_speed(p, max_speed)
-    corrected = int(np.count_nonzero(np.any(p != p_next, axis=1)))
-    vmax = max_speed_of(p)
+    p = project(p_next, c, sweeps)
+    changed = np.any(p != p_next, axis=1)
+    p[changed] = cap_speed(p[changed], max_speed)
+    corrected = int(np.count_nonzero(changed))
+    vmax = max_speed_of(p, compiled)
     if vmax > cand.vmax:  # the projections sped someone up: widen the exact check
         cand = candidates(q, vmax, nbrs, obstacles, dt, d_safe)
     frozen = np.zeros(len(q), dtype=bool)

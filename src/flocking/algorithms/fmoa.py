@@ -314,7 +314,15 @@ class FMOA:
 
     def damping(self, state: SwarmState, world: World, nbrs: Neighborhood) -> FloatArray:
         """``c2_alpha sum_j a_ij + c2_gamma`` (n,) [1/s] (the beta term has no damping here)."""
-        w = alpha_damping(state.q, nbrs, self.params)
+        prm = self.params
+        if self.backend.name == "numba":
+            from flocking.fast.safety_kernel import alpha_damping_pairs
+
+            w = np.zeros(state.n)
+            alpha_damping_pairs(state.q, nbrs.i, nbrs.j, prm.eps, prm.r_alpha, prm.h_alpha, w)
+            w *= prm.c2_alpha
+        else:
+            w = alpha_damping(state.q, nbrs, prm)
         if world.steers:
             w += self.params.c2_gamma
         return w
