@@ -10,8 +10,8 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from flocking.core.neighborhood import Neighborhood, VerletCache
-from flocking.obstacles import Obstacles
 from flocking.fast import numba_available
+from flocking.obstacles import Obstacles
 from flocking.safety import (
     TOL,
     SafetyFilter,

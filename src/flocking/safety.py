@@ -345,11 +345,9 @@ def might_bind(
             q, nbrs.sphere_agent, nbrs.sphere_index, obstacles.centers, obstacles.radii, obs_reach
         ):
             return True
-    if obstacles.n_walls and k.any_wall_within(
-        q, obstacles.wall_points, obstacles.wall_normals, obs_reach
-    ):
-        return True
-    return False
+    return bool(obstacles.n_walls) and bool(
+        k.any_wall_within(q, obstacles.wall_points, obstacles.wall_normals, obs_reach)
+    )
 
 
 def filter_velocities(
