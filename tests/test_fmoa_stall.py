@@ -88,3 +88,15 @@ def test_the_stalled_agent_reaches_the_destination_only_with_the_pull_rule(stall
         assert dist < 0.5
     else:
         assert np.linalg.norm(traj.q[-1, 0] - q[0]) < 1e-6
+
+
+def test_fmoa_damping_is_the_same_on_both_backends():
+    if len(BACKENDS) < 2:
+        pytest.skip("numba not installed")
+    rng = np.random.default_rng(2)
+    q = rng.uniform(0, 30, (200, 2))
+    state = SwarmState(0.0, q, np.zeros_like(q))
+    nbrs = Neighborhood.build(q, 9.8)  # a superset, as the Verlet lists are
+    w = [FMOA(FMOAParams(), backend=b).damping(state, WORLD, nbrs) for b in BACKENDS]
+    np.testing.assert_allclose(w[0], w[1], rtol=1e-12, atol=0)
+    assert w[0].max() > FMOAParams().c2_gamma  # some agents have neighbours

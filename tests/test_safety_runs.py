@@ -96,3 +96,27 @@ def test_max_accel_limits_the_change_of_velocity():
                     SimConfig(dt=0.01, duration=2.0, record_every=1, stop_when_settled=False,
                               safety="off"))  # fmt: skip
     assert free.step_stats["peak_accel"] > 5.0
+
+
+def test_summary_takes_the_per_step_minimum_distance_and_peaks():
+    """Two agents crossing between recorded frames: the frames miss the closest approach, the
+    per-step monitor does not."""
+    from flocking.algorithms import make_law
+    from flocking.metrics import summary
+    from flocking.settle import SettleRule
+    from flocking.world import World
+
+    q = np.array([[0.0, 0.0], [30.0, 0.6]])  # they pass at t = 3 s
+    p = np.array([[5.0, 0.0], [-5.0, 0.0]])
+    cfg = SimConfig(dt=0.01, duration=8.0, record_every=400, stop_when_settled=False,
+                    safety="off")  # fmt: skip
+    law = make_law("olfati-saber-alpha", {"c1_alpha": 0.0, "c2_alpha": 0.0})  # free flight
+    traj = simulate(law, SwarmState(0.0, q, p), World(), cfg)
+    m = summary(traj, World().obstacles, SettleRule())
+    assert m["min_distance"] == pytest.approx(0.6, abs=1e-9)
+    assert m["collision_steps"] > 0
+    assert m["peak_speed"] == pytest.approx(5.0)
+    assert m["peak_accel"] == pytest.approx(0.0, abs=1e-9)
+    loaded = type(traj)(**{**traj.__dict__, "step_stats": {}})
+    m2 = summary(loaded, World().obstacles, SettleRule())
+    assert m2["collision_steps"] is None and m2["min_distance"] > 0.6

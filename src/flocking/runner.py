@@ -31,10 +31,14 @@ def run_scenario(
     traj = simulate(setup.law, setup.initial, setup.world, setup.config, progress)
     frames = frame_metrics(traj, setup.world.obstacles, setup.config.settle)
     metrics = summary(traj, setup.world.obstacles, setup.config.settle, frames)
+    sim = scenario.simulation
     metrics = {
         "scenario": scenario.name,
         "algorithm": scenario.algorithm,
         "seed": scenario.seed,
+        "safety": sim.safety,
+        "d_safe": sim.d_safe,
+        "integrator": sim.integrator,
         **metrics,
     }
     return RunResult(scenario, setup.world, traj, frames, metrics)

@@ -319,7 +319,9 @@ class FMOA:
             from flocking.fast.safety_kernel import alpha_damping_pairs
 
             w = np.zeros(state.n)
-            alpha_damping_pairs(state.q, nbrs.i, nbrs.j, prm.eps, prm.r_alpha, prm.h_alpha, w)
+            alpha_damping_pairs(
+                state.q, nbrs.i, nbrs.j, prm.r, prm.eps, prm.r_alpha, prm.h_alpha, w
+            )
             w *= prm.c2_alpha
         else:
             w = alpha_damping(state.q, nbrs, prm)

@@ -71,14 +71,18 @@ def any_wall_within(q, points, normals, reach) -> bool:
 
 
 @njit(**JIT)
-def alpha_damping_pairs(q, i, j, eps, r_alpha, h, out):
+def alpha_damping_pairs(q, i, j, r, eps, r_alpha, h, out):
     """Add ``sum_j a_ij`` of the pairs into ``out`` (n,) (``terms.alpha_damping`` before its
-    factor ``c2_alpha``); ``a_ij = rho_h(||q_j - q_i||_sigma / r_alpha)`` is 0 beyond ``r``."""
+    factor ``c2_alpha``); ``a_ij = rho_h(||q_j - q_i||_sigma / r_alpha)`` is 0 beyond ``r``, where
+    pairs are skipped."""
+    r2 = r * r
     for k in range(i.shape[0]):
         s2 = 0.0
         for d in range(q.shape[1]):
             x = q[j[k], d] - q[i[k], d]
             s2 += x * x
+        if s2 > r2:
+            continue
         z = (math.sqrt(1.0 + eps * s2) - 1.0) / eps
         rho = _bump(z / r_alpha, h)
         if rho != 0.0:
