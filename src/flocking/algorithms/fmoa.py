@@ -37,13 +37,22 @@ literally this changes the speed, while the text says the agents keep their spee
 (``magnitude = "euclidean"``) keeps ``||p_i||`` and changes the direction only;
 ``magnitude = "sigma"`` is the literal formula.
 
+Speed of a turned agent (this project's reading, ``magnitude = "work"``, the default): keeping
+``||p_i||`` of the updated velocity lets the obstacle repulsion pump speed into an agent that
+slides along a row of obstacles (each step the repulsion's outward push is added to ``p_i``, and
+the turn to the tangent keeps the larger speed: measured on ``corridor``, 31.6 m/s). ``"work"``
+keeps the speed the agent had before the step, changed only by the part of the step's velocity
+change along the new direction, ``min(||p_i+||, ||p_i|| + max(0, (p_i+ - p_i) . e))``: a
+normal force turns the agent but does no work on it, as for a body sliding along a wall.
+
 Stalled agents (this project's extension of the paper, ``stall = "pull"``, the default): the
 cases judge the direction of ``p``, and an agent at rest in front of an obstacle with the
 destination behind it (the gamma pull balanced by the beta repulsion) has none, so no case turns
 it and it stays there (measured before this rule: 6 of 10 ``sparse-field`` runs settled, 3
 ``door`` runs failed). An agent slower than ``stall_speed`` is judged instead by the direction
 of its gamma pull (``u_gamma`` without its damping part, ``-c1_gamma sigma_1(q_i - q_r)``), at
-the speed ``stall_speed``: pulled into a cone, it turns to the tangent at that speed and slides
+the speed the gamma term would fly it at (``||u_gamma|| / c2_gamma``, the cruise speed, at
+least ``stall_speed``): pulled into a cone, it turns to the tangent at that speed and slides
 round the obstacle; not turned, it keeps its own ``p_i``. ``stall = "literal"`` is the paper's
 rule. (The damping part is left out because it would turn the judged direction with the
 agent's own small velocity, and the side of the turn would flip every step.)
@@ -82,7 +91,7 @@ from flocking.world import SwarmState, World
 
 FloatArray = NDArray[np.float64]
 
-MAGNITUDES = ("euclidean", "sigma")
+MAGNITUDES = ("work", "euclidean", "sigma")
 STALL_RULES = ("pull", "literal")
 
 
@@ -99,8 +108,10 @@ class FMOAParams(OlfatiSaberParams):
         ``| ||q_j - q_i|| - d | <= delta_d``.
     delta_v : float, [m/s]
         Flocking-formed tolerance on the velocity difference, ``||p_j - p_i|| <= delta_v``.
-    magnitude : {"euclidean", "sigma"}
-        Keep the Euclidean speed (default) or use the paper's literal sigma-norm formula.
+    magnitude : {"work", "euclidean", "sigma"}
+        Speed of a turned agent: its speed before the step plus the work of the step's
+        acceleration along the new direction (default), the Euclidean speed of the updated
+        velocity, or the paper's literal sigma-norm formula.
     stall : {"pull", "literal"}
         How an agent too slow to give a direction is judged: by its gamma pull (this project's
         extension, the default) or by its own velocity (the paper).
@@ -111,7 +122,7 @@ class FMOAParams(OlfatiSaberParams):
     r_safe: float = 2.0
     delta_d: float = SettleRule.delta_d
     delta_v: float = SettleRule.delta_v
-    magnitude: str = "euclidean"
+    magnitude: str = "work"
     stall: str = "pull"
     stall_speed: float = 0.1
 
@@ -253,16 +264,31 @@ def decide(
     return Redirect(case, turned, direction, raw)
 
 
-def apply_magnitude(p: FloatArray, redirect: Redirect, magnitude: str, eps: float) -> FloatArray:
+def apply_magnitude(
+    p: FloatArray,
+    redirect: Redirect,
+    magnitude: str,
+    eps: float,
+    p_before: FloatArray | None = None,
+    floor: FloatArray | None = None,
+) -> FloatArray:
     """New velocities: turned agents get ``redirect.direction`` with the chosen magnitude.
 
     ``"euclidean"``: ``||p_i|| * direction``. ``"sigma"``: ``||p_i||_sigma v / ||v||_sigma``, with
-    paper's vector ``v`` (its length), pointed along ``direction``.
+    paper's vector ``v`` (its length), pointed along ``direction``. ``"work"``:
+    ``min(||p_i||, ||b_i|| + max(0, (p_i - b_i) . direction))`` with ``b = p_before`` (the
+    velocities before the step), but at least ``floor_i`` (a stalled agent's judged speed).
     """
     out = p.copy()
     t = redirect.turned
     speed = np.linalg.norm(p[t], axis=1)
-    if magnitude == "sigma":
+    if magnitude == "work":
+        before = np.zeros_like(p[t]) if p_before is None else p_before[t]
+        along = np.einsum("ij,ij->i", p[t] - before, redirect.direction[t])
+        speed = np.minimum(speed, np.linalg.norm(before, axis=1) + np.maximum(along, 0.0))
+        if floor is not None:
+            speed = np.maximum(speed, floor[t])
+    elif magnitude == "sigma":
         v_len = np.linalg.norm(redirect.raw[t], axis=1)
         sig_v = sigma_norm_of_length(v_len, eps)
         speed = np.where(
@@ -341,7 +367,10 @@ class FMOA:
         q_gamma = None if goal is None else goal[0]
         judged, stalled = self.judged_velocities(state, goal, p_next)
         red = be.fmoa_decide(state.q, judged, formed, pairs, q_gamma, prm.r)
-        out = apply_magnitude(judged, red, prm.magnitude, prm.eps)
+        floor = None
+        if stalled is not None:
+            floor = np.where(stalled, np.linalg.norm(judged, axis=1), 0.0)
+        out = apply_magnitude(judged, red, prm.magnitude, prm.eps, state.p, floor)
         if stalled is not None:
             keep = stalled & ~red.turned
             out[keep] = p_next[keep]
@@ -353,7 +382,8 @@ class FMOA:
         """The velocities the cases judge (n, dim) [m/s], and which agents are stalled.
 
         ``stall = "pull"``: an agent with ``||p_i|| < stall_speed`` is judged by the unit
-        direction of its gamma pull at the speed ``stall_speed`` (see the module docstring).
+        direction of its gamma pull ``g_i``, at the speed the gamma term would fly it at,
+        ``max(stall_speed, ||g_i|| / c2_gamma)`` (its cruise speed; see the module docstring).
         """
         prm = self.params
         if prm.stall == "literal" or goal is None or len(p_next) == 0:
@@ -368,6 +398,8 @@ class FMOA:
         pull = gamma_term(state.q, p_goal, goal, state.t, prm, backend=self.backend)
         size = np.linalg.norm(pull, axis=1)
         stalled &= size > 0
+        cruise = size / prm.c2_gamma if prm.c2_gamma > 0 else np.zeros_like(size)
         judged = p_next.copy()
-        judged[stalled] = pull[stalled] * (prm.stall_speed / size[stalled])[:, None]
+        speed_j = np.maximum(prm.stall_speed, cruise[stalled])
+        judged[stalled] = pull[stalled] * (speed_j / size[stalled])[:, None]
         return judged, stalled
