@@ -35,7 +35,9 @@ def test_a_resting_agent_is_turned_to_the_tangent(backend):
     nbrs = Neighborhood.build(state.q, law.r)
     p, case = law.redirect(state, WORLD, nbrs, np.zeros((1, 2)))
     assert case[0] == Case.C
-    assert np.linalg.norm(p[0]) == pytest.approx(law.params.stall_speed)
+    z = np.linalg.norm(state.q[0] - WORLD.target.position)
+    cruise = law.params.c1_gamma * z / np.sqrt(1 + z * z) / law.params.c2_gamma
+    assert np.linalg.norm(p[0]) == pytest.approx(cruise)  # the gamma term's cruise speed
     assert p[0, 1] > 0  # the destination's side (q_y > 0), away from the axis
     literal = FMOA(FMOAParams(stall="literal"), backend=backend)
     p_lit, _ = literal.redirect(state, WORLD, nbrs, np.zeros((1, 2)))
@@ -100,3 +102,22 @@ def test_fmoa_damping_is_the_same_on_both_backends():
     w = [FMOA(FMOAParams(), backend=b).damping(state, WORLD, nbrs) for b in BACKENDS]
     np.testing.assert_allclose(w[0], w[1], rtol=1e-12, atol=0)
     assert w[0].max() > FMOAParams().c2_gamma  # some agents have neighbours
+
+
+def test_work_magnitude_gives_no_speed_to_a_normal_push():
+    """A push across the new direction (the repulsion of the obstacle being slid along) turns
+    the agent but adds no speed; a push along it does."""
+    from flocking.algorithms.fmoa import Redirect, apply_magnitude
+
+    before = np.array([[1.0, 0.0], [1.0, 0.0]])
+    after = np.array([[1.0, 0.5], [1.3, 0.5]])  # normal push; normal and forward push
+    red = Redirect(
+        case=np.full(2, Case.C, dtype=np.int8),
+        turned=np.ones(2, dtype=bool),
+        direction=np.array([[1.0, 0.0], [1.0, 0.0]]),
+        raw=np.zeros((2, 2)),
+    )
+    work = apply_magnitude(after, red, "work", 0.1, before)
+    literal = apply_magnitude(after, red, "euclidean", 0.1, before)
+    np.testing.assert_allclose(work, [[1.0, 0.0], [1.3, 0.0]])
+    np.testing.assert_allclose(np.linalg.norm(literal, axis=1), np.linalg.norm(after, axis=1))
