@@ -120,3 +120,13 @@ def test_summary_takes_the_per_step_minimum_distance_and_peaks():
     loaded = type(traj)(**{**traj.__dict__, "step_stats": {}})
     m2 = summary(loaded, World().obstacles, SettleRule())
     assert m2["collision_steps"] is None and m2["min_distance"] > 0.6
+
+
+def test_speed_cap_holds_with_the_safety_layer():
+    m = compressed("fmoa", 2, "on", duration=4.0)
+    assert m["peak_speed"] > 3.0  # the compressed start is fast without a cap
+    region = "[[0.0,0.0],[40.0,40.0]]"
+    sets = [f"agents.region={region}", "simulation.duration=4.0", "simulation.max_speed=3.0"]
+    capped = run_scenario(load_scenario("paper", sets, seed=0)).metrics
+    assert capped["peak_speed"] <= 3.0 * (1 + 1e-12)
+    assert capped["collision_steps"] == 0
