@@ -37,6 +37,26 @@ literally this changes the speed, while the text says the agents keep their spee
 (``magnitude = "euclidean"``) keeps ``||p_i||`` and changes the direction only;
 ``magnitude = "sigma"`` is the literal formula.
 
+Speed of a turned agent (this project's reading, ``magnitude = "work"``, the default): keeping
+``||p_i||`` of the updated velocity lets the obstacle repulsion pump speed into an agent that
+slides along a row of obstacles (each step the repulsion's outward push is added to ``p_i``, and
+the turn to the tangent keeps the larger speed: measured on ``corridor``, 31.6 m/s). ``"work"``
+keeps the speed the agent had before the step, changed only by the part of the step's velocity
+change along the new direction, ``min(||p_i+||, ||p_i|| + max(0, (p_i+ - p_i) . e))``: a
+normal force turns the agent but does no work on it, as for a body sliding along a wall.
+
+Stalled agents (this project's extension of the paper, ``stall = "pull"``, the default): the
+cases judge the direction of ``p``, and an agent at rest in front of an obstacle with the
+destination behind it (the gamma pull balanced by the beta repulsion) has none, so no case turns
+it and it stays there (measured before this rule: 6 of 10 ``sparse-field`` runs settled, 3
+``door`` runs failed). An agent slower than ``stall_speed`` is judged instead by the direction
+of its gamma pull (``u_gamma`` without its damping part, ``-c1_gamma sigma_1(q_i - q_r)``), at
+the speed the gamma term would fly it at (``||u_gamma|| / c2_gamma``, the cruise speed, at
+least ``stall_speed``): pulled into a cone, it turns to the tangent at that speed and slides
+round the obstacle; not turned, it keeps its own ``p_i``. ``stall = "literal"`` is the paper's
+rule. (The damping part is left out because it would turn the judged direction with the
+agent's own small velocity, and the side of the turn would flip every step.)
+
 Several obstacles (not in the paper): the turned direction is rotated further, in the same sense,
 out of every detected danger cone (see :func:`escape_cones`). An agent whose detected cones cover
 every direction (a pocket of obstacles) escapes the nearer ones first, and when even the circles
@@ -66,12 +86,13 @@ from flocking.algorithms.terms import alpha_damping, alpha_term, beta_term, gamm
 from flocking.core.geometry import ray_hits_disc_after
 from flocking.core.neighborhood import Neighborhood
 from flocking.core.potentials import sigma_norm_of_length
-from flocking.settle import formed_agents
+from flocking.settle import SettleRule, formed_agents
 from flocking.world import SwarmState, World
 
 FloatArray = NDArray[np.float64]
 
-MAGNITUDES = ("euclidean", "sigma")
+MAGNITUDES = ("work", "euclidean", "sigma")
+STALL_RULES = ("pull", "literal")
 
 
 @dataclass(frozen=True)
@@ -87,14 +108,23 @@ class FMOAParams(OlfatiSaberParams):
         ``| ||q_j - q_i|| - d | <= delta_d``.
     delta_v : float, [m/s]
         Flocking-formed tolerance on the velocity difference, ``||p_j - p_i|| <= delta_v``.
-    magnitude : {"euclidean", "sigma"}
-        Keep the Euclidean speed (default) or use the paper's literal sigma-norm formula.
+    magnitude : {"work", "euclidean", "sigma"}
+        Speed of a turned agent: its speed before the step plus the work of the step's
+        acceleration along the new direction (default), the Euclidean speed of the updated
+        velocity, or the paper's literal sigma-norm formula.
+    stall : {"pull", "literal"}
+        How an agent too slow to give a direction is judged: by its gamma pull (this project's
+        extension, the default) or by its own velocity (the paper).
+    stall_speed : float, [m/s]
+        Below this speed an agent is stalled (``stall = "pull"``).
     """
 
     r_safe: float = 2.0
-    delta_d: float = 1.0
-    delta_v: float = 0.5
-    magnitude: str = "euclidean"
+    delta_d: float = SettleRule.delta_d
+    delta_v: float = SettleRule.delta_v
+    magnitude: str = "work"
+    stall: str = "pull"
+    stall_speed: float = 0.1
 
     def __post_init__(self) -> None:
         super().__post_init__()
@@ -106,6 +136,10 @@ class FMOAParams(OlfatiSaberParams):
                 raise ParameterError(f"{name} must be > 0, got {v}")
         if self.magnitude not in MAGNITUDES:
             raise ParameterError(f"magnitude must be one of {MAGNITUDES}, got {self.magnitude!r}")
+        if self.stall not in STALL_RULES:
+            raise ParameterError(f"stall must be one of {STALL_RULES}, got {self.stall!r}")
+        if not (np.isfinite(self.stall_speed) and self.stall_speed > 0):
+            raise ParameterError(f"stall_speed must be > 0, got {self.stall_speed}")
 
 
 @dataclass(frozen=True)
@@ -230,16 +264,31 @@ def decide(
     return Redirect(case, turned, direction, raw)
 
 
-def apply_magnitude(p: FloatArray, redirect: Redirect, magnitude: str, eps: float) -> FloatArray:
+def apply_magnitude(
+    p: FloatArray,
+    redirect: Redirect,
+    magnitude: str,
+    eps: float,
+    p_before: FloatArray | None = None,
+    floor: FloatArray | None = None,
+) -> FloatArray:
     """New velocities: turned agents get ``redirect.direction`` with the chosen magnitude.
 
     ``"euclidean"``: ``||p_i|| * direction``. ``"sigma"``: ``||p_i||_sigma v / ||v||_sigma``, with
-    paper's vector ``v`` (its length), pointed along ``direction``.
+    paper's vector ``v`` (its length), pointed along ``direction``. ``"work"``:
+    ``min(||p_i||, ||b_i|| + max(0, (p_i - b_i) . direction))`` with ``b = p_before`` (the
+    velocities before the step), but at least ``floor_i`` (a stalled agent's judged speed).
     """
     out = p.copy()
     t = redirect.turned
     speed = np.linalg.norm(p[t], axis=1)
-    if magnitude == "sigma":
+    if magnitude == "work":
+        before = np.zeros_like(p[t]) if p_before is None else p_before[t]
+        along = np.einsum("ij,ij->i", p[t] - before, redirect.direction[t])
+        speed = np.minimum(speed, np.linalg.norm(before, axis=1) + np.maximum(along, 0.0))
+        if floor is not None:
+            speed = np.maximum(speed, floor[t])
+    elif magnitude == "sigma":
         v_len = np.linalg.norm(redirect.raw[t], axis=1)
         sig_v = sigma_norm_of_length(v_len, eps)
         speed = np.where(
@@ -291,7 +340,17 @@ class FMOA:
 
     def damping(self, state: SwarmState, world: World, nbrs: Neighborhood) -> FloatArray:
         """``c2_alpha sum_j a_ij + c2_gamma`` (n,) [1/s] (the beta term has no damping here)."""
-        w = alpha_damping(state.q, nbrs, self.params)
+        prm = self.params
+        if self.backend.name == "numba":
+            from flocking.fast.safety_kernel import alpha_damping_pairs
+
+            w = np.zeros(state.n)
+            alpha_damping_pairs(
+                state.q, nbrs.i, nbrs.j, prm.r, prm.eps, prm.r_alpha, prm.h_alpha, w
+            )
+            w *= prm.c2_alpha
+        else:
+            w = alpha_damping(state.q, nbrs, prm)
         if world.steers:
             w += self.params.c2_gamma
         return w
@@ -306,5 +365,41 @@ class FMOA:
         pairs = danger_pairs(state.q, world.obstacles, prm.r_safe, prm.r, nbrs=nbrs)
         goal = world.navigation(state)
         q_gamma = None if goal is None else goal[0]
-        red = be.fmoa_decide(state.q, p_next, formed, pairs, q_gamma, prm.r)
-        return apply_magnitude(p_next, red, prm.magnitude, prm.eps), red.case
+        judged, stalled = self.judged_velocities(state, goal, p_next)
+        red = be.fmoa_decide(state.q, judged, formed, pairs, q_gamma, prm.r)
+        floor = None
+        if stalled is not None:
+            floor = np.where(stalled, np.linalg.norm(judged, axis=1), 0.0)
+        out = apply_magnitude(judged, red, prm.magnitude, prm.eps, state.p, floor)
+        if stalled is not None:
+            keep = stalled & ~red.turned
+            out[keep] = p_next[keep]
+        return out, red.case
+
+    def judged_velocities(
+        self, state: SwarmState, goal, p_next: FloatArray
+    ) -> tuple[FloatArray, NDArray[np.bool_] | None]:
+        """The velocities the cases judge (n, dim) [m/s], and which agents are stalled.
+
+        ``stall = "pull"``: an agent with ``||p_i|| < stall_speed`` is judged by the unit
+        direction of its gamma pull ``g_i``, at the speed the gamma term would fly it at,
+        ``max(stall_speed, ||g_i|| / c2_gamma)`` (its cruise speed; see the module docstring).
+        """
+        prm = self.params
+        if prm.stall == "literal" or goal is None or len(p_next) == 0:
+            return p_next, None
+        speed = np.linalg.norm(p_next, axis=1)
+        stalled = speed < prm.stall_speed
+        if not stalled.any():
+            return p_next, None
+        # the positional pull -c1_gamma sigma_1(q_i - q_r): u_gamma at the goal's velocity (its
+        # damping part would turn the judged direction with the agent's own small velocity)
+        p_goal = np.broadcast_to(goal[1], state.q.shape)
+        pull = gamma_term(state.q, p_goal, goal, state.t, prm, backend=self.backend)
+        size = np.linalg.norm(pull, axis=1)
+        stalled &= size > 0
+        cruise = size / prm.c2_gamma if prm.c2_gamma > 0 else np.zeros_like(size)
+        judged = p_next.copy()
+        speed_j = np.maximum(prm.stall_speed, cruise[stalled])
+        judged[stalled] = pull[stalled] * (speed_j / size[stalled])[:, None]
+        return judged, stalled
