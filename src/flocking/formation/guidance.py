@@ -37,6 +37,7 @@ from flocking.formation.capt import CaptPlan
 from flocking.obstacles import Obstacles
 from flocking.plant import DoubleIntegrator
 from flocking.quad.setpoint import Setpoint
+from flocking.safety import make_safety_filter
 from flocking.stepper import Stepper
 from flocking.world import SwarmState, Target, World
 
@@ -80,6 +81,12 @@ class LawGuidance:
         Cap on the reference speed (the autopilot's WPNAV_SPEED / MPC_XY_VEL_MAX).
     leash : float, [m]
         Largest distance between a reference agent and its vehicle's observed position.
+    max_accel : float or None, [m/s^2]
+        Cap on the reference's acceleration (the autopilot's WPNAV_ACCEL), so the vehicles are
+        asked for what they can fly.
+    d_safe : float or None, [m]
+        The safety layer on the reference (:mod:`flocking.safety`): no two reference agents
+        closer than ``d_safe``, none closer than ``d_safe / 2`` to an obstacle; None: off.
     """
 
     def __init__(
@@ -90,12 +97,20 @@ class LawGuidance:
         dt: float,
         max_speed: float = 2.0,
         leash: float = 0.5,
+        max_accel: float | None = None,
+        d_safe: float | None = None,
     ) -> None:
         self.law = law
         self.goals = np.asarray(goals, dtype=float)
         self.world = World(obstacles, Target(self.goals, np.zeros_like(self.goals)))
         self.dt = float(dt)
-        self.plant = DoubleIntegrator(max_speed=max_speed)
+        safety = None if d_safe is None else make_safety_filter("on", d_safe, max_speed)
+        self.plant = DoubleIntegrator(
+            max_speed=max_speed,
+            integrator="implicit-damping",
+            velocity_filter=safety,
+            max_accel=max_accel,
+        )
         self.leash = float(leash)
         self.stepper: Stepper | None = None
 

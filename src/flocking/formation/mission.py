@@ -44,9 +44,11 @@ class MissionPlan:
     max_speed : float, [m/s]
         Cap on commanded speeds (and CAPT's cruise speed).
     max_accel : float, [m/s^2]
-        CAPT's acceleration bound.
+        Acceleration bound of the law's reference and of CAPT.
     leash : float, [m]
         How far a law's reference may run ahead of its vehicle (see :class:`LawGuidance`).
+    d_safe : float or None, [m]
+        Separation the safety layer keeps between the law's reference agents; None: off.
     duration : float, [s]
         Time from the assignment to the end of the mission (transit and hold).
     tolerance : float, [m]
@@ -74,6 +76,7 @@ class MissionPlan:
     max_speed: float = 2.0
     max_accel: float = 2.0
     leash: float = 0.5
+    d_safe: float | None = None
     duration: float = 40.0
     tolerance: float = 0.1
     hold: float = 5.0
@@ -130,8 +133,9 @@ def make_guidance(plan: MissionPlan, q0: FloatArray, t0: float) -> tuple[Guidanc
     law = formation_law(plan.guidance, report.spacing, report.is_lattice, plan.law_params)
     goals = chosen.goals(plan.slots)
     guidance = LawGuidance(
-        law, goals, plan.obstacles, 1.0 / plan.guidance_hz, plan.max_speed, plan.leash
-    )
+        law, goals, plan.obstacles, 1.0 / plan.guidance_hz, plan.max_speed, plan.leash,
+        plan.max_accel, plan.d_safe,
+    )  # fmt: skip
     return guidance, chosen
 
 

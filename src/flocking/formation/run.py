@@ -32,6 +32,9 @@ class FormationResult:
     metrics: dict[str, Any]
 
 
+SAFETY_ALLOWANCE = 0.3  # [m] tracking error allowed for between a reference and its vehicle
+
+
 def law_defaults(diameter: float) -> dict[str, float]:
     """Obstacle distances at a vehicle's scale: the beta term's desired distance ``d'`` and
     FMOA's margin ``r_safe`` are the body radius plus 0.2 m (the flocking defaults, ``0.6 d``
@@ -44,7 +47,8 @@ def mission_plan(scenario: FormationScenario) -> MissionPlan:
     """The :class:`MissionPlan` of ``scenario`` (shared by simulation and the ground station)."""
     spec = scenario.formation.spec(scenario.vehicles.count)
     g = scenario.guidance
-    params = {**law_defaults(preset(scenario.vehicles.preset).diameter), **g.params}
+    diameter = preset(scenario.vehicles.preset).diameter
+    params = {**law_defaults(diameter), **g.params}
     obstacles = Obstacles.from_lists(3, [(list(c), r) for c, r in scenario.spheres])
     return MissionPlan(
         slots=spec.slots(),
@@ -59,6 +63,7 @@ def mission_plan(scenario: FormationScenario) -> MissionPlan:
         duration=scenario.simulation.duration,
         tolerance=scenario.simulation.tolerance,
         leash=g.leash,
+        d_safe=None if g.safety == "off" else (g.d_safe or diameter + SAFETY_ALLOWANCE),
     )
 
 

@@ -70,8 +70,10 @@ class GuidanceTable:
     law: str = "fmoa"
     rate: float = 50.0
     max_speed: float = 2.0
-    max_accel: float = 2.0
+    max_accel: float = 3.0
     leash: float = 0.5
+    safety: str = "on"
+    d_safe: float = 0.0  # 0: the preset's diameter + 0.3 m
     params: dict[str, float] = field(default_factory=dict)
 
 
@@ -205,6 +207,8 @@ def formation_from_dict(d: dict[str, Any], source: str) -> FormationScenario:
         max_speed=rd.number(g, "max_speed", "guidance.max_speed", gd.max_speed, positive=True),
         max_accel=rd.number(g, "max_accel", "guidance.max_accel", gd.max_accel, positive=True),
         leash=rd.number(g, "leash", "guidance.leash", gd.leash, positive=True),
+        safety=rd.string(g, "safety", "guidance.safety", gd.safety, choices=("on", "off")),
+        d_safe=rd.number(g, "d_safe", "guidance.d_safe", gd.d_safe, nonneg=True),
         params={k: rd.number(params, k, f"guidance.params.{k}") for k in params},
     )
 
