@@ -36,6 +36,7 @@ COMMANDS = (
     "flocking.localization.cli",  # localize
     "flocking.formation.cli",  # formation
     "flocking.gcs.sitl_cli",  # sitl
+    "flocking.gcs.gcs_cli",  # gcs
 )
 
 TRACEBACK_ENV = "FLOCKING_TRACEBACK"

@@ -57,11 +57,14 @@ class VehicleHandle:
         self.compid = compid
         self._cond = threading.Condition()
         self.latest: dict[str, object] = {}
+        self.heard_at: dict[str, float] = {}  # message type -> wall time it last came
         self.params: dict[str, float] = {}
         self._acks: deque = deque(maxlen=64)
         self._seq = 0  # counts deliveries, so waits see only what came after them
         self.last_heard = time.monotonic()
         self.received = 0
+        self._last_seq: int | None = None
+        self.seq_backwards = 0  # sequence numbers that went back: two senders with one id
 
     def __repr__(self) -> str:
         return f"VehicleHandle(sysid={self.sysid}, link={self.link.url!r})"
@@ -71,9 +74,14 @@ class VehicleHandle:
         with self._cond:
             kind = msg.get_type()
             self.latest[kind] = msg
-            self.last_heard = time.monotonic()
+            self.last_heard = self.heard_at[kind] = time.monotonic()
             self.received += 1
             self._seq += 1
+            if msg.get_srcComponent() == self.compid:
+                seq = msg.get_seq()
+                if self._last_seq is not None and 0 < (self._last_seq - seq) % 256 < 128:
+                    self.seq_backwards += 1
+                self._last_seq = seq
             if kind == "COMMAND_ACK":
                 self._acks.append((self._seq, msg))
             elif kind == "PARAM_VALUE":

@@ -1,0 +1,334 @@
+"""The formation mission's :class:`~flocking.formation.fleet.Fleet` over MAVLink: ArduCopter
+vehicles (real, or ``flocking sitl``) behind the station's links.
+
+- ``clock()``: the wall clock times ``time_scale`` (the simulated vehicles' factor; 1 for real
+  vehicles), so the mission, the setpoint rate and the link-loss timeout share one time base.
+- ``observe()``: LOCAL_POSITION_NED of each vehicle in the room frame (one conversion,
+  :class:`~flocking.gcs.frames.RoomFrame`); ``ok`` is False for a vehicle that is lost (silent
+  for ``lost_timeout``), has no position, is disarmed or has left GUIDED (its own failsafe).
+- ``command()``: the latest targets; a sender thread streams SET_POSITION_TARGET_LOCAL_NED to
+  each ``ok`` vehicle at ``setpoint_hz`` (mission time), with the type_mask of the fields given.
+- ``takeoff``: GUIDED, arm, MAV_CMD_NAV_TAKEOFF, wait for the altitude +- 5 cm; ``hold``: a
+  position-only target where each vehicle is; ``land``: LAND mode, wait for every reachable
+  vehicle to disarm.
+"""
+
+from __future__ import annotations
+
+import threading
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+
+import numpy as np
+from numpy.typing import NDArray
+
+from flocking.formation.fleet import FleetError, Observation
+from flocking.gcs.frames import RoomFrame
+from flocking.gcs.mav import MASK_ACC, MASK_POS, MASK_VEL, MASK_YAW, MASK_YAW_RATE, mavlink
+from flocking.gcs.vehicle_handle import CommandRefused, CommandTimeout, VehicleHandle
+from flocking.quad import rotation
+from flocking.quad.setpoint import Setpoint
+
+FloatArray = NDArray[np.float64]
+M = mavlink
+TAKEOFF_TOLERANCE = 0.05  # [m]
+
+
+def type_mask(position: bool, velocity: bool, acceleration: bool, yaw: bool) -> int:
+    """SET_POSITION_TARGET_LOCAL_NED type_mask (bit set = ignored) for the fields used; yaw
+    rate is always ignored. Position only: 3576; position + velocity: 3520."""
+    mask = MASK_YAW_RATE
+    if not position:
+        mask |= MASK_POS
+    if not velocity:
+        mask |= MASK_VEL
+    if not acceleration:
+        mask |= MASK_ACC
+    if not yaw:
+        mask |= MASK_YAW
+    return mask
+
+
+def _row(a: np.ndarray | None, i: int) -> np.ndarray | None:
+    if a is None:
+        return None
+    r = np.asarray(a[i], dtype=float)
+    return r if np.all(np.isfinite(r)) else None
+
+
+def attitude_quaternion(roll, pitch, yaw_room) -> FloatArray:
+    """Room-frame quaternions (n, 4) from ArduPilot's roll, pitch (FRD body, [rad]) and the
+    room heading [rad]: ``q = yaw(z) * pitch(y, -pitch) * roll(x, roll)`` (FLU body)."""
+    roll, pitch, yaw_room = (
+        np.atleast_1d(np.asarray(a, dtype=float)) for a in (roll, pitch, yaw_room)
+    )
+    n = roll.shape[0]
+    ex = np.broadcast_to([1.0, 0.0, 0.0], (n, 3))
+    ey = np.broadcast_to([0.0, 1.0, 0.0], (n, 3))
+    q = rotation.multiply(rotation.from_axis_angle(ey, -pitch), rotation.from_axis_angle(ex, roll))
+    return rotation.multiply(rotation.from_yaw(yaw_room), q)
+
+
+@dataclass
+class FlightFrames:
+    """What the station heard, one frame per observation (room frame)."""
+
+    t: list[float] = field(default_factory=list)
+    q: list[FloatArray] = field(default_factory=list)
+    p: list[FloatArray] = field(default_factory=list)
+    att: list[FloatArray] = field(default_factory=list)
+    ok: list[NDArray[np.bool_]] = field(default_factory=list)
+
+    def arrays(self) -> dict[str, np.ndarray]:
+        return {k: np.array(v) for k, v in vars(self).items()}
+
+
+@dataclass(frozen=True)
+class LinkEvent:
+    """``t`` [s] mission time, vehicle ``sysid``, ``what`` happened; ``silence`` [s] mission
+    time since the vehicle was last heard (for losses)."""
+
+    t: float
+    sysid: int
+    what: str
+    silence: float = 0.0
+
+
+class MavlinkFleet:
+    """n ArduCopters the formation mission flies over MAVLink.
+
+    Parameters
+    ----------
+    handles : list of VehicleHandle
+        In the mission's vehicle order.
+    room : RoomFrame
+    time_scale : float
+        Mission seconds per wall second.
+    setpoint_hz : float, [Hz]
+        Setpoint stream per vehicle, mission time.
+    lost_timeout : float, [s]
+        Silence (mission time) after which a vehicle is lost.
+    on_assign : callable(q0, t0) -> (n, 3) goals, or None
+        Called on the first observation after takeoff (the one the mission assigns from) to
+        learn each vehicle's slot for the status display.
+    """
+
+    def __init__(
+        self,
+        handles: list[VehicleHandle],
+        room: RoomFrame,
+        time_scale: float = 1.0,
+        setpoint_hz: float = 10.0,
+        lost_timeout: float = 3.0,
+        on_assign: Callable | None = None,
+    ):
+        self.handles = list(handles)
+        self.room = room
+        self.time_scale = float(time_scale)
+        self.setpoint_hz = float(setpoint_hz)
+        self.lost_timeout = float(lost_timeout)
+        self.on_assign = on_assign
+        self._wall0 = time.monotonic()
+        self._lock = threading.RLock()
+        self.frames = FlightFrames()
+        self.events: list[LinkEvent] = []
+        self.lost: dict[int, float] = {}  # vehicle index -> mission time declared lost
+        self._modes: list[str | None] = [None] * self.n
+        self.goals: FloatArray | None = None
+        self._await_assignment = False
+        self.target: Setpoint | None = None  # what the sender streams (room frame)
+        self.sent = np.zeros(self.n, dtype=int)
+        self.send_times: list[float] = []
+        self._stop = threading.Event()
+        self._sender = threading.Thread(target=self._stream, name="station setpoints", daemon=True)
+        self._sender.start()
+
+    # ------------------------------------------------------------------ Fleet protocol
+    @property
+    def n(self) -> int:
+        return len(self.handles)
+
+    def clock(self) -> float:
+        return (time.monotonic() - self._wall0) * self.time_scale
+
+    def wall_of(self, t: float) -> float:
+        return self._wall0 + t / self.time_scale
+
+    def observe(self) -> Observation:
+        t = self.clock()
+        q, p, att, age, ok = self._state(t)
+        with self._lock:
+            self.frames.t.append(t)
+            self.frames.q.append(q)
+            self.frames.p.append(p)
+            self.frames.att.append(att)
+            self.frames.ok.append(ok)
+            if self._await_assignment and self.on_assign is not None and ok.all():
+                self._await_assignment = False
+                self.goals = np.asarray(self.on_assign(q, t), dtype=float)
+        return Observation(t, q, p, age, ok)
+
+    def command(self, setpoint: Setpoint) -> None:
+        with self._lock:
+            self.target = setpoint
+
+    def wait_until(self, t: float) -> None:
+        while True:
+            left = t - self.clock()
+            if left <= 0:
+                return
+            time.sleep(min(left / self.time_scale, 0.05))
+
+    def takeoff(self, altitude: FloatArray, timeout: float) -> None:
+        alt = np.broadcast_to(np.asarray(altitude, dtype=float), (self.n,))
+        with self._lock:
+            self.target = None
+        for i, h in enumerate(self.handles):
+            try:
+                if h.armed and h.in_air and h.mode == "GUIDED":
+                    q = self._state(self.clock())[0][i]
+                    self._send_target(i, Setpoint(position=[[q[0], q[1], alt[i]]]), 0)
+                    continue
+                h.set_mode("GUIDED")
+                h.arm()
+                h.takeoff(float(alt[i]))
+            except (CommandRefused, CommandTimeout) as exc:
+                raise FleetError(f"takeoff: vehicle {h.sysid}: {exc}") from None
+        start = self.clock()
+        while True:
+            q, _, _, _, _ = self._state(self.clock())
+            if np.all(np.abs(q[:, 2] - alt) < TAKEOFF_TOLERANCE):
+                break
+            if self.clock() - start > timeout:
+                far = np.flatnonzero(~(np.abs(q[:, 2] - alt) < TAKEOFF_TOLERANCE))
+                ids = [self.handles[k].sysid for k in far]
+                raise FleetError(f"takeoff: vehicles {ids} not at altitude after {timeout:g} s")
+            self.wait_until(self.clock() + 0.05 * self.time_scale)
+        with self._lock:
+            self._await_assignment = True
+
+    def hold(self) -> None:
+        q, _, _, _, ok = self._state(self.clock())
+        hold = Setpoint(position=q)
+        with self._lock:
+            self.target = hold
+        for i in np.flatnonzero(ok):
+            self._send_target(int(i), hold, int(i))
+
+    def land(self, timeout: float) -> None:
+        with self._lock:
+            self.target = None
+        for i, h in enumerate(self.handles):
+            lost = i in self.lost
+            try:
+                h.land(retries=0 if lost else 3, check=not lost)
+            except (CommandRefused, CommandTimeout) as exc:
+                self._event(self.clock(), h.sysid, f"LAND not confirmed: {exc}")
+        start = self.clock()
+        while True:
+            self.poll()
+            down = [not h.armed for i, h in enumerate(self.handles) if i not in self.lost]
+            if all(down):
+                return
+            if self.clock() - start > timeout:
+                up = [h.sysid for h in self.handles if h.armed]
+                raise FleetError(f"land: vehicles {up} still armed after {timeout:g} s")
+            self.wait_until(self.clock() + 0.05 * self.time_scale)
+
+    # ------------------------------------------------------------------ the station's side
+    def stop(self) -> None:
+        """Stop the setpoint stream (the links are the station's to stop)."""
+        self._stop.set()
+        if self._sender.is_alive():
+            self._sender.join(2.0)
+
+    def poll(self) -> None:
+        """Update link-loss and mode events (also done by every observation)."""
+        self._state(self.clock())
+
+    def _event(self, t: float, sysid: int, what: str, silence: float = 0.0) -> None:
+        with self._lock:
+            self.events.append(LinkEvent(t, sysid, what, silence))
+
+    def _state(self, t: float):
+        n = self.n
+        q = np.full((n, 3), np.nan)
+        p = np.full((n, 3), np.nan)
+        att = np.tile([1.0, 0.0, 0.0, 0.0], (n, 1))
+        age = np.full(n, np.inf)
+        ok = np.zeros(n, dtype=bool)
+        now = time.monotonic()
+        for i, h in enumerate(self.handles):
+            silence = h.silence * self.time_scale
+            self._track_link(i, h, t, silence)
+            lp = h.latest.get("LOCAL_POSITION_NED")
+            if lp is not None:
+                q[i] = self.room.pos_to_room((lp.x, lp.y, lp.z))
+                p[i] = self.room.vec_to_room((lp.vx, lp.vy, lp.vz))
+                age[i] = (now - h.heard_at.get("LOCAL_POSITION_NED", now)) * self.time_scale
+            a = h.latest.get("ATTITUDE")
+            if a is not None:
+                att[i] = attitude_quaternion(a.roll, a.pitch, self.room.yaw_to_room(a.yaw))[0]
+            ok[i] = (
+                lp is not None
+                and i not in self.lost
+                and age[i] < self.lost_timeout
+                and h.armed
+                and h.mode == "GUIDED"
+            )
+        return q, p, att, age, ok
+
+    def _track_link(self, i: int, h: VehicleHandle, t: float, silence: float) -> None:
+        with self._lock:
+            if silence > self.lost_timeout and i not in self.lost:
+                self.lost[i] = t
+                self.events.append(LinkEvent(t, h.sysid, "lost", silence))
+            elif silence <= self.lost_timeout and i in self.lost:
+                del self.lost[i]
+                self.events.append(LinkEvent(t, h.sysid, "link back"))
+            mode = h.mode
+            if mode != self._modes[i] and mode is not None:
+                if self._modes[i] is not None:
+                    self.events.append(LinkEvent(t, h.sysid, f"mode {self._modes[i]} -> {mode}"))
+                self._modes[i] = mode
+
+    def _send_target(self, i: int, sp: Setpoint, row: int) -> bool:
+        pos, vel, acc = _row(sp.position, row), _row(sp.velocity, row), _row(sp.acceleration, row)
+        yaw = None if sp.yaw is None or not np.isfinite(sp.yaw[row]) else float(sp.yaw[row])
+        if pos is None and vel is None and acc is None:
+            return False
+        mask = type_mask(pos is not None, vel is not None, acc is not None, yaw is not None)
+        zero = np.zeros(3)
+        p_ned = self.room.pos_to_ned(pos) if pos is not None else zero
+        v_ned = self.room.vec_to_ned(vel) if vel is not None else zero
+        a_ned = self.room.vec_to_ned(acc) if acc is not None else zero
+        yaw_ned = float(self.room.yaw_to_ned(yaw)) if yaw is not None else 0.0
+        h = self.handles[i]
+        h.send(
+            M.MAVLink_set_position_target_local_ned_message(
+                int(self.clock() * 1000) & 0xFFFFFFFF, h.sysid, h.compid, M.MAV_FRAME_LOCAL_NED,
+                mask, *map(float, p_ned), *map(float, v_ned), *map(float, a_ned), yaw_ned, 0.0,
+            )
+        )  # fmt: skip
+        self.sent[i] += 1
+        return True
+
+    def _stream(self) -> None:
+        period = 1.0 / self.setpoint_hz
+        nxt = self.clock()
+        while not self._stop.is_set():
+            now = self.clock()
+            if now < nxt:
+                self._stop.wait(min((nxt - now) / self.time_scale, 0.05))
+                continue
+            with self._lock:
+                target = self.target
+            if target is not None:
+                _, _, _, _, ok = self._state(now)
+                for i in np.flatnonzero(ok):
+                    self._send_target(int(i), target, int(i))
+                self.send_times.append(now)
+            nxt += period
+            if nxt < now - period:  # fell behind (a stalled machine): do not burst
+                nxt = now + period

@@ -1,0 +1,259 @@
+"""The ground station's mission file: a formation scenario's tables plus ``[[vehicle]]`` and
+``[station]``.
+
+The formation tables (``[formation]``, ``[guidance]``, ``[assignment]``, ``[localization]``,
+``[obstacles]``, ``[simulation]`` for the mission's ``duration`` and ``tolerance``) are read by
+:func:`flocking.formation.scenario.formation_from_dict`, so a mission flies exactly what a
+simulated formation run of the same tables flies. ``vehicles.count`` is the number of
+``[[vehicle]]`` entries. Bad input raises :class:`~flocking.scenarios.ScenarioError` (one
+line naming the file, the key and the problem).
+
+Example::
+
+    [[vehicle]]
+    sysid = 1
+    url = "udpin:127.0.0.1:14550"     # several vehicles may share one URL
+
+    [station]
+    sysid = 255                        # SYSID_MYGCS on every vehicle must equal this
+    time_scale = 1.0                   # simulated vehicles' --time-scale (1 for real ones)
+    setpoint_hz = 10.0
+    link_rate = 7200.0                 # [B/s] radio budget limit per link (57.6 kbit/s SiK)
+    lost_timeout = 3.0                 # [s] silent this long: lost
+    on_loss = "hold"                   # or "land"
+    takeoff_altitude = 1.5             # [m]
+    signing_key_file = "fleet.key"     # or "off" (a warning)
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from importlib import resources
+from pathlib import Path
+from typing import Any
+
+from flocking.formation.scenario import FormationScenario, formation_from_dict
+from flocking.scenarios.overrides import apply_overrides
+from flocking.scenarios.schema import ScenarioError, _Reader
+from flocking.scenarios.toml_io import read_toml
+
+BUILTIN_DIR = "builtin"
+ON_LOSS = ("hold", "land")
+URL_KINDS = ("udpin:", "udpout:", "udp:", "tcp:", "tcpin:", "/dev/", "com")
+
+
+@dataclass(frozen=True)
+class VehicleEntry:
+    """One ``[[vehicle]]``: its MAVLink system id and where the station reaches it.
+
+    Attributes
+    ----------
+    sysid : int
+    url : str
+        pymavlink spelling: ``udpin:HOST:PORT``, ``udpout:HOST:PORT``, ``tcp:HOST:PORT``, or a
+        serial device (``/dev/ttyUSB0``) with ``baud``.
+    baud : int
+    """
+
+    sysid: int
+    url: str
+    baud: int = 57600
+
+
+@dataclass(frozen=True)
+class StationConfig:
+    """``[station]``: the ground station's ids, rates, limits and policies.
+
+    Attributes
+    ----------
+    sysid, component : int
+        The station's MAVLink ids (vehicles' SYSID_MYGCS must equal ``sysid``).
+    time_scale : float
+        Simulated seconds per wall second of the vehicles (1 for real vehicles); the
+        mission clock, heartbeats and the link-loss timeout run on it.
+    setpoint_hz : float, [Hz]
+        SET_POSITION_TARGET_LOCAL_NED per vehicle (mission time).
+    telemetry_hz : float, [Hz]
+        LOCAL_POSITION_NED and ATTITUDE asked of each vehicle (SET_MESSAGE_INTERVAL).
+    link_rate : float, [B/s]
+        What one link carries; preflight refuses a radio budget above it.
+    lost_timeout : float, [s]
+        A vehicle silent this long (mission time) is lost.
+    on_loss : {"hold", "land"}
+        What the other vehicles do when one is lost.
+    loss_hold : float, [s]
+        With ``on_loss = "hold"``: how long they hold before landing.
+    takeoff_altitude : float, [m]
+    hold : float, [s]
+        The mission ends once the formation has been held (RMS below the tolerance) this
+        long; 0: fly the whole ``simulation.duration``.
+    land : bool
+        Land every vehicle at the end of the mission.
+    room_yaw_deg : float, [deg]
+        Angle from East to the room's x-axis, counter-clockwise.
+    origin : (lat, lon, alt) [deg, deg, m]
+        EKF origin sent to every vehicle (SET_GPS_GLOBAL_ORIGIN): the room's origin.
+    signing_key_file : str
+        Path of the fleet key (64 hex digits or a passphrase), or ``"off"``; relative paths
+        are from the mission file's folder.
+    set_params : dict name -> value
+        Parameters the station writes on every vehicle before its checks (e.g. FS_GCS_ENABLE
+        = 5); the checks read them back.
+    discover_timeout : float, [s] wall
+    status_every : float, [s] wall between status blocks (0: none)
+    """
+
+    sysid: int = 255
+    component: int = 190
+    time_scale: float = 1.0
+    setpoint_hz: float = 10.0
+    telemetry_hz: float = 10.0
+    link_rate: float = 7200.0
+    lost_timeout: float = 3.0
+    on_loss: str = "hold"
+    loss_hold: float = 5.0
+    takeoff_altitude: float = 1.5
+    hold: float = 5.0
+    land: bool = True
+    room_yaw_deg: float = 0.0
+    origin: tuple[float, float, float] = (47.3977, 8.5456, 488.0)
+    signing_key_file: str = "off"
+    set_params: dict[str, float] = field(default_factory=dict)
+    discover_timeout: float = 15.0
+    status_every: float = 1.0
+
+
+@dataclass(frozen=True)
+class GcsMission:
+    """A resolved mission file."""
+
+    scenario: FormationScenario
+    vehicles: tuple[VehicleEntry, ...]
+    station: StationConfig
+    source: str
+    folder: Path
+
+    def key_path(self) -> Path | None:
+        if self.station.signing_key_file == "off":
+            return None
+        p = Path(self.station.signing_key_file)
+        return p if p.is_absolute() else self.folder / p
+
+
+def builtin_missions() -> list[str]:
+    """Names of the built-in missions."""
+    folder = resources.files("flocking.gcs") / BUILTIN_DIR
+    return sorted(p.name[: -len(".toml")] for p in folder.iterdir() if p.name.endswith(".toml"))
+
+
+def load_mission(spec: str, overrides: list[str] | None = None) -> GcsMission:
+    """A built-in mission or a TOML file, with ``--set KEY=VALUE`` overrides."""
+    if spec in builtin_missions():
+        ref = resources.files("flocking.gcs") / BUILTIN_DIR / f"{spec}.toml"
+        with resources.as_file(ref) as path:
+            raw, source, folder = read_toml(Path(path)), f"{spec} (built-in)", Path.cwd()
+    else:
+        path = Path(spec)
+        if not path.is_file():
+            raise ScenarioError(
+                f"{spec}: neither a file nor a built-in mission ({', '.join(builtin_missions())})"
+            )
+        raw, source, folder = read_toml(path), str(path), path.parent
+    raw = apply_overrides(raw, list(overrides or []), source)
+    return mission_from_dict(raw, source, folder)
+
+
+def mission_from_dict(d: dict[str, Any], source: str, folder: Path | None = None) -> GcsMission:
+    """Validate a mission dictionary (the TOML file's content)."""
+    rd = _Reader(source)
+    d = dict(d)
+    raw_vehicles = d.pop("vehicle", None)
+    raw_station = d.pop("station", {})
+    if not isinstance(raw_vehicles, list) or not raw_vehicles:
+        raise rd.fail("vehicle", "at least one [[vehicle]] table (sysid, url) is required")
+    vehicles = []
+    for k, v in enumerate(raw_vehicles):
+        path = f"vehicle[{k}]"
+        rd.table(v, path, {"sysid", "url", "baud"})
+        sysid = rd.integer(v, "sysid", f"{path}.sysid", minimum=1)
+        if sysid > 255:
+            raise rd.fail(f"{path}.sysid", f"must be <= 255, got {sysid}")
+        url = rd.string(v, "url", f"{path}.url")
+        if not url.lower().startswith(URL_KINDS):
+            raise rd.fail(
+                f"{path}.url",
+                f"{url!r} is not a pymavlink URL (udpin:HOST:PORT, udpout:HOST:PORT, "
+                "tcp:HOST:PORT, or a serial device)",
+            )
+        baud = rd.integer(v, "baud", f"{path}.baud", 57600, minimum=1)
+        vehicles.append(VehicleEntry(sysid, url, baud))
+    station = _station(rd, raw_station)
+    vt = dict(d.get("vehicles", {}))
+    vt["count"] = len(vehicles)
+    d["vehicles"] = vt
+    scenario = formation_from_dict(d, source)
+    if scenario.localization.enabled:
+        raise rd.fail(
+            "localization.enabled",
+            "WSN positions as external navigation are not supported by flocking gcs yet "
+            "(the vehicles' own positions are used); set it to false",
+        )
+    return GcsMission(scenario, tuple(vehicles), station, source, folder or Path.cwd())
+
+
+def _station(rd: _Reader, s: Any) -> StationConfig:
+    allowed = {f for f in StationConfig.__dataclass_fields__}
+    s = rd.table(s, "station", allowed)
+    d = StationConfig()
+    on_loss = rd.string(s, "on_loss", "station.on_loss", d.on_loss, choices=ON_LOSS)
+    params = s.get("set_params", {})
+    if not isinstance(params, dict):
+        raise rd.fail("station.set_params", "must be a table of NAME = value")
+    for k in params:
+        if len(k) > 16:
+            raise rd.fail(f"station.set_params.{k}", "a MAVLink parameter name has <= 16 chars")
+    set_params = {k.upper(): rd.number(params, k, f"station.set_params.{k}") for k in params}
+    sysid = rd.integer(s, "sysid", "station.sysid", d.sysid, minimum=1)
+    if sysid > 255:
+        raise rd.fail("station.sysid", f"must be <= 255, got {sysid}")
+    origin = rd.vector(s, "origin", "station.origin", 3, d.origin)
+    if not (-90 <= origin[0] <= 90 and -180 <= origin[1] <= 180):
+        raise rd.fail("station.origin", f"latitude/longitude out of range: {list(origin)}")
+    cfg = StationConfig(
+        sysid=sysid,
+        component=rd.integer(s, "component", "station.component", d.component, minimum=0),
+        time_scale=rd.number(s, "time_scale", "station.time_scale", d.time_scale, positive=True),
+        setpoint_hz=rd.number(
+            s, "setpoint_hz", "station.setpoint_hz", d.setpoint_hz, positive=True
+        ),
+        telemetry_hz=rd.number(
+            s, "telemetry_hz", "station.telemetry_hz", d.telemetry_hz, positive=True
+        ),
+        link_rate=rd.number(s, "link_rate", "station.link_rate", d.link_rate, positive=True),
+        lost_timeout=rd.number(
+            s, "lost_timeout", "station.lost_timeout", d.lost_timeout, positive=True
+        ),
+        on_loss=on_loss,
+        loss_hold=rd.number(s, "loss_hold", "station.loss_hold", d.loss_hold, nonneg=True),
+        takeoff_altitude=rd.number(
+            s, "takeoff_altitude", "station.takeoff_altitude", d.takeoff_altitude, positive=True
+        ),
+        hold=rd.number(s, "hold", "station.hold", d.hold, nonneg=True),
+        land=rd.boolean(s, "land", "station.land", d.land),
+        room_yaw_deg=rd.number(s, "room_yaw_deg", "station.room_yaw_deg", d.room_yaw_deg),
+        origin=origin,
+        signing_key_file=rd.string(
+            s, "signing_key_file", "station.signing_key_file", d.signing_key_file
+        ),
+        set_params=set_params,
+        discover_timeout=rd.number(
+            s, "discover_timeout", "station.discover_timeout", d.discover_timeout, positive=True
+        ),
+        status_every=rd.number(
+            s, "status_every", "station.status_every", d.status_every, nonneg=True
+        ),
+    )
+    if not math.isfinite(cfg.time_scale):
+        raise rd.fail("station.time_scale", "must be finite")
+    return cfg

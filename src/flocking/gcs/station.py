@@ -1,0 +1,275 @@
+"""The ground station of a formation mission: connect, check, fly
+:func:`flocking.formation.mission.fly_formation` on a :class:`MavlinkFleet`, land, and write a
+run folder comparable with a simulated formation run (plus the flight's .tlog).
+"""
+
+from __future__ import annotations
+
+import contextlib
+import math
+import signal
+import sys
+import threading
+import time
+from dataclasses import dataclass, replace
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from flocking.errors import warn
+from flocking.formation.fleet import FleetError
+from flocking.formation.metrics import flight_metrics
+from flocking.formation.mission import MissionLog, MissionPlan, fly_formation, make_guidance
+from flocking.formation.run import FormationResult, mission_plan
+from flocking.gcs import preflight
+from flocking.gcs.frames import RoomFrame
+from flocking.gcs.link import Link, Station
+from flocking.gcs.mavlink_fleet import MavlinkFleet
+from flocking.gcs.mission_file import GcsMission
+from flocking.gcs.signing import SecretKey
+from flocking.gcs.status import StatusPrinter
+from flocking.gcs.tlog import TlogWriter
+from flocking.quad.params import preset
+from flocking.trajectory import Trajectory
+
+TLOG = "flight.tlog"
+ID_LISTEN = 0.5  # [s] wall: listening for two senders with one system id
+
+
+@dataclass(frozen=True)
+class StationRun:
+    """What a station run produced.
+
+    Attributes
+    ----------
+    result : FormationResult or None
+        The run folder's content (None when the flight did not reach the mission).
+    station : dict
+        Station measurements (also in ``metrics.json`` under ``"station"``).
+    fleet : MavlinkFleet or None
+    """
+
+    result: FormationResult | None
+    station: dict[str, Any]
+    fleet: MavlinkFleet | None
+
+
+def station_plan(mission: GcsMission) -> MissionPlan:
+    """The formation scenario's plan with the station's takeoff, hold and loss policy (the
+    station lands at the end itself, after a lost vehicle's hold)."""
+    st = mission.station
+    n = len(mission.vehicles)
+    return replace(
+        mission_plan(mission.scenario),
+        takeoff_altitude=np.full(n, st.takeoff_altitude),
+        stop_when_held=st.hold > 0,
+        hold=st.hold,
+        land=False,
+        on_loss=st.on_loss,
+    )
+
+
+def open_links(mission: GcsMission, tlog: TlogWriter, key: SecretKey | None) -> list[Link]:
+    """One :class:`Link` per distinct URL (vehicles sharing a URL share its link)."""
+    st = mission.station
+    links: dict[str, Link] = {}
+    for v in mission.vehicles:
+        if v.url not in links:
+            links[v.url] = Link(
+                v.url,
+                source_system=st.sysid,
+                source_component=st.component,
+                tlog=tlog,
+                heartbeat_period=1.0 / st.time_scale,
+                baud=v.baud,
+            )
+    del key  # signing is switched on after discovery (see _signing)
+    return list(links.values())
+
+
+def _signing(mission: GcsMission, station: Station, handles, key: SecretKey | None) -> None:
+    """Give every vehicle the fleet key (signed, so vehicles that have it accept it too), then
+    wait for each one's signed heartbeat."""
+    if key is None:
+        warn(
+            f'{mission.source}: station.signing_key_file = "off": MAVLink signing is off, '
+            "anyone on the link can command the vehicles"
+        )
+        return
+    for link in station.links:
+        link.enable_signing(key)
+    for h in handles.values():
+        h.setup_signing(key)
+    wait = 5.0 / mission.station.time_scale + 1.0
+    for h in handles.values():
+        since = time.monotonic()
+        if not h.wait(lambda h, since=since: h.heard_at.get("HEARTBEAT", 0.0) > since, wait):
+            raise preflight.PreflightError(
+                f"vehicle {h.sysid}: no signed heartbeat after SETUP_SIGNING (another key?)"
+            )
+
+
+def connect_and_check(mission: GcsMission, station: Station, key: SecretKey | None):
+    """Discovery and every preflight check; the handles in the mission's vehicle order."""
+    st = mission.station
+    sysids = [v.sysid for v in mission.vehicles]
+    dup = preflight.mission_duplicates(sysids)
+    if dup:
+        raise preflight.PreflightError(f"duplicate system ids {dup} in the mission's [[vehicle]]")
+    budgets = preflight.check_budget(mission, signed=key is not None)
+    try:
+        found = station.wait_for(sysids, st.discover_timeout)
+    except TimeoutError as exc:
+        raise preflight.PreflightError(f"{exc} after {st.discover_timeout:g} s") from None
+    preflight.check_ids(station, found, ID_LISTEN)
+    _signing(mission, station, found, key)
+    position_wait = 3.0 / st.time_scale + 2.0
+    for s in sysids:
+        preflight.check_vehicle(found[s], mission)
+    for s in sysids:
+        preflight.set_origin_and_check_position(found[s], mission, position_wait)
+        preflight.set_rates(found[s], st.telemetry_hz)
+    return [found[s] for s in sysids], budgets
+
+
+def fly_mission(mission: GcsMission, out: Path, status_stream=None) -> StationRun:
+    """Fly ``mission`` and write the run folder ``out``.
+
+    Raises
+    ------
+    PreflightError
+        A check refused the fleet (nothing armed).
+    FleetError
+        Takeoff or landing failed (every reachable vehicle was told to land).
+    KeyboardInterrupt
+        After landing every vehicle.
+    """
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    st = mission.station
+    key_path = mission.key_path()
+    key = SecretKey.from_file(key_path) if key_path is not None else None
+    tlog = TlogWriter(out / TLOG)
+    station = Station(open_links(mission, tlog, key)).start()
+    fleet = printer = None
+    try:
+        handles, budgets = connect_and_check(mission, station, key)
+        plan = station_plan(mission)
+        warm_up(plan)
+        room = RoomFrame(yaw=math.radians(st.room_yaw_deg))
+
+        def goals_of(q0, t0):
+            return make_guidance(plan, q0, t0)[1].goals(plan.slots)
+
+        fleet = MavlinkFleet(
+            handles, room, st.time_scale, st.setpoint_hz, st.lost_timeout, goals_of
+        )
+        printer = StatusPrinter(fleet, st.status_every, status_stream).start()
+        t_takeoff = fleet.clock()
+        try:
+            log = fly_formation(fleet, plan)
+            landed = bool(log.lost) and plan.on_loss == "land"
+            if log.lost and not landed:
+                fleet.wait_until(fleet.clock() + st.loss_hold)
+            t_end_mission = fleet.clock()
+            if st.land and not landed:
+                fleet.land(plan.land_timeout)
+        except (KeyboardInterrupt, FleetError):
+            _land_on_the_way_out(fleet, plan.land_timeout)
+            raise
+        t_down = fleet.clock()
+        result = _result(mission, plan, log, fleet)
+        station_metrics = _station_metrics(fleet, log, budgets, t_takeoff, t_end_mission, t_down)
+        result.metrics["station"] = station_metrics
+        from flocking.formation.io import save_formation_run
+
+        save_formation_run(out, result)
+        return StationRun(result, station_metrics, fleet)
+    finally:
+        if printer is not None:
+            printer.stop()
+        if fleet is not None:
+            fleet.stop()
+        station.stop()
+        tlog.close()
+
+
+def warm_up(plan: MissionPlan) -> None:
+    """Run the guidance once on made-up positions before anything flies: its first call
+    compiles the law (numba), which takes seconds of wall time a flight cannot stall for."""
+    rng = np.random.default_rng(0)
+    q0 = plan.slots + rng.uniform(-1.0, 1.0, plan.slots.shape)
+    guidance, _ = make_guidance(plan, q0, 0.0)
+    for k in range(2):
+        guidance.setpoints(k / plan.guidance_hz, q0, np.zeros_like(q0))
+
+
+def _land_on_the_way_out(fleet: MavlinkFleet, timeout: float) -> None:
+    """Land every vehicle (Ctrl-C or a failed takeoff); a second Ctrl-C is ignored meanwhile."""
+    print("flocking gcs: landing every vehicle", file=sys.stderr, flush=True)
+    old = None
+    if threading.current_thread() is threading.main_thread():
+        old = signal.signal(signal.SIGINT, signal.SIG_IGN)
+    try:
+        with contextlib.suppress(FleetError):
+            fleet.land(timeout)
+    finally:
+        if old is not None:
+            signal.signal(signal.SIGINT, old)
+
+
+def _result(mission: GcsMission, plan: MissionPlan, log: MissionLog, fleet: MavlinkFleet):
+    rec = fleet.frames.arrays()
+    keep = (rec["t"] >= log.t_start - 1e-9) & (rec["t"] <= log.t[-1] + 1e-9)
+    t, q, p, att = rec["t"][keep], rec["q"][keep], rec["p"][keep], rec["att"][keep]
+    diameter = preset(mission.scenario.vehicles.preset).diameter
+    metrics = flight_metrics(t, q, p, att, log.goals, plan.obstacles, diameter, plan.tolerance)
+    s = mission.scenario
+    metrics = {
+        "scenario": s.name,
+        "guidance": plan.guidance,
+        "seed": s.seed,
+        "preset": s.vehicles.preset,
+        "assignment_objective": log.assignment.objective,
+        "assignment_value": float(log.assignment.value),
+        "assignment_total_distance": float(log.assignment.total),
+        "time_reached_observed": None if log.t_reached is None else log.t_reached - log.t_start,
+        "localization": False,
+        "source": "flight (reported by the vehicles over MAVLink)",
+        **metrics,
+    }
+    step = np.linalg.norm(np.diff(q, axis=0), axis=2)
+    path = np.concatenate([np.zeros((1, q.shape[1])), np.cumsum(step, axis=0)])
+    traj = Trajectory(
+        t=t, q=q, p=p, path=path, labels=None, target_q=None, target_p=None,
+        stop_reason="duration", dt=float(np.median(np.diff(t))) if len(t) > 1 else 0.0,
+        min_clearance_steps=np.full(q.shape[1], np.inf), inside_steps=np.zeros(q.shape[1], int),
+        channels={"goal_q": np.broadcast_to(log.goals, q.shape).copy(), "att": att,
+                  "ok": rec["ok"][keep]},
+    )  # fmt: skip
+    return FormationResult(s, plan, log, traj, metrics)
+
+
+def _station_metrics(fleet, log, budgets, t_takeoff, t_end, t_down) -> dict[str, Any]:
+    sends = np.array(fleet.send_times)
+    in_mission = sends[(sends >= log.t_start) & (sends <= log.t[-1])]
+    rate = None
+    if len(in_mission) > 1:
+        rate = float((len(in_mission) - 1) / (in_mission[-1] - in_mission[0]))
+    return {
+        "time_scale": fleet.time_scale,
+        "setpoint_hz": fleet.setpoint_hz,
+        "setpoint_hz_achieved": rate,
+        "setpoints_sent": [int(x) for x in fleet.sent],
+        "takeoff_time": float(log.t_start - t_takeoff),
+        "mission_time": float(t_end - log.t_start),
+        "landing_time": float(t_down - t_end),
+        "lost": [int(fleet.handles[i].sysid) for i in log.lost],
+        "events": [
+            {"t": e.t, "sysid": e.sysid, "what": e.what, "silence": e.silence} for e in fleet.events
+        ],
+        "radio_budget": [
+            {"url": b.url, "vehicles": b.vehicles, "bytes_per_s": b.budget.total} for b in budgets
+        ],
+    }
