@@ -45,7 +45,7 @@ def run(args) -> int:
     except ImportError as exc:
         raise UsageError(
             "flocking gcs", f"needs pymavlink (pip install 'flocking[mavlink]'): {exc}"
-        )
+        ) from None
     if args.list or args.mission is None:
         for name in builtin_missions():
             print(name)

@@ -37,7 +37,7 @@ TLOG = "flight.tlog"
 ID_LISTEN = 0.5  # [s] wall: listening for two senders with one system id
 
 
-@dataclass(frozen=True)
+@dataclass
 class StationRun:
     """What a station run produced.
 
@@ -47,12 +47,17 @@ class StationRun:
         The run folder's content (None when the flight did not reach the mission).
     station : dict
         Station measurements (also in ``metrics.json`` under ``"station"``).
-    fleet : MavlinkFleet or None
+    fleet : MavlinkFleet
+    tlog : Path
+    tlog_messages : int
+        Messages in the .tlog, in and out (after the links stopped).
     """
 
-    result: FormationResult | None
+    result: FormationResult
     station: dict[str, Any]
-    fleet: MavlinkFleet | None
+    fleet: MavlinkFleet
+    tlog: Path
+    tlog_messages: int = 0
 
 
 def station_plan(mission: GcsMission) -> MissionPlan:
@@ -185,7 +190,7 @@ def fly_mission(mission: GcsMission, out: Path, status_stream=None) -> StationRu
         from flocking.formation.io import save_formation_run
 
         save_formation_run(out, result)
-        return StationRun(result, station_metrics, fleet)
+        run = StationRun(result, station_metrics, fleet, out / TLOG)
     finally:
         if printer is not None:
             printer.stop()
@@ -193,6 +198,8 @@ def fly_mission(mission: GcsMission, out: Path, status_stream=None) -> StationRu
             fleet.stop()
         station.stop()
         tlog.close()
+    run.tlog_messages = tlog.count
+    return run
 
 
 def warm_up(plan: MissionPlan) -> None:

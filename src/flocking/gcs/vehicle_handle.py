@@ -64,7 +64,7 @@ class VehicleHandle:
         self.last_heard = time.monotonic()
         self.received = 0
         self._last_seq: int | None = None
-        self.seq_backwards = 0  # sequence numbers that went back: two senders with one id
+        self.seq_backwards = 0  # sequence numbers repeated or gone back: two senders, one id
 
     def __repr__(self) -> str:
         return f"VehicleHandle(sysid={self.sysid}, link={self.link.url!r})"
@@ -79,7 +79,8 @@ class VehicleHandle:
             self._seq += 1
             if msg.get_srcComponent() == self.compid:
                 seq = msg.get_seq()
-                if self._last_seq is not None and 0 < (self._last_seq - seq) % 256 < 128:
+                # one sender's sequence only moves forward (by 1, or more after losses)
+                if self._last_seq is not None and not 0 < (seq - self._last_seq) % 256 < 128:
                     self.seq_backwards += 1
                 self._last_seq = seq
             if kind == "COMMAND_ACK":

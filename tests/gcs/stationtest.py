@@ -1,0 +1,112 @@
+"""Helpers for the ground-station tests: missions on free ports, a station run in a thread,
+and setpoint arrival times recorded on the simulated vehicles."""
+
+from __future__ import annotations
+
+import threading
+import time
+
+import numpy as np
+
+STATION_SCALE = 5.0  # simulated seconds per wall second in the station tests
+
+
+def mission_dict(urls, scale=STATION_SCALE, **station) -> dict:
+    """A six-vehicle (or len(urls)) paper-formation mission; ``urls`` one per vehicle."""
+    st = {
+        "time_scale": scale,
+        "setpoint_hz": 10.0,
+        "telemetry_hz": 10.0,
+        "link_rate": 1e6,
+        "lost_timeout": 3.0,
+        "on_loss": "hold",
+        "loss_hold": 2.0,
+        "takeoff_altitude": 1.5,
+        "hold": 1.0,
+        "status_every": 0.0,
+        "discover_timeout": 10.0,
+        "set_params": {"FS_GCS_ENABLE": 5},
+    }
+    st.update(station)
+    return {
+        "name": "test-mission",
+        "formation": {"table": "paper", "centre": [3.0, 3.0, 0.0], "heading_deg": 90.0},
+        "guidance": {"law": "fmoa", "rate": 20.0, "max_speed": 1.5},
+        "simulation": {"duration": 30.0, "tolerance": 0.1},
+        "vehicle": [{"sysid": i + 1, "url": u} for i, u in enumerate(urls)],
+        "station": st,
+    }
+
+
+def make_mission(urls, tmp_path=None, **station):
+    from flocking.gcs.mission_file import mission_from_dict
+
+    return mission_from_dict(mission_dict(urls, **station), "test mission", tmp_path)
+
+
+class Background:
+    """``fn()`` in a thread; ``result()`` joins it and re-raises its exception."""
+
+    def __init__(self, fn):
+        self._value = None
+        self._error: BaseException | None = None
+
+        def run():
+            try:
+                self._value = fn()
+            except BaseException as exc:  # handed to the test thread
+                self._error = exc
+
+        self._thread = threading.Thread(target=run, name="station under test", daemon=True)
+        self._thread.start()
+
+    def result(self, timeout: float = 60.0):
+        self._thread.join(timeout)
+        assert not self._thread.is_alive(), "the station did not finish"
+        if self._error is not None:
+            raise self._error
+        return self._value
+
+
+def record_setpoints(fleet) -> list[list[float]]:
+    """Simulated times at which each vehicle accepted a setpoint (wraps its handler)."""
+    times: list[list[float]] = []
+    for ap in fleet.autopilots:
+        got: list[float] = []
+        times.append(got)
+        orig = ap._on_set_position_target_local_ned
+
+        def wrapped(msg, now, orig=orig, ap=ap, got=got):
+            before = ap.setpoints_accepted
+            out = orig(msg, now)
+            if ap.setpoints_accepted > before:
+                got.append(now)
+            return out
+
+        ap._on_set_position_target_local_ned = wrapped
+    return times
+
+
+def wait_flying(fleet, altitude=1.45, timeout=30.0) -> None:
+    """Until every simulated vehicle is in GUIDED above ``altitude`` (wall ``timeout``)."""
+    end = time.monotonic() + timeout
+    while True:
+        snap = fleet.snapshot()
+        if all(m == "GUIDED" for m in snap.mode) and (snap.p[:, 2] > altitude).all():
+            return
+        assert time.monotonic() < end, f"vehicles not flying: {snap.mode} {snap.p[:, 2]}"
+        time.sleep(0.02)
+
+
+def wait_all_disarmed(fleet, timeout=30.0) -> None:
+    end = time.monotonic() + timeout
+    while fleet.snapshot().armed.any():
+        assert time.monotonic() < end, "vehicles still armed"
+        time.sleep(0.05)
+
+
+def rate_in(times, t0, t1) -> float:
+    """Arrivals per second between t0 and t1 (first to last arrival in the window)."""
+    t = np.asarray(times)
+    t = t[(t >= t0) & (t <= t1)]
+    return (len(t) - 1) / (t[-1] - t[0])
