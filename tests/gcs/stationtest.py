@@ -11,7 +11,7 @@ import numpy as np
 STATION_SCALE = 5.0  # simulated seconds per wall second in the station tests
 
 
-def mission_dict(urls, scale=STATION_SCALE, **station) -> dict:
+def mission_dict(urls, scale=STATION_SCALE, max_speed=1.5, **station) -> dict:
     """A six-vehicle (or len(urls)) paper-formation mission; ``urls`` one per vehicle."""
     st = {
         "time_scale": scale,
@@ -31,7 +31,7 @@ def mission_dict(urls, scale=STATION_SCALE, **station) -> dict:
     return {
         "name": "test-mission",
         "formation": {"table": "paper", "centre": [3.0, 3.0, 0.0], "heading_deg": 90.0},
-        "guidance": {"law": "fmoa", "rate": 20.0, "max_speed": 1.5},
+        "guidance": {"law": "fmoa", "rate": 20.0, "max_speed": max_speed},
         "simulation": {"duration": 30.0, "tolerance": 0.1},
         "vehicle": [{"sysid": i + 1, "url": u} for i, u in enumerate(urls)],
         "station": st,
@@ -95,6 +95,15 @@ def wait_flying(fleet, altitude=1.45, timeout=30.0) -> None:
         if all(m == "GUIDED" for m in snap.mode) and (snap.p[:, 2] > altitude).all():
             return
         assert time.monotonic() < end, f"vehicles not flying: {snap.mode} {snap.p[:, 2]}"
+        time.sleep(0.02)
+
+
+def wait_transit(fleet, moved=0.3, timeout=30.0) -> None:
+    """Until some vehicle has moved ``moved`` [m] horizontally from where it took off."""
+    start = fleet.snapshot().p[:, :2]
+    end = time.monotonic() + timeout
+    while np.linalg.norm(fleet.snapshot().p[:, :2] - start, axis=1).max() < moved:
+        assert time.monotonic() < end, "the transit did not start"
         time.sleep(0.02)
 
 

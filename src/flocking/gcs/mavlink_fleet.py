@@ -18,6 +18,7 @@ from __future__ import annotations
 import threading
 import time
 from collections.abc import Callable
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -25,7 +26,15 @@ from numpy.typing import NDArray
 
 from flocking.formation.fleet import FleetError, Observation
 from flocking.gcs.frames import RoomFrame
-from flocking.gcs.mav import MASK_ACC, MASK_POS, MASK_VEL, MASK_YAW, MASK_YAW_RATE, mavlink
+from flocking.gcs.mav import (
+    COPTER_MODES,
+    MASK_ACC,
+    MASK_POS,
+    MASK_VEL,
+    MASK_YAW,
+    MASK_YAW_RATE,
+    mavlink,
+)
 from flocking.gcs.vehicle_handle import CommandRefused, CommandTimeout, VehicleHandle
 from flocking.quad import rotation
 from flocking.quad.setpoint import Setpoint
@@ -184,22 +193,32 @@ class MavlinkFleet:
         alt = np.broadcast_to(np.asarray(altitude, dtype=float), (self.n,))
         with self._lock:
             self.target = None
-        for i, h in enumerate(self.handles):
+
+        def climb(i: int) -> None:
+            h = self.handles[i]
             try:
                 if h.armed and h.in_air and h.mode == "GUIDED":
                     q = self._state(self.clock())[0][i]
                     self._send_target(i, Setpoint(position=[[q[0], q[1], alt[i]]]), 0)
-                    continue
+                    return
                 h.set_mode("GUIDED")
                 h.arm()
                 h.takeoff(float(alt[i]))
             except (CommandRefused, CommandTimeout) as exc:
                 raise FleetError(f"takeoff: vehicle {h.sysid}: {exc}") from None
+
+        # every vehicle at once: on a lossy link the retries of six would add up
+        with ThreadPoolExecutor(self.n, thread_name_prefix="takeoff") as pool:
+            for f in [pool.submit(climb, i) for i in range(self.n)]:
+                f.result()
         start = self.clock()
         while True:
             q, _, _, _, _ = self._state(self.clock())
             if np.all(np.abs(q[:, 2] - alt) < TAKEOFF_TOLERANCE):
                 break
+            if self.lost:
+                ids = sorted(self.handles[k].sysid for k in self.lost)
+                raise FleetError(f"takeoff: vehicles {ids} lost")
             if self.clock() - start > timeout:
                 far = np.flatnonzero(~(np.abs(q[:, 2] - alt) < TAKEOFF_TOLERANCE))
                 ids = [self.handles[k].sysid for k in far]
@@ -219,12 +238,27 @@ class MavlinkFleet:
     def land(self, timeout: float) -> None:
         with self._lock:
             self.target = None
-        for i, h in enumerate(self.handles):
-            lost = i in self.lost
+        lost = [i in self.lost for i in range(self.n)]
+        for i in np.flatnonzero(lost):  # no answer expected: do not wait for one
+            h = self.handles[i]
+            h.send(
+                M.MAVLink_command_long_message(
+                    h.sysid, h.compid, M.MAV_CMD_DO_SET_MODE,
+                    0, M.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, COPTER_MODES["LAND"], 0, 0, 0, 0, 0,
+                )
+            )  # fmt: skip
+
+        def land_one(h: VehicleHandle) -> None:
             try:
-                h.land(retries=0 if lost else 3, check=not lost)
+                h.land()
             except (CommandRefused, CommandTimeout) as exc:
                 self._event(self.clock(), h.sysid, f"LAND not confirmed: {exc}")
+
+        # all at once: one silent vehicle's retries must not hold back the others' landing
+        reachable = [self.handles[i] for i in np.flatnonzero(~np.array(lost))]
+        if reachable:
+            with ThreadPoolExecutor(len(reachable), thread_name_prefix="land") as pool:
+                list(pool.map(land_one, reachable))
         start = self.clock()
         while True:
             self.poll()
@@ -324,8 +358,8 @@ class MavlinkFleet:
                 continue
             with self._lock:
                 target = self.target
+            _, _, _, _, ok = self._state(now)  # also watches the links between observations
             if target is not None:
-                _, _, _, _, ok = self._state(now)
                 for i in np.flatnonzero(ok):
                     self._send_target(int(i), target, int(i))
                 self.send_times.append(now)

@@ -100,6 +100,10 @@ class StationConfig:
     set_params : dict name -> value
         Parameters the station writes on every vehicle before its checks (e.g. FS_GCS_ENABLE
         = 5); the checks read them back.
+    retries : int
+        Extra attempts of a command or request that got no answer.
+    command_timeout : float, [s] wall
+        Wait for an answer per attempt.
     discover_timeout : float, [s] wall
     status_every : float, [s] wall between status blocks (0: none)
     """
@@ -120,6 +124,8 @@ class StationConfig:
     origin: tuple[float, float, float] = (47.3977, 8.5456, 488.0)
     signing_key_file: str = "off"
     set_params: dict[str, float] = field(default_factory=dict)
+    retries: int = 5
+    command_timeout: float = 1.0
     discover_timeout: float = 15.0
     status_every: float = 1.0
 
@@ -247,6 +253,10 @@ def _station(rd: _Reader, s: Any) -> StationConfig:
             s, "signing_key_file", "station.signing_key_file", d.signing_key_file
         ),
         set_params=set_params,
+        retries=rd.integer(s, "retries", "station.retries", d.retries, minimum=0),
+        command_timeout=rd.number(
+            s, "command_timeout", "station.command_timeout", d.command_timeout, positive=True
+        ),
         discover_timeout=rd.number(
             s, "discover_timeout", "station.discover_timeout", d.discover_timeout, positive=True
         ),

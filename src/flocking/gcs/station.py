@@ -11,6 +11,7 @@ import signal
 import sys
 import threading
 import time
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
@@ -127,14 +128,23 @@ def connect_and_check(mission: GcsMission, station: Station, key: SecretKey | No
         found = station.wait_for(sysids, st.discover_timeout)
     except TimeoutError as exc:
         raise preflight.PreflightError(f"{exc} after {st.discover_timeout:g} s") from None
+    for h in found.values():
+        h.timeout, h.retries = st.command_timeout, st.retries
     preflight.check_ids(station, found, ID_LISTEN)
     _signing(mission, station, found, key)
     position_wait = 3.0 / st.time_scale + 2.0
-    for s in sysids:
-        preflight.check_vehicle(found[s], mission)
-    for s in sysids:
-        preflight.set_origin_and_check_position(found[s], mission, position_wait)
-        preflight.set_rates(found[s], st.telemetry_hz)
+
+    def check(h):
+        preflight.check_vehicle(h, mission)
+        preflight.set_origin_and_check_position(h, mission, position_wait)
+        preflight.set_rates(h, st.telemetry_hz)
+
+    # every vehicle at once (a lossy link's retries would add up); the first refusal in the
+    # mission's order is reported
+    with ThreadPoolExecutor(len(sysids), thread_name_prefix="preflight") as pool:
+        checks = [pool.submit(check, found[s]) for s in sysids]
+        for c in checks:
+            c.result()
     return [found[s] for s in sysids], budgets
 
 

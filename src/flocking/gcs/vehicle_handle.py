@@ -51,6 +51,10 @@ class VehicleHandle:
     sysid : int
     """
 
+    #: defaults of every request's wall-clock timeout per attempt [s] and extra attempts
+    timeout = 1.0
+    retries = 3
+
     def __init__(self, link, sysid: int, compid: int = M.MAV_COMP_ID_AUTOPILOT1):
         self.link = link
         self.sysid = sysid
@@ -137,8 +141,8 @@ class VehicleHandle:
         self,
         command: int,
         *params: float,
-        timeout: float = 1.0,
-        retries: int = 3,
+        timeout: float | None = None,
+        retries: int | None = None,
         check: bool = True,
         effect=None,
         effect_timeout: float = 3.0,
@@ -165,6 +169,8 @@ class VehicleHandle:
         -------
         CommandResult
         """
+        timeout = self.timeout if timeout is None else timeout
+        retries = self.retries if retries is None else retries
         p = list(params) + [0.0] * (7 - len(params))
         t0 = time.monotonic()
         for attempt in range(retries + 1):
@@ -207,6 +213,8 @@ class VehicleHandle:
 
     def _request(self, msg, got, timeout: float, retries: int, what: str):
         """Send ``msg`` until ``got(handle)`` holds after a delivery that followed the send."""
+        timeout = self.timeout if timeout is None else timeout
+        retries = self.retries if retries is None else retries
         for _ in range(retries + 1):
             with self._cond:
                 mark = self._seq
@@ -244,7 +252,12 @@ class VehicleHandle:
         )
 
     def set_origin(
-        self, lat: float, lon: float, alt: float, timeout: float = 1.0, retries: int = 3
+        self,
+        lat: float,
+        lon: float,
+        alt: float,
+        timeout: float | None = None,
+        retries: int | None = None,
     ) -> None:
         """SET_GPS_GLOBAL_ORIGIN [deg, deg, m], until the vehicle reports GPS_GLOBAL_ORIGIN."""
         msg = M.MAVLink_set_gps_global_origin_message(
@@ -261,7 +274,7 @@ class VehicleHandle:
 
         self._request(msg, same, timeout, retries, "GPS_GLOBAL_ORIGIN")
 
-    def param(self, name: str, timeout: float = 1.0, retries: int = 3) -> float:
+    def param(self, name: str, timeout: float | None = None, retries: int | None = None) -> float:
         """Read parameter ``name`` (PARAM_REQUEST_READ, waiting for its PARAM_VALUE)."""
         self.params.pop(name, None)
         msg = M.MAVLink_param_request_read_message(self.sysid, self.compid, name.encode(), -1)
@@ -273,8 +286,8 @@ class VehicleHandle:
         name: str,
         value: float,
         param_type: int = M.MAV_PARAM_TYPE_REAL32,
-        timeout: float = 1.0,
-        retries: int = 3,
+        timeout: float | None = None,
+        retries: int | None = None,
     ) -> float:
         """PARAM_SET until the vehicle echoes ``value``; returns the echoed value."""
         self.params.pop(name, None)
