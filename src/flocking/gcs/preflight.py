@@ -77,11 +77,11 @@ def check_budget(mission, signed: bool) -> list[LinkBudget]:
 
 def check_ids(station, handles: dict[int, VehicleHandle], listen: float) -> None:
     """Refuse system ids heard on two links, or from two senders on one link."""
+    marks = {s: h.seq_backwards for s, h in handles.items()}
+    time.sleep(listen)  # every link has been heard for a while
     dup = station.duplicates()
     if dup:
         raise PreflightError(f"duplicate system ids {dup}: heard on more than one link")
-    marks = {s: h.seq_backwards for s, h in handles.items()}
-    time.sleep(listen)
     twice = sorted(
         s for s, h in handles.items() if h.seq_backwards - marks[s] >= SEQ_BACKWARDS_LIMIT
     )
