@@ -1,0 +1,111 @@
+"""The ground station's numbers: six simulated vehicles (point-mass plant, one shared port,
+time x5) fly the paper formation through `flocking.gcs.station.fly_mission`; then a vehicle's
+radio is stopped mid-transit. Prints the setpoint rate at each vehicle (simulated time), time
+to formation, final RMS and the link-loss detection time.
+
+    PYTHONPATH=src python benchmarks/bench_station.py
+"""
+
+from __future__ import annotations
+
+import socket
+import tempfile
+import threading
+import time
+
+import matplotlib
+import numpy as np
+
+matplotlib.use("Agg")
+
+from flocking.gcs.mission_file import mission_from_dict  # noqa: E402
+from flocking.gcs.plant import PointMassPlant  # noqa: E402
+from flocking.gcs.sim_vehicle import SimFleet  # noqa: E402
+from flocking.gcs.station import fly_mission  # noqa: E402
+
+SCALE = 5.0
+
+
+def free_port() -> int:
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def mission(port: int, **station):
+    st = {"time_scale": SCALE, "link_rate": 1e6, "status_every": 0.0, "hold": 1.0,
+          "set_params": {"FS_GCS_ENABLE": 5}, **station}  # fmt: skip
+    d = {
+        "name": "bench",
+        "formation": {"table": "paper", "centre": [3.0, 3.0, 0.0]},
+        "guidance": {"law": "fmoa", "rate": 20.0, "max_speed": 1.0},
+        "simulation": {"duration": 40.0},
+        "vehicle": [{"sysid": i + 1, "url": f"udpin:127.0.0.1:{port}"} for i in range(6)],
+        "station": st,
+    }
+    return mission_from_dict(d, "benchmark")
+
+
+def arrivals(fleet):
+    times = []
+    for ap in fleet.autopilots:
+        got, orig = [], ap._on_set_position_target_local_ned
+
+        def wrapped(msg, now, orig=orig, ap=ap, got=got):
+            n = ap.setpoints_accepted
+            out = orig(msg, now)
+            if ap.setpoints_accepted > n:
+                got.append(now)
+            return out
+
+        ap._on_set_position_target_local_ned = wrapped
+        times.append(got)
+    return times
+
+
+def flight(out: str) -> None:
+    port = free_port()
+    fleet = SimFleet(f"udpout:127.0.0.1:{port}", count=6, plant=PointMassPlant(),
+                     time_scale=SCALE).start()  # fmt: skip
+    try:
+        got = arrivals(fleet)
+        run = fly_mission(mission(port), out)
+    finally:
+        fleet.stop()
+    rates = [(len(t) - 1) / (t[-1] - t[0]) for t in map(np.asarray, got)]
+    m = run.result.metrics
+    print(f"setpoints at the vehicles [Hz]: {np.round(rates, 3).tolist()} (configured 10)")
+    print(f"setpoints sent [Hz]: {run.station['setpoint_hz_achieved']:.3f}")
+    print(f"time to formation: {m['time_to_formation']:.2f} s, final RMS "
+          f"{100 * m['formation_rms_final']:.2f} cm")  # fmt: skip
+
+
+def loss(out: str) -> None:
+    port = free_port()
+    fleet = SimFleet(f"udpout:127.0.0.1:{port}", count=6, plant=PointMassPlant(),
+                     time_scale=SCALE).start()  # fmt: skip
+    result = {}
+    th = threading.Thread(target=lambda: result.update(run=fly_mission(mission(port), out)))
+    th.start()
+    try:
+        start = None
+        while True:  # the transit has begun
+            p = fleet.snapshot().p
+            if start is None and (p[:, 2] > 1.45).all():
+                start = p[:, :2].copy()
+            if start is not None and np.linalg.norm(p[:, :2] - start, axis=1).max() > 0.3:
+                break
+            time.sleep(0.02)
+        fleet.vehicles[2].endpoint.stop()
+        th.join(120)
+    finally:
+        fleet.stop()
+    lost = [e for e in result["run"].station["events"] if e["what"] == "lost"]
+    print(f"link loss: vehicle {lost[0]['sysid']} declared lost after {lost[0]['silence']:.3f} s "
+          "of silence (lost_timeout 3 s)")  # fmt: skip
+
+
+if __name__ == "__main__":
+    with tempfile.TemporaryDirectory() as tmp:
+        flight(f"{tmp}/flight")
+        loss(f"{tmp}/loss")
