@@ -178,6 +178,7 @@ class LossyRelay:
         self._heapq = heapq
         self.rng = random.Random(seed)
         self.drop, self.delay = drop, delay
+        self.drop_to_vehicles: float | None = None  # station -> vehicles only, when set
         self.station = ("127.0.0.1", station_port)
         self.vside = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
         self.vside.bind(("127.0.0.1", 0))
@@ -205,7 +206,10 @@ class LossyRelay:
                     dests = [(self.sside, self.station)]
                 else:
                     dests = [(self.vside, a) for a in self.vehicles]
-                if self.rng.random() < self.drop:
+                drop = self.drop
+                if s is self.sside and self.drop_to_vehicles is not None:
+                    drop = self.drop_to_vehicles
+                if self.rng.random() < drop:
                     self.dropped += 1
                     continue
                 self.passed += 1

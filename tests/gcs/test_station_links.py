@@ -108,6 +108,34 @@ def test_a_link_that_comes_back_is_picked_up(fleets, tmp_path):
     assert 3 in _land_events(run)
 
 
+def test_a_vehicle_that_stops_hearing_the_station_lands_by_its_failsafe(fleets, tmp_path):
+    """Vehicle 3 still talks but no longer hears the station: after FS_GCS_TIMEOUT its own
+    failsafe lands it; the station sees it leave GUIDED and the others hold, then land."""
+    ports = [free_udp_port() for _ in range(N)]
+    relay = LossyRelay(ports[2], drop=0.0, delay=0.0)
+    try:
+        vehicle_urls = [f"udpout:127.0.0.1:{p}" for p in ports]
+        vehicle_urls[2] = f"udpout:127.0.0.1:{relay.port}"
+        fleet = fleets(vehicle_urls, count=N, plant=PointMassPlant(), time_scale=SCALE)
+        mission = make_mission(
+            [f"udpin:127.0.0.1:{p}" for p in ports], max_speed=0.5, retries=1
+        )  # its LAND is never confirmed: fewer retries keep the test short
+        bg = Background(lambda: fly_mission(mission, tmp_path / "flight"))
+        wait_flying(fleet)
+        wait_transit(fleet)
+        relay.drop_to_vehicles = 1.0
+        run = bg.result()
+    finally:
+        relay.close()
+    events = [(e["sysid"], e["what"]) for e in run.station["events"]]
+    assert run.station["lost"] == [3]
+    assert (3, "lost") not in events  # it was heard all along
+    landed = _land_events(run)
+    assert all(landed[s] > landed[3] + 1.0 for s in landed if s != 3)  # after loss_hold
+    wait_all_disarmed(fleet, timeout=20)
+    assert _failsafes(fleet) == [False, False, True, False, False, False]
+
+
 def _station_process(tmp_path, urls, **station):
     from flocking.scenarios.toml_io import dumps
 
