@@ -51,17 +51,24 @@ class VehicleHandle:
     sysid : int
     """
 
+    #: defaults of every request's wall-clock timeout per attempt [s] and extra attempts
+    timeout = 1.0
+    retries = 3
+
     def __init__(self, link, sysid: int, compid: int = M.MAV_COMP_ID_AUTOPILOT1):
         self.link = link
         self.sysid = sysid
         self.compid = compid
         self._cond = threading.Condition()
         self.latest: dict[str, object] = {}
+        self.heard_at: dict[str, float] = {}  # message type -> wall time it last came
         self.params: dict[str, float] = {}
         self._acks: deque = deque(maxlen=64)
         self._seq = 0  # counts deliveries, so waits see only what came after them
         self.last_heard = time.monotonic()
         self.received = 0
+        self._last_seq: int | None = None
+        self.seq_backwards = 0  # sequence numbers repeated or gone back: two senders, one id
 
     def __repr__(self) -> str:
         return f"VehicleHandle(sysid={self.sysid}, link={self.link.url!r})"
@@ -71,9 +78,15 @@ class VehicleHandle:
         with self._cond:
             kind = msg.get_type()
             self.latest[kind] = msg
-            self.last_heard = time.monotonic()
+            self.last_heard = self.heard_at[kind] = time.monotonic()
             self.received += 1
             self._seq += 1
+            if msg.get_srcComponent() == self.compid:
+                seq = msg.get_seq()
+                # one sender's sequence only moves forward (by 1, or more after losses)
+                if self._last_seq is not None and not 0 < (seq - self._last_seq) % 256 < 128:
+                    self.seq_backwards += 1
+                self._last_seq = seq
             if kind == "COMMAND_ACK":
                 self._acks.append((self._seq, msg))
             elif kind == "PARAM_VALUE":
@@ -128,8 +141,8 @@ class VehicleHandle:
         self,
         command: int,
         *params: float,
-        timeout: float = 1.0,
-        retries: int = 3,
+        timeout: float | None = None,
+        retries: int | None = None,
         check: bool = True,
         effect=None,
         effect_timeout: float = 3.0,
@@ -156,6 +169,8 @@ class VehicleHandle:
         -------
         CommandResult
         """
+        timeout = self.timeout if timeout is None else timeout
+        retries = self.retries if retries is None else retries
         p = list(params) + [0.0] * (7 - len(params))
         t0 = time.monotonic()
         for attempt in range(retries + 1):
@@ -198,6 +213,8 @@ class VehicleHandle:
 
     def _request(self, msg, got, timeout: float, retries: int, what: str):
         """Send ``msg`` until ``got(handle)`` holds after a delivery that followed the send."""
+        timeout = self.timeout if timeout is None else timeout
+        retries = self.retries if retries is None else retries
         for _ in range(retries + 1):
             with self._cond:
                 mark = self._seq
@@ -235,7 +252,12 @@ class VehicleHandle:
         )
 
     def set_origin(
-        self, lat: float, lon: float, alt: float, timeout: float = 1.0, retries: int = 3
+        self,
+        lat: float,
+        lon: float,
+        alt: float,
+        timeout: float | None = None,
+        retries: int | None = None,
     ) -> None:
         """SET_GPS_GLOBAL_ORIGIN [deg, deg, m], until the vehicle reports GPS_GLOBAL_ORIGIN."""
         msg = M.MAVLink_set_gps_global_origin_message(
@@ -252,7 +274,7 @@ class VehicleHandle:
 
         self._request(msg, same, timeout, retries, "GPS_GLOBAL_ORIGIN")
 
-    def param(self, name: str, timeout: float = 1.0, retries: int = 3) -> float:
+    def param(self, name: str, timeout: float | None = None, retries: int | None = None) -> float:
         """Read parameter ``name`` (PARAM_REQUEST_READ, waiting for its PARAM_VALUE)."""
         self.params.pop(name, None)
         msg = M.MAVLink_param_request_read_message(self.sysid, self.compid, name.encode(), -1)
@@ -264,8 +286,8 @@ class VehicleHandle:
         name: str,
         value: float,
         param_type: int = M.MAV_PARAM_TYPE_REAL32,
-        timeout: float = 1.0,
-        retries: int = 3,
+        timeout: float | None = None,
+        retries: int | None = None,
     ) -> float:
         """PARAM_SET until the vehicle echoes ``value``; returns the echoed value."""
         self.params.pop(name, None)
