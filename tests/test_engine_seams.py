@@ -10,9 +10,8 @@ import numpy as np
 from flocking.algorithms import OlfatiSaber, OlfatiSaberParams
 from flocking.formation import assign
 from flocking.io import load_trajectory, save_trajectory
-from flocking.plant import DoubleIntegrator
 from flocking.settle import SettleRule
-from flocking.simulation import SimConfig, simulate
+from flocking.simulation import SimConfig, default_plant, simulate
 from flocking.stepper import Stepper
 from flocking.world import SwarmState, Target, World
 
@@ -141,7 +140,9 @@ def test_driving_the_stepper_by_hand_is_simulate():
     config = SimConfig(dt=0.02, duration=2.0, record_every=1, stop_when_settled=False)
     law = formation_law()
     traj = simulate(law, SwarmState(0.0, q0, np.zeros_like(q0)), world, config)
-    stepper = Stepper(law, DoubleIntegrator(), world, SwarmState(0.0, q0, np.zeros_like(q0)), 0.02)
+    # the plant simulate builds from the config: its integrator, limits and safety layer
+    plant = default_plant(config)
+    stepper = Stepper(law, plant, world, SwarmState(0.0, q0, np.zeros_like(q0)), 0.02)
     for k in range(1, 101):
         stepper.step()
         np.testing.assert_array_equal(stepper.state.q, traj.q[k])
