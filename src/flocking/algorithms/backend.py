@@ -39,6 +39,10 @@ class Backend(Protocol):
         """``u_gamma`` [m/s^2] toward ``q_r``, ``p_r`` ((dim,) or (n, dim))."""
         ...
 
+    def alpha_damping(self, q, nbrs: Neighborhood, prm) -> FloatArray:
+        """``c2_alpha sum_j a_ij`` (n,) [1/s] (:func:`flocking.algorithms.terms.alpha_damping`)."""
+        ...
+
     def formed(self, q, p, nbrs: Neighborhood, d, delta_d, delta_v) -> NDArray[np.bool_]:
         """Per-agent flocking-formed status (n,); see :func:`flocking.settle.formed_agents`."""
         ...
@@ -68,6 +72,11 @@ class NumpyBackend:
         from flocking.algorithms.terms import gamma_numpy
 
         return gamma_numpy(q, p, q_r, p_r, prm)
+
+    def alpha_damping(self, q, nbrs, prm):
+        from flocking.algorithms.terms import alpha_damping
+
+        return alpha_damping(q, nbrs, prm)
 
     def formed(self, q, p, nbrs, d, delta_d, delta_v):
         from flocking.settle import formed_numpy
@@ -121,6 +130,13 @@ class NumbaBackend:
         p_r = np.ascontiguousarray(np.broadcast_to(p_r, q.shape), dtype=np.float64)
         kernels.gamma_all(q, p, q_r, p_r, prm.c1_gamma, prm.c2_gamma, out)
         return out
+
+    def alpha_damping(self, q, nbrs, prm):
+        from flocking.fast.safety_kernel import alpha_damping_pairs
+
+        w = np.zeros(len(q))
+        alpha_damping_pairs(q, nbrs.i, nbrs.j, prm.r, prm.eps, prm.r_alpha, prm.h_alpha, w)
+        return prm.c2_alpha * w
 
     def formed(self, q, p, nbrs, d, delta_d, delta_v):
         from flocking.fast import kernels

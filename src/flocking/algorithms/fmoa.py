@@ -82,7 +82,7 @@ from flocking.algorithms.fmoa_geometry import (
     perpendicular_unit,
 )
 from flocking.algorithms.params import OlfatiSaberParams, ParameterError
-from flocking.algorithms.terms import alpha_damping, alpha_term, beta_term, gamma_term
+from flocking.algorithms.terms import alpha_term, beta_term, gamma_term
 from flocking.core.geometry import ray_hits_disc_after
 from flocking.core.neighborhood import Neighborhood
 from flocking.core.potentials import sigma_norm_of_length
@@ -340,17 +340,7 @@ class FMOA:
 
     def damping(self, state: SwarmState, world: World, nbrs: Neighborhood) -> FloatArray:
         """``c2_alpha sum_j a_ij + c2_gamma`` (n,) [1/s] (the beta term has no damping here)."""
-        prm = self.params
-        if self.backend.name == "numba":
-            from flocking.fast.safety_kernel import alpha_damping_pairs
-
-            w = np.zeros(state.n)
-            alpha_damping_pairs(
-                state.q, nbrs.i, nbrs.j, prm.r, prm.eps, prm.r_alpha, prm.h_alpha, w
-            )
-            w *= prm.c2_alpha
-        else:
-            w = alpha_damping(state.q, nbrs, prm)
+        w = self.backend.alpha_damping(state.q, nbrs, self.params)
         if world.steers:
             w += self.params.c2_gamma
         return w

@@ -10,7 +10,6 @@ from numpy.typing import NDArray
 from flocking.algorithms.backend import Backend, get_backend
 from flocking.algorithms.params import OlfatiSaberParams
 from flocking.algorithms.terms import (
-    alpha_damping,
     alpha_term,
     beta_damping,
     beta_term,
@@ -75,7 +74,7 @@ class OlfatiSaber:
     def damping(self, state: SwarmState, world: World, nbrs: Neighborhood) -> FloatArray:
         """``c2_alpha sum_j a_ij + c2_beta sum_k b_ik + c2_gamma`` (n,) [1/s]."""
         prm = self.params
-        w = alpha_damping(state.q, nbrs, prm)
+        w = self.backend.alpha_damping(state.q, nbrs, prm)
         if self.obstacle_term:
             w += beta_damping(state.q, world.obstacles, nbrs, prm, prm.c2_beta)
         if self.navigation_term and world.steers:

@@ -47,6 +47,7 @@ def run_one(payload: dict[str, Any]) -> dict[str, Any]:
         end); ``success`` is all three.
     """
     from flocking.io import save_run
+    from flocking.metrics import success_flags
     from flocking.runner import run_scenario
     from flocking.scenarios import scenario_from_dict
 
@@ -57,10 +58,7 @@ def run_one(payload: dict[str, Any]) -> dict[str, Any]:
     m = dict(result.metrics)
     m["scenario"] = payload.get("label", scenario.name)
     m.update(payload.get("labels", {}))
-    m["safe"] = m["agent_steps_inside"] == 0
-    m["reached"] = bool(m["settled"])
-    m["connected"] = m["final_largest_component"] == 1.0
-    m["success"] = m["safe"] and m["reached"] and m["connected"]
+    m.update(success_flags(m))
     m.update(meta)
     if payload.get("save_dir"):
         save_run(
