@@ -44,3 +44,23 @@ def test_mixing_formation_and_flocking_scenarios_is_refused(tmp_path):
     assert bad.returncode == 2 and "mixes formation and flocking" in bad.stderr
     law = compare(["formation-same-height", "--algorithms", "warp"], tmp_path / "y")
     assert law.returncode == 2 and "guidance law" in law.stderr
+
+
+def test_formation_sweep_over_a_grid_gives_a_column_per_key(tmp_path):
+    spec = tmp_path / "sweep.toml"
+    spec.write_text(
+        'scenarios = ["formation-same-height"]\nalgorithms = ["direct"]\nseeds = 1\n'
+        'set = ["simulation.duration=1", "localization.enabled=true"]\n'
+        '[grid]\n"localization.sigma" = [0.05, 0.2]\n'
+    )
+    out = tmp_path / "sw"
+    cmd = [sys.executable, "-m", "flocking.cli", "sweep", str(spec), "--out", str(out),
+           "--quiet", "--workers", "1"]  # fmt: skip
+    done = subprocess.run(cmd, capture_output=True, text=True)
+    assert done.returncode == 0, done.stderr
+    got = rows(out)
+    assert sorted(r["localization.sigma"] for r in got) == [0.05, 0.2]
+    # more ranging noise, larger localization error
+    by = {r["localization.sigma"]: r["localization_rmse"] for r in got}
+    assert by[0.2] > by[0.05]
+    assert "localization.sigma" in (out / "summary.md").read_text()

@@ -134,13 +134,16 @@ def compare_command(
     return execute(plan, folder, workers, scheduler, quiet, "flocking compare")
 
 
-def _compare_formations(specs, laws, seeds, folder, overrides, workers, scheduler, quiet) -> int:
-    """``flocking compare`` of formation scenarios (see :mod:`flocking.formation.compare`)."""
+def _compare_formations(
+    specs, laws, seeds, folder, overrides, workers, scheduler, quiet, grid_points=None
+) -> int:
+    """``flocking compare`` or ``sweep`` of formation scenarios
+    (see :mod:`flocking.formation.compare`)."""
     from flocking.formation.compare import execute_formations, plan_formation_comparison
     from flocking.io import write_marker
     from flocking.outdir import writing_folder
 
-    plan = plan_formation_comparison(specs, laws, seeds, overrides)
+    plan = plan_formation_comparison(specs, laws, seeds, overrides, grid_points)
     check_scheduler(scheduler)
     with writing_folder(folder):
         cmp, md, written = execute_formations(plan, folder, workers, scheduler, quiet, warn)
@@ -172,6 +175,13 @@ def sweep_command(
     _check_size(n, f"{spec}: grid")
     folder = check_out_dir(out if out is not None else Path("out") / Path(spec).stem)
     _check_store(folder)
+    from flocking.formation.compare import is_formation_spec
+
+    if all(is_formation_spec(s) for s in sw.scenarios):
+        return _compare_formations(
+            sw.scenarios, sw.algorithms, sw.seeds, folder, sw.overrides, workers, scheduler,
+            quiet, sw.grid_points,
+        )  # fmt: skip
     items = set_overrides(sw.overrides, lambda i, s: f"{spec}: set[{i}] = {s!r}")
     plan = plan_comparison(
         sw.scenarios,

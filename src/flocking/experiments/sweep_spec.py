@@ -53,9 +53,13 @@ def load_sweep_spec(path: Path) -> SweepSpec:
     algs = d.get("algorithms", ["fmoa", "olfati-saber"])
     if not isinstance(algs, list) or not algs:
         raise ScenarioError(f"{src}: algorithms: must be a non-empty list")
+    from flocking.formation.compare import is_formation_spec
+    from flocking.formation.guidance import LAWS
+
+    known = LAWS if scen and all(is_formation_spec(s) for s in scen) else tuple(ALGORITHMS)
     for a in algs:
-        if not isinstance(a, str) or a not in ALGORITHMS:
-            raise ScenarioError(f"{src}: algorithms: unknown {a!r} ({', '.join(ALGORITHMS)})")
+        if not isinstance(a, str) or a not in known:
+            raise ScenarioError(f"{src}: algorithms: unknown {a!r} ({', '.join(known)})")
     seeds = d.get("seeds", 5)
     if isinstance(seeds, bool) or not isinstance(seeds, (int, list)):
         raise ScenarioError(f"{src}: seeds: must be a count or a list of integers")

@@ -53,6 +53,11 @@ def is_formation_spec(spec: str) -> bool:
 
 
 def run_formation_task(payload: dict[str, Any]) -> dict[str, Any]:
+    """See :func:`formation_row`."""
+    return formation_row(payload)
+
+
+def formation_row(payload: dict[str, Any]) -> dict[str, Any]:
     """One formation flight -> one flat row: its metrics, ``formed`` (the RMS fell below the
     tolerance and stayed), ``safe`` (no collision, no vehicle inside an obstacle) and
     ``success`` (both)."""
@@ -64,6 +69,7 @@ def run_formation_task(payload: dict[str, Any]) -> dict[str, Any]:
     m = dict(run_formation(scenario).metrics)
     m.pop("path_length", None)  # per vehicle: the total is the column
     m["scenario"] = payload["label"]
+    m.update(payload.get("labels", {}))
     m["algorithm"] = scenario.guidance.law
     m["formed"] = m["time_to_formation"] is not None
     m["safe"] = m["collision_steps"] == 0 and m["inside_steps"] == 0
@@ -72,23 +78,32 @@ def run_formation_task(payload: dict[str, Any]) -> dict[str, Any]:
     return m
 
 
-def formation_task(resolved: dict[str, Any], source: str, label: str) -> Task:
+def formation_task(
+    resolved: dict[str, Any], source: str, label: str, labels: dict[str, Any] | None = None
+) -> Task:
     from flocking import __version__
 
-    key = {"kind": KIND, "scenario": resolved, "version": __version__}
+    labels = dict(labels or {})
+    key = {"kind": KIND, "scenario": resolved, "labels": labels, "version": __version__}
     blob = json.dumps(key, sort_keys=True, allow_nan=False, separators=(",", ":"))
     digest = hashlib.sha256(blob.encode("utf-8")).hexdigest()[:16]
     name = re.sub(r"[^A-Za-z0-9_.-]+", "_", str(resolved.get("name", "formation")))[:40]
     law, seed = resolved["guidance"]["law"], resolved["seed"]
     tid = f"{name}-{law}-s{seed}-{digest}"
-    payload = {"kind": KIND, "scenario": resolved, "source": source, "label": label, "id": tid}
+    payload = {"kind": KIND, "scenario": resolved, "source": source, "label": label,
+               "labels": labels, "id": tid}  # fmt: skip
     return Task(tid, payload)
 
 
 def plan_formation_comparison(
-    scenarios: list[str], laws: list[str], seeds: list[int], overrides: list[str] | None = None
+    scenarios: list[str],
+    laws: list[str],
+    seeds: list[int],
+    overrides: list[str] | None = None,
+    grid_points: list[dict[str, Any]] | None = None,
 ) -> Plan:
-    """Validate every formation scenario once and build every (scenario, law, seed) task."""
+    """Validate every formation scenario once and build every (scenario, grid point, law, seed)
+    task; a grid point's keys become columns."""
     from flocking.errors import UsageError
     from flocking.formation.builtin_scenarios import load_formation
     from flocking.formation.guidance import LAWS
@@ -97,32 +112,41 @@ def plan_formation_comparison(
         if law not in LAWS:
             raise UsageError("--algorithms", f"unknown guidance law {law!r}; choose from "
                              f"{', '.join(LAWS)}")  # fmt: skip
+    from flocking.experiments.compare import grid_overrides
+
+    points = grid_points or [{}]
     tasks = []
     for spec in scenarios:
-        for law in laws:
-            for seed in seeds:
-                items = [*(overrides or []), f"guidance.law={law}"]
-                scenario = load_formation(spec, items, seed)
-                tasks.append(formation_task(scenario.to_dict(), spec, spec))
-    return Plan(tasks, list(laws), [])
+        for point in points:
+            for law in laws:
+                for seed in seeds:
+                    items = [*(overrides or []), *grid_overrides(point), f"guidance.law={law}"]
+                    scenario = load_formation(spec, items, seed)
+                    tasks.append(formation_task(scenario.to_dict(), spec, spec, point))
+    keys = sorted({k for point in points for k in point})
+    return Plan(tasks, list(laws), keys)
 
 
-def summarise_formations(rows: list[dict[str, Any]], laws: list[str]) -> Comparison:
+def summarise_formations(
+    rows: list[dict[str, Any]], laws: list[str], group_keys: list[str] = ()
+) -> Comparison:
     from flocking.experiments.stats import compare_paired, summarize
 
-    summary = summarize(rows, ["scenario", "algorithm"], METRICS, success=SUCCESS)
+    by = ["scenario", *group_keys]
+    summary = summarize(rows, [*by, "algorithm"], METRICS, success=SUCCESS)
     ratios = compare_paired(
-        rows, ["scenario"], "algorithm", laws[-1], ["path_length_total", "time_to_formation"]
+        rows, by, "algorithm", laws[-1], ["path_length_total", "time_to_formation"]
     )
-    return Comparison(rows, summary, ratios, tuple(laws), ())
+    return Comparison(rows, summary, ratios, tuple(laws), tuple(group_keys))
 
 
 def formation_markdown(cmp: Comparison) -> str:
     """The summary table (mean and 95% CI per scenario and law) and the paired ratios."""
     from flocking.experiments.stats import summary_markdown
 
+    by = ["scenario", *cmp.group_keys]
     cols = [
-        "scenario",
+        *by,
         "algorithm",
         "n",
         ("formation_rms_final", "final RMS [m]"),
@@ -134,7 +158,7 @@ def formation_markdown(cmp: Comparison) -> str:
     ]
     base = cmp.algorithms[-1]
     ratio_cols = [
-        "scenario",
+        *by,
         "algorithm",
         "n_pairs",
         ("path_length_total_ratio", f"path / {base}"),
@@ -159,13 +183,13 @@ def execute_formations(
     def defaults(task: Task) -> dict[str, Any]:
         s = task.payload["scenario"]
         return {"scenario": task.payload["label"], "algorithm": s["guidance"]["law"],
-                "seed": s["seed"]}  # fmt: skip
+                "seed": s["seed"], **task.payload.get("labels", {})}  # fmt: skip
 
     rows = run_tasks(
         plan.tasks, run_formation_task, RunStore(out), workers=workers, scheduler=scheduler,
         progress=not quiet, row_defaults=defaults,
     )  # fmt: skip
-    cmp = summarise_formations(rows, plan.algorithms)
+    cmp = summarise_formations(rows, plan.algorithms, plan.group_keys)
     md = formation_markdown(cmp)
     write_rows_csv(cmp.rows, out / "runs.csv")
     write_text(out / "summary.md", "# flocking compare (formations)\n\n" + md)
