@@ -165,3 +165,23 @@ def test_per_agent_goals_keep_their_agents_when_the_stepper_would_reorder():
     moved = traj.q[-1] - q0
     toward = np.einsum("ij,ij->i", moved, goals - q0)
     assert (toward > 0).all()
+
+
+def test_the_settle_test_judges_each_agent_against_its_own_destination():
+    """Agents on their own slots are settled; the same agents on each other's slots are not."""
+    from flocking.settle import target_reached
+
+    slots = hexagon_slots(np.zeros(2))
+    rule = SettleRule(d=SPACING, r=1.2 * SPACING, radius=1.0)
+    still = np.zeros_like(slots)
+    assert target_reached(slots, still, slots, still, rule)
+    assert not target_reached(slots[::-1], still, slots, still, rule)
+
+
+def test_a_per_agent_velocity_with_a_shared_position_is_recorded():
+    q0 = np.zeros((3, 2)) + np.arange(3)[:, None] * 5.0
+    world = World(target=Target(np.zeros(2), np.array([[1.0, 0.0], [0.0, 1.0], [0.5, 0.5]])))
+    config = SimConfig(dt=0.01, duration=0.5, record_every=10, stop_when_settled=False)
+    traj = simulate(formation_law(), SwarmState(0.0, q0, np.zeros_like(q0)), world, config)
+    assert traj.target_q.shape == (traj.n_frames, 3, 2)
+    np.testing.assert_allclose(traj.target_q[-1], world.target.at(traj.t[-1])[0])

@@ -119,14 +119,18 @@ def target_reached(
     q: FloatArray, p: FloatArray, q_r: FloatArray, p_r: FloatArray, rule: SettleRule
 ) -> bool:
     """The destination part of the settled test: the flock's centre within ``rule.radius`` of
-    ``q_r`` and every ``||p_i - p_r|| <= rule.speed_tol``; O(n), no neighbour search.
+    ``q_r`` and every ``||p_i - p_r|| <= rule.speed_tol``; O(n), no neighbour search. With one
+    destination per agent (a formation), every agent within ``rule.radius`` of its own.
 
     Parameters
     ----------
     q, p : (n, dim) ndarray, [m], [m/s]
-    q_r, p_r : (dim,) ndarray, [m], [m/s]
+    q_r, p_r : (dim,) or (n, dim) ndarray, [m], [m/s]
     """
-    if np.linalg.norm(q.mean(axis=0) - q_r) > rule.radius:
+    if np.ndim(q_r) == 2:
+        if np.max(np.linalg.norm(q - q_r, axis=1)) > rule.radius:
+            return False
+    elif np.linalg.norm(q.mean(axis=0) - q_r) > rule.radius:
         return False
     return not np.max(np.linalg.norm(p - p_r, axis=1)) > rule.speed_tol
 

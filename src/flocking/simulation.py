@@ -214,9 +214,12 @@ class Recorder:
             labels = np.stack([np.zeros(n, np.int8) if c is None else c for c in self.labels])
         tq = tp = None
         if world.target is not None:
-            tq = np.stack([np.broadcast_to(world.target.at(t)[0], world.target.position.shape)
+            shape = np.broadcast_shapes(
+                np.shape(world.target.position), np.shape(world.target.velocity)
+            )
+            tq = np.stack([np.broadcast_to(world.target.at(t)[0], shape)
                            for t in self.ts])  # fmt: skip
-            tp = np.stack([np.broadcast_to(world.target.at(t)[1], world.target.position.shape)
+            tp = np.stack([np.broadcast_to(world.target.at(t)[1], shape)
                            for t in self.ts])  # fmt: skip
         channels = {k: np.stack(v) for k, v in self.channels.items()}
         if self.track_goal:

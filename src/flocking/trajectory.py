@@ -25,9 +25,9 @@ class Trajectory:
     labels : (T, n) ndarray of int8 or None
         The law's per-agent label at each frame (FMOA: its case, see
         :class:`flocking.algorithms.fmoa_cases.Case`); named by ``label_names``.
-    target_q : (T, dim) ndarray or None, [m]
-        Position of the destination at each frame.
-    target_p : (T, dim) ndarray or None, [m/s]
+    target_q : (T, dim) or (T, n, dim) ndarray, or None, [m]
+        Position of the destination at each frame (one per agent for per-agent destinations).
+    target_p : (T, dim) or (T, n, dim) ndarray, or None, [m/s]
     stop_reason : str
         ``"settled"`` or ``"duration"``.
     dt : float, [s]
