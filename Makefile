@@ -26,11 +26,11 @@ demo: $(STAMP)
 test: $(STAMP)
 	$(VENV)/bin/ruff check src tests benchmarks
 	$(VENV)/bin/ruff format --check src tests benchmarks
-	$(PY) -m pytest -q
+	$(PY) -m pytest -q -n auto
 
 # Local shortcut: skip the slow behaviour suites (CI runs everything).
 test-fast: $(STAMP)
-	$(PY) -m pytest -q -m 'not slow'
+	$(PY) -m pytest -q -n auto -m 'not slow'
 
 lint: $(STAMP)
 	$(VENV)/bin/ruff check src tests benchmarks
