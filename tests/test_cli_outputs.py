@@ -81,13 +81,23 @@ def test_library_plotting_does_not_choose_a_backend(tmp_path):
         "stop_reason='duration',dt=0.01,min_clearance_steps=np.full(n,np.inf),"
         "inside_steps=np.zeros(n,dtype=np.int64))\n"
         "save_figure(panels_figure(tr, Obstacles.from_lists(2, [], []), 7.0, 1.0), 'p.png')\n"
+        "from flocking.formation.plots import flight_figure\n"
+        "q3=np.random.default_rng(1).uniform(0,5,(4,n,3))\n"
+        "save_figure(flight_figure(np.arange(4)*1.0, q3, q3[-1], Obstacles.from_lists(3, "
+        "[([2.0, 2.0, 2.0], 0.5)], []), 0.1), 'f.png')\n"
+        "from flocking.localization import box_layout, run_monte_carlo, MonteCarloConfig\n"
+        "from flocking.localization.plots import plot_error_cdf\n"
+        "r=run_monte_carlo(box_layout(), MonteCarloConfig(n_trials=5, methods=('lls',)), "
+        "np.random.default_rng(0))\n"
+        "plot_error_cdf(r, 'c.png')\n"
         "print(matplotlib.get_backend())\n"
     )
     res = subprocess.run([sys.executable, "-c", code], cwd=tmp_path, capture_output=True,
                          text=True, env={**env(), "MPLBACKEND": "svg"}, timeout=120)  # fmt: skip
     assert res.returncode == 0, res.stderr
     assert res.stdout.strip() == "svg"
-    assert (tmp_path / "p.png").read_bytes()[:4] == b"\x89PNG"
+    for name in ("p.png", "f.png", "c.png"):
+        assert (tmp_path / name).read_bytes()[:4] == b"\x89PNG"
 
 
 def _feed(progress, times, duration, clock):

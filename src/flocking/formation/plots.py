@@ -1,7 +1,7 @@
 """Figures of a formation flight: a 3D view, a top view, altitudes and the formation error.
 
-They consume a :class:`~flocking.formation.run.FormationResult` (or the arrays of a saved run)
-and return matplotlib figures; nothing here picks a backend.
+They consume the arrays of a flight and return plain matplotlib ``Figure`` objects (no pyplot
+state); nothing here picks a backend.
 """
 
 from __future__ import annotations
@@ -13,12 +13,6 @@ from flocking.formation.metrics import formation_rms_series
 from flocking.obstacles import Obstacles
 
 FloatArray = NDArray[np.float64]
-
-
-def _plt():
-    import matplotlib.pyplot as plt
-
-    return plt
 
 
 def _sphere_mesh(center, radius, k: int = 16):
@@ -54,9 +48,12 @@ def flight_figure(
     q_est : (T, n, 3) ndarray or None, [m]
         Positions the mission saw (WSN estimates), drawn on the RMS panel too.
     """
-    plt = _plt()
-    fig = plt.figure(figsize=(12, 9))
-    colors = plt.rcParams["axes.prop_cycle"].by_key()["color"]
+    import matplotlib
+    from matplotlib.figure import Figure
+    from matplotlib.patches import Circle
+
+    fig = Figure(figsize=(12, 9))
+    colors = matplotlib.rcParams["axes.prop_cycle"].by_key()["color"]
     n = q.shape[1]
     ax3 = fig.add_subplot(2, 2, 1, projection="3d")
     top = fig.add_subplot(2, 2, 2)
@@ -74,7 +71,7 @@ def flight_figure(
         alt.axhline(goals[i, 2], color=c, ls=":", lw=0.8)
     for center, radius in zip(obstacles.centers, obstacles.radii, strict=True):
         ax3.plot_surface(*_sphere_mesh(center, radius), color="tab:red", alpha=0.35, lw=0)
-        top.add_patch(plt.Circle(center[:2], radius, color="tab:red", alpha=0.35))
+        top.add_patch(Circle(center[:2], radius, color="tab:red", alpha=0.35))
     ax3.set(xlabel="x [m]", ylabel="y [m]", zlabel="z [m]", title="paths (o start, * slot)")
     top.set(xlabel="x (east) [m]", ylabel="y (north) [m]", title="top view")
     top.set_aspect("equal", adjustable="datalim")

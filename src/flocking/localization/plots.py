@@ -1,4 +1,8 @@
-"""Figures: error CDF and the bound / achieved-error map (matplotlib, Agg backend)."""
+"""Figures: error CDF and the bound / achieved-error map.
+
+Plain matplotlib ``Figure`` objects, written atomically; no backend is chosen here (only the
+command line picks one), so these work in notebooks too.
+"""
 
 from __future__ import annotations
 
@@ -12,13 +16,16 @@ from .montecarlo import MapResult, MonteCarloResult
 __all__ = ["plot_error_cdf", "plot_error_map"]
 
 
-def _pyplot():
-    import matplotlib
+def _figure(figsize: tuple[float, float]):
+    from matplotlib.figure import Figure
 
-    matplotlib.use("Agg", force=True)
-    import matplotlib.pyplot as plt
+    return Figure(figsize=figsize)
 
-    return plt
+
+def _save(fig, path: str | Path) -> Path:
+    from flocking.atomic import atomic_write
+
+    return atomic_write(Path(path), lambda tmp: fig.savefig(tmp, dpi=120, format="png"))
 
 
 def plot_error_cdf(result: MonteCarloResult, path: str | Path, *, title: str = "") -> Path:
@@ -35,30 +42,23 @@ def plot_error_cdf(result: MonteCarloResult, path: str | Path, *, title: str = "
     -------
     Path
     """
-    plt = _pyplot()
-    fig, ax = plt.subplots(figsize=(6.4, 4.2))
-    try:
-        for m in result.config.methods:
-            e = np.sort(result.errors[m][np.isfinite(result.errors[m])])
-            if e.size:
-                ax.step(e, np.arange(1, e.size + 1) / e.size, where="post", label=m)
-        bound = float(np.sqrt(np.mean(result.crlb[np.isfinite(result.crlb)] ** 2)))
-        ax.axvline(bound, color="k", ls="--", lw=1, label=f"CRLB RMSE {bound:.3f} m")
-        ax.set_xlabel("position error [m]")
-        ax.set_ylabel("fraction of trials")
-        ax.set_ylim(0, 1)
-        ax.set_xlim(left=0)
-        ax.grid(alpha=0.3)
-        ax.legend(loc="lower right")
-        ax.set_title(
-            title or f"{result.layout.name}: error CDF ({result.positions.shape[0]} trials)"
-        )
-        fig.tight_layout()
-        p = Path(path)
-        fig.savefig(p, dpi=120)
-    finally:
-        plt.close(fig)
-    return p
+    fig = _figure((6.4, 4.2))
+    ax = fig.subplots()
+    for m in result.config.methods:
+        e = np.sort(result.errors[m][np.isfinite(result.errors[m])])
+        if e.size:
+            ax.step(e, np.arange(1, e.size + 1) / e.size, where="post", label=m)
+    bound = float(np.sqrt(np.mean(result.crlb[np.isfinite(result.crlb)] ** 2)))
+    ax.axvline(bound, color="k", ls="--", lw=1, label=f"CRLB RMSE {bound:.3f} m")
+    ax.set_xlabel("position error [m]")
+    ax.set_ylabel("fraction of trials")
+    ax.set_ylim(0, 1)
+    ax.set_xlim(left=0)
+    ax.grid(alpha=0.3)
+    ax.legend(loc="lower right")
+    ax.set_title(title or f"{result.layout.name}: error CDF ({result.positions.shape[0]} trials)")
+    fig.tight_layout()
+    return _save(fig, path)
 
 
 def plot_error_map(result: MapResult, layout: Layout, path: str | Path, *, title: str = "") -> Path:
@@ -79,7 +79,6 @@ def plot_error_map(result: MapResult, layout: Layout, path: str | Path, *, title
     -------
     Path
     """
-    plt = _pyplot()
     panels = [("CRLB sqrt(tr J^-1)", result.crlb)] + [
         (f"{m} RMSE", v) for m, v in result.rmse.items()
     ]
@@ -88,42 +87,38 @@ def plot_error_map(result: MapResult, layout: Layout, path: str | Path, *, title
     n = len(panels)
     ncol = min(n, 2)
     nrow = (n + ncol - 1) // ncol
-    fig, axes = plt.subplots(nrow, ncol, figsize=(5.2 * ncol, 3.9 * nrow), squeeze=False)
-    try:
-        ext = [
-            result.xs[0] - 0.5 * _step(result.xs),
-            result.xs[-1] + 0.5 * _step(result.xs),
-            result.ys[0] - 0.5 * _step(result.ys),
-            result.ys[-1] + 0.5 * _step(result.ys),
-        ]
-        a = layout.anchors
-        im = None
-        for ax, (name, v) in zip(axes.ravel(), panels, strict=False):
-            im = ax.imshow(
-                v, origin="lower", extent=ext, vmin=0, vmax=vmax, cmap="viridis", aspect="equal"
-            )
-            ax.plot(a[:, 0], a[:, 1], "w^", ms=5, mec="k", mew=0.5)
-            ax.set_xlim(layout.room_min[0], layout.room_max[0])
-            ax.set_ylim(layout.room_min[1], layout.room_max[1])
-            ax.set_title(name, fontsize=10)
-            ax.set_xlabel("x [m]")
-            ax.set_ylabel("y [m]")
-        for ax in axes.ravel()[n:]:
-            ax.axis("off")
-        if im is not None:
-            fig.colorbar(im, ax=axes.ravel().tolist(), label="[m]", shrink=0.85)
-        where = f"z = {result.height:g} m" if result.height is not None else "2D"
-        fig.suptitle(
-            title
-            or f"{layout.name}: bound and achieved error, {where} "
-            f"({result.trials_per_cell} draws per cell)",
-            fontsize=11,
+    fig = _figure((5.2 * ncol, 3.9 * nrow))
+    axes = fig.subplots(nrow, ncol, squeeze=False)
+    ext = [
+        result.xs[0] - 0.5 * _step(result.xs),
+        result.xs[-1] + 0.5 * _step(result.xs),
+        result.ys[0] - 0.5 * _step(result.ys),
+        result.ys[-1] + 0.5 * _step(result.ys),
+    ]
+    a = layout.anchors
+    im = None
+    for ax, (name, v) in zip(axes.ravel(), panels, strict=False):
+        im = ax.imshow(
+            v, origin="lower", extent=ext, vmin=0, vmax=vmax, cmap="viridis", aspect="equal"
         )
-        p = Path(path)
-        fig.savefig(p, dpi=120)
-    finally:
-        plt.close(fig)
-    return p
+        ax.plot(a[:, 0], a[:, 1], "w^", ms=5, mec="k", mew=0.5)
+        ax.set_xlim(layout.room_min[0], layout.room_max[0])
+        ax.set_ylim(layout.room_min[1], layout.room_max[1])
+        ax.set_title(name, fontsize=10)
+        ax.set_xlabel("x [m]")
+        ax.set_ylabel("y [m]")
+    for ax in axes.ravel()[n:]:
+        ax.axis("off")
+    if im is not None:
+        fig.colorbar(im, ax=axes.ravel().tolist(), label="[m]", shrink=0.85)
+    where = f"z = {result.height:g} m" if result.height is not None else "2D"
+    fig.suptitle(
+        title
+        or f"{layout.name}: bound and achieved error, {where} "
+        f"({result.trials_per_cell} draws per cell)",
+        fontsize=11,
+    )
+    return _save(fig, path)
 
 
 def _step(v: np.ndarray) -> float:
