@@ -144,7 +144,7 @@ def test_the_command_writes_a_run_folder_and_refuses_bad_input(tmp_path):
         [*cmd, "--set", "simulation.duration=1", "--out", str(out)], capture_output=True, text=True
     )
     assert ok.returncode == 0, ok.stderr
-    for name in ("scenario.toml", "trajectory.npz", "metrics.json", "flight.png"):
+    for name in ("scenario.toml", "trajectory.npz", "metrics.json", "flight.png", "complete.json"):
         assert (out / name).is_file()
     again = load_formation(str(out / "scenario.toml"))
     assert again.simulation.duration == 1.0

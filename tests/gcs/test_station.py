@@ -84,6 +84,8 @@ def test_six_vehicles_fly_the_formation_and_land(fleets, tmp_path, topology):
     out = tmp_path / "flight"
     for name in ("trajectory.npz", "metrics.json", "flight.png", "scenario.toml", "flight.tlog"):
         assert (out / name).is_file()
+    marker = json.loads((out / "complete.json").read_text())  # written last, after the .tlog
+    assert "flight.tlog" in marker["files"] and "flight.png" in marker["files"]
     metrics = json.loads((out / "metrics.json").read_text())
     assert metrics["vehicles"] == N and metrics["station"]["lost"] == []
     traj = np.load(out / "trajectory.npz")

@@ -6,14 +6,26 @@ from __future__ import annotations
 from pathlib import Path
 
 from flocking.formation.run import FormationResult
-from flocking.io import METRICS, SCENARIO, TRAJECTORY, _atomic, save_trajectory, write_json
+from flocking.io import (
+    METRICS,
+    SCENARIO,
+    TRAJECTORY,
+    _atomic,
+    begin_folder,
+    save_trajectory,
+    write_json,
+    write_marker,
+)
 from flocking.scenarios.toml_io import dumps
 
 FIGURE = "flight.png"
 
 
-def save_formation_run(out: Path, result: FormationResult, figures: bool = True) -> list[Path]:
-    """Write ``result`` into ``out``; the written paths, figure last.
+def save_formation_run(
+    out: Path, result: FormationResult, figures: bool = True, marker: bool = True
+) -> list[Path]:
+    """Write ``result`` into ``out``; the written paths, figure last, then ``complete.json``
+    (unless ``marker`` is False: a caller that writes more files marks the folder itself).
 
     ``trajectory.npz`` holds ``t`` (T,), true ``q``, ``p`` (T, n, 3) at the monitor rate, and the
     channels ``goal_q`` (T, n, 3), ``att`` (T, n, 4), ``rotor`` (T, n, 4) [rad/s] and, with
@@ -21,6 +33,7 @@ def save_formation_run(out: Path, result: FormationResult, figures: bool = True)
     """
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
+    begin_folder(out)
     text = dumps(result.scenario.to_dict())
     _atomic(out / SCENARIO, lambda p: p.write_text(text))
     save_trajectory(result.trajectory, out / TRAJECTORY)
@@ -40,6 +53,9 @@ def save_formation_run(out: Path, result: FormationResult, figures: bool = True)
         )  # fmt: skip
         save_figure(fig, out / FIGURE)
         written.append(out / FIGURE)
+    if marker:
+        # last: a folder without complete.json is partial (see flocking.io)
+        write_marker(out, [p.name for p in written], kind="formation")
     return written
 
 

@@ -31,6 +31,7 @@ from flocking.gcs.mission_file import GcsMission
 from flocking.gcs.signing import SecretKey
 from flocking.gcs.status import StatusPrinter
 from flocking.gcs.tlog import TlogWriter
+from flocking.io import begin_folder, write_marker
 from flocking.quad.params import preset
 from flocking.trajectory import Trajectory
 
@@ -165,6 +166,7 @@ def fly_mission(mission: GcsMission, out: Path, status_stream=None) -> StationRu
     st = mission.station
     key_path = mission.key_path()
     key = SecretKey.from_file(key_path) if key_path is not None else None
+    begin_folder(out)  # complete.json goes, to be written again last
     tlog = TlogWriter(out / TLOG)
     station = Station(open_links(mission, tlog, key)).start()
     fleet = printer = None
@@ -199,7 +201,7 @@ def fly_mission(mission: GcsMission, out: Path, status_stream=None) -> StationRu
         result.metrics["station"] = station_metrics
         from flocking.formation.io import save_formation_run
 
-        save_formation_run(out, result)
+        written = save_formation_run(out, result, marker=False)
         run = StationRun(result, station_metrics, fleet, out / TLOG)
     finally:
         if printer is not None:
@@ -209,6 +211,8 @@ def fly_mission(mission: GcsMission, out: Path, status_stream=None) -> StationRu
         station.stop()
         tlog.close()
     run.tlog_messages = tlog.count
+    # last, once the .tlog is closed: a folder without complete.json is partial
+    write_marker(out, [*(p.name for p in written), TLOG], kind="flight")
     return run
 
 
