@@ -45,7 +45,8 @@ class Plant(Protocol):
     ) -> tuple[Any, NDArray[np.int8] | None]:
         """The state at ``t_next = t + dt`` [s], and the law's labels (n,) or None.
 
-        ``nbrs`` lists the pairs within ``law.r`` at ``state.q`` (a superset is allowed).
+        ``nbrs`` lists the pairs within ``law.r`` at ``state.q`` (a superset is allowed). The
+        given state must not be changed (the loop records it afterwards): return a new one.
         """
         ...
 

@@ -9,8 +9,8 @@ the :class:`SettleStop` rule. The default plant is the paper's double integrator
 with per-agent goals plugs in without changing this module.
 
 Speed at large ``n`` (none of it changes the results beyond rounding): the loop keeps Verlet
-lists between steps in a :class:`~flocking.core.neighborhood.VerletCache` that it owns and passes
-to :func:`step` (``SimConfig.skin``), and for large flocks it stores the agents internally in a
+lists between steps in a :class:`~flocking.core.neighborhood.VerletCache` that its stepper owns
+(``SimConfig.skin``), and for large flocks it stores the agents internally in a
 space-filling-curve order (``SimConfig.reorder``) so that neighbours sit close in memory; every
 recorded array is put back in the caller's agent order.
 """
@@ -322,7 +322,7 @@ def simulate(
         law, plant, world, initial, config.dt, config.skin, config.reorder, observers,
         d_safe=config.d_safe,
     )  # fmt: skip
-    track_goal = world.guide is not None or (world.target is not None and world.target.per_agent)
+    track_goal = world.per_agent_goals
     recorder = Recorder(stepper, track_goal)
     stop = SettleStop(stepper, config.settle, config.stop_when_settled)
     stop_reason = "duration"

@@ -200,8 +200,7 @@ class Stepper:
         self.k = 0
         self.t0 = float(initial.t)
         n = initial.q.shape[0]
-        per_agent = world.guide is not None or (world.target is not None and world.target.per_agent)
-        can_reorder = isinstance(initial, SwarmState) and not per_agent
+        can_reorder = isinstance(initial, SwarmState) and not world.per_agent_goals
         want = n >= REORDER_MIN if reorder is None else reorder
         # internal agent a is the caller's agent perm[a]; caller's arrays are internal[inv]
         self.perm = morton_order(initial.q, law.r) if want and can_reorder and n > 1 else None
@@ -259,7 +258,7 @@ class Stepper:
         for obs in self.observers:
             obs.before_step(view, nbrs)
         self.k += 1
-        t_next = self.t0 + self.k * self.dt if self.t0 else self.k * self.dt
+        t_next = self.t0 + self.k * self.dt  # k dt exactly when t0 = 0: no accumulated drift
         self._state, self.labels = self.plant.advance(
             self._state, self.law, self.world, nbrs, self.dt, t_next
         )

@@ -80,7 +80,10 @@ class GoalProvider(Protocol):
     a formation's slots)."""
 
     def steer(self, state: SwarmState) -> tuple[FloatArray, FloatArray]:
-        """``(q_r, p_r)`` for the agents of ``state``: each (dim,) or (n, dim), [m], [m/s]."""
+        """``(q_r, p_r)`` for the agents of ``state``: each (dim,) or (n, dim), [m], [m/s].
+
+        It must be a pure function of ``state``: the loop may ask more than once per step.
+        """
         ...
 
 
@@ -100,6 +103,11 @@ class World:
     obstacles: Obstacles = field(default_factory=Obstacles.none)
     target: Target | None = None
     guide: GoalProvider | None = None
+
+    @property
+    def per_agent_goals(self) -> bool:
+        """Whether the agents may each have their own goal (a guide, or a per-agent target)."""
+        return self.guide is not None or (self.target is not None and self.target.per_agent)
 
     @property
     def steers(self) -> bool:

@@ -20,7 +20,7 @@ from flocking.formation.slots import TABLES, FormationSpec
 from flocking.localization import METHODS
 from flocking.quad.fleet import LoopRates
 from flocking.quad.params import PRESETS
-from flocking.scenarios.schema import ScenarioError, _Reader
+from flocking.scenarios.schema import ScenarioError, TableReader
 
 OBJECTIVES = ("paper", "sum", "sumsq", "bottleneck")
 ROOM_LAYOUTS = ("paper-room", "box")  # the 3D layouts of flocking.localization
@@ -137,7 +137,7 @@ def _lists(x: Any) -> Any:
     return x
 
 
-def _numbers(rd: _Reader, d: dict, cls: type, prefix: str, skip: set[str]) -> dict[str, Any]:
+def _numbers(rd: TableReader, d: dict, cls: type, prefix: str, skip: set[str]) -> dict[str, Any]:
     default = cls()
     out = {}
     for f in fields(cls):
@@ -155,7 +155,7 @@ def _numbers(rd: _Reader, d: dict, cls: type, prefix: str, skip: set[str]) -> di
 
 def formation_from_dict(d: dict[str, Any], source: str) -> FormationScenario:
     """Validate a TOML dictionary and return the resolved :class:`FormationScenario`."""
-    rd = _Reader(source)
+    rd = TableReader(source)
     rd.table(d, "", TOP_KEYS)
     name = rd.string(d, "name", "name", "unnamed")
     description = rd.string(d, "description", "description", "")

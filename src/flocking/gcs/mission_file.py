@@ -35,7 +35,7 @@ from typing import Any
 
 from flocking.formation.scenario import FormationScenario, formation_from_dict
 from flocking.scenarios.overrides import apply_overrides
-from flocking.scenarios.schema import ScenarioError, _Reader
+from flocking.scenarios.schema import ScenarioError, TableReader
 from flocking.scenarios.toml_io import read_toml
 
 BUILTIN_DIR = "builtin"
@@ -172,7 +172,7 @@ def load_mission(spec: str, overrides: list[str] | None = None) -> GcsMission:
 
 def mission_from_dict(d: dict[str, Any], source: str, folder: Path | None = None) -> GcsMission:
     """Validate a mission dictionary (the TOML file's content)."""
-    rd = _Reader(source)
+    rd = TableReader(source)
     d = dict(d)
     raw_vehicles = d.pop("vehicle", None)
     raw_station = d.pop("station", {})
@@ -208,7 +208,7 @@ def mission_from_dict(d: dict[str, Any], source: str, folder: Path | None = None
     return GcsMission(scenario, tuple(vehicles), station, source, folder or Path.cwd())
 
 
-def _station(rd: _Reader, s: Any) -> StationConfig:
+def _station(rd: TableReader, s: Any) -> StationConfig:
     allowed = {f for f in StationConfig.__dataclass_fields__}
     s = rd.table(s, "station", allowed)
     d = StationConfig()

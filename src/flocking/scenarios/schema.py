@@ -156,7 +156,7 @@ def _listify(x: Any) -> Any:
     return x
 
 
-class _Reader:
+class TableReader:
     """Walks a TOML dictionary, checking types and refusing unknown keys."""
 
     def __init__(self, source: str) -> None:
@@ -263,7 +263,7 @@ def scenario_from_dict(d: dict[str, Any], source: str) -> Scenario:
     ScenarioError
         With a one-line message ``SOURCE: KEY: what is wrong``.
     """
-    rd = _Reader(source)
+    rd = TableReader(source)
     rd.table(d, "", TOP_KEYS)
     name = rd.string(d, "name", "name", "unnamed")
     description = rd.string(d, "description", "description", "")
@@ -386,7 +386,7 @@ def scenario_from_dict(d: dict[str, Any], source: str) -> Scenario:
     )
 
 
-def _array_of_tables(rd: _Reader, d: dict, key: str, path: str) -> list[dict]:
+def _array_of_tables(rd: TableReader, d: dict, key: str, path: str) -> list[dict]:
     v = d.get(key, [])
     if not isinstance(v, list) or not all(isinstance(x, dict) for x in v):
         raise rd.fail(path, "must be an array of tables ([[...]])")
