@@ -66,7 +66,8 @@ def balance_point():
     def ux(x):
         q = np.array([[x, 0.0]])
         state = SwarmState(0.0, q, np.zeros_like(q))
-        return law.control(state, WORLD, Neighborhood.build(q, law.r))[0, 0]
+        nbrs = Neighborhood.build(q, law.r)
+        return (law.control(state, WORLD, nbrs) + law.after_rule(state, WORLD, nbrs))[0, 0]
 
     lo, hi = 0.0, 4.0  # repulsion from 1.96 m on: ux(0) > 0 > ux(4)
     assert ux(lo) > 0 > ux(hi)
@@ -76,17 +77,26 @@ def balance_point():
     return lo
 
 
-@pytest.mark.parametrize("stall", ["pull", "literal"])
-def test_the_stalled_agent_reaches_the_destination_only_with_the_pull_rule(stall):
+@pytest.mark.parametrize(
+    ("stall", "beta", "reaches"),
+    [("pull", "judged", True), ("literal", "judged", False), ("pull", "after", True),
+     ("literal", "after", True)],
+)  # fmt: skip
+def test_the_stalled_agent_rests_only_with_the_literal_rule_judging_the_repulsion(
+    stall, beta, reaches
+):
     """At rest where the gamma pull and the repulsion cancel, on the axis through the circle's
-    centre: the literal rule rests there for good, the pull rule slides round."""
+    centre. With the repulsion inside the judged velocity (``beta = "judged"``) that velocity is
+    zero: the literal rule rests there for good, the pull rule slides round. With the repulsion
+    after the rule (the default) the rule judges the gamma pull, which points into the cone, so
+    even the literal rule turns to the tangent and slides round."""
     q = np.array([[balance_point(), 0.0]])
-    law = FMOA(FMOAParams(stall=stall), backend="numpy")
+    law = FMOA(FMOAParams(stall=stall, beta=beta), backend="numpy")
     cfg = SimConfig(dt=0.02, duration=60.0, record_every=50, stop_when_settled=False)
     traj = simulate(law, SwarmState(0.0, q, np.zeros_like(q)), WORLD, cfg)
     dist = np.linalg.norm(traj.q[-1, 0] - WORLD.target.position)
     assert traj.inside_steps.sum() == 0
-    if stall == "pull":
+    if reaches:
         assert dist < 0.5
     else:
         assert np.linalg.norm(traj.q[-1, 0] - q[0]) < 1e-6

@@ -284,6 +284,11 @@ def _control(law, case: Case) -> np.ndarray:
     return law.control(state, case.world(), Neighborhood.build(case.q, law.r))
 
 
+def _after_rule(law, case: Case) -> np.ndarray | None:
+    state = SwarmState(case.t, case.q.copy(), case.p.copy())
+    return law.after_rule(state, case.world(), Neighborhood.build(case.q, law.r))
+
+
 CONFIGS = [
     # dim, spheres, walls, target
     (2, False, False, False),
@@ -352,7 +357,8 @@ def test_alpha_only_law_is_the_alpha_term(seed, dim):
 def test_fmoa_control_matches_reference_without_beta_velocity_matching(
     seed, dim, spheres, walls, target
 ):
-    """FMOA's acceleration: alpha + beta with c2_beta = 0 + gamma (paper's flaw (b))."""
+    """FMOA's acceleration: alpha + gamma judged by the rule, then beta with c2_beta = 0 (the
+    paper's flaw (b)) after it; with ``beta = "judged"`` all three in the judged part."""
     rng = np.random.default_rng(2000 * seed + 10 * dim + 4 * spheres + 2 * walls + target + 7)
     k = random_params(rng)
     case = random_case(rng, k, dim, 22, with_spheres=spheres, with_walls=walls, with_target=target)
@@ -361,9 +367,13 @@ def test_fmoa_control_matches_reference_without_beta_velocity_matching(
         case.q, case.p, case.t, case.spheres, case.walls, case.target, k_ref
     )
     # FMOA's own c2_beta is set non-zero on purpose: FMOA must not use it
-    law = FMOA(package_params(k, FMOAParams, r_safe=float(rng.uniform(0.5, 3.0))))
-    u = _control(law, case)
-    np.testing.assert_allclose(u, u_a + u_b + u_g, rtol=RTOL, atol=ATOL)
+    r_safe = float(rng.uniform(0.5, 3.0))
+    law = FMOA(package_params(k, FMOAParams, r_safe=r_safe))
+    np.testing.assert_allclose(_control(law, case), u_a + u_g, rtol=RTOL, atol=ATOL)
+    np.testing.assert_allclose(_after_rule(law, case), u_b, rtol=RTOL, atol=ATOL)
+    judged = FMOA(package_params(k, FMOAParams, r_safe=r_safe, beta="judged"))
+    np.testing.assert_allclose(_control(judged, case), u_a + u_b + u_g, rtol=RTOL, atol=ATOL)
+    assert _after_rule(judged, case) is None
 
 
 def test_reference_sanity_two_agents_at_lattice_distance():

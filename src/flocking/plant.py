@@ -106,13 +106,18 @@ class DoubleIntegrator:
         t_next: float,
     ) -> tuple[SwarmState, NDArray[np.int8] | None]:
         u = law.control(state, world, nbrs)
-        if self.integrator == "implicit-damping":
+        implicit = self.integrator == "implicit-damping"
+        if implicit:
             w = law.damping(state, world, nbrs)[:, None]
             # (p+ - p) / dt = u + w p - w p+
             p_next = (state.p + u * dt + w * state.p * dt) / (1.0 + w * dt)
         else:
             p_next = state.p + u * dt
         p_next, labels = law.redirect(state, world, nbrs, p_next)
+        after = law.after_rule(state, world, nbrs)
+        if after is not None:
+            # accelerations the rule does not judge, with the same implicit damping
+            p_next = p_next + (after * dt / (1.0 + w * dt) if implicit else after * dt)
         if self.max_accel is not None:
             # ||p+ - p|| <= max_accel dt, direction of the change kept
             dv = p_next - state.p

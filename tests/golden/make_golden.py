@@ -34,6 +34,7 @@ SHAPES = {
 }  # fmt: skip
 FMOA_EXTRA = {
     "r_safe": 2.0, "delta_d": 1.0, "delta_v": 0.5, "magnitude": "euclidean", "stall": "literal",
+    "beta": "judged",
 }  # fmt: skip
 
 Q0 = np.array([[0.0, 0.0], [7.0, 0.3], [3.4, 6.1], [-3.6, 5.9], [-0.2, -7.1], [6.6, -6.8]])

@@ -25,6 +25,9 @@ class FlockingLaw(Protocol):
         u = law.control(state, world, nbrs)              # (n, dim) [m/s^2]
         p_next = state.p + u * dt                         # (the plant's velocity update)
         p_next, labels = law.redirect(state, world, nbrs, p_next)
+        a = law.after_rule(state, world, nbrs)           # None, or (n, dim) [m/s^2]
+        if a is not None:
+            p_next = p_next + a * dt
         q_next = state.q + p_next * dt
 
     The contract the loop relies on:
@@ -74,6 +77,11 @@ class FlockingLaw(Protocol):
         """Velocities after the law's rule on them, (n, dim) [m/s], and labels (n,) or None."""
         ...
 
+    def after_rule(self, state: SwarmState, world: World, nbrs: Neighborhood) -> FloatArray | None:
+        """Accelerations (n, dim) [m/s^2] added after ``redirect`` (which must not turn them),
+        or None."""
+        ...
+
 
 class LawDefaults:
     """Defaults of the optional parts of :class:`FlockingLaw`, for a law written from scratch:
@@ -101,3 +109,6 @@ class LawDefaults:
         self, state: SwarmState, world: World, nbrs: Neighborhood, p_next: FloatArray
     ) -> tuple[FloatArray, IntArray | None]:
         return p_next, None
+
+    def after_rule(self, state: SwarmState, world: World, nbrs: Neighborhood) -> FloatArray | None:
+        return None

@@ -2,8 +2,9 @@
 
 FMOA is a rule on the velocity laid over Olfati-Saber's law. The lattice (alpha) and navigation
 (gamma) terms act as in Olfati-Saber; the obstacle (beta) repulsion stays as a safety net but
-without its velocity-matching term (the paper's flaw (b)). After the velocity update, an agent
-that meets one of the paper's cases has its velocity turned (its speed kept):
+without its velocity-matching term (the paper's flaw (b)), added after the rule (see "Where the
+repulsion acts" below). After the velocity update, an agent that meets one of the paper's cases
+has its velocity turned (its speed kept):
 
 Flocking not formed (Sec. 3.1, Figure 4), for the nearest detected obstacle whose tangent cone
 contains ``p`` (an obstacle the velocity does not point into is ignored: the paper's flaw (a)):
@@ -57,6 +58,20 @@ round the obstacle; not turned, it keeps its own ``p_i``. ``stall = "literal"`` 
 rule. (The damping part is left out because it would turn the judged direction with the
 agent's own small velocity, and the side of the turn would flip every step.)
 
+Where the repulsion acts (this project's reading, ``beta = "after"``, the default): the paper
+keeps the beta agents "while alpha agent enters the dangerous region" but does not say whether
+the rule turns the velocity they produce. Turned with the rest (``beta = "judged"``, the reading
+before 2026-12-13), the repulsion is cancelled by every turn: an agent pushed by one obstacle's
+repulsion into another's cone is turned back (to the destination or a tangent) every step, the
+``"work"`` speed discards the push, and the agent drifts ever deeper into the repulsion, up to
+400 m/s^2 of it; the first step that no case applies releases it at once (measured on
+``dense-field``, seed 7: 1.6 to 22.4 m/s in 0.1 s, peak 23.45 m/s). With ``"after"`` the rule
+judges and turns the velocity of the alpha and gamma terms (what the agent steers for) and the
+beta repulsion is added after it, so a safety net that no turn cancels: the agent stays where
+the repulsion is weak (the same run peaks at 8.8 m/s, 4.0 m from the nearest surface instead of
+2.8 m). The judged velocity then has a direction even for an agent at rest in front of an
+obstacle (its gamma pull), so the literal stall rule no longer rests there either.
+
 Several obstacles (not in the paper): the turned direction is rotated further, in the same sense,
 out of every detected danger cone (see :func:`escape_cones`). An agent whose detected cones cover
 every direction (a pocket of obstacles) escapes the nearer ones first, and when even the circles
@@ -93,6 +108,7 @@ FloatArray = NDArray[np.float64]
 
 MAGNITUDES = ("work", "euclidean", "sigma")
 STALL_RULES = ("pull", "literal")
+BETA_ORDERS = ("after", "judged")
 
 
 @dataclass(frozen=True)
@@ -117,6 +133,10 @@ class FMOAParams(OlfatiSaberParams):
         extension, the default) or by its own velocity (the paper).
     stall_speed : float, [m/s]
         Below this speed an agent is stalled (``stall = "pull"``).
+    beta : {"after", "judged"}
+        Where the beta repulsion (the safety net) acts: added after the rule, so no redirect
+        cancels it (this project's reading, the default), or inside the velocity the rule judges
+        and turns (the reading before 2026-12-13).
     """
 
     r_safe: float = 2.0
@@ -125,6 +145,7 @@ class FMOAParams(OlfatiSaberParams):
     magnitude: str = "work"
     stall: str = "pull"
     stall_speed: float = 0.1
+    beta: str = "after"
 
     def __post_init__(self) -> None:
         super().__post_init__()
@@ -138,6 +159,8 @@ class FMOAParams(OlfatiSaberParams):
             raise ParameterError(f"magnitude must be one of {MAGNITUDES}, got {self.magnitude!r}")
         if self.stall not in STALL_RULES:
             raise ParameterError(f"stall must be one of {STALL_RULES}, got {self.stall!r}")
+        if self.beta not in BETA_ORDERS:
+            raise ParameterError(f"beta must be one of {BETA_ORDERS}, got {self.beta!r}")
         if not (np.isfinite(self.stall_speed) and self.stall_speed > 0):
             raise ParameterError(f"stall_speed must be > 0, got {self.stall_speed}")
 
@@ -328,15 +351,26 @@ class FMOA:
         return CASE_NAMES
 
     def control(self, state: SwarmState, world: World, nbrs: Neighborhood) -> FloatArray:
-        """Accelerations (n, dim) [m/s^2]: ``u_alpha + u_beta (c2_beta = 0) + u_gamma``."""
+        """Accelerations (n, dim) [m/s^2] the rule judges: ``u_alpha + u_gamma``, plus
+        ``u_beta`` (``c2_beta = 0``) with ``beta = "judged"``."""
         prm = self.params
         be = self.backend
         u = alpha_term(state.q, state.p, nbrs, prm, backend=be)
-        u += beta_term(state.q, state.p, world.obstacles, nbrs, prm, c2_beta=0.0, backend=be)
+        if prm.beta == "judged":
+            u += beta_term(state.q, state.p, world.obstacles, nbrs, prm, c2_beta=0.0, backend=be)
         goal = world.navigation(state)
         if goal is not None:
             u += gamma_term(state.q, state.p, goal, state.t, prm, backend=be)
         return u
+
+    def after_rule(self, state: SwarmState, world: World, nbrs: Neighborhood) -> FloatArray | None:
+        """``u_beta`` (``c2_beta = 0``) (n, dim) [m/s^2] with ``beta = "after"``, else None."""
+        if self.params.beta != "after":
+            return None
+        prm = self.params
+        return beta_term(
+            state.q, state.p, world.obstacles, nbrs, prm, c2_beta=0.0, backend=self.backend
+        )
 
     def damping(self, state: SwarmState, world: World, nbrs: Neighborhood) -> FloatArray:
         """``c2_alpha sum_j a_ij + c2_gamma`` (n,) [1/s] (the beta term has no damping here)."""

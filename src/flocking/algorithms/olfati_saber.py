@@ -86,3 +86,7 @@ class OlfatiSaber:
     ) -> tuple[FloatArray, None]:
         """Olfati-Saber does not redirect velocities."""
         return p_next, None
+
+    def after_rule(self, state: SwarmState, world: World, nbrs: Neighborhood) -> FloatArray | None:
+        """Every term is in :meth:`control`."""
+        return None

@@ -23,7 +23,7 @@ class ScenarioError(ValueError):
 
 
 DISTRIBUTIONS = ("uniform", "grid")
-STRING_PARAMS = ("magnitude", "stall")
+STRING_PARAMS = ("magnitude", "stall", "beta")
 
 
 @dataclass(frozen=True)
