@@ -12,6 +12,7 @@ from mavtest import M, free_udp_port, settled_at
 from flocking.gcs.plant import PointMassPlant
 
 RATE = 20.0  # [Hz] simulated, the external fixes
+EXTNAV = {"EK3_SRC1_POSXY": 6, "EK3_SRC1_POSZ": 6, "VISO_TYPE": 1}
 
 
 def extnav_streamer(st, fleet, bias_ned=(0.0, 0.0, 0.0)):
@@ -35,7 +36,7 @@ def indoor(fleets, station_factory):
     port = free_udp_port()
     st = station_factory(f"udpin:127.0.0.1:{port}")
     fleet = fleets(
-        f"udpout:127.0.0.1:{port}", plant=PointMassPlant(), count=1, params={"EK3_SRC1_POSXY": 6}
+        f"udpout:127.0.0.1:{port}", plant=PointMassPlant(), count=1, params=EXTNAV
     )
     st.wait_vehicles([1])
     st.set_origin(1)

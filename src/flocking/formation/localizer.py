@@ -64,14 +64,40 @@ class Localizer:
     def _estimate(self, q_true: FloatArray) -> FloatArray:
         anchors, sigmas = self.layout.anchors, self.layout.sigmas
         ranges = simulate_ranges(q_true, anchors, sigmas, self.model, self.rng).ranges
-        out = np.empty_like(q_true) if self.estimate_q is None else self.estimate_q.copy()
-        for i in range(len(q_true)):  # 6 vehicles at 10 Hz: the estimators solve one at a time
-            try:
-                position = estimate(self.method, anchors, ranges[i], sigmas).position
-            except LocalizationError:
-                position = np.full(3, np.nan)
-            if np.all(np.isfinite(position)):
-                out[i] = position
-            elif self.estimate_q is None:
-                out[i] = q_true[i] + np.nan  # no estimate yet: the mission sees the vehicle lost
-        return out
+        return estimate_positions(self.method, self.layout, ranges, self.estimate_q)
+
+
+def estimate_positions(
+    method: str, layout: Layout, ranges: FloatArray, previous: FloatArray | None = None
+) -> FloatArray:
+    """Each vehicle's position from its ranges to the reference nodes (shared by the
+    simulator's :class:`Localizer` and the ground station).
+
+    Parameters
+    ----------
+    method : str
+        One of :data:`flocking.localization.METHODS`.
+    layout : Layout
+    ranges : (n, m) ndarray, [m]
+        Per vehicle, the range to each node; NaN where not received.
+    previous : (n, 3) ndarray or None, [m]
+        The estimates held so far.
+
+    Returns
+    -------
+    (n, 3) ndarray, [m]
+        The new estimates; where the estimator fails (too few ranges), the previous one, or
+        NaN when there is none.
+    """
+    ranges = np.atleast_2d(np.asarray(ranges, dtype=float))
+    n = ranges.shape[0]
+    out = np.full((n, layout.dim), np.nan) if previous is None else np.array(previous, float)
+    anchors, sigmas = layout.anchors, layout.sigmas
+    for i in range(n):  # 6 vehicles at 10 Hz: the estimators solve one at a time
+        try:
+            position = estimate(method, anchors, ranges[i], sigmas).position
+        except LocalizationError:
+            continue
+        if np.all(np.isfinite(position)):
+            out[i] = position
+    return out

@@ -21,7 +21,13 @@ time (``now``, [s]). The facts it reproduces are ArduCopter 4.x's:
   navigation): then a position estimate also needs VISION_POSITION_ESTIMATE or ODOMETRY within
   EXTNAV_TIMEOUT; the vehicle reports and flies its estimate (the last fix, dead-reckoned with
   the true velocity as the EKF would with its IMU), so a biased fix moves the real vehicle;
-  losing it in flight for EKF_FAILSAFE_TIME lands it (FS_EKF_ACTION 1, ArduCopter's default).
+  losing it in flight for EKF_FAILSAFE_TIME lands it (FS_EKF_ACTION 1, ArduCopter's default);
+  the fixes are used only with VISO_TYPE 1 (ArduPilot has no visual-odometry backend with
+  VISO_TYPE 0, its default, and drops them); the height is the fix's with EK3_SRC1_POSZ 6,
+  else the barometer's (here: the true height);
+- with a WSN tag (:attr:`CopterAutopilot.wsn`), the ranges the room's reference nodes
+  measure to the vehicle, as DEBUG_FLOAT_ARRAY (:mod:`flocking.gcs.wsn_ranges`), at the rate
+  SET_MESSAGE_INTERVAL asks.
 """
 
 from __future__ import annotations
@@ -34,6 +40,7 @@ import numpy as np
 from flocking.gcs import mav
 from flocking.gcs.mav import COPTER_MODES, FORCE_MAGIC, mavlink
 from flocking.gcs.params import ParamStore
+from flocking.gcs.wsn_ranges import ranges_message
 
 M = mavlink
 STABILIZE, GUIDED, LOITER, RTL, LAND, BRAKE = (
@@ -205,6 +212,8 @@ class CopterAutopilot:
         self.extnav_p: np.ndarray | None = None
         self.extnav_t: float | None = None
         self.ekf_failsafe = False
+        #: the room's WSN measuring this vehicle: true NED position -> ranges (m,) [m]
+        self.wsn = None
 
     # ------------------------------------------------------------------ state summaries
     @property
@@ -491,6 +500,8 @@ class CopterAutopilot:
         return []
 
     def _extnav_fix(self, ned, now) -> list:
+        if int(self.params["VISO_TYPE"]) == 0:
+            return []  # no visual-odometry backend: ArduPilot drops the message
         self.extnav_p = np.asarray(ned, dtype=float)
         self.extnav_t = now
         return []
@@ -650,6 +661,8 @@ class CopterAutopilot:
             return self._autopilot_version()
         if mid == M.MAVLINK_MSG_ID_GPS_RAW_INT:
             return self._gps_raw(now)
+        if mid == M.MAVLINK_MSG_ID_DEBUG_FLOAT_ARRAY:
+            return None if self.wsn is None else ranges_message(now, self.wsn(self.p_true))
         if mid in (
             M.MAVLINK_MSG_ID_LOCAL_POSITION_NED,
             M.MAVLINK_MSG_ID_GLOBAL_POSITION_INT,
@@ -701,6 +714,8 @@ class CopterAutopilot:
             if self.uses_extnav and self.extnav_t is not None:
                 # the last external fix, carried forward with the velocity (the EKF's IMU)
                 self.p = self.extnav_p + self.v * (now - self.extnav_t)
+                if int(self.params["EK3_SRC1_POSZ"]) != SOURCE_EXTNAV:
+                    self.p[2] = self.p_true[2]  # the barometer's height
             else:
                 self.p = self.p_true
             self.nav_offset = self.p_true - self.p

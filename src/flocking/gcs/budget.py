@@ -88,6 +88,7 @@ def radio_budget(
     station_heartbeat: float = 1.0,
     signed: bool = False,
     shared: bool = True,
+    sizes: dict | None = None,
 ) -> RadioBudget:
     """The budget for ``vehicles`` vehicles at the given per-vehicle rates [Hz].
 
@@ -100,14 +101,21 @@ def radio_budget(
     signed : bool
     shared : bool
         One radio for all vehicles (True) or the budget of one vehicle's own link (False).
+    sizes : dict name -> bytes, optional
+        Sizes on the wire (signature included) of messages shorter than their full length.
     """
     uplink = UPLINK_DEFAULT if uplink is None else uplink
     downlink = DOWNLINK_DEFAULT if downlink is None else downlink
     n = vehicles if shared else 1
+    sizes = sizes or {}
+
+    def size(name: str) -> int:
+        return sizes[name] if name in sizes else packed_size(name, signed)
+
     per: dict[str, float] = {}
     up = 0.0
     for name, hz in uplink.items():
-        b = n * hz * packed_size(name, signed)
+        b = n * hz * size(name)
         per[name] = per.get(name, 0.0) + b
         up += b
     hb = station_heartbeat * packed_size("HEARTBEAT", signed)
@@ -115,7 +123,7 @@ def radio_budget(
     up += hb
     down = 0.0
     for name, hz in downlink.items():
-        b = n * hz * packed_size(name, signed)
+        b = n * hz * size(name)
         per[name] = per.get(name, 0.0) + b
         down += b
     return RadioBudget(vehicles, up, down, per)

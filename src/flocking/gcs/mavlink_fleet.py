@@ -6,6 +6,8 @@ vehicles (real, or ``flocking sitl``) behind the station's links.
 - ``observe()``: LOCAL_POSITION_NED of each vehicle in the room frame (one conversion,
   :class:`~flocking.gcs.frames.RoomFrame`); ``ok`` is False for a vehicle that is lost (silent
   for ``lost_timeout``), has no position, is disarmed or has left GUIDED (its own failsafe).
+  With WSN navigation (``positions``), the mission sees the station's WSN estimates instead,
+  and the frames keep both (``q``: reported, ``q_est``: estimated).
 - ``command()``: the latest targets; a sender thread streams SET_POSITION_TARGET_LOCAL_NED to
   each ``ok`` vehicle at ``setpoint_hz`` (mission time), with the type_mask of the fields given.
 - ``takeoff``: GUIDED, arm, MAV_CMD_NAV_TAKEOFF, wait for the altitude +- 5 cm; ``hold``: a
@@ -88,6 +90,7 @@ class FlightFrames:
     p: list[FloatArray] = field(default_factory=list)
     att: list[FloatArray] = field(default_factory=list)
     ok: list[NDArray[np.bool_]] = field(default_factory=list)
+    q_est: list[FloatArray] = field(default_factory=list)  # WSN estimates, when used
 
     def arrays(self) -> dict[str, np.ndarray]:
         return {k: np.array(v) for k, v in vars(self).items()}
@@ -121,6 +124,9 @@ class MavlinkFleet:
     on_assign : callable(q0, t0) -> (n, 3) goals, or None
         Called on the first observation after takeoff (the one the mission assigns from) to
         learn each vehicle's slot for the status display.
+    positions : WsnNavigator or None
+        Where the mission's positions come from instead of LOCAL_POSITION_NED:
+        ``positions.estimates()`` -> room positions (n, 3) [m] and ages (n,) [s].
     """
 
     def __init__(
@@ -131,8 +137,11 @@ class MavlinkFleet:
         setpoint_hz: float = 10.0,
         lost_timeout: float = 3.0,
         on_assign: Callable | None = None,
+        positions=None,
     ):
         self.handles = list(handles)
+        self.positions = positions
+        self.takeoff_tolerance = TAKEOFF_TOLERANCE  # [m]
         self.room = room
         self.time_scale = float(time_scale)
         self.setpoint_hz = float(setpoint_hz)
@@ -167,16 +176,22 @@ class MavlinkFleet:
     def observe(self) -> Observation:
         t = self.clock()
         q, p, att, age, ok = self._state(t)
+        seen = q
+        if self.positions is not None:
+            seen, age = self.positions.estimates()
+            ok = ok & np.all(np.isfinite(seen), axis=1)
         with self._lock:
             self.frames.t.append(t)
             self.frames.q.append(q)
             self.frames.p.append(p)
             self.frames.att.append(att)
             self.frames.ok.append(ok)
+            if self.positions is not None:
+                self.frames.q_est.append(seen)
             if self._await_assignment and self.on_assign is not None and ok.all():
                 self._await_assignment = False
-                self.goals = np.asarray(self.on_assign(q, t), dtype=float)
-        return Observation(t, q, p, age, ok)
+                self.goals = np.asarray(self.on_assign(seen, t), dtype=float)
+        return Observation(t, seen, p, age, ok)
 
     def command(self, setpoint: Setpoint) -> None:
         with self._lock:
@@ -214,13 +229,13 @@ class MavlinkFleet:
         start = self.clock()
         while True:
             q, _, _, _, _ = self._state(self.clock())
-            if np.all(np.abs(q[:, 2] - alt) < TAKEOFF_TOLERANCE):
+            if np.all(np.abs(q[:, 2] - alt) < self.takeoff_tolerance):
                 break
             if self.lost:
                 ids = sorted(self.handles[k].sysid for k in self.lost)
                 raise FleetError(f"takeoff: vehicles {ids} lost")
             if self.clock() - start > timeout:
-                far = np.flatnonzero(~(np.abs(q[:, 2] - alt) < TAKEOFF_TOLERANCE))
+                far = np.flatnonzero(~(np.abs(q[:, 2] - alt) < self.takeoff_tolerance))
                 ids = [self.handles[k].sysid for k in far]
                 raise FleetError(f"takeoff: vehicles {ids} not at altitude after {timeout:g} s")
             self.wait_until(self.clock() + 0.05 * self.time_scale)

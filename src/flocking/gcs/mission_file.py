@@ -5,8 +5,10 @@ The formation tables (``[formation]``, ``[guidance]``, ``[assignment]``, ``[loca
 ``[obstacles]``, ``[simulation]`` for the mission's ``duration`` and ``tolerance``) are read by
 :func:`flocking.formation.scenario.formation_from_dict`, so a mission flies exactly what a
 simulated formation run of the same tables flies. ``vehicles.count`` is the number of
-``[[vehicle]]`` entries. Bad input raises :class:`~flocking.scenarios.ScenarioError` (one
-line naming the file, the key and the problem).
+``[[vehicle]]`` entries. With ``localization.enabled`` the station estimates the positions
+from the WSN ranges and feeds them to the vehicles (:mod:`flocking.gcs.wsn_nav`). Bad input
+raises :class:`~flocking.scenarios.ScenarioError` (one line naming the file, the key and the
+problem).
 
 Example::
 
@@ -199,12 +201,6 @@ def mission_from_dict(d: dict[str, Any], source: str, folder: Path | None = None
     vt["count"] = len(vehicles)
     d["vehicles"] = vt
     scenario = formation_from_dict(d, source)
-    if scenario.localization.enabled:
-        raise rd.fail(
-            "localization.enabled",
-            "WSN positions as external navigation are not supported by flocking gcs yet "
-            "(the vehicles' own positions are used); set it to false",
-        )
     return GcsMission(scenario, tuple(vehicles), station, source, folder or Path.cwd())
 
 

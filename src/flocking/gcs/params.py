@@ -30,7 +30,8 @@ DEFAULTS: dict[str, tuple[float, int]] = {
     "PILOT_TKOFF_ALT": (0.0, REAL32),  # [cm]
     "ARMING_CHECK": (1, INT16),
     "EK3_SRC1_POSXY": (3, INT8),  # 3 GPS, 6 external navigation (VISION_POSITION_ESTIMATE)
-    "EK3_SRC1_POSZ": (1, INT8),  # 1 baro
+    "EK3_SRC1_POSZ": (1, INT8),  # 1 baro, 6 external navigation
+    "VISO_TYPE": (0, INT8),  # 0 none: VISION_POSITION_ESTIMATE/ODOMETRY dropped; 1 MAVLink
     "FS_EKF_ACTION": (1, INT8),  # 1 land
     "FRAME_CLASS": (1, INT8),  # quad
 }

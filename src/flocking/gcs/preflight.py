@@ -4,7 +4,9 @@ Refused: a vehicle whose GCS failsafe is off (FS_GCS_ENABLE 0, ArduCopter's defa
 fly on with a dead link), whose SYSID_MYGCS is not this station (its failsafe would never be
 reset by our heartbeats, nor honour them), two vehicles with one system id (on two links, or
 on one shared link: their sequence numbers interleave), a vehicle without a position once the
-EKF origin is sent, and a radio budget above a link's rate.
+EKF origin is sent, and a radio budget above a link's rate. With ``localization.enabled``: a
+vehicle not set up for external navigation (EK3_SRC1_POSXY and EK3_SRC1_POSZ 6, VISO_TYPE 1),
+one whose ranges do not come, or come for another layout, and one without a WSN estimate.
 """
 
 from __future__ import annotations
@@ -14,9 +16,11 @@ from collections import defaultdict
 from dataclasses import dataclass
 
 from flocking.errors import UsageError, warn
+from flocking.gcs import wsn_ranges
 from flocking.gcs.budget import DOWNLINK_DEFAULT, RadioBudget, radio_budget
 from flocking.gcs.mav import mavlink
 from flocking.gcs.vehicle_handle import CommandRefused, CommandTimeout, VehicleHandle
+from flocking.localization import builtin_layout
 
 M = mavlink
 #: sequence numbers going back this often in the listening window: two vehicles, one id
@@ -50,15 +54,19 @@ def budgets(mission, signed: bool) -> list[LinkBudget]:
     down = dict(DOWNLINK_DEFAULT)
     down["LOCAL_POSITION_NED"] = max(st.telemetry_hz, down.get("LOCAL_POSITION_NED", 0.0))
     down["ATTITUDE"] = max(st.telemetry_hz, down.get("ATTITUDE", 0.0))
+    up = {"SET_POSITION_TARGET_LOCAL_NED": st.setpoint_hz}
+    sizes = {}
+    loc = mission.scenario.localization
+    if loc.enabled:  # the fixes up, and the ranges the vehicles relay (wsn_ranges) down
+        up["VISION_POSITION_ESTIMATE"] = loc.rate
+        down["DEBUG_FLOAT_ARRAY"] = loc.rate
+        nodes = len(builtin_layout(loc.layout).nodes)
+        sizes["DEBUG_FLOAT_ARRAY"] = wsn_ranges.message_size(nodes, signed)
     groups: dict[str, int] = defaultdict(int)
     for v in mission.vehicles:
         groups[v.url] += 1
     return [
-        LinkBudget(
-            url,
-            k,
-            radio_budget(k, {"SET_POSITION_TARGET_LOCAL_NED": st.setpoint_hz}, down, signed=signed),
-        )
+        LinkBudget(url, k, radio_budget(k, up, down, signed=signed, sizes=sizes))
         for url, k in groups.items()
     ]
 
@@ -73,6 +81,24 @@ def check_budget(mission, signed: bool) -> list[LinkBudget]:
                 "station.setpoint_hz or telemetry_hz, or give vehicles their own links)"
             )
     return out
+
+
+def check_own_links(mission) -> None:
+    """Localization on: refuse vehicles sharing a link. VISION_POSITION_ESTIMATE has no
+    target system, so on a shared link (one UDP port, one broadcast radio) every vehicle
+    would fuse every vehicle's fixes."""
+    if not mission.scenario.localization.enabled:
+        return
+    groups: dict[str, list[int]] = defaultdict(list)
+    for v in mission.vehicles:
+        groups[v.url].append(v.sysid)
+    for url, ids in groups.items():
+        if len(ids) > 1:
+            raise PreflightError(
+                f"localization.enabled: vehicles {ids} share {url}, and VISION_POSITION_ESTIMATE "
+                "has no target system (each would fly on the others' fixes); give every "
+                "vehicle its own link"
+            )
 
 
 def check_ids(station, handles: dict[int, VehicleHandle], listen: float) -> None:
@@ -143,3 +169,45 @@ def set_rates(h: VehicleHandle, hz: float) -> None:
             h.set_message_interval(mid, hz)
         except (CommandRefused, CommandTimeout) as exc:
             warn(f"vehicle {h.sysid}: message {mid} at {hz:g} Hz not set: {exc}")
+
+
+#: what ArduCopter needs to fly on VISION_POSITION_ESTIMATE: name -> (value, why)
+EXTNAV_PARAMS = {
+    "EK3_SRC1_POSXY": (6, "horizontal position from external navigation"),
+    "EK3_SRC1_POSZ": (6, "height from external navigation, the frame the station flies in"),
+    "VISO_TYPE": (1, "MAVLink visual odometry: without it the fixes are dropped"),
+}
+
+
+def check_external_navigation(h: VehicleHandle, i: int, nav, timeout: float) -> None:
+    """Localization on: vehicle ``h`` (``i`` in the mission's order) flies on the station's
+    WSN estimates. Its parameters, then its ranges at the mission's rate, then an estimate."""
+    for name, (value, why) in EXTNAV_PARAMS.items():
+        got = _param(h, name)
+        if int(got) != value:
+            raise PreflightError(
+                f"vehicle {h.sysid}: {name} is {int(got)}, not {value} ({why}); set it on the "
+                f"vehicle or in station.set_params"
+            )
+    try:
+        nav.source.start(i, nav.rate)
+    except CommandRefused:
+        raise PreflightError(
+            f"vehicle {h.sysid} sends no WSN ranges (DEBUG_FLOAT_ARRAY refused; a simulated "
+            "vehicle needs flocking sitl --wsn LAYOUT)"
+        ) from None
+    except CommandTimeout:
+        raise PreflightError(f"vehicle {h.sysid}: no answer for the WSN range rate") from None
+    end = time.monotonic() + timeout
+    while not nav.has_estimate(i):
+        if i in nav.wrong_count:
+            raise PreflightError(
+                f"vehicle {h.sysid}: ranges to {nav.wrong_count[i]} WSN nodes, the mission's "
+                f"layout {nav.layout.name} has {len(nav.layout.nodes)}"
+            )
+        if time.monotonic() > end:
+            raise PreflightError(
+                f"vehicle {h.sysid}: no WSN position estimate (no usable ranges) after "
+                f"{timeout:g} s"
+            )
+        time.sleep(0.01)

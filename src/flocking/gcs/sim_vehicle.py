@@ -21,9 +21,10 @@ from flocking.gcs import signing
 from flocking.gcs.autopilot import CopterAutopilot
 from flocking.gcs.endpoint import MavEndpoint
 from flocking.gcs.frames import RoomFrame
-from flocking.gcs.mav import COPTER_MODE_NAMES
+from flocking.gcs.mav import COPTER_MODE_NAMES, mavlink
 from flocking.gcs.params import ParamStore
 from flocking.gcs.plant import Plant, PointMassPlant, Setpoint
+from flocking.gcs.wsn_ranges import WsnConfig
 
 log = logging.getLogger(__name__)
 
@@ -136,6 +137,8 @@ class FleetSnapshot:
     v : (n, 3) ndarray, room [m/s]
     armed, airborne : (n,) bool ndarray
     mode : tuple of str
+    p_nav : (n, 3) ndarray, room [m]
+        Where each autopilot believes it is (its EKF: the truth, or the external fixes).
     """
 
     t: float
@@ -144,6 +147,7 @@ class FleetSnapshot:
     armed: np.ndarray
     airborne: np.ndarray
     mode: tuple
+    p_nav: np.ndarray | None = None
 
 
 class SimFleet:
@@ -173,6 +177,9 @@ class SimFleet:
         Parameter overrides applied to every vehicle (e.g. ``{"FS_GCS_ENABLE": 5}``).
     key : SecretKey or None
         A signing key already stored on the vehicles.
+    wsn : WsnConfig or None
+        A room WSN: every vehicle sends the ranges its reference nodes measure
+        (:mod:`flocking.gcs.wsn_ranges`).
     """
 
     def __init__(
@@ -188,6 +195,7 @@ class SimFleet:
         origin=None,
         params: dict | None = None,
         key: signing.SecretKey | None = None,
+        wsn: WsnConfig | None = None,
     ):
         urls = [urls] * count if isinstance(urls, str) else list(urls)
         if len(urls) != count:
@@ -215,6 +223,10 @@ class SimFleet:
             )
             for i, s in enumerate(sysids)
         ]
+        if wsn is not None:
+            for ap in self.autopilots:
+                ap.wsn = wsn.tag(self.room, ap.sysid)
+                ap.rates_hz[mavlink.MAVLINK_MSG_ID_DEBUG_FLOAT_ARRAY] = wsn.rate
         self.vehicles = [
             SimVehicle(self, ap, u, key) for ap, u in zip(self.autopilots, urls, strict=True)
         ]
@@ -307,4 +319,5 @@ class SimFleet:
                 armed=np.array([ap.armed for ap in self.autopilots]),
                 airborne=np.array([ap.airborne for ap in self.autopilots]),
                 mode=tuple(COPTER_MODE_NAMES.get(ap.mode, str(ap.mode)) for ap in self.autopilots),
+                p_nav=self.room.pos_to_room(np.array([ap.p for ap in self.autopilots])),
             )

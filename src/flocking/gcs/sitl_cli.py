@@ -43,6 +43,34 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
         "--spacing", type=float, default=1.5, help="[m] between vehicles on the ground grid"
     )
     p.add_argument(
+        "--grid-at",
+        default="0,0",
+        metavar="X,Y",
+        help="[m] room position of the first vehicle of the ground grid (default 0,0)",
+    )
+    p.add_argument(
+        "--wsn",
+        metavar="LAYOUT",
+        help="a room WSN (a built-in 3D layout: paper-room, box; or a layout .toml): every "
+        "vehicle sends the ranges its reference nodes measure, as DEBUG_FLOAT_ARRAY "
+        '"WSN" (id 350), for a station that estimates positions (localization.enabled)',
+    )
+    p.add_argument(
+        "--wsn-sigma",
+        type=float,
+        default=None,
+        metavar="M",
+        help="[m] range noise of every node (default: the layout's, 0.1 for the built-ins)",
+    )
+    p.add_argument(
+        "--wsn-rate",
+        type=float,
+        default=10.0,
+        metavar="HZ",
+        help="broadcasts per simulated second until the station sets its own rate (default 10)",
+    )
+    p.add_argument("--wsn-seed", type=int, default=0, help="seed of the ranging noise (default 0)")
+    p.add_argument(
         "--origin",
         metavar="LAT,LON,ALT",
         help="a configured EKF origin (as with GPS). Default: none, as indoors: the station "
@@ -126,6 +154,32 @@ def status_lines(fleet) -> list[str]:
     return lines
 
 
+def wsn_config(spec: str, sigma: float | None, rate: float, seed: int):
+    """The ``--wsn`` options as a :class:`~flocking.gcs.wsn_ranges.WsnConfig` (ValueError on
+    bad values: LayoutError is one)."""
+    from flocking.gcs.wsn_ranges import WsnConfig
+    from flocking.localization.io import resolve_layout
+
+    layout = resolve_layout(spec)
+    if layout.dim != 3:
+        raise ValueError(f"layout {layout.name} is {layout.dim}D; the vehicles fly in 3D")
+    if sigma is not None:
+        layout = layout.with_sigma(sigma)
+    if not (math.isfinite(rate) and rate > 0):
+        raise ValueError(f"--wsn-rate must be > 0, got {rate:g}")
+    return WsnConfig(layout, rate, seed=seed)
+
+
+def _wsn_words(wsn) -> str:
+    if wsn is None:
+        return "no WSN, "
+    sig = sorted({n.sigma for n in wsn.layout.nodes})
+    return (
+        f"WSN {wsn.layout.name} ({len(wsn.layout.nodes)} nodes, sigma "
+        f"{'/'.join(f'{x:g}' for x in sig)} m, {wsn.rate:g} Hz), "
+    )
+
+
 def run(args) -> int:
     try:
         from flocking.gcs.frames import RoomFrame
@@ -145,6 +199,18 @@ def run(args) -> int:
             print("flocking sitl: --origin wants LAT,LON,ALT", file=sys.stderr)
             return 2
         origin = (lat, lon, alt)
+    try:
+        gx, gy = (float(v) for v in args.grid_at.split(","))
+    except ValueError:
+        print("flocking sitl: --grid-at wants X,Y", file=sys.stderr)
+        return 2
+    wsn = None
+    if args.wsn:
+        try:
+            wsn = wsn_config(args.wsn, args.wsn_sigma, args.wsn_rate, args.wsn_seed)
+        except ValueError as exc:
+            print(f"flocking sitl: --wsn: {exc}", file=sys.stderr)
+            return 2
     urls = port_each(args.connect, args.count) if args.port_each else args.connect
     key = SecretKey.from_file(args.signing_key_file) if args.signing_key_file else None
     plant, plant_name = make_plant(args.plant)
@@ -153,13 +219,14 @@ def run(args) -> int:
             urls,
             count=args.count,
             sysids=range(args.sysid, args.sysid + args.count),
-            positions=grid_positions(args.count, args.spacing),
+            positions=grid_positions(args.count, args.spacing) + [gx, gy, 0.0],
             plant=plant,
             time_scale=args.time_scale,
             room=RoomFrame(yaw=math.radians(args.room_yaw)),
             origin=origin,
             params=_params(args.param),
             key=key,
+            wsn=wsn,
         )
     except (ValueError, KeyError, OSError) as exc:
         print(f"flocking sitl: {exc}", file=sys.stderr)
@@ -169,6 +236,7 @@ def run(args) -> int:
         f"flocking sitl: {args.count} simulated ArduCopter(s), sysid {args.sysid}.."
         f"{args.sysid + args.count - 1}, {plant_name}, time x{args.time_scale:g}, "
         f"signing {'on' if key else 'off (SETUP_SIGNING accepted while disarmed)'}, "
+        f"{_wsn_words(wsn)}"
         f"connecting to {where}",
         flush=True,
     )

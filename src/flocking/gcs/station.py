@@ -28,10 +28,13 @@ from flocking.gcs.frames import RoomFrame
 from flocking.gcs.link import Link, Station
 from flocking.gcs.mavlink_fleet import MavlinkFleet
 from flocking.gcs.mission_file import GcsMission
+from flocking.gcs.range_source import MavlinkRangeSource
 from flocking.gcs.signing import SecretKey
 from flocking.gcs.status import StatusPrinter
 from flocking.gcs.tlog import TlogWriter
+from flocking.gcs.wsn_nav import WsnNavigator
 from flocking.io import begin_folder, write_marker
+from flocking.localization import builtin_layout
 from flocking.quad.params import preset
 from flocking.trajectory import Trajectory
 
@@ -117,14 +120,28 @@ def _signing(mission: GcsMission, station: Station, handles, key: SecretKey | No
             )
 
 
-def connect_and_check(mission: GcsMission, station: Station, key: SecretKey | None):
-    """Discovery and every preflight check; the handles in the mission's vehicle order."""
+def wsn_navigator(mission: GcsMission) -> WsnNavigator | None:
+    """The WSN navigation of a mission with ``localization.enabled`` (None without)."""
+    loc = mission.scenario.localization
+    if not loc.enabled:
+        return None
+    layout = builtin_layout(loc.layout).with_sigma(loc.sigma)
+    room = RoomFrame(yaw=math.radians(mission.station.room_yaw_deg))
+    return WsnNavigator(layout, loc.estimator, loc.rate, room, mission.station.time_scale)
+
+
+def connect_and_check(
+    mission: GcsMission, station: Station, key: SecretKey | None, nav: WsnNavigator | None = None
+):
+    """Discovery and every preflight check; the handles in the mission's vehicle order. With
+    ``nav``, the WSN estimates start flowing to the vehicles before their position is checked."""
     st = mission.station
     sysids = [v.sysid for v in mission.vehicles]
     dup = preflight.mission_duplicates(sysids)
     if dup:
         raise preflight.PreflightError(f"duplicate system ids {dup} in the mission's [[vehicle]]")
     budgets = preflight.check_budget(mission, signed=key is not None)
+    preflight.check_own_links(mission)
     try:
         found = station.wait_for(sysids, st.discover_timeout)
     except TimeoutError as exc:
@@ -134,9 +151,14 @@ def connect_and_check(mission: GcsMission, station: Station, key: SecretKey | No
     preflight.check_ids(station, found, ID_LISTEN)
     _signing(mission, station, found, key)
     position_wait = 3.0 / st.time_scale + 2.0
+    if nav is not None:
+        ordered = [found[s] for s in sysids]
+        nav.attach(ordered, MavlinkRangeSource(ordered))
 
     def check(h):
         preflight.check_vehicle(h, mission)
+        if nav is not None:
+            preflight.check_external_navigation(h, sysids.index(h.sysid), nav, position_wait)
         preflight.set_origin_and_check_position(h, mission, position_wait)
         preflight.set_rates(h, st.telemetry_hz)
 
@@ -170,8 +192,9 @@ def fly_mission(mission: GcsMission, out: Path, status_stream=None) -> StationRu
     tlog = TlogWriter(out / TLOG)
     station = Station(open_links(mission, tlog, key)).start()
     fleet = printer = None
+    nav = wsn_navigator(mission)
     try:
-        handles, budgets = connect_and_check(mission, station, key)
+        handles, budgets = connect_and_check(mission, station, key, nav)
         plan = station_plan(mission)
         warm_up(plan)
         room = RoomFrame(yaw=math.radians(st.room_yaw_deg))
@@ -180,8 +203,10 @@ def fly_mission(mission: GcsMission, out: Path, status_stream=None) -> StationRu
             return make_guidance(plan, q0, t0)[1].goals(plan.slots)
 
         fleet = MavlinkFleet(
-            handles, room, st.time_scale, st.setpoint_hz, st.lost_timeout, goals_of
+            handles, room, st.time_scale, st.setpoint_hz, st.lost_timeout, goals_of, nav
         )
+        if nav is not None:  # the reported height jitters with the fixes: allow 3 sd more
+            fleet.takeoff_tolerance += 3.0 * max(nav.height_sd(i) for i in range(nav.n))
         printer = StatusPrinter(fleet, st.status_every, status_stream).start()
         t_takeoff = fleet.clock()
         try:
@@ -198,6 +223,8 @@ def fly_mission(mission: GcsMission, out: Path, status_stream=None) -> StationRu
         t_down = fleet.clock()
         result = _result(mission, plan, log, fleet)
         station_metrics = _station_metrics(fleet, log, budgets, t_takeoff, t_end_mission, t_down)
+        if nav is not None:
+            station_metrics["wsn"] = _wsn_metrics(fleet, nav, log)
         result.metrics["station"] = station_metrics
         from flocking.formation.io import save_formation_run
 
@@ -208,6 +235,8 @@ def fly_mission(mission: GcsMission, out: Path, status_stream=None) -> StationRu
             printer.stop()
         if fleet is not None:
             fleet.stop()
+        if nav is not None:
+            nav.stop()
         station.stop()
         tlog.close()
     run.tlog_messages = tlog.count
@@ -256,10 +285,21 @@ def _result(mission: GcsMission, plan: MissionPlan, log: MissionLog, fleet: Mavl
         "assignment_value": float(log.assignment.value),
         "assignment_total_distance": float(log.assignment.total),
         "time_reached_observed": None if log.t_reached is None else log.t_reached - log.t_start,
-        "localization": False,
+        "localization": s.localization.enabled,
         "source": "flight (reported by the vehicles over MAVLink)",
         **metrics,
     }
+    channels = {}
+    if s.localization.enabled:
+        metrics["source"] = (
+            "flight (reported by the vehicles over MAVLink: their EKF, which flies on the "
+            "station's WSN estimates, not the truth)"
+        )
+        q_est = rec["q_est"][keep]
+        channels["q_est"] = q_est
+        metrics["formation_rms_final_estimated"] = float(
+            np.sqrt(np.mean(np.sum((q_est[-1] - log.goals) ** 2, axis=1)))
+        )
     step = np.linalg.norm(np.diff(q, axis=0), axis=2)
     path = np.concatenate([np.zeros((1, q.shape[1])), np.cumsum(step, axis=0)])
     traj = Trajectory(
@@ -267,9 +307,21 @@ def _result(mission: GcsMission, plan: MissionPlan, log: MissionLog, fleet: Mavl
         stop_reason="duration", dt=float(np.median(np.diff(t))) if len(t) > 1 else 0.0,
         min_clearance_steps=np.full(q.shape[1], np.inf), inside_steps=np.zeros(q.shape[1], int),
         channels={"goal_q": np.broadcast_to(log.goals, q.shape).copy(), "att": att,
-                  "ok": rec["ok"][keep]},
+                  "ok": rec["ok"][keep], **channels},
     )  # fmt: skip
     return FormationResult(s, plan, log, traj, metrics)
+
+
+def _wsn_metrics(fleet: MavlinkFleet, nav: WsnNavigator, log: MissionLog) -> dict[str, Any]:
+    """Estimates sent (VISION_POSITION_ESTIMATE) per vehicle and their rate in the mission."""
+    rates = nav.rate_achieved(fleet.wall_of(log.t_start), fleet.wall_of(log.t[-1]))
+    return {
+        "layout": nav.layout.name,
+        "estimator": nav.method,
+        "rate": nav.rate,
+        "estimates_sent": [len(s) for s in nav.sent_at],
+        "estimate_hz_achieved": rates,
+    }
 
 
 def _station_metrics(fleet, log, budgets, t_takeoff, t_end, t_down) -> dict[str, Any]:
