@@ -35,9 +35,7 @@ def extnav_streamer(st, fleet, bias_ned=(0.0, 0.0, 0.0)):
 def indoor(fleets, station_factory):
     port = free_udp_port()
     st = station_factory(f"udpin:127.0.0.1:{port}")
-    fleet = fleets(
-        f"udpout:127.0.0.1:{port}", plant=PointMassPlant(), count=1, params=EXTNAV
-    )
+    fleet = fleets(f"udpout:127.0.0.1:{port}", plant=PointMassPlant(), count=1, params=EXTNAV)
     st.wait_vehicles([1])
     st.set_origin(1)
     return st, fleet

@@ -95,3 +95,45 @@ def test_sitl_reports_an_unknown_parameter(capsys):
     args = parse(["--param", "NO_SUCH_PARAM=1", "--duration", "0", "--plant", "point"])
     assert args.func(args) == 2
     assert "NO_SUCH_PARAM" in capsys.readouterr().err
+
+
+def test_sitl_wsn_sends_every_vehicles_ranges(capsys):
+    """--wsn box: each vehicle relays its 8 nodes' ranges (DEBUG_FLOAT_ARRAY "WSN") at
+    --wsn-rate; --grid-at puts the first vehicle there, so the ranges are its distances."""
+    import numpy as np
+
+    from flocking.gcs.wsn_ranges import ranges_of
+    from flocking.localization import builtin_layout
+
+    port = free_udp_port()
+    st = PlainStation([f"udpin:127.0.0.1:{port}"], scale=5.0)
+    argv = ["--count", "2", "--connect", f"udpout:127.0.0.1:{port}", "--time-scale", "5",
+            "--duration", "1.5", "--plant", "point", "--status-every", "0", "--wsn", "box",
+            "--wsn-sigma", "0.001", "--wsn-rate", "20", "--grid-at", "3,2"]  # fmt: skip
+    try:
+        t, result = run_in_thread(parse(argv))
+        st.pump(10, lambda: not t.is_alive(), "the end of flocking sitl")
+        assert not t.is_alive() and result["rc"] == 0
+    finally:
+        st.close()
+    r = ranges_of(st.latest[(1, "DEBUG_FLOAT_ARRAY")])
+    want = np.linalg.norm(builtin_layout("box").anchors - [3.0, 2.0, 0.0], axis=1)
+    np.testing.assert_allclose(r, want, atol=0.01)
+    stamps = [m.time_usec for m in st.history if m.get_type() == "DEBUG_FLOAT_ARRAY"]
+    per_vehicle = len(stamps) / 2 / (max(stamps) - min(stamps)) * 1e6
+    assert 18.0 < per_vehicle < 22.0  # [Hz] simulated
+    assert "WSN box (8 nodes, sigma 0.001 m, 20 Hz)" in capsys.readouterr().out
+
+
+@pytest.mark.parametrize(
+    ("flag", "value", "words"),
+    [("--wsn", "floor-2d", "2D"), ("--wsn", "no-such", "unknown layout"),
+     ("--wsn-rate", "0", "--wsn-rate"), ("--grid-at", "1", "--grid-at")],
+)  # fmt: skip
+def test_sitl_refuses_bad_wsn_options(capsys, flag, value, words):
+    argv = ["--duration", "0", "--plant", "point", flag, value]
+    if flag != "--wsn":
+        argv += ["--wsn", "box"]
+    args = parse(argv)
+    assert args.func(args) == 2
+    assert words in capsys.readouterr().err

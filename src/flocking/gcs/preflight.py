@@ -15,12 +15,14 @@ import time
 from collections import defaultdict
 from dataclasses import dataclass
 
+import numpy as np
+
 from flocking.errors import UsageError, warn
 from flocking.gcs import wsn_ranges
 from flocking.gcs.budget import DOWNLINK_DEFAULT, RadioBudget, radio_budget
 from flocking.gcs.mav import mavlink
 from flocking.gcs.vehicle_handle import CommandRefused, CommandTimeout, VehicleHandle
-from flocking.localization import builtin_layout
+from flocking.localization import builtin_layout, crlb_rmse
 
 M = mavlink
 #: sequence numbers going back this often in the listening window: two vehicles, one id
@@ -211,3 +213,19 @@ def check_external_navigation(h: VehicleHandle, i: int, nav, timeout: float) -> 
                 f"{timeout:g} s"
             )
         time.sleep(0.01)
+
+
+def warn_tolerance(mission, slots, layout) -> None:
+    """Localization on: warn when ``simulation.tolerance`` is below twice the estimates'
+    predicted RMSE at the slots (the Cramer-Rao bound): the mission sees the formation
+    through the estimates, and might never see it held."""
+    if not mission.scenario.localization.enabled:
+        return
+    predicted = float(np.sqrt(np.mean(crlb_rmse(layout.anchors, slots, layout.sigmas) ** 2)))
+    tol = mission.scenario.simulation.tolerance
+    if tol < 2.0 * predicted:
+        warn(
+            f"{mission.source}: simulation.tolerance {tol:g} m is below twice the WSN "
+            f"estimates' predicted RMSE at the slots ({predicted:.3f} m): the mission may "
+            "never see the formation held"
+        )

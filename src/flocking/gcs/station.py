@@ -196,6 +196,8 @@ def fly_mission(mission: GcsMission, out: Path, status_stream=None) -> StationRu
     try:
         handles, budgets = connect_and_check(mission, station, key, nav)
         plan = station_plan(mission)
+        if nav is not None:
+            preflight.warn_tolerance(mission, plan.slots, nav.layout)
         warm_up(plan)
         room = RoomFrame(yaw=math.radians(st.room_yaw_deg))
 

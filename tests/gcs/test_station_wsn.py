@@ -1,0 +1,205 @@
+"""The ground station with WSN localization on: six simulated vehicles relay the ranges the
+room's nodes measure (flocking sitl --wsn), the station estimates their positions, flies the
+mission on the estimates and feeds them back as VISION_POSITION_ESTIMATE; the vehicles'
+EKFs fly on them. The truth is read in-process from the simulated fleet."""
+
+from __future__ import annotations
+
+import json
+import threading
+import time
+
+import numpy as np
+import pytest
+from mavtest import free_udp_port, mavutil
+from stationtest import mission_dict
+
+from flocking.gcs.mission_file import mission_from_dict
+from flocking.gcs.plant import PointMassPlant
+from flocking.gcs.preflight import PreflightError
+from flocking.gcs.sim_vehicle import grid_positions
+from flocking.gcs.station import fly_mission
+from flocking.gcs.wsn_ranges import WsnConfig
+from flocking.localization import builtin_layout, crlb_rmse
+
+N = 6
+SCALE = 4.0
+EXTNAV = {"EK3_SRC1_POSXY": 6, "EK3_SRC1_POSZ": 6, "VISO_TYPE": 1}
+LOCALIZATION = {"enabled": True, "layout": "paper-room", "estimator": "nls", "sigma": 0.1}
+
+
+def wsn_mission(urls, localization=None, **station):
+    d = mission_dict(urls, scale=SCALE, **station)
+    d["localization"] = {**LOCALIZATION, "rate": 10.0, **(localization or {})}
+    d["formation"]["centre"] = [5.0, 4.0, 0.0]  # the middle of the 10 m x 8 m room
+    # the mission sees estimates (RMSE about 0.075 m at the slots): held within 0.2 m
+    d["simulation"]["tolerance"] = 0.2
+    return mission_from_dict(d, "wsn test mission")
+
+
+def wsn_fleet(fleets, n=N, layout="paper-room", shared=False, wsn=True, **kw):
+    """Simulated vehicles standing inside the room, one port each (or one shared)."""
+    kw.setdefault("plant", PointMassPlant())
+    kw.setdefault("time_scale", SCALE)
+    kw.setdefault("positions", grid_positions(n) + [2.0, 2.0, 0.0])
+    if wsn:
+        kw["wsn"] = WsnConfig(builtin_layout(layout).with_sigma(0.1), seed=1)
+    if shared:
+        port = free_udp_port()
+        return fleets(f"udpout:127.0.0.1:{port}", count=n, **kw), [f"udpin:127.0.0.1:{port}"] * n
+    ports = [free_udp_port() for _ in range(n)]
+    fleet = fleets([f"udpout:127.0.0.1:{p}" for p in ports], count=n, **kw)
+    return fleet, [f"udpin:127.0.0.1:{p}" for p in ports]
+
+
+class TruthRecorder:
+    """Samples the simulated fleet (truth, each EKF's position, modes) in a thread."""
+
+    def __init__(self, fleet):
+        self.fleet, self.samples = fleet, []
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._run, name="truth recorder", daemon=True)
+        self._thread.start()
+
+    def _run(self):
+        while not self._stop.is_set():
+            self.samples.append(self.fleet.snapshot())
+            time.sleep(0.01)
+
+    def stop(self):
+        self._stop.set()
+        self._thread.join(2.0)
+
+
+def record_fixes(fleet) -> list[list[float]]:
+    """Simulated times at which each vehicle received a VISION_POSITION_ESTIMATE."""
+    times: list[list[float]] = []
+    for ap in fleet.autopilots:
+        got: list[float] = []
+        times.append(got)
+        orig = ap._on_vision_position_estimate
+
+        def wrapped(msg, now, orig=orig, got=got):
+            got.append(now)
+            return orig(msg, now)
+
+        ap._on_vision_position_estimate = wrapped
+    return times
+
+
+def test_six_vehicles_fly_the_formation_on_wsn_estimates(fleets, tmp_path):
+    fleet, urls = wsn_fleet(fleets)  # ArduCopter defaults: the station sets the extnav params
+    fixes = record_fixes(fleet)
+    mission = wsn_mission(urls, hold=2.0, set_params={"FS_GCS_ENABLE": 5, **EXTNAV})
+    truth = TruthRecorder(fleet)
+    try:
+        run = fly_mission(mission, tmp_path / "flight")
+    finally:
+        truth.stop()
+    result, mf = run.result, run.fleet
+    goals = result.log.goals
+    assert result.log.t_reached is not None and not result.log.lost
+    # landed and disarmed
+    snap = fleet.snapshot()
+    assert not snap.armed.any() and (snap.p[:, 2] < 0.05).all()
+    # the held formation, in truth: the last frames before LAND (hold 2 s)
+    s = truth.samples
+    t_land = next(x.t for x in s if "LAND" in x.mode)
+    held = [x for x in s if t_land - 1.5 <= x.t < t_land and x.mode == ("GUIDED",) * N]
+    assert len(held) > 10
+    p = np.array([x.p for x in held])  # (T, n, 3) true
+    nav = np.array([x.p_nav for x in held])  # the vehicles' EKF positions
+    rmse = crlb_rmse(mission_layout().anchors, goals, 0.1)  # the NLS estimator's RMSE per slot
+    err = np.linalg.norm(p - goals, axis=2)
+    assert (err[-1] < 4.0 * rmse + 0.05).all(), (err[-1], rmse)  # each vehicle, at the end
+    assert np.sqrt(np.mean(err**2)) < 2.0 * np.sqrt(np.mean(rmse**2)) + 0.05
+    # the vehicles fly on the estimates, not on the truth: their EKF is off by about the RMSE
+    ekf = np.sqrt(np.mean(np.sum((nav - p) ** 2, axis=2)))
+    assert 0.5 * rmse.mean() < ekf < 2.5 * rmse.mean(), (ekf, rmse)
+    # VISION_POSITION_ESTIMATE at the localization rate (10 Hz +- 10%, vehicle time), in flight
+    for got in fixes:
+        t = np.asarray(got)
+        t = t[(t > s[0].t) & (t < t_land)]
+        rate = (len(t) - 1) / (t[-1] - t[0])
+        assert 9.0 <= rate <= 11.0, rate
+    # station side, mission time (wall x time_scale): lower when the simulation falls behind
+    wsn = run.station["wsn"]
+    assert wsn["estimator"] == "nls" and all(r > 5.0 for r in wsn["estimate_hz_achieved"])
+    for sent, got in zip(wsn["estimates_sent"], fixes, strict=True):  # all arrived (but
+        assert sent - 2 <= len(got) <= sent  # the last ones, maybe still on their way)
+    # the run folder tells the truth about localization and keeps the estimates
+    out = tmp_path / "flight"
+    metrics = json.loads((out / "metrics.json").read_text())
+    assert metrics["localization"] is True and "WSN" in metrics["source"]
+    traj = np.load(out / "trajectory.npz")
+    q_est = traj["channel.q_est"]
+    assert q_est.shape == traj["q"].shape and np.isfinite(q_est).all()
+    gap = np.sqrt(np.mean(np.sum((q_est - traj["q"]) ** 2, axis=2)))
+    assert gap < 0.3  # the reported positions are the fed estimates (one fix behind at most)
+    kinds = {m.get_type() for m in _tlog(run.tlog)}
+    assert {"VISION_POSITION_ESTIMATE", "DEBUG_FLOAT_ARRAY"} <= kinds
+    assert mf.takeoff_tolerance > 0.05
+
+
+def mission_layout():
+    return builtin_layout("paper-room")
+
+
+def _tlog(path):
+    back = mavutil.mavlink_connection(str(path))
+    out = []
+    while (m := back.recv_match()) is not None:
+        out.append(m)
+    back.close()
+    return out
+
+
+# --- refusals: one line, nothing armed ---------------------------------------------------
+def _refused(fleets, tmp_path, match, n=3, station=None, localization=None, **fleet_kw):
+    fleet, urls = wsn_fleet(fleets, n=n, **fleet_kw)
+    mission = wsn_mission(urls, localization, **(station or {}))
+    with pytest.raises(PreflightError, match=match) as err:
+        fly_mission(mission, tmp_path / "refused")
+    assert "\n" not in str(err.value)
+    assert not fleet.snapshot().armed.any()
+    return fleet
+
+
+def test_refuses_a_vehicle_not_on_external_navigation(fleets, tmp_path):
+    """EK3_SRC1_POSXY 3 (GPS, ArduCopter's default): it would not fly on the estimates."""
+    fleet = _refused(fleets, tmp_path, "EK3_SRC1_POSXY is 3, not 6")
+    assert not any(ap.extnav_t for ap in fleet.autopilots)
+
+
+@pytest.mark.parametrize(
+    ("name", "value"), [("EK3_SRC1_POSZ", 1), ("VISO_TYPE", 0)], ids=["baro height", "no viso"]
+)
+def test_refuses_other_extnav_parameters(fleets, tmp_path, name, value):
+    params = {**EXTNAV, name: value}
+    _refused(fleets, tmp_path, f"{name} is {value}, not", params=params)
+
+
+def test_refuses_vehicles_sharing_a_link(fleets, tmp_path):
+    _refused(fleets, tmp_path, "share udpin:.*no target system", shared=True, params=EXTNAV)
+
+
+def test_refuses_vehicles_without_ranges(fleets, tmp_path):
+    _refused(fleets, tmp_path, "sends no WSN ranges", wsn=False, params=EXTNAV)
+
+
+def test_refuses_ranges_for_another_layout(fleets, tmp_path):
+    _refused(fleets, tmp_path, "ranges to 8 WSN nodes.*paper-room has 23", layout="box",
+             params=EXTNAV)  # fmt: skip
+
+
+def test_a_mission_with_localization_is_accepted_and_budgeted():
+    from flocking.gcs.preflight import budgets
+    from flocking.gcs.wsn_ranges import message_size
+
+    urls = [f"udpin:127.0.0.1:{14550 + i}" for i in range(N)]
+    plain = budgets(wsn_mission(urls, {"enabled": False}), signed=False)[0].budget
+    wsn = budgets(wsn_mission(urls), signed=False)[0].budget
+    assert "VISION_POSITION_ESTIMATE" not in plain.per_message
+    assert wsn.per_message["VISION_POSITION_ESTIMATE"] == 10.0 * 129  # covariance included
+    assert wsn.per_message["DEBUG_FLOAT_ARRAY"] == 10.0 * message_size(23) == 1240.0
+    assert wsn.total == pytest.approx(plain.total + 1290.0 + 1240.0)
