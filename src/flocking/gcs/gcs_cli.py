@@ -65,6 +65,9 @@ def run(args) -> int:
     shown = {k: m.get(k) for k in SHOWN}
     shown["setpoint_hz_achieved"] = run_.station["setpoint_hz_achieved"]
     shown["lost"] = run_.station["lost"]
+    if "wsn" in run_.station:
+        shown["formation_rms_final_estimated"] = m.get("formation_rms_final_estimated")
+        shown["estimate_hz_achieved"] = run_.station["wsn"]["estimate_hz_achieved"]
     print(json.dumps(shown, indent=1))
     print(f"wrote {args.out}", file=sys.stderr)
     return 1 if run_.station["lost"] else 0
