@@ -23,7 +23,7 @@ from flocking.gcs.wsn_ranges import WsnConfig
 from flocking.localization import builtin_layout, crlb_rmse
 
 N = 6
-SCALE = 4.0
+SCALE = 5.0
 EXTNAV = {"EK3_SRC1_POSXY": 6, "EK3_SRC1_POSZ": 6, "VISO_TYPE": 1}
 LOCALIZATION = {"enabled": True, "layout": "paper-room", "estimator": "nls", "sigma": 0.1}
 
@@ -125,8 +125,8 @@ def test_six_vehicles_fly_the_formation_on_wsn_estimates(fleets, tmp_path):
     # station side, mission time (wall x time_scale): lower when the simulation falls behind
     wsn = run.station["wsn"]
     assert wsn["estimator"] == "nls" and all(r > 5.0 for r in wsn["estimate_hz_achieved"])
-    for sent, got in zip(wsn["estimates_sent"], fixes, strict=True):  # all arrived (but
-        assert sent - 2 <= len(got) <= sent  # the last ones, maybe still on their way)
+    for sent, got in zip(wsn["estimates_sent"], fixes, strict=True):  # (counted after the
+        assert len(got) >= sent - 2  # landing) all arrived, but maybe the last on their way
     # the run folder tells the truth about localization and keeps the estimates
     out = tmp_path / "flight"
     metrics = json.loads((out / "metrics.json").read_text())

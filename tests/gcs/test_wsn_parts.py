@@ -136,3 +136,63 @@ def test_the_station_estimates_as_the_simulator_does():
     dead = np.full((2, 23), np.nan)
     np.testing.assert_array_equal(estimate_positions("nls", layout, dead, got), got)
     assert np.isnan(estimate_positions("lls", layout, dead)).all()
+
+
+class _FakeHandle:
+    def __init__(self):
+        self.latest, self.sent = {}, []
+
+    def send(self, msg):
+        self.sent.append(msg)
+
+
+class _PushedSource:
+    """A RangeSource the test feeds one broadcast at a time."""
+
+    def __init__(self):
+        self.frame = None
+
+    def start(self, i, rate):
+        pass
+
+    def latest(self, i):
+        return self.frame
+
+
+@pytest.mark.parametrize(
+    ("source_hz", "used_ms"),
+    [
+        (10.0, list(range(0, 1200, 100))),
+        (20.0, list(range(0, 600, 100))),
+        (40.0, [0, 75, 175, 275]),
+    ],
+)
+def test_the_navigator_estimates_at_most_at_its_rate(source_hz, used_ms):
+    """Broadcasts stamped at ``source_hz`` (the source's clock): at 10 Hz every one becomes a
+    VISION_POSITION_ESTIMATE in NED, a faster source is thinned to 10 Hz."""
+    import time
+
+    from flocking.gcs.range_source import RangeFrame
+    from flocking.gcs.wsn_nav import WsnNavigator
+
+    layout = builtin_layout("paper-room")
+    room = RoomFrame(yaw=math.radians(20.0))
+    q = np.array([5.0, 4.0, 1.5])
+    ranges = np.linalg.norm(layout.anchors - q, axis=1)
+    h, src = _FakeHandle(), _PushedSource()
+    nav = WsnNavigator(layout, "lls", 10.0, room, time_scale=50.0).attach([h], src)
+    try:
+        for k in range(12):
+            stamp = int(k * 1e6 / source_hz)
+            src.frame = RangeFrame(stamp, time.monotonic(), ranges)
+            end = time.monotonic() + 5.0
+            while nav.stamps[0] != stamp:
+                assert time.monotonic() < end
+                time.sleep(0.001)
+            time.sleep(0.005)  # its estimate, if any, is sent
+    finally:
+        nav.stop()
+    assert [m.usec // 1000 for m in h.sent] == used_ms  # one period apart, a quarter early ok
+    fix = h.sent[0]
+    np.testing.assert_allclose([fix.x, fix.y, fix.z], room.pos_to_ned(q), atol=1e-6)
+    np.testing.assert_allclose(nav.estimates()[0][0], q, atol=1e-6)

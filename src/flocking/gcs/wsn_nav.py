@@ -1,9 +1,10 @@
 """WSN positions as the vehicles' external navigation: the ground station's side.
 
 A thread takes each vehicle's newest ranges from a :class:`~flocking.gcs.range_source.
-RangeSource`, at most ``rate`` times per mission second, estimates its position with the
-mission's estimator (:func:`flocking.formation.localizer.estimate_positions`, the simulator's
-code), keeps the estimate for the mission's observations, and sends it to the vehicle as
+RangeSource`, at most ``rate`` broadcasts per second of the source's clock (its stamps: a
+source at the rate has every broadcast used, a faster one is thinned), estimates its position
+with the mission's estimator (:func:`flocking.formation.localizer.estimate_positions`, the
+simulator's code), keeps the estimate for the mission's observations, and sends it to the vehicle as
 VISION_POSITION_ESTIMATE (room -> local NED through :class:`~flocking.gcs.frames.RoomFrame`),
 so that a vehicle with EK3_SRC1_POSXY = 6 flies on it.
 
@@ -113,7 +114,7 @@ class WsnNavigator:
         self.stamps: list[int | None] = [None] * n
         self.sent_at: list[list[float]] = [[] for _ in range(n)]  # wall times
         self.wrong_count: dict[int, int] = {}  # vehicle -> ranges per frame, if not m
-        self._due = np.zeros(n)  # wall time of each vehicle's next estimate
+        self._next = np.full(n, -np.inf)  # [us] source stamp from which the next is used
         self._thread = threading.Thread(target=self._run, name="station WSN", daemon=True)
         self._thread.start()
         return self
@@ -158,21 +159,28 @@ class WsnNavigator:
 
     # ------------------------------------------------------------------ the thread
     def _run(self) -> None:
-        period = 1.0 / (self.rate * self.time_scale)  # wall seconds between estimates
-        while not self._stop.wait(min(0.002, 0.1 * period)):
-            now = time.monotonic()
+        period = 1e6 / self.rate  # [us] of the source's clock between estimates
+        wall_period = 1.0 / (self.rate * self.time_scale)
+        while not self._stop.wait(min(0.002, 0.1 * wall_period)):
             for i in range(self.n):
-                if now < self._due[i]:
-                    continue
                 frame = self.source.latest(i)
                 if frame is None or frame.stamp == self.stamps[i]:
                     continue
+                back = self.stamps[i] is not None and frame.stamp < self.stamps[i]  # a reboot
                 self.stamps[i] = frame.stamp
                 if len(frame.ranges) != len(self.layout.nodes):
                     self.wrong_count[i] = len(frame.ranges)
                     continue
-                # on schedule: one period after the last; late: half a period from now
-                self._due[i] = max(self._due[i] + period, now + 0.5 * period)
+                if frame.stamp < self._next[i] - 0.25 * period and not back:
+                    continue  # a source faster than the rate: thinned
+                # on schedule, one period after the last (a quarter early allowed for jitter);
+                # after a gap, half a period after this one
+                first = back or not np.isfinite(self._next[i])
+                self._next[i] = (
+                    frame.stamp + period
+                    if first
+                    else max(self._next[i] + period, frame.stamp + 0.5 * period)
+                )
                 self._fix(i, frame)
 
     def _fix(self, i: int, frame: RangeFrame) -> None:
