@@ -190,10 +190,14 @@ class Station:
         return sorted(s for s, k in seen.items() if k > 1)
 
     def wait_for(self, sysids, timeout: float) -> dict[int, VehicleHandle]:
-        """Wait until every id in ``sysids`` is heard on some link; return their handles."""
+        """Wait until every id in ``sysids`` has sent its autopilot's HEARTBEAT on some link;
+        return their handles. Any message makes a handle, but a vehicle is discovered by its
+        heartbeat: until then its armed state, its mode and its parameter encoding are
+        unknown (a vehicle that starts before the station is first heard by whatever it
+        streams)."""
         end = time.monotonic() + timeout
         while True:
-            found = self.vehicles()
+            found = {s: h for s, h in self.vehicles().items() if h.heartbeat is not None}
             if all(s in found for s in sysids):
                 return {s: found[s] for s in sysids}
             if time.monotonic() > end:

@@ -16,7 +16,12 @@ from dataclasses import dataclass
 from flocking.errors import UsageError, warn
 from flocking.gcs.budget import DOWNLINK_DEFAULT, RadioBudget, radio_budget
 from flocking.gcs.mav import mavlink
-from flocking.gcs.vehicle_handle import CommandRefused, CommandTimeout, VehicleHandle
+from flocking.gcs.vehicle_handle import (
+    CommandRefused,
+    CommandTimeout,
+    ParamRefused,
+    VehicleHandle,
+)
 
 M = mavlink
 #: sequence numbers going back this often in the listening window: two vehicles, one id
@@ -97,6 +102,8 @@ def _param(h: VehicleHandle, name: str) -> float:
         return h.param(name)
     except CommandTimeout:
         raise PreflightError(f"vehicle {h.sysid}: no answer for parameter {name}") from None
+    except ParamRefused as exc:
+        raise PreflightError(str(exc)) from None
 
 
 def check_vehicle(h: VehicleHandle, mission) -> None:
@@ -107,6 +114,8 @@ def check_vehicle(h: VehicleHandle, mission) -> None:
             h.set_param(name, value)
         except CommandTimeout:
             raise PreflightError(f"vehicle {h.sysid}: could not set {name} = {value:g}") from None
+        except ParamRefused as exc:
+            raise PreflightError(f"{exc} (setting it to {value:g})") from None
     if h.armed:
         raise PreflightError(f"vehicle {h.sysid} is armed already; land and disarm it first")
     fs = _param(h, "FS_GCS_ENABLE")

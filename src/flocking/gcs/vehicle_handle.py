@@ -9,7 +9,7 @@ import time
 from collections import deque
 from dataclasses import dataclass
 
-from flocking.gcs import signing
+from flocking.gcs import param_codec, signing
 from flocking.gcs.mav import COPTER_MODE_NAMES, COPTER_MODES, FORCE_MAGIC, mavlink
 
 M = mavlink
@@ -17,6 +17,17 @@ M = mavlink
 
 class CommandTimeout(TimeoutError):
     """No COMMAND_ACK (or reply) after every retry."""
+
+
+class ParamRefused(RuntimeError):
+    """The vehicle answered a parameter request with PARAM_ERROR."""
+
+    def __init__(self, sysid: int, name: str, error: int):
+        kind = M.enums["MAV_PARAM_ERROR"].get(error)
+        why = kind.name if kind is not None else f"error {error}"
+        super().__init__(f"vehicle {sysid}: parameter {name} refused: {why}")
+        self.name = name
+        self.error = error
 
 
 class CommandRefused(RuntimeError):
@@ -62,7 +73,10 @@ class VehicleHandle:
         self._cond = threading.Condition()
         self.latest: dict[str, object] = {}
         self.heard_at: dict[str, float] = {}  # message type -> wall time it last came
-        self.params: dict[str, float] = {}
+        self.params: dict[str, float] = {}  # decoded values (see param_codec)
+        self.param_types: dict[str, int] = {}  # MAV_PARAM_TYPE the vehicle gave each one
+        self.param_errors: dict[str, int] = {}  # PARAM_ERROR codes, by parameter name
+        self.other_components: dict[int, int] = {}  # messages from components not ``compid``
         self._acks: deque = deque(maxlen=64)
         self._seq = 0  # counts deliveries, so waits see only what came after them
         self.last_heard = time.monotonic()
@@ -75,28 +89,47 @@ class VehicleHandle:
 
     # --- from the I/O thread ------------------------------------------------------------
     def deliver(self, msg) -> None:
+        """Take one message from this system. Only the autopilot component (``compid``) makes
+        the vehicle's state: a camera, gimbal or companion computer on the same system id
+        sends heartbeats of its own (not armed, no mode), which must not be read as the
+        vehicle's."""
+        if msg.get_srcComponent() != self.compid:
+            with self._cond:
+                c = msg.get_srcComponent()
+                self.other_components[c] = self.other_components.get(c, 0) + 1
+            return
         with self._cond:
             kind = msg.get_type()
             self.latest[kind] = msg
             self.last_heard = self.heard_at[kind] = time.monotonic()
             self.received += 1
             self._seq += 1
-            if msg.get_srcComponent() == self.compid:
-                seq = msg.get_seq()
-                # one sender's sequence only moves forward (by 1, or more after losses)
-                if self._last_seq is not None and not 0 < (seq - self._last_seq) % 256 < 128:
-                    self.seq_backwards += 1
-                self._last_seq = seq
+            seq = msg.get_seq()
+            # one sender's sequence only moves forward (by 1, or more after losses)
+            if self._last_seq is not None and not 0 < (seq - self._last_seq) % 256 < 128:
+                self.seq_backwards += 1
+            self._last_seq = seq
             if kind == "COMMAND_ACK":
                 self._acks.append((self._seq, msg))
             elif kind == "PARAM_VALUE":
-                self.params[msg.param_id] = float(msg.param_value)
+                self.param_types[msg.param_id] = msg.param_type
+                self.params[msg.param_id] = param_codec.decode(
+                    msg.param_value, msg.param_type, self.param_encoding
+                )
+            elif kind == "PARAM_ERROR":
+                self.param_errors[msg.param_id] = msg.error
             self._cond.notify_all()
 
     # --- state --------------------------------------------------------------------------
     @property
     def heartbeat(self):
         return self.latest.get("HEARTBEAT")
+
+    @property
+    def param_encoding(self) -> str:
+        """How this vehicle puts integers in param_value (``param_codec.C_CAST`` or
+        ``BYTEWISE``), from its heartbeat and AUTOPILOT_VERSION."""
+        return param_codec.encoding_of(self.heartbeat, self.latest.get("AUTOPILOT_VERSION"))
 
     @property
     def armed(self) -> bool:
@@ -274,29 +307,59 @@ class VehicleHandle:
 
         self._request(msg, same, timeout, retries, "GPS_GLOBAL_ORIGIN")
 
+    def _param_answer(self, name: str, done) -> bool:
+        if name in self.param_errors:
+            raise ParamRefused(self.sysid, name, self.param_errors[name])
+        return done(self)
+
     def param(self, name: str, timeout: float | None = None, retries: int | None = None) -> float:
-        """Read parameter ``name`` (PARAM_REQUEST_READ, waiting for its PARAM_VALUE)."""
+        """Read parameter ``name`` (PARAM_REQUEST_READ, waiting for its PARAM_VALUE), decoded
+        with the vehicle's encoding. Raises ParamRefused on a PARAM_ERROR."""
         self.params.pop(name, None)
+        self.param_errors.pop(name, None)
         msg = M.MAVLink_param_request_read_message(self.sysid, self.compid, name.encode(), -1)
-        self._request(msg, lambda h: name in h.params, timeout, retries, f"PARAM_VALUE {name}")
+        self._request(
+            msg,
+            lambda h: h._param_answer(name, lambda h: name in h.params),
+            timeout,
+            retries,
+            f"PARAM_VALUE {name}",
+        )
         return self.params[name]
 
     def set_param(
         self,
         name: str,
         value: float,
-        param_type: int = M.MAV_PARAM_TYPE_REAL32,
+        param_type: int | None = None,
         timeout: float | None = None,
         retries: int | None = None,
     ) -> float:
-        """PARAM_SET until the vehicle echoes ``value``; returns the echoed value."""
+        """PARAM_SET until the vehicle echoes ``value``; returns the echoed value.
+
+        The type sent is the one the vehicle reported for ``name`` (read first when not yet
+        known; vehicles such as PX4 or MAVSDK refuse a PARAM_SET of another type), and the
+        value is encoded as the vehicle encodes integers. Raises ParamRefused on a PARAM_ERROR.
+        """
+        if param_type is None:
+            if name not in self.param_types:
+                self.param(name, timeout, retries)
+            param_type = self.param_types[name]
+        want = param_codec.stored(value, param_type)
         self.params.pop(name, None)
+        self.param_errors.pop(name, None)
         msg = M.MAVLink_param_set_message(
-            self.sysid, self.compid, name.encode(), float(value), param_type
+            self.sysid,
+            self.compid,
+            name.encode(),
+            param_codec.encode(value, param_type, self.param_encoding),
+            param_type,
         )
         self._request(
             msg,
-            lambda h: abs(h.params.get(name, float("nan")) - value) < 1e-6,
+            lambda h: h._param_answer(
+                name, lambda h: abs(h.params.get(name, float("nan")) - want) <= 1e-6 * abs(want)
+            ),
             timeout,
             retries,
             f"PARAM_VALUE {name}={value}",
