@@ -15,8 +15,13 @@ What this module adds, the minimum MAVSDK's server side leaves to an autopilot:
   ArduCopter's (GUIDED 4, LAND 9). DO_SET_MODE's param2/param3 going in, the heartbeat's
   custom_mode coming out; every other byte passes untouched.
 - the motion: a point mass integrated here (the motion is not under test);
-- ArduCopter rules MAVSDK has no notion of, through MAVSDK's own knobs: takeoff allowed only
-  armed and in GUIDED (``set_allow_takeoff``), disarm once landed (``set_armed_state``);
+- NAV_TAKEOFF's effect: MAVSDK's ActionServer acknowledges it by a flag the application sets
+  (``set_allow_takeoff``, left on: it cannot follow ArduCopter's rule, armed and in GUIDED,
+  because MAVSDK tells the application of an arm only after it has sent the arm's ACK, and
+  the station sends its takeoff the moment that ACK arrives; with the flag set per state a
+  takeoff is refused UNSUPPORTED in a race). The point mass climbs to param7 (which MAVSDK's
+  callback does not pass) only when armed and in GUIDED;
+- disarm once landed (``set_armed_state``: MAVSDK's heartbeat then says disarmed);
 - replies MAVSDK has no server for: GPS_GLOBAL_ORIGIN after SET_GPS_GLOBAL_ORIGIN (sent with
   MavlinkDirectServer), telemetry at the rate SET_MESSAGE_INTERVAL asked for (MAVSDK's
   TelemetryServer acknowledges the interval but sends once per publish).
@@ -187,7 +192,7 @@ class MavsdkVehicle:
             self.params.provide_param_float(name, float(v))
         self.action.set_armable(True, True)
         self.action.set_disarmable(True, True)
-        self.action.set_allow_takeoff(False)
+        self.action.set_allow_takeoff(True)
         modes = AllowableFlightModes(can_guided_mode=True, can_auto_land_mode=True)
         modes.can_auto_rtl_mode = True
         self.action.set_allowable_flight_modes(modes)
@@ -200,8 +205,7 @@ class MavsdkVehicle:
         self.target: np.ndarray | None = None  # NED position target
         self.target_v = np.zeros(3)
         self.takeoff_alt: float | None = None
-        self._takeoff_accepted = False  # MAVSDK accepted a NAV_TAKEOFF ...
-        self._pending_alt: float | None = None  # ... whose param7 its COMMAND_LONG copy gave
+        self._takeoff_request: tuple[float, float] | None = None  # param7 [m], wall time
         self.origin: tuple[int, int, int] | None = None
         self.intervals = {  # message id -> simulated seconds
             M.MAVLINK_MSG_ID_LOCAL_POSITION_NED: 0.25,
@@ -242,12 +246,8 @@ class MavsdkVehicle:
                     self.target, self.takeoff_alt = None, None
             elif kind == "mode":
                 self.mode = MODE_NAMES.get(what[2], what[2].name)
-            if kind in ("arm", "mode"):  # before the next command: takeoff may follow at once
-                self.action.set_allow_takeoff(self.armed and self.mode == "GUIDED")
-            elif kind == "takeoff":
-                self._takeoff_accepted = True
 
-    def _fields(self, m: MavlinkMessage) -> dict | None:
+    def _fields(self, m: MavlinkMessage) -> dict:
         f = json.loads(m.fields_json)
         f["_sender"] = (m.system_id, m.component_id)
         return f
@@ -259,7 +259,7 @@ class MavsdkVehicle:
         with self._lock:
             self.commands.append(f)
             if f["command"] == M.MAV_CMD_NAV_TAKEOFF:
-                self._pending_alt = f["param7"]  # the altitude, which MAVSDK does not pass
+                self._takeoff_request = (float(f["param7"]), time.monotonic())
             elif f["command"] == M.MAV_CMD_SET_MESSAGE_INTERVAL:
                 us = f["param2"]
                 self.intervals[int(f["param1"])] = us / 1e6 if us > 0 else float("inf")
@@ -310,9 +310,13 @@ class MavsdkVehicle:
 
     def _step(self, h: float) -> None:
         self.sim_time += h
-        if self._takeoff_accepted and self._pending_alt is not None:
-            self.takeoff_alt, self.target = self._pending_alt, None
-            self._takeoff_accepted, self._pending_alt = False, None
+        if self._takeoff_request is not None:  # the arm's callback may come a moment later
+            alt, since = self._takeoff_request
+            if self.armed and self.mode == "GUIDED":
+                self.takeoff_alt, self.target, self._takeoff_request = alt, None, None
+            elif time.monotonic() - since > 0.5:
+                self.events.append(("takeoff ignored", alt))
+                self._takeoff_request = None
         if not self.armed:
             self.v[:] = 0.0
             return
@@ -335,7 +339,6 @@ class MavsdkVehicle:
             self.p[2], self.v[:] = 0.0, 0.0
             self.armed, self.target, self.takeoff_alt = False, None, None
             self.action.set_armed_state(False)
-            self.action.set_allow_takeoff(False)
 
     def _send_origin(self, origin) -> None:
         lat, lon, alt = origin

@@ -6,21 +6,26 @@ ActionServer, ParamServer, TelemetryServer and MavlinkDirectServer (``mavsdk_veh
 
 Independent (MAVSDK's code decides and puts the bytes on the wire): discovery by MAVSDK's
 heartbeat and its armed flag; the parameter protocol with MAVSDK's types (int32, float), its
-byte-wise encoding of integers, its refusal (PARAM_ERROR) of a PARAM_SET of the wrong type;
-COMMAND_ACK for arm, disarm (with the force magic decoded by MAVSDK), DO_SET_MODE, NAV_TAKEOFF
-(refused by MAVSDK until the vehicle may take off) and SET_MESSAGE_INTERVAL, addressed back to
-the station; no ACK at all for a command MAVSDK does not serve (the station's retries and
-timeout); LOCAL_POSITION_NED, ATTITUDE and EXTENDED_SYS_STATE as MAVSDK encodes them; every
-SET_POSITION_TARGET_LOCAL_NED, COMMAND_LONG and SET_GPS_GLOBAL_ORIGIN the station sends,
-decoded by MAVSDK's libmav (type_mask, frame, target ids, NED values); a second component
-(MAVSDK's camera server) on the vehicle's system id.
+byte-wise encoding of integers, its refusal (PARAM_ERROR) of a PARAM_SET of the wrong type,
+its ignoring of requests addressed to another system on a shared port; COMMAND_ACK for arm,
+disarm (the force magic decoded by MAVSDK), DO_SET_MODE (refused for a mode it does not
+allow), NAV_TAKEOFF (refused while the vehicle's application does not allow one) and
+SET_MESSAGE_INTERVAL, addressed back to the station; no ACK at all for a command MAVSDK does
+not serve (the station's retries and timeout); LOCAL_POSITION_NED, ATTITUDE and
+EXTENDED_SYS_STATE as MAVSDK encodes them; every SET_POSITION_TARGET_LOCAL_NED, COMMAND_LONG
+and SET_GPS_GLOBAL_ORIGIN the station sends, decoded by MAVSDK's libmav (type_mask, frame,
+target ids, NED values, compared with the station's .tlog) and filtered by target system;
+a second component (MAVSDK's camera server) on a vehicle's system id.
 
-Not independent (bridged in ``mavsdk_vehicle.py``, and the test's own code): flight-mode numbers
-(MAVSDK speaks PX4's custom modes; a relay maps ArduCopter's GUIDED and LAND to PX4's OFFBOARD
-and AUTO.LAND both ways); the motion (a point mass); ArduCopter rules MAVSDK lacks (takeoff only
-armed in GUIDED, disarm on landing, position only after the EKF origin), the GPS_GLOBAL_ORIGIN
-reply and telemetry rates (MAVSDK acknowledges SET_MESSAGE_INTERVAL but publishes on demand).
-Not covered at all: ArduCopter's failsafes (FS_GCS_*, GUID_TIMEOUT), RTL/BRAKE, signing.
+Not independent (the test's code in ``mavsdk_vehicle.py``): flight-mode numbers (MAVSDK
+speaks PX4's custom modes; a relay maps ArduCopter's GUIDED, LAND and RTL to PX4's OFFBOARD,
+AUTO.LAND and AUTO.RTL both ways and any other mode to one MAVSDK refuses; no other byte is
+changed); ArduCopter's takeoff rule (MAVSDK accepts a takeoff on an application flag,
+whatever the state: the point mass climbs only armed and in GUIDED); the motion (a point mass,
+disarmed on touching down); position only after the EKF origin; the GPS_GLOBAL_ORIGIN reply;
+telemetry rates (MAVSDK acknowledges SET_MESSAGE_INTERVAL but publishes on demand). Not
+covered here: ArduCopter's failsafes (FS_GCS_*, GUID_TIMEOUT), BRAKE, signing, link loss
+(tested against the simulated vehicles only).
 
 Skipped without MAVSDK-Python >= 4 (``make test`` installs it).
 """
@@ -202,9 +207,11 @@ def test_commands_are_acknowledged_by_mavsdk(rig):
     h = discovered(station, [5])[5]
     h.set_origin(*ORIGIN)
     assert v.origin == (int(ORIGIN[0] * 1e7), int(ORIGIN[1] * 1e7), int(ORIGIN[2] * 1e3))
-    # MAVSDK refuses a takeoff while it may not take off (disarmed, not GUIDED)
-    with pytest.raises(CommandRefused):
+    # MAVSDK refuses a takeoff while its application does not allow one
+    v.action.set_allow_takeoff(False)
+    with pytest.raises(CommandRefused, match="UNSUPPORTED"):
         h.takeoff(1.5, retries=0)
+    v.action.set_allow_takeoff(True)
     h.set_mode("GUIDED")
     assert h.wait(lambda h: h.mode == "GUIDED", 3.0)
     with pytest.raises(CommandRefused):  # not a mode MAVSDK allows
@@ -226,7 +233,7 @@ def test_commands_are_acknowledged_by_mavsdk(rig):
     assert ("mode", "SUCCESS", mavsdk.plugins.action_server.FlightMode.OFFBOARD) in v.events
     assert ("mode", "SUCCESS", mavsdk.plugins.action_server.FlightMode.LAND) in v.events
     assert ("arm", "SUCCESS", True, False) in v.events
-    assert ("takeoff", "SUCCESS", True) in v.events
+    assert [e[1] for e in v.events if e[0] == "takeoff"] == ["COMMAND_DENIED", "SUCCESS"]
     assert ("arm", "SUCCESS", False, True) in v.events  # the force magic, as MAVSDK read it
     home = [c for c in v.commands if c["command"] == M.MAV_CMD_DO_SET_HOME]
     assert [c["confirmation"] for c in home] == [0, 1, 2]
@@ -257,7 +264,8 @@ def test_preflight_refusals_come_from_mavsdk_served_params(rig):
 
 
 def test_setpoints_and_telemetry_through_the_fleet(rig):
-    station, vehicles, _ = rig([1, 2])
+    # a climb far quicker than MAVSDK's heartbeat (1 Hz): takeoff must still end armed in GUIDED
+    station, vehicles, _ = rig([1, 2], speed=20.0)
     handles = discovered(station, [1, 2])
     room = RoomFrame(yaw=0.3)
     for h in handles.values():

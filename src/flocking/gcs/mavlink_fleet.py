@@ -8,7 +8,8 @@ vehicles (real, or ``flocking sitl``) behind the station's links.
   for ``lost_timeout``), has no position, is disarmed or has left GUIDED (its own failsafe).
 - ``command()``: the latest targets; a sender thread streams SET_POSITION_TARGET_LOCAL_NED to
   each ``ok`` vehicle at ``setpoint_hz`` (mission time), with the type_mask of the fields given.
-- ``takeoff``: GUIDED, arm, MAV_CMD_NAV_TAKEOFF, wait for the altitude +- 5 cm; ``hold``: a
+- ``takeoff``: GUIDED, arm, MAV_CMD_NAV_TAKEOFF, wait for the altitude +- 5 cm and for a
+  heartbeat saying armed in GUIDED; ``hold``: a
   position-only target where each vehicle is; ``land``: LAND mode, wait for every reachable
   vehicle to disarm.
 """
@@ -214,15 +215,22 @@ class MavlinkFleet:
         start = self.clock()
         while True:
             q, _, _, _, _ = self._state(self.clock())
-            if np.all(np.abs(q[:, 2] - alt) < TAKEOFF_TOLERANCE):
+            # at the altitude, and the heartbeat says armed in GUIDED (it may lag the ACKs by
+            # a heartbeat period, or more on a lossy link: the mission would find them not ok)
+            ready = (np.abs(q[:, 2] - alt) < TAKEOFF_TOLERANCE) & np.array(
+                [h.armed and h.mode == "GUIDED" for h in self.handles]
+            )
+            if ready.all():
                 break
             if self.lost:
                 ids = sorted(self.handles[k].sysid for k in self.lost)
                 raise FleetError(f"takeoff: vehicles {ids} lost")
             if self.clock() - start > timeout:
-                far = np.flatnonzero(~(np.abs(q[:, 2] - alt) < TAKEOFF_TOLERANCE))
+                far = np.flatnonzero(~ready)
                 ids = [self.handles[k].sysid for k in far]
-                raise FleetError(f"takeoff: vehicles {ids} not at altitude after {timeout:g} s")
+                raise FleetError(
+                    f"takeoff: vehicles {ids} not at altitude, armed in GUIDED after {timeout:g} s"
+                )
             self.wait_until(self.clock() + 0.05 * self.time_scale)
         with self._lock:
             self._await_assignment = True
