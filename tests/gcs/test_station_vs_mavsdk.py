@@ -15,7 +15,7 @@ not serve (the station's retries and timeout); LOCAL_POSITION_NED, ATTITUDE and
 EXTENDED_SYS_STATE as MAVSDK encodes them; every SET_POSITION_TARGET_LOCAL_NED, COMMAND_LONG
 and SET_GPS_GLOBAL_ORIGIN the station sends, decoded by MAVSDK's libmav (type_mask, frame,
 target ids, NED values, compared with the station's .tlog) and filtered by target system;
-a second component (MAVSDK's camera server) on a vehicle's system id.
+a second component (a MAVSDK camera component) on a vehicle's system id.
 
 Not independent (the test's code in ``mavsdk_vehicle.py``): flight-mode numbers (MAVSDK
 speaks PX4's custom modes; a relay maps ArduCopter's GUIDED, LAND and RTL to PX4's OFFBOARD,
