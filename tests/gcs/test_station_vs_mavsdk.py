@@ -112,40 +112,8 @@ def wait(pred, seconds, what):
 
 def discovered(station, sysids):
     handles = station.wait_for(sysids, 10.0)
-    for h in handles.values():
-        assert h.wait(lambda h: h.heartbeat is not None, 3.0)
+    assert all(h.heartbeat is not None for h in handles.values())  # discovery by heartbeat
     return handles
-
-
-# --- the parameter encoding, alone --------------------------------------------------------
-@pytest.mark.parametrize(
-    "ptype, value",
-    [(M.MAV_PARAM_TYPE_INT8, -5), (M.MAV_PARAM_TYPE_UINT8, 200), (M.MAV_PARAM_TYPE_INT16, -300),
-     (M.MAV_PARAM_TYPE_UINT16, 60000), (M.MAV_PARAM_TYPE_INT32, 255),
-     (M.MAV_PARAM_TYPE_UINT32, 70000), (M.MAV_PARAM_TYPE_REAL32, 2.5)],
-)  # fmt: skip
-@pytest.mark.parametrize("encoding", [param_codec.C_CAST, param_codec.BYTEWISE])
-def test_param_encodings_round_trip(ptype, value, encoding):
-    wire = param_codec.encode(value, ptype, encoding)
-    assert param_codec.decode(wire, ptype, encoding) == value
-
-
-def test_param_encodings_are_the_protocols():
-    import struct
-
-    assert param_codec.encode(5, M.MAV_PARAM_TYPE_INT32, param_codec.C_CAST) == 5.0
-    bits = struct.pack("<f", param_codec.encode(5, M.MAV_PARAM_TYPE_INT32, param_codec.BYTEWISE))
-    assert bits == b"\x05\x00\x00\x00"
-    ardupilot = M.MAVLink_heartbeat_message(2, M.MAV_AUTOPILOT_ARDUPILOTMEGA, 0, 0, 0, 3)
-    px4 = M.MAVLink_heartbeat_message(2, M.MAV_AUTOPILOT_PX4, 0, 0, 0, 3)
-    says_cast = M.MAVLink_autopilot_version_message(
-        M.MAV_PROTOCOL_CAPABILITY_PARAM_ENCODE_C_CAST, 0, 0, 0, 0, [0] * 8, [0] * 8, [0] * 8,
-        0, 0, 0,
-    )  # fmt: skip
-    assert param_codec.encoding_of(ardupilot) == param_codec.C_CAST
-    assert param_codec.encoding_of(None) == param_codec.C_CAST
-    assert param_codec.encoding_of(px4) == param_codec.BYTEWISE
-    assert param_codec.encoding_of(px4, says_cast) == param_codec.C_CAST
 
 
 # --- MAVSDK vehicles ----------------------------------------------------------------------

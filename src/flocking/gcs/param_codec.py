@@ -9,6 +9,11 @@ The MAVLink parameter protocol allows two encodings, and the vehicle decides whi
 A vehicle says which in AUTOPILOT_VERSION (MAV_PROTOCOL_CAPABILITY_PARAM_ENCODE_C_CAST or
 _BYTEWISE). Without either flag, ArduPilot casts and every other autopilot is taken to be
 byte-wise, as MAVSDK's and QGroundControl's clients do. REAL32 values are the same either way.
+
+Limits: C-cast integers above 2**24 lose precision in the float (ArduPilot's own limit).
+Byte-wise 32-bit integers whose bytes form a signalling NaN (0x7F800001-0x7FBFFFFF and
+0xFF800001-0xFFBFFFFF; INT32 -8388607 to -4194305, for instance) cannot pass through a Python
+float, which pymavlink's param_value is: they come back with the NaN quieted (bit 22 set).
 """
 
 from __future__ import annotations
