@@ -291,7 +291,7 @@ def test_setpoints_and_telemetry_through_the_fleet(rig):
         fleet.stop()
 
 
-def test_the_station_flies_the_formation_on_mavsdk_vehicles(rig, tmp_path):
+def test_the_station_flies_the_formation_on_mavsdk_vehicles(mavsdk_log, tmp_path):
     """``flocking gcs``'s whole flight (fly_mission: discovery, preflight with set_params,
     origin, rates, GUIDED, arm, takeoff, fly_formation, land) on six MAVSDK vehicles
     sharing one port."""
