@@ -4,8 +4,9 @@ The station's own code (Link, Station, VehicleHandle, preflight, MavlinkFleet, a
 ``fly_mission`` with ``fly_formation``) talks to autopilot components built on MAVSDK 4's
 ActionServer, ParamServer, TelemetryServer and MavlinkDirectServer (``mavsdk_vehicle.py``).
 
-Independent (MAVSDK's code decides and puts the bytes on the wire): discovery by MAVSDK's
-heartbeat and its armed flag; the parameter protocol with MAVSDK's types (int32, float), its
+Independent (MAVSDK's code decides and puts the bytes on the wire): discovery both ways
+(the station by MAVSDK's heartbeat and its armed flag, MAVSDK of the station as a ground
+station); the parameter protocol with MAVSDK's types (int32, float), its
 byte-wise encoding of integers, its refusal (PARAM_ERROR) of a PARAM_SET of the wrong type,
 its ignoring of requests addressed to another system on a shared port; COMMAND_ACK for arm,
 disarm (the force magic decoded by MAVSDK), DO_SET_MODE (refused for a mode it does not
@@ -123,6 +124,10 @@ def test_discovery_and_parameters_with_mavsdks_types(rig, mavsdk_log):
     hb = h.heartbeat
     assert hb.type == M.MAV_TYPE_QUADROTOR and hb.autopilot == M.MAV_AUTOPILOT_GENERIC
     assert not h.armed and h.mode == "STABILIZE"
+    # and MAVSDK discovered the station by its heartbeat: system 255, component 190, connected
+    (gcs,) = v.sdk.get_systems()
+    assert gcs.get_system_id() == 255 and gcs.component_ids() == [190]
+    assert gcs.is_connected() and not gcs.has_autopilot()
     # MAVSDK puts integers in param_value byte-wise (PX4's way), with no capability flag
     assert h.param_encoding == param_codec.BYTEWISE
     assert h.param("SYSID_MYGCS") == 255.0
