@@ -4,19 +4,19 @@ The station's own code (Link, Station, VehicleHandle, preflight, MavlinkFleet, a
 ``fly_mission`` with ``fly_formation``) talks to autopilot components built on MAVSDK 4's
 ActionServer, ParamServer, TelemetryServer and MavlinkDirectServer (``mavsdk_vehicle.py``).
 
-Independent (MAVSDK's code decides and puts the bytes on the wire): discovery both ways
-(the station by MAVSDK's heartbeat and its armed flag, MAVSDK of the station as a ground
-station); the parameter protocol with MAVSDK's types (int32, float), its
-byte-wise encoding of integers, its refusal (PARAM_ERROR) of a PARAM_SET of the wrong type,
-its ignoring of requests addressed to another system on a shared port; COMMAND_ACK for arm,
-disarm (the force magic decoded by MAVSDK), DO_SET_MODE (refused for a mode it does not
-allow), NAV_TAKEOFF (refused while the vehicle's application does not allow one) and
-SET_MESSAGE_INTERVAL, addressed back to the station; no ACK at all for a command MAVSDK does
-not serve (the station's retries and timeout); LOCAL_POSITION_NED, ATTITUDE and
-EXTENDED_SYS_STATE as MAVSDK encodes them; every SET_POSITION_TARGET_LOCAL_NED, COMMAND_LONG
-and SET_GPS_GLOBAL_ORIGIN the station sends, decoded by MAVSDK's libmav (type_mask, frame,
-target ids, NED values, compared with the station's .tlog) and filtered by target system;
-a second component (a MAVSDK camera component) on a vehicle's system id.
+Independent (MAVSDK's code decides and puts the bytes on the wire): discovery both ways (the
+station by MAVSDK's heartbeat and its armed flag, MAVSDK of the station as a ground station);
+the parameter protocol with MAVSDK's types (int32, float), its byte-wise encoding of integers,
+its refusal (PARAM_ERROR) of a PARAM_SET of the wrong type, its ignoring of requests addressed
+to another system on a shared port; COMMAND_ACK for arm, disarm (the force magic decoded by
+MAVSDK), DO_SET_MODE (refused for a mode it does not allow), NAV_TAKEOFF (refused while the
+vehicle's application does not allow one) and SET_MESSAGE_INTERVAL, addressed back to the
+station; no ACK at all for a command MAVSDK does not serve (the station's retries and timeout);
+LOCAL_POSITION_NED, ATTITUDE and EXTENDED_SYS_STATE as MAVSDK encodes them; every
+SET_POSITION_TARGET_LOCAL_NED, COMMAND_LONG and SET_GPS_GLOBAL_ORIGIN the station sends,
+decoded by MAVSDK's libmav (type_mask, frame, target ids, NED values, compared with the
+station's .tlog) and filtered by target system; a second component (a MAVSDK camera component)
+on a vehicle's system id.
 
 Not independent (the test's code in ``mavsdk_vehicle.py``): flight-mode numbers (MAVSDK
 speaks PX4's custom modes; a relay maps ArduCopter's GUIDED, LAND and RTL to PX4's OFFBOARD,
