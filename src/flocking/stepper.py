@@ -247,6 +247,17 @@ class Stepper:
             state = SwarmState(state.t, state.q[self.perm], state.p[self.perm])
         self._state = state
 
+    def replace_world(self, world: World) -> None:
+        """Fly on in ``world`` from the next step (obstacles that appear, move or grow: a lost
+        vehicle's sphere). The neighbour lists are rebuilt for its spheres; the obstacle
+        monitor counts against it from now on."""
+        had_spheres = self.world.obstacles.n_spheres > 0
+        self.world = world
+        if had_spheres != (world.obstacles.n_spheres > 0):
+            self.cache = make_cache(self.law, world, self.cache.skin)
+        self.obstacle_monitor.obstacles = world.obstacles
+        self.obstacle_monitor.active = world.obstacles.n_spheres + world.obstacles.n_walls > 0
+
     def neighborhood(self) -> Neighborhood:
         """The pairs within ``law.r`` at the current positions (internal order)."""
         return cached_neighborhood(self.cache, self.plant.view(self._state).q, self.world)

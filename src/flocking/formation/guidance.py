@@ -114,6 +114,15 @@ class LawGuidance:
         self.leash = float(leash)
         self.stepper: Stepper | None = None
 
+    def set_obstacles(self, obstacles: Obstacles) -> None:
+        """Fly among ``obstacles`` (3D spheres) from the next step on: obstacles that change
+        over time, such as a lost vehicle's growing sphere. The beta term and the safety layer
+        see them at once; a reference agent already inside one is pushed out (the safety
+        layer's barrier never lets its clearance shrink)."""
+        self.world = World(obstacles, self.world.target)
+        if self.stepper is not None:
+            self.stepper.replace_world(self.world)
+
     def setpoints(self, t: float, q: FloatArray, p: FloatArray) -> tuple[Setpoint, NDArray | None]:
         if self.stepper is None:
             start = SwarmState(t, np.array(q, dtype=float), np.array(p, dtype=float))

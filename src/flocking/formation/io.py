@@ -46,7 +46,8 @@ def save_formation_run(
         tr = result.trajectory
         s = result.scenario
         fig = flight_figure(
-            tr.t, tr.q, result.log.goals, result.plan.obstacles, result.plan.tolerance,
+            tr.t, tr.q, tr.channels.get("goal_q", result.log.goals), result.plan.obstacles,
+            result.plan.tolerance,
             tr.channels.get("q_est"),
             title=f"{s.name}: {s.guidance.law}, {s.vehicles.count} x {s.vehicles.preset}, "
             f"seed {s.seed}",

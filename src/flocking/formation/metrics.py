@@ -17,9 +17,43 @@ def formation_rms_series(q: FloatArray, goals: FloatArray) -> FloatArray:
     Parameters
     ----------
     q : (T, n, 3) ndarray, [m]
-    goals : (n, 3) ndarray, [m]
+    goals : (n, 3) or (T, n, 3) ndarray, [m]
+        NaN rows: vehicles in no formation (lost), left out of the mean.
     """
-    return np.sqrt(np.mean(np.sum((q - goals) ** 2, axis=2), axis=1))
+    sq = np.sum((q - goals) ** 2, axis=2)
+    counted = np.isfinite(sq)
+    total = np.where(counted, sq, 0.0).sum(axis=1)
+    return np.sqrt(total / np.maximum(counted.sum(axis=1), 1))
+
+
+def lost_sphere_clearance(
+    t: FloatArray, q: FloatArray, step_t: FloatArray, centers: FloatArray, radii: FloatArray
+) -> FloatArray:
+    """Clearance of every other vehicle to every lost vehicle's sphere at each guidance step.
+
+    Parameters
+    ----------
+    t : (T,) ndarray, [s]
+    q : (T, n, 3) ndarray, [m]
+        The vehicles' true positions.
+    step_t : (K,) ndarray, [s]
+        Guidance steps.
+    centers : (K, n, 3) ndarray, [m]
+        Each sphere's centre (the lost vehicle's last observed position).
+    radii : (K, n) ndarray, [m]
+        Sphere radii, NaN for vehicles not lost at that step.
+
+    Returns
+    -------
+    (K, n, n) ndarray, [m]
+        ``[k, i, j]``: vehicle ``i``'s distance from sphere ``j``'s surface at step ``k``
+        (``||q_i - c_j|| - R_j``); NaN unless ``j`` is lost and ``i`` is not.
+    """
+    frame = np.clip(np.searchsorted(t, step_t - 1e-9), 0, len(t) - 1)
+    qi = q[frame]  # (K, n, 3)
+    dist = np.linalg.norm(qi[:, :, None, :] - centers[:, None, :, :], axis=3) - radii[:, None, :]
+    others = ~np.isfinite(radii)
+    return np.where(others[:, :, None] & np.isfinite(radii)[:, None, :], dist, np.nan)
 
 
 def time_below(t: FloatArray, series: FloatArray, tolerance: float) -> float | None:
@@ -68,7 +102,8 @@ def flight_metrics(
         True positions and velocities at the monitor rate.
     att : (T, n, 4) ndarray
         Attitude quaternions.
-    goals : (n, 3) ndarray, [m]
+    goals : (n, 3) or (T, n, 3) ndarray, [m]
+        Each vehicle's slot (per frame after a re-assignment; NaN rows: lost vehicles).
     obstacles : Obstacles
     diameter : float, [m]
         Vehicle body diameter: two vehicles closer than it have collided.

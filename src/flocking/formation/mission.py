@@ -5,6 +5,29 @@ The steps, as the paper gives them: all vehicles hover; the station reads their 
 estimates); it chooses the slots (the paper's front-then-layers rule, or an optimal assignment);
 it sends each vehicle its destination, and each flies there by the guidance law; the formation
 is held; then (optionally) every vehicle lands.
+
+A vehicle lost on the way (not ``ok``: silent, landed, out of GUIDED) leaves the mission for
+good, and the others follow the plan's ``on_loss``:
+
+- ``"land"``: the transit ends and every vehicle lands;
+- ``"hold"``: the others hold where they are (``loss_hold`` seconds, or to the end of the
+  mission), giving way to the lost vehicles' spheres;
+- ``"reassign"``: the others take new slots (:func:`~flocking.formation.link_loss.remaining_slots`)
+  and fly on with a new guidance started from their observed state; the formation is then
+  judged (tolerance, reached, held) over them.
+
+With ``hold`` and ``reassign`` each lost vehicle is an obstacle for the others: a sphere at its
+last observed position that grows with its possible travel
+(:mod:`flocking.formation.link_loss`), handed to the guidance at every step as it will be
+:func:`sphere_lead` later (so the others start giving way before the bound reaches them; the
+log and the metrics keep the sphere of the moment). The guidance after a
+loss is the plan's law (FMOA for a ``capt`` plan: CAPT's open-loop lines start at rest and avoid
+no obstacle), on the remaining vehicles only; for the hold its alpha term is off (held vehicles
+are not pushed to the lattice spacing) and each vehicle's goal is where it was at the loss, so
+a vehicle the growing sphere reaches is pushed out by the beta term and the safety layer and
+holds at the sphere's edge, as near its hold point as the sphere lets it. Losses may come one
+after another; each is handled from the state of that moment. A lost vehicle whose link comes
+back stays out of the formation: it is sent a position-only hold where it is now seen.
 """
 
 from __future__ import annotations
@@ -16,10 +39,21 @@ from numpy.typing import NDArray
 
 from flocking.formation.assignment import Assignment, assign
 from flocking.formation.capt import plan_capt
+from flocking.formation.errors import FormationError
 from flocking.formation.fleet import Fleet, FleetError
 from flocking.formation.guidance import CaptGuidance, Guidance, LawGuidance, formation_law
+from flocking.formation.link_loss import (
+    LostSpheres,
+    check_on_loss,
+    default_travel_cap,
+    lost_spheres,
+    remaining_slots,
+    slot_clearance,
+)
+from flocking.formation.metrics import formation_rms_series, lost_sphere_clearance, time_below
 from flocking.formation.slots import lattice_report
 from flocking.obstacles import Obstacles
+from flocking.quad.setpoint import Setpoint
 
 FloatArray = NDArray[np.float64]
 
@@ -62,8 +96,17 @@ class MissionPlan:
     takeoff_timeout, land_timeout : float, [s]
     land : bool
         Land every vehicle at the end.
-    on_loss : {"hold", "land"}
-        What the others do when a vehicle is lost: hold where they are, or land.
+    on_loss : {"hold", "land", "reassign"}
+        What the others do when a vehicle is lost: hold where they are, land, or take new
+        slots and fly on (see the module docstring).
+    loss_hold : float or None, [s]
+        With ``"hold"``: how long the others hold after a loss before the mission ends (it may
+        run past ``duration``); None: to the end of ``duration``.
+    lost_radius : float, [m]
+        A lost vehicle's sphere at the instant it was last seen: the vehicle's radius.
+    lost_travel_cap : float or None, [m]
+        Largest growth of a lost vehicle's sphere; None: ``max_speed^2 / (2 max_accel) +
+        leash`` (:func:`~flocking.formation.link_loss.default_travel_cap`).
     """
 
     slots: FloatArray
@@ -86,6 +129,47 @@ class MissionPlan:
     land: bool = False
     land_timeout: float = 30.0
     on_loss: str = "hold"
+    loss_hold: float | None = None
+    lost_radius: float = 0.25
+    lost_travel_cap: float | None = None
+
+    def __post_init__(self) -> None:
+        check_on_loss(self.on_loss, "on_loss")
+        for name in ("loss_hold", "lost_travel_cap"):
+            v = getattr(self, name)
+            if v is not None and not (np.isfinite(v) and v >= 0):
+                raise FormationError(f"{name}: must be a finite time/length >= 0, got {v!r}")
+        if not (np.isfinite(self.lost_radius) and self.lost_radius >= 0):
+            raise FormationError(f"lost_radius: must be >= 0 [m], got {self.lost_radius!r}")
+
+    @property
+    def travel_cap(self) -> float:
+        """Largest growth of a lost vehicle's sphere, [m]."""
+        if self.lost_travel_cap is not None:
+            return float(self.lost_travel_cap)
+        return default_travel_cap(self.max_speed, self.max_accel, self.leash)
+
+
+@dataclass(frozen=True)
+class Reassignment:
+    """New slots for the remaining vehicles after a loss.
+
+    Attributes
+    ----------
+    t : float, [s]
+        Mission time of the loss (and of the new guidance's start).
+    vehicles : (m,) ndarray of int
+        The remaining vehicles.
+    slots : (m,) ndarray of int
+        Each one's slot index in ``MissionPlan.slots``.
+    assignment : Assignment
+        Over the chosen slots.
+    """
+
+    t: float
+    vehicles: NDArray[np.intp]
+    slots: NDArray[np.intp]
+    assignment: Assignment
 
 
 @dataclass(frozen=True)
@@ -98,7 +182,7 @@ class MissionLog:
     q : (K, n, 3) ndarray, [m]
         Observed positions (WSN estimates when localization is on).
     goals : (n, 3) ndarray, [m]
-        Each vehicle's slot.
+        Each vehicle's slot at the end (NaN rows: vehicles lost; see :meth:`goals_at`).
     labels : (K, n) ndarray of int8 or None
         The law's labels (FMOA's cases) at each guidance step.
     assignment : Assignment
@@ -107,8 +191,20 @@ class MissionLog:
     t_reached : float or None, [s]
         When the observed formation RMS fell below ``tolerance`` (with ``stop_when_held``: the
         start of the last stretch below it).
+        After a re-assignment, over the remaining vehicles and their new slots.
     lost : tuple of int
-        Vehicles that stopped being ``ok`` during the transit (it ended there).
+        Vehicles that stopped being ``ok`` during the mission, in the order they were lost.
+    lost_at : tuple of float, [s]
+        Mission time each was declared lost.
+    reassignments : tuple of Reassignment
+        With ``on_loss = "reassign"``, one per loss.
+    goal_changes : tuple of (float, (n, 3) ndarray)
+        ``(t, goals)`` from the assignment on: each vehicle's goal from ``t`` (NaN: in no
+        formation; after a ``"hold"`` loss the others keep their slots as goals, which they no
+        longer fly to).
+    lost_radius : (K, n) ndarray or None, [m]
+        Radius of each lost vehicle's sphere at each guidance step (NaN: not lost); its
+        centre is ``q`` (the last observed position). None: no loss.
     """
 
     t: FloatArray
@@ -119,6 +215,60 @@ class MissionLog:
     t_start: float
     t_reached: float | None
     lost: tuple[int, ...] = ()
+    lost_at: tuple[float, ...] = ()
+    reassignments: tuple[Reassignment, ...] = ()
+    goal_changes: tuple[tuple[float, FloatArray], ...] = ()
+    lost_radius: FloatArray | None = None
+
+    def goals_at(self, t: FloatArray) -> FloatArray:
+        """Each vehicle's goal at times ``t`` (T,) [s], (T, n, 3) [m]."""
+        t = np.asarray(t, dtype=float)
+        changes = self.goal_changes or ((self.t_start, self.goals),)
+        starts = np.array([c[0] for c in changes])
+        table = np.stack([c[1] for c in changes])
+        k = np.clip(np.searchsorted(starts, t, side="right") - 1, 0, len(changes) - 1)
+        return table[k]
+
+    def loss_metrics(self, t: FloatArray, q: FloatArray, tolerance: float) -> dict:
+        """The link-loss entries of ``metrics.json``, from the true (or reported) flight.
+
+        Parameters
+        ----------
+        t : (T,) ndarray, [s]
+        q : (T, n, 3) ndarray, [m]
+        tolerance : float, [m]
+
+        Returns
+        -------
+        dict
+            ``lost`` (vehicle indices), ``lost_at`` and ``reassigned_at`` [s from the
+            assignment], ``time_to_reformation`` [s from the last re-assignment until the
+            RMS of the remaining vehicles stays below ``tolerance``; None: never or no
+            re-assignment], ``lost_sphere_min_clearance`` [m, smallest distance of another
+            vehicle's centre from a lost vehicle's sphere; None: no loss] and
+            ``lost_sphere_inside_steps`` (guidance steps x vehicles inside one).
+        """
+        out = {
+            "lost": [int(i) for i in self.lost],
+            "lost_at": [float(x - self.t_start) for x in self.lost_at],
+            "reassigned_at": [float(r.t - self.t_start) for r in self.reassignments],
+            "time_to_reformation": None,
+            "lost_sphere_min_clearance": None,
+            "lost_sphere_inside_steps": 0,
+        }
+        if self.reassignments:
+            t_re = self.reassignments[-1].t
+            after = t >= t_re - 1e-9
+            rms = formation_rms_series(q[after], self.goals_at(t[after]))
+            out["time_to_reformation"] = time_below(t[after] - t_re, rms, tolerance)
+        if self.lost_radius is not None:
+            c = lost_sphere_clearance(t, q, self.t, self.q, self.lost_radius)
+            if np.isfinite(c).any():
+                out["lost_sphere_min_clearance"] = float(np.nanmin(c))
+                out["lost_sphere_inside_steps"] = int(
+                    np.count_nonzero(np.nan_to_num(c, nan=1.0) < 0)
+                )
+        return out
 
 
 def make_guidance(plan: MissionPlan, q0: FloatArray, t0: float) -> tuple[Guidance, Assignment]:
@@ -149,42 +299,146 @@ def formation_rms(q: FloatArray, goals: FloatArray) -> float:
     return float(np.sqrt(np.mean(np.sum((q - goals) ** 2, axis=1))))
 
 
+def after_loss_law(plan: MissionPlan) -> str:
+    """The law the remaining vehicles fly after a loss: the plan's, FMOA for ``capt``."""
+    return "fmoa" if plan.guidance == "capt" else plan.guidance
+
+
+def _law_guidance(plan: MissionPlan, goals: FloatArray, lattice: bool, overrides: dict):
+    report = lattice_report(plan.slots)
+    law = formation_law(after_loss_law(plan), report.spacing, lattice and report.is_lattice,
+                        {**plan.law_params, **overrides})  # fmt: skip
+    return LawGuidance(
+        law, goals, plan.obstacles, 1.0 / plan.guidance_hz, plan.max_speed, plan.leash,
+        plan.max_accel, plan.d_safe,
+    )  # fmt: skip
+
+
+def hold_guidance(plan: MissionPlan, hold_at: FloatArray) -> LawGuidance:
+    """The others' guidance after a ``"hold"`` loss: goals where they are, alpha term off."""
+    return _law_guidance(plan, hold_at, False, {"c1_alpha": 0.0, "c2_alpha": 0.0})
+
+
+def reassign_guidance(
+    plan: MissionPlan, q: FloatArray, spheres: LostSpheres
+) -> tuple[LawGuidance, NDArray[np.intp], Assignment]:
+    """New slots and guidance for the remaining vehicles observed at ``q`` (m, 3) [m]; slots
+    the lost ``spheres`` cover at full size are left out while others remain."""
+    cap_radius = np.full(len(spheres.vehicles), plan.lost_radius + plan.travel_cap)
+    keep_off = max(
+        plan.law_params.get("d_prime", 0.0), 0.5 * (plan.d_safe or 0.0), plan.lost_radius
+    )
+    clear = slot_clearance(plan.slots, spheres, cap_radius, keep_off)
+    slot_of, chosen = remaining_slots(q, plan.slots, plan.layers, plan.assignment, clear)
+    return _law_guidance(plan, plan.slots[slot_of], True, {}), slot_of, chosen
+
+
+def _spheres(plan: MissionPlan, gone: NDArray[np.bool_], obs, lead: float = 0.0) -> LostSpheres:
+    return lost_spheres(
+        gone, obs.q, obs.p, obs.age + lead, plan.lost_radius, plan.max_speed, plan.max_accel,
+        plan.travel_cap,
+    )  # fmt: skip
+
+
+def sphere_lead(plan: MissionPlan) -> float:
+    """How far ahead [s] the guidance sees a lost vehicle's sphere: ``max_speed / max_accel``,
+    the time another vehicle needs to reach full speed away from it."""
+    return plan.max_speed / plan.max_accel
+
+
+def _widen(sp: Setpoint, rows: NDArray[np.intp], q: FloatArray) -> Setpoint:
+    """The setpoint of the vehicles ``rows`` as one for all n; the others get a position-only
+    hold at ``q`` (ignored while they are not ``ok``)."""
+    n = len(q)
+    pos, vel, acc = np.array(q, dtype=float), np.full((n, 3), np.nan), np.full((n, 3), np.nan)
+    pos[rows] = sp.position
+    if sp.velocity is not None:
+        vel[rows] = sp.velocity
+    if sp.acceleration is not None:
+        acc[rows] = sp.acceleration
+    return Setpoint(position=pos, velocity=vel, acceleration=acc)
+
+
 def fly_formation(fleet: Fleet, plan: MissionPlan) -> MissionLog:
     """Fly ``plan`` with ``fleet``: take off (or hover), assign, transit, hold, land.
 
     The guidance runs on deadlines ``t_start + k / guidance_hz``, so a slow step on a wall-clock
-    fleet does not stretch the mission. A vehicle that is not ``ok`` (lost, landed) ends the
-    transit: the others hold where they are (``on_loss = "hold"``) or every vehicle lands
-    (``"land"``). Whatever ends the mission, an error or Ctrl-C included, the last command is a
-    position-only hold (no velocity or acceleration feed-forward left in force).
+    fleet does not stretch the mission. A vehicle that stops being ``ok`` (lost, landed) is
+    handled by ``plan.on_loss`` (see the module docstring). Whatever ends the mission, an error
+    or Ctrl-C included, the last command is a position-only hold (no velocity or acceleration
+    feed-forward left in force).
     """
     if plan.takeoff_altitude is not None:
         fleet.takeoff(plan.takeoff_altitude, plan.takeoff_timeout)
     obs = fleet.observe()
     if not obs.ok.all():
         raise FleetError(f"no position for vehicles {np.flatnonzero(~obs.ok).tolist()}")
+    n = fleet.n
     guidance, chosen = make_guidance(plan, obs.q, obs.t)
     goals = chosen.goals(plan.slots)
+    changes = [(obs.t, goals.copy())]
     dt = 1.0 / plan.guidance_hz
     t_start = obs.t
-    steps = int(round(plan.duration * plan.guidance_hz))
-    ts, qs, labels = [], [], []
+    last_step = int(round(plan.duration * plan.guidance_hz))
+    ts, qs, labels, radii = [], [], [], []
     t_reached = None
+    active = np.ones(n, dtype=bool)
+    holding = False
     lost: list[int] = []
+    lost_at: list[float] = []
+    reassigned: list[Reassignment] = []
+    k = 0
     try:
-        for k in range(steps):
+        while k < last_step:
             fleet.wait_until(t_start + k * dt)
             obs = fleet.observe()
             ts.append(obs.t)
             qs.append(obs.q)
-            if not obs.ok.all():
-                lost = np.flatnonzero(~obs.ok).tolist()
-                labels.append(labels[-1] if labels else None)
-                break
-            setpoint, lab = guidance.setpoints(obs.t, obs.q, obs.p)
+            newly = active & ~obs.ok
+            if newly.any():
+                active &= obs.ok
+                lost += np.flatnonzero(newly).tolist()
+                lost_at += [obs.t] * int(newly.sum())
+                goals = np.where(active[:, None], goals, np.nan)
+                if plan.on_loss == "land" or not active.any():
+                    labels.append(labels[-1] if labels else None)
+                    radii.append(_spheres(plan, ~active, obs).radius_row(n))
+                    changes.append((obs.t, goals.copy()))
+                    break
+                rows = np.flatnonzero(active)
+                spheres = _spheres(plan, ~active, obs)
+                if plan.on_loss == "hold":
+                    guidance = hold_guidance(plan, obs.q[rows])
+                    holding = True
+                    t_reached = None
+                    if plan.loss_hold is not None:
+                        last_step = k + int(round(plan.loss_hold * plan.guidance_hz))
+                else:
+                    guidance, slot_of, chosen_now = reassign_guidance(plan, obs.q[rows], spheres)
+                    goals[rows] = plan.slots[slot_of]
+                    reassigned.append(Reassignment(obs.t, rows, slot_of, chosen_now))
+                    t_reached = None
+                changes.append((obs.t, goals.copy()))
+            rows = np.flatnonzero(active)
+            if active.all():
+                setpoint, lab = guidance.setpoints(obs.t, obs.q, obs.p)
+                radii.append(np.full(n, np.nan))
+            else:
+                ahead = _spheres(plan, ~active, obs, sphere_lead(plan))
+                guidance.set_obstacles(ahead.obstacles(plan.obstacles))
+                sub, lab_sub = guidance.setpoints(obs.t, obs.q[rows], obs.p[rows])
+                setpoint = _widen(sub, rows, obs.q)
+                radii.append(_spheres(plan, ~active, obs).radius_row(n))
+                lab = None
+                if lab_sub is not None:
+                    lab = np.full(n, -1, dtype=np.int8)
+                    lab[rows] = lab_sub
             fleet.command(setpoint)
             labels.append(lab)
-            reached = formation_rms(obs.q, goals) < plan.tolerance
+            k += 1
+            if holding:
+                continue
+            reached = formation_rms(obs.q[rows], goals[rows]) < plan.tolerance
             if reached and t_reached is None:
                 t_reached = obs.t
             if not reached and plan.stop_when_held:
@@ -195,7 +449,16 @@ def fly_formation(fleet: Fleet, plan: MissionPlan) -> MissionLog:
         fleet.hold()
     if plan.land or (lost and plan.on_loss == "land"):
         fleet.land(plan.land_timeout)
-    lab_arr = None if not labels or labels[0] is None else np.stack(labels).astype(np.int8)
     return MissionLog(
-        np.array(ts), np.stack(qs), goals, lab_arr, chosen, t_start, t_reached, tuple(lost)
-    )
+        np.array(ts), np.stack(qs), goals, _labels(labels), chosen, t_start, t_reached,
+        tuple(lost), tuple(lost_at), tuple(reassigned), tuple(changes),
+        np.stack(radii) if lost else None,
+    )  # fmt: skip
+
+
+def _labels(labels: list) -> NDArray[np.int8] | None:
+    if not labels or labels[0] is None:
+        return None
+    width = len(labels[0])
+    rows = [np.full(width, -1) if lab is None else lab for lab in labels]
+    return np.stack(rows).astype(np.int8)

@@ -40,8 +40,9 @@ def flight_figure(
     t : (T,) ndarray, [s]
     q : (T, n, 3) ndarray, [m]
         True positions.
-    goals : (n, 3) ndarray, [m]
-        Each vehicle's slot.
+    goals : (n, 3) or (T, n, 3) ndarray, [m]
+        Each vehicle's slot (per frame when slots changed after a loss; NaN: lost). The
+        markers show the last slots; a lost vehicle's path ends in an x where it was lost.
     obstacles : Obstacles
     tolerance : float, [m]
         Drawn on the RMS panel.
@@ -55,6 +56,8 @@ def flight_figure(
     fig = Figure(figsize=(12, 9))
     colors = matplotlib.rcParams["axes.prop_cycle"].by_key()["color"]
     n = q.shape[1]
+    series = np.broadcast_to(goals, q.shape)
+    last = series[-1]
     ax3 = fig.add_subplot(2, 2, 1, projection="3d")
     top = fig.add_subplot(2, 2, 2)
     alt = fig.add_subplot(2, 2, 3)
@@ -63,12 +66,16 @@ def flight_figure(
         c = colors[i % len(colors)]
         ax3.plot(q[:, i, 0], q[:, i, 1], q[:, i, 2], color=c, lw=1.2)
         ax3.scatter(*q[0, i], color=c, marker="o", s=18)
-        ax3.scatter(*goals[i], color=c, marker="*", s=90, edgecolor="k", linewidth=0.5)
         top.plot(q[:, i, 0], q[:, i, 1], color=c, lw=1.2, label=f"vehicle {i}")
         top.plot(*q[0, i, :2], "o", color=c, ms=4)
-        top.plot(*goals[i, :2], "*", color=c, ms=12, mec="k", mew=0.5)
         alt.plot(t, q[:, i, 2], color=c, lw=1.2)
-        alt.axhline(goals[i, 2], color=c, ls=":", lw=0.8)
+        if np.all(np.isfinite(last[i])):
+            ax3.scatter(*last[i], color=c, marker="*", s=90, edgecolor="k", linewidth=0.5)
+            top.plot(*last[i, :2], "*", color=c, ms=12, mec="k", mew=0.5)
+            alt.axhline(last[i, 2], color=c, ls=":", lw=0.8)
+        else:
+            k = int(np.argmax(~np.all(np.isfinite(series[:, i]), axis=1)))
+            top.plot(*q[k, i, :2], "x", color=c, ms=10, mew=2)
     for center, radius in zip(obstacles.centers, obstacles.radii, strict=True):
         ax3.plot_surface(*_sphere_mesh(center, radius), color="tab:red", alpha=0.35, lw=0)
         top.add_patch(Circle(center[:2], radius, color="tab:red", alpha=0.35))

@@ -64,6 +64,9 @@ def mission_plan(scenario: FormationScenario) -> MissionPlan:
         tolerance=scenario.simulation.tolerance,
         leash=g.leash,
         d_safe=None if g.safety == "off" else (g.d_safe or diameter + SAFETY_ALLOWANCE),
+        on_loss=scenario.faults.on_loss,
+        lost_radius=0.5 * diameter,
+        lost_travel_cap=g.lost_travel_cap or None,
     )
 
 
@@ -98,16 +101,17 @@ def run_formation(scenario: FormationScenario) -> FormationResult:
         layout = builtin_layout(loc.layout).with_sigma(loc.sigma)
         localizer = Localizer(layout, loc.estimator, loc.rate, rng)
     fleet = SimFleet(
-        quads, quads.hover(starts), localizer, scenario.vehicles.velocity_noise, rng, sim.monitor_hz
-    )
+        quads, quads.hover(starts), localizer, scenario.vehicles.velocity_noise, rng,
+        sim.monitor_hz, scenario.faults.lose,
+    )  # fmt: skip
     plan = mission_plan(scenario)
     log = fly_formation(fleet, plan)
     rec = fleet.record.arrays()
     keep = rec["t"] >= log.t_start - 1e-9  # the mission, from the assignment on
     rec = {k: v[keep] for k, v in rec.items()}
     metrics = flight_metrics(
-        rec["t"], rec["q"], rec["p"], rec["att"], log.goals, plan.obstacles, params.diameter,
-        plan.tolerance, rec["q_est"] if localizer is not None else None,
+        rec["t"], rec["q"], rec["p"], rec["att"], log.goals_at(rec["t"]), plan.obstacles,
+        params.diameter, plan.tolerance, rec["q_est"] if localizer is not None else None,
     )  # fmt: skip
     metrics = {
         "scenario": scenario.name,
@@ -121,6 +125,8 @@ def run_formation(scenario: FormationScenario) -> FormationResult:
         "time_reached_observed": log.t_reached,
         "localization": loc.enabled,
         **metrics,
+        "on_loss": plan.on_loss,
+        **log.loss_metrics(rec["t"], rec["q"], plan.tolerance),
     }
     return FormationResult(scenario, plan, log, _trajectory(rec, log, localizer), metrics)
 
@@ -145,9 +151,10 @@ def _trajectory(rec: dict, log: MissionLog, localizer: Localizer | None) -> Traj
     step_len = np.linalg.norm(np.diff(q, axis=0), axis=2)
     path = np.concatenate([np.zeros((1, q.shape[1])), np.cumsum(step_len, axis=0)])
     channels = {
-        "goal_q": np.broadcast_to(log.goals, q.shape).copy(),
+        "goal_q": log.goals_at(t),
         "att": rec["att"],
         "rotor": rec["rotor"],
+        "ok": rec["ok"],
     }
     if localizer is not None:
         channels["q_est"] = rec["q_est"]

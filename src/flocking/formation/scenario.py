@@ -16,6 +16,7 @@ import numpy as np
 
 from flocking.formation.errors import FormationError
 from flocking.formation.guidance import LAWS
+from flocking.formation.link_loss import ON_LOSS
 from flocking.formation.slots import TABLES, FormationSpec
 from flocking.localization import METHODS
 from flocking.quad.fleet import LoopRates
@@ -26,7 +27,7 @@ OBJECTIVES = ("paper", "sum", "sumsq", "bottleneck")
 ROOM_LAYOUTS = ("paper-room", "box")  # the 3D layouts of flocking.localization
 TOP_KEYS = {
     "name", "description", "seed", "formation", "vehicles", "guidance", "assignment",
-    "localization", "obstacles", "simulation",
+    "localization", "obstacles", "simulation", "faults",
 }  # fmt: skip
 
 
@@ -74,6 +75,7 @@ class GuidanceTable:
     leash: float = 0.5
     safety: str = "on"
     d_safe: float = 0.0  # 0: the preset's diameter + 0.3 m
+    lost_travel_cap: float = 0.0  # 0: max_speed^2 / (2 max_accel) + leash
     params: dict[str, float] = field(default_factory=dict)
 
 
@@ -99,6 +101,24 @@ class SimulationTable:
 
 
 @dataclass(frozen=True)
+class FaultsTable:
+    """``[faults]`` (simulation only): vehicles whose radio dies, and the mission's policy.
+
+    Attributes
+    ----------
+    on_loss : {"hold", "land", "reassign"}
+        What the others do (``MissionPlan.on_loss``; the ground station's is
+        ``[station] on_loss``).
+    lose : tuple of (vehicle, at)
+        Vehicle index (0-based, as in the run's arrays) and simulated time [s] from the
+        assignment at which its radio dies (``lose = [{vehicle = 2, at = 8.0}]``).
+    """
+
+    on_loss: str = "hold"
+    lose: tuple[tuple[int, float], ...] = ()
+
+
+@dataclass(frozen=True)
 class FormationScenario:
     """A complete, resolved formation scenario."""
 
@@ -112,6 +132,7 @@ class FormationScenario:
     localization: LocalizationTable
     spheres: tuple[tuple[tuple[float, float, float], float], ...]
     simulation: SimulationTable
+    faults: FaultsTable = field(default_factory=FaultsTable)
 
     def to_dict(self) -> dict[str, Any]:
         """The TOML-shaped dictionary (every default present)."""
@@ -126,6 +147,10 @@ class FormationScenario:
             "localization": asdict(self.localization),
             "obstacles": {"spheres": [{"center": list(c), "radius": r} for c, r in self.spheres]},
             "simulation": asdict(self.simulation),
+            "faults": {
+                "on_loss": self.faults.on_loss,
+                "lose": [{"vehicle": v, "at": t} for v, t in self.faults.lose],
+            },
         }
 
 
@@ -209,6 +234,9 @@ def formation_from_dict(d: dict[str, Any], source: str) -> FormationScenario:
         leash=rd.number(g, "leash", "guidance.leash", gd.leash, positive=True),
         safety=rd.string(g, "safety", "guidance.safety", gd.safety, choices=("on", "off")),
         d_safe=rd.number(g, "d_safe", "guidance.d_safe", gd.d_safe, nonneg=True),
+        lost_travel_cap=rd.number(
+            g, "lost_travel_cap", "guidance.lost_travel_cap", gd.lost_travel_cap, nonneg=True
+        ),
         params={k: rd.number(params, k, f"guidance.params.{k}") for k in params},
     )
 
@@ -261,8 +289,9 @@ def formation_from_dict(d: dict[str, Any], source: str) -> FormationScenario:
     if st.duration * gt.rate < 1:
         raise rd.fail("simulation.duration", f"shorter than one guidance step 1/{gt.rate:g} s")
 
+    faults = _faults(rd, d.get("faults", {}), vt.count)
     scenario = FormationScenario(
-        name, description, seed, ft, vt, gt, objective, lt, tuple(spheres), st
+        name, description, seed, ft, vt, gt, objective, lt, tuple(spheres), st, faults
     )
     try:
         slots = scenario.formation.spec(vt.count).slots()
@@ -290,6 +319,25 @@ def formation_from_dict(d: dict[str, Any], source: str) -> FormationScenario:
                 f"slot {int(gap.argmin())} is inside it: the formation could never be reached",
             )
     return scenario
+
+
+def _faults(rd: TableReader, d: Any, count: int) -> FaultsTable:
+    f = rd.table(d, "faults", {"on_loss", "lose"})
+    on_loss = rd.string(f, "on_loss", "faults.on_loss", FaultsTable.on_loss, choices=ON_LOSS)
+    raw = f.get("lose", [])
+    if not isinstance(raw, list) or not all(isinstance(x, dict) for x in raw):
+        raise rd.fail("faults.lose", "must be an array of tables: [{vehicle = 2, at = 8.0}]")
+    lose = []
+    for k, x in enumerate(raw):
+        path = f"faults.lose[{k}]"
+        rd.table(x, path, {"vehicle", "at"})
+        vehicle = rd.integer(x, "vehicle", f"{path}.vehicle", minimum=0)
+        if vehicle >= count:
+            raise rd.fail(f"{path}.vehicle", f"no vehicle {vehicle}: indices are 0..{count - 1}")
+        if vehicle in (v for v, _ in lose):
+            raise rd.fail(f"{path}.vehicle", f"vehicle {vehicle} is lost twice")
+        lose.append((vehicle, rd.number(x, "at", f"{path}.at", nonneg=True)))
+    return FaultsTable(on_loss, tuple(lose))
 
 
 def _law_param_names() -> set[str]:

@@ -9,6 +9,16 @@ its true position to ``x - e`` (the cascade of :mod:`flocking.quad` reads the tr
 target is shifted by ``-e`` before it is handed over; the vehicle holds each fix until the next,
 with no estimator propagating between them). The metrics are computed on the truth, which
 :class:`FlightRecord` keeps at ``monitor_hz``, together with the estimates.
+
+Lost vehicles (``losses``: vehicle index and simulated time): from that time on the vehicle's
+radio is dead both ways. The mission sees it as a MAVLink station would after declaring it lost:
+``ok`` False, its last position and velocity, ``age`` growing from the loss (the simulation
+declares the loss at once; a station needs its ``lost_timeout`` of silence, by which time the
+vehicle's sphere has grown by up to that long at full speed). The vehicle itself hears no more
+commands: it drops its velocity and acceleration targets and holds its last position target
+(an autopilot braking to its last target, as ArduCopter does once GUID_TIMEOUT has passed), until
+:meth:`SimFleet.land` lands every vehicle at the end (its own failsafe would have landed it by
+then; ArduCopter with FS_GCS_ENABLE = 5 lands it FS_GCS_TIMEOUT after the link died).
 """
 
 from __future__ import annotations
@@ -36,17 +46,20 @@ class FlightRecord:
     q_est: list[FloatArray] = field(default_factory=list)
     att: list[FloatArray] = field(default_factory=list)
     rotor: list[FloatArray] = field(default_factory=list)
+    ok: list[NDArray[np.bool_]] = field(default_factory=list)
 
-    def append(self, state: FleetState, q_est: FloatArray) -> None:
+    def append(self, state: FleetState, q_est: FloatArray, ok: NDArray[np.bool_]) -> None:
         self.t.append(state.t)
         self.q.append(np.array(state.q))
         self.p.append(np.array(state.p))
         self.q_est.append(np.array(q_est))
         self.att.append(np.array(state.att))
         self.rotor.append(np.array(state.rotor))
+        self.ok.append(np.array(ok))
 
     def arrays(self) -> dict[str, np.ndarray]:
-        """``t`` (T,), ``q``, ``p``, ``q_est`` (T, n, 3), ``att`` (T, n, 4), ``rotor`` (T, n, 4)."""
+        """``t`` (T,), ``q``, ``p``, ``q_est`` (T, n, 3), ``att`` (T, n, 4), ``rotor`` (T, n, 4),
+        ``ok`` (T, n) (False: lost)."""
         return {k: np.array(v) for k, v in vars(self).items()}
 
 
@@ -66,6 +79,9 @@ class SimFleet:
     monitor_hz : int
         Rate of the flight record (and of the safety counts made from it); divides the
         physics rate.
+    losses : sequence of (int, float)
+        ``(vehicle, t)``: the vehicle's radio dies at simulated time ``t`` [s], at the first
+        record frame at or after it (module docstring).
     """
 
     def __init__(
@@ -76,6 +92,7 @@ class SimFleet:
         velocity_noise: float,
         rng: np.random.Generator,
         monitor_hz: int = 50,
+        losses: tuple[tuple[int, float], ...] = (),
     ) -> None:
         physics_hz = quads.rates.physics_hz
         if physics_hz % monitor_hz:
@@ -86,9 +103,18 @@ class SimFleet:
         self.velocity_noise = float(velocity_noise)
         self.rng = rng
         self.ticks_per_frame = physics_hz // monitor_hz
-        self.setpoint = Setpoint(position=np.array(initial.q))
+        for vehicle, _ in losses:
+            if not 0 <= vehicle < initial.n:
+                raise ValueError(f"losses: no vehicle {vehicle} among {initial.n}")
+        self.losses = tuple(sorted((float(t), int(v)) for v, t in losses))
+        self.lost = np.zeros(initial.n, dtype=bool)
+        self._last_seen: dict[int, tuple[float, FloatArray, FloatArray]] = {}
+        self._own = np.array(initial.q)  # a lost vehicle's own position target
+        self.commanded = Setpoint(position=np.array(initial.q))
+        self.setpoint = self.commanded
         self.record = FlightRecord()
-        self.record.append(self.state, self._estimate())
+        self._lose_due()
+        self.record.append(self.state, self._estimate(), ~self.lost)
 
     @property
     def n(self) -> int:
@@ -110,9 +136,42 @@ class SimFleet:
         age = np.zeros(self.n)
         if self.localizer is not None:
             age += self.state.t - self.localizer.last_update
-        return Observation(self.state.t, q, p, age, np.all(np.isfinite(q), axis=1))
+        for i, (t_seen, q_seen, p_seen) in self._last_seen.items():
+            q[i], p[i], age[i] = q_seen, p_seen, self.state.t - t_seen
+        ok = np.all(np.isfinite(q), axis=1) & ~self.lost
+        return Observation(self.state.t, q, p, age, ok)
+
+    def _lose_due(self) -> None:
+        """Kill the radios due by now: the mission keeps their last observation, each vehicle
+        holds the position it was last told (no feed-forward)."""
+        while self.losses and self.losses[0][0] <= self.state.t + 1e-9:
+            _, i = self.losses[0]
+            self.losses = self.losses[1:]
+            if self.lost[i]:
+                continue
+            # the last report (no extra noise drawn: the generator's stream stays the same)
+            q_seen, p_seen = self._estimate()[i].copy(), np.array(self.state.p[i])
+            self._last_seen[i] = (self.state.t, q_seen, p_seen)
+            target = self.setpoint.position
+            self._own[i] = self.state.q[i] if target is None else target[i]
+            self.lost[i] = True
+            self._apply()
+
+    def _apply(self) -> None:
+        """The setpoint the vehicles fly: the mission's, with each lost vehicle's own hold."""
+        sp = self.commanded
+        if not self.lost.any():
+            self.setpoint = sp
+            return
+        pos, vel, acc, yaw = sp.expand(self.n)
+        pos, vel, acc = np.array(pos), np.array(vel), np.array(acc)
+        pos[self.lost] = self._own[self.lost]
+        vel[self.lost] = np.nan
+        acc[self.lost] = np.nan
+        self.setpoint = Setpoint(position=pos, velocity=vel, acceleration=acc, yaw=sp.yaw)
 
     def command(self, setpoint: Setpoint) -> None:
+        """Hand the vehicles their targets; the rows of lost vehicles never reach them."""
         if setpoint.position is not None and self.localizer is not None:
             # the vehicle flies on its estimate: its true position goes to target - error
             error = self._estimate() - self.state.q
@@ -122,7 +181,8 @@ class SimFleet:
                 acceleration=setpoint.acceleration,
                 yaw=setpoint.yaw,
             )
-        self.setpoint = setpoint
+        self.commanded = setpoint
+        self._apply()
 
     def wait_until(self, t: float) -> None:
         """Advance the physics in whole ticks, one record frame at a time, until ``t`` [s]
@@ -132,7 +192,8 @@ class SimFleet:
         while self.state.tick < target_tick:
             ticks = min(self.ticks_per_frame, target_tick - self.state.tick)
             self.state = self.quads.advance(self.state, self.setpoint, ticks / hz)
-            self.record.append(self.state, self._estimate())
+            self._lose_due()
+            self.record.append(self.state, self._estimate(), ~self.lost)
 
     def takeoff(self, altitude: FloatArray, timeout: float = 10.0) -> None:
         """The simulated vehicles start hovering: climb (or descend) to ``altitude`` (n,) [m]."""
@@ -153,6 +214,7 @@ class SimFleet:
         hovering there: a landing in all but the touchdown)."""
         target = np.array(self._estimate())
         target[:, 2] = 0.0
+        self._own[:, 2] = 0.0  # the lost ones land too, by their own failsafe
         self.command(Setpoint(position=target))
         start = self.state.t
         while self.state.q[:, 2].max() > 0.05:

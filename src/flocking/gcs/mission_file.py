@@ -20,7 +20,7 @@ Example::
     setpoint_hz = 10.0
     link_rate = 7200.0                 # [B/s] radio budget limit per link (57.6 kbit/s SiK)
     lost_timeout = 3.0                 # [s] silent this long: lost
-    on_loss = "hold"                   # or "land"
+    on_loss = "hold"                   # or "land", or "reassign" (the others take new slots)
     takeoff_altitude = 1.5             # [m]
     signing_key_file = "fleet.key"     # or "off" (a warning)
 """
@@ -33,13 +33,13 @@ from importlib import resources
 from pathlib import Path
 from typing import Any
 
+from flocking.formation.link_loss import ON_LOSS
 from flocking.formation.scenario import FormationScenario, formation_from_dict
 from flocking.scenarios.overrides import apply_overrides
 from flocking.scenarios.schema import ScenarioError, TableReader
 from flocking.scenarios.toml_io import read_toml
 
 BUILTIN_DIR = "builtin"
-ON_LOSS = ("hold", "land")
 URL_KINDS = ("udpin:", "udpout:", "udp:", "tcp:", "tcpin:", "/dev/", "com")
 
 
@@ -80,8 +80,10 @@ class StationConfig:
         What one link carries; preflight refuses a radio budget above it.
     lost_timeout : float, [s]
         A vehicle silent this long (mission time) is lost.
-    on_loss : {"hold", "land"}
-        What the other vehicles do when one is lost.
+    on_loss : {"hold", "land", "reassign"}
+        What the other vehicles do when one is lost: hold (``loss_hold``, then land), land,
+        or take new slots and fly on (``MissionPlan.on_loss``); with hold and reassign the
+        lost vehicle is an obstacle for them (:mod:`flocking.formation.link_loss`).
     loss_hold : float, [s]
         With ``on_loss = "hold"``: how long they hold before landing.
     takeoff_altitude : float, [m]
@@ -195,6 +197,11 @@ def mission_from_dict(d: dict[str, Any], source: str, folder: Path | None = None
         baud = rd.integer(v, "baud", f"{path}.baud", 57600, minimum=1)
         vehicles.append(VehicleEntry(sysid, url, baud))
     station = _station(rd, raw_station)
+    if "faults" in d:
+        raise rd.fail(
+            "faults",
+            "simulation only (flocking formation); the station's policy is station.on_loss",
+        )
     vt = dict(d.get("vehicles", {}))
     vt["count"] = len(vehicles)
     d["vehicles"] = vt

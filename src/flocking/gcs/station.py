@@ -64,7 +64,7 @@ class StationRun:
 
 def station_plan(mission: GcsMission) -> MissionPlan:
     """The formation scenario's plan with the station's takeoff, hold and loss policy (the
-    station lands at the end itself, after a lost vehicle's hold)."""
+    mission flies a lost vehicle's hold, ``loss_hold``; the station lands at the end itself)."""
     st = mission.station
     n = len(mission.vehicles)
     return replace(
@@ -74,6 +74,7 @@ def station_plan(mission: GcsMission) -> MissionPlan:
         hold=st.hold,
         land=False,
         on_loss=st.on_loss,
+        loss_hold=st.loss_hold,
     )
 
 
@@ -187,8 +188,6 @@ def fly_mission(mission: GcsMission, out: Path, status_stream=None) -> StationRu
         try:
             log = fly_formation(fleet, plan)
             landed = bool(log.lost) and plan.on_loss == "land"
-            if log.lost and not landed:
-                fleet.wait_until(fleet.clock() + st.loss_hold)
             t_end_mission = fleet.clock()
             if st.land and not landed:
                 fleet.land(plan.land_timeout)
@@ -245,7 +244,8 @@ def _result(mission: GcsMission, plan: MissionPlan, log: MissionLog, fleet: Mavl
     keep = (rec["t"] >= log.t_start - 1e-9) & (rec["t"] <= log.t[-1] + 1e-9)
     t, q, p, att = rec["t"][keep], rec["q"][keep], rec["p"][keep], rec["att"][keep]
     diameter = preset(mission.scenario.vehicles.preset).diameter
-    metrics = flight_metrics(t, q, p, att, log.goals, plan.obstacles, diameter, plan.tolerance)
+    goals = log.goals_at(t)
+    metrics = flight_metrics(t, q, p, att, goals, plan.obstacles, diameter, plan.tolerance)
     s = mission.scenario
     metrics = {
         "scenario": s.name,
@@ -259,6 +259,8 @@ def _result(mission: GcsMission, plan: MissionPlan, log: MissionLog, fleet: Mavl
         "localization": False,
         "source": "flight (reported by the vehicles over MAVLink)",
         **metrics,
+        "on_loss": plan.on_loss,
+        **log.loss_metrics(t, q, plan.tolerance),
     }
     step = np.linalg.norm(np.diff(q, axis=0), axis=2)
     path = np.concatenate([np.zeros((1, q.shape[1])), np.cumsum(step, axis=0)])
@@ -266,7 +268,7 @@ def _result(mission: GcsMission, plan: MissionPlan, log: MissionLog, fleet: Mavl
         t=t, q=q, p=p, path=path, labels=None, target_q=None, target_p=None,
         stop_reason="duration", dt=float(np.median(np.diff(t))) if len(t) > 1 else 0.0,
         min_clearance_steps=np.full(q.shape[1], np.inf), inside_steps=np.zeros(q.shape[1], int),
-        channels={"goal_q": np.broadcast_to(log.goals, q.shape).copy(), "att": att,
+        channels={"goal_q": goals, "att": att,
                   "ok": rec["ok"][keep]},
     )  # fmt: skip
     return FormationResult(s, plan, log, traj, metrics)

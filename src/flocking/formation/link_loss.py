@@ -1,0 +1,257 @@
+"""A vehicle lost mid-mission: the obstacle it leaves for the others, and the slots of the rest.
+
+The lost vehicle as an obstacle
+-------------------------------
+A vehicle that is no longer heard is somewhere near where it was last heard. Its obstacle is a
+sphere at its last observed position ``c`` whose radius grows with the time ``tau`` since that
+observation (``Observation.age``)::
+
+    R(tau) = r_v + min(D(tau), cap)
+
+``r_v`` is the vehicle's radius (half its diameter): the sphere bounds its body, and the
+others keep their own margins (the beta term's ``d'``, the safety layer's ``d_safe / 2``) off
+its surface. ``D(tau)`` bounds the distance a vehicle can fly in ``tau`` from speed
+``s0 = ||p_last||`` (its last reported velocity) with accelerations up to ``a_max`` and speeds up
+to ``v_max = max(max_speed, s0)`` (the plan's limits, which the guidance asked it to keep):
+
+    D(tau) = s0 tau + a_max tau^2 / 2                     for tau <= t1 = (v_max - s0) / a_max
+    D(tau) = D(t1) + v_max (tau - t1)                      after,
+
+the exact reach of a double integrator under those limits. Without a cap the sphere would grow
+forever and end up covering the room, so it stops growing at ``cap`` [m]: beyond it the mission
+trusts the lost vehicle's autopilot to have stopped. The default cap is
+``max_speed^2 / (2 max_accel) + leash``: the braking distance from full speed plus how far ahead
+of the vehicle its last position target can be (the guidance's reference runs at most ``leash``
+ahead), the travel of a vehicle that brakes at once to its last position target. An ArduCopter
+keeps a velocity target GUID_TIMEOUT (3 s) after the last SET_POSITION_TARGET_LOCAL_NED, and
+so can go up to ``3 s * speed`` further than that: a larger ``lost_travel_cap`` covers it, at the
+price of a larger blocked region. A vehicle whose link comes back is observed afresh (``age``
+near 0), so its sphere shrinks back around it.
+
+A sphere does not cover the column under the vehicle: a lost ArduCopter whose GCS failsafe
+lands it descends straight down, out of the bottom of its sphere.
+
+Re-assignment
+-------------
+When ``m`` of ``n`` vehicles remain, they take ``m`` of the ``n`` slots: the front layers first,
+whole layers in order (layer 0, the front, first), then the part of the next layer that the
+remaining vehicles fill, chosen among that layer's slots by the plan's assignment rule (the
+combination of least objective value, ties to the lowest slot indices). A formation that loses
+a vehicle keeps its leader and its shape from the front back, and the remaining vehicles take
+those slots by the same rule that assigned them at the start. Slots that a lost vehicle's
+sphere (at its cap, with the others' margin) covers are left out while enough others remain,
+so no vehicle is sent where it can never arrive; when too few remain, the least covered of them
+make up the number. The ``paper`` rule needs exactly one slot in
+its front layer; when the chosen slots have no such front (the front slot was left out), the
+``sum`` objective (the rule's "shortest path") assigns them instead.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from itertools import combinations
+
+import numpy as np
+from numpy.typing import NDArray
+
+from flocking.formation.assignment import Assignment, assign
+from flocking.formation.errors import FormationError
+from flocking.obstacles import Obstacles
+
+FloatArray = NDArray[np.float64]
+
+ON_LOSS = ("hold", "land", "reassign")
+
+
+def check_on_loss(value: str, key: str = "on_loss") -> str:
+    """``value`` if it is one of :data:`ON_LOSS`, else a :class:`FormationError` naming ``key``."""
+    if value not in ON_LOSS:
+        raise FormationError(f"{key}: must be one of {', '.join(ON_LOSS)}, got {value!r}")
+    return value
+
+
+def default_travel_cap(max_speed: float, max_accel: float, leash: float) -> float:
+    """``max_speed^2 / (2 max_accel) + leash`` [m]: braking from full speed to a position target
+    at most ``leash`` ahead (see the module docstring)."""
+    return max_speed**2 / (2.0 * max_accel) + leash
+
+
+def possible_travel(
+    age: FloatArray, speed: FloatArray, max_speed: float, max_accel: float, cap: float
+) -> FloatArray:
+    """Farthest a vehicle can be from where it was seen, ``min(D(age), cap)`` [m].
+
+    Parameters
+    ----------
+    age : (k,) ndarray, [s]
+        Time since each vehicle was last observed (``inf``: never; the cap then).
+    speed : (k,) ndarray, [m/s]
+        Its speed when last observed.
+    max_speed : float, [m/s]
+    max_accel : float, [m/s^2]
+    cap : float, [m]
+
+    Returns
+    -------
+    (k,) ndarray, [m]
+    """
+    tau = np.maximum(np.asarray(age, dtype=float), 0.0)
+    s0 = np.nan_to_num(np.asarray(speed, dtype=float), nan=max_speed)
+    v = np.maximum(max_speed, s0)
+    t1 = (v - s0) / max_accel
+    ta = np.minimum(tau, t1)
+    with np.errstate(invalid="ignore"):  # inf - inf where age is inf and t1 is inf
+        cruise = np.where(tau > t1, v * (tau - t1), 0.0)
+    travel = s0 * ta + 0.5 * max_accel * ta**2 + cruise
+    return np.minimum(np.nan_to_num(travel, nan=np.inf), cap)
+
+
+@dataclass(frozen=True)
+class LostSpheres:
+    """The obstacles of the lost vehicles at one instant.
+
+    Attributes
+    ----------
+    vehicles : (k,) ndarray of int
+        The lost vehicles with a last position.
+    centers : (k, 3) ndarray, [m]
+        Their last observed positions.
+    radii : (k,) ndarray, [m]
+        ``r_v + min(D(age), cap)``.
+    """
+
+    vehicles: NDArray[np.intp]
+    centers: FloatArray
+    radii: FloatArray
+
+    def obstacles(self, base: Obstacles) -> Obstacles:
+        """``base`` with these spheres appended."""
+        return Obstacles(
+            np.concatenate([base.centers, self.centers]),
+            np.concatenate([base.radii, self.radii]),
+            base.wall_points,
+            base.wall_normals,
+        )
+
+    def radius_row(self, n: int) -> FloatArray:
+        """(n,) radii with NaN for vehicles that have no sphere."""
+        out = np.full(n, np.nan)
+        out[self.vehicles] = self.radii
+        return out
+
+
+def lost_spheres(
+    lost: NDArray[np.bool_],
+    q: FloatArray,
+    p: FloatArray,
+    age: FloatArray,
+    radius: float,
+    max_speed: float,
+    max_accel: float,
+    cap: float,
+) -> LostSpheres:
+    """The sphere of every ``lost`` vehicle that has a last position.
+
+    Parameters
+    ----------
+    lost : (n,) bool ndarray
+    q, p : (n, 3) ndarray, [m], [m/s]
+        Observed (last known) positions and velocities.
+    age : (n,) ndarray, [s]
+        Time since each position was observed.
+    radius : float, [m]
+        The vehicle's radius ``r_v``.
+    max_speed, max_accel, cap : float
+        See :func:`possible_travel`.
+    """
+    idx = np.flatnonzero(lost & np.all(np.isfinite(q), axis=1))
+    speed = np.linalg.norm(p[idx], axis=1)
+    travel = possible_travel(age[idx], speed, max_speed, max_accel, cap)
+    return LostSpheres(idx.astype(np.intp), np.array(q[idx], dtype=float), radius + travel)
+
+
+def slot_clearance(
+    slots: FloatArray, spheres: LostSpheres, cap_radius: FloatArray, margin: float
+) -> FloatArray:
+    """How far each slot (n,) [m] is outside every lost sphere at full size ``cap_radius`` (k,)
+    [m] grown by ``margin`` [m] for the vehicle that would fly there; negative: covered
+    (``inf`` without spheres)."""
+    if len(spheres.vehicles) == 0:
+        return np.full(len(slots), np.inf)
+    d = np.linalg.norm(slots[:, None, :] - spheres.centers[None, :, :], axis=2)
+    return (d - cap_radius[None, :] - margin).min(axis=1)
+
+
+def _relabel(layers: NDArray) -> NDArray[np.intp]:
+    return np.unique(layers, return_inverse=True)[1].astype(np.intp)
+
+
+def _assign_subset(q, slots, layers, rule) -> Assignment:
+    sub = _relabel(layers)
+    if rule == "paper" and np.count_nonzero(sub == 0) != 1:
+        rule = "sum"  # no single front slot among them: the paper rule has no shape for it
+    return assign(q, slots, rule, sub if rule == "paper" else None)
+
+
+def remaining_slots(
+    q: FloatArray,
+    slots: FloatArray,
+    layers: NDArray,
+    rule: str,
+    clearance: FloatArray | None = None,
+) -> tuple[NDArray[np.intp], Assignment]:
+    """Slots for the ``m`` remaining vehicles at ``q`` out of the ``n`` slots (module docstring).
+
+    Parameters
+    ----------
+    q : (m, 3) ndarray, [m]
+        Observed positions of the remaining vehicles, 1 <= m <= n.
+    slots : (n, 3) ndarray, [m]
+    layers : (n,) ndarray of int
+        Layer of each slot, 0 = front.
+    rule : {"paper", "sum", "sumsq", "bottleneck"}
+    clearance : (n,) ndarray, optional, [m]
+        :func:`slot_clearance`: slots with a negative one are left out while at least ``m``
+        others remain; when fewer do, the covered slots of largest clearance make up the
+        number.
+
+    Returns
+    -------
+    slot_of : (m,) ndarray of int
+        ``slots[slot_of[k]]`` is remaining vehicle ``k``'s slot.
+    assignment : Assignment
+        Over the chosen slots (its ``permutation`` indexes ``slots[chosen]``).
+    """
+    q = np.asarray(q, dtype=float)
+    slots = np.asarray(slots, dtype=float)
+    layers = np.asarray(layers)
+    m, n = len(q), len(slots)
+    if not 1 <= m <= n:
+        raise FormationError(f"remaining vehicles: need 1..{n}, got {m}")
+    usable = np.ones(n, dtype=bool)
+    if clearance is not None:
+        clearance = np.asarray(clearance, dtype=float)
+        usable = clearance >= 0
+        short = m - int(usable.sum())
+        if short > 0:  # the least covered of the covered slots make up the number
+            covered = np.flatnonzero(~usable)
+            usable[covered[np.argsort(-clearance[covered], kind="stable")[:short]]] = True
+    chosen: list[int] = []
+    for layer in np.unique(layers[usable]):
+        members = [int(j) for j in np.flatnonzero(usable & (layers == layer))]
+        if len(chosen) + len(members) <= m:
+            chosen += members
+            if len(chosen) == m:
+                break
+            continue
+        best = None
+        for extra in combinations(members, m - len(chosen)):
+            cols = np.array(chosen + list(extra))
+            a = _assign_subset(q, slots[cols], layers[cols], rule)
+            if best is None or a.value < best[1].value - 1e-12:
+                best = (cols, a)
+        cols, a = best
+        return cols[a.permutation].astype(np.intp), a
+    cols = np.array(chosen)
+    a = _assign_subset(q, slots[cols], layers[cols], rule)
+    return cols[a.permutation].astype(np.intp), a
