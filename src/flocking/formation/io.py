@@ -50,7 +50,8 @@ def save_formation_run(
             result.plan.tolerance,
             tr.channels.get("q_est"),
             title=f"{s.name}: {s.guidance.law}, {s.vehicles.count} x {s.vehicles.preset}, "
-            f"seed {s.seed}",
+            f"seed {s.seed}" + (f", on_loss = {result.plan.on_loss}" if result.log.lost else ""),
+            lost=result.log.lost_sphere_list(),
         )  # fmt: skip
         save_figure(fig, out / FIGURE)
         written.append(out / FIGURE)

@@ -229,6 +229,18 @@ class MissionLog:
         k = np.clip(np.searchsorted(starts, t, side="right") - 1, 0, len(changes) - 1)
         return table[k]
 
+    def lost_sphere_list(self) -> list[tuple[FloatArray, float]]:
+        """``(centre, largest radius)`` of each lost vehicle's sphere, [m]."""
+        if self.lost_radius is None:
+            return []
+        out = []
+        for j in self.lost:
+            r = self.lost_radius[:, j]
+            if np.isfinite(r).any():
+                k = int(np.nanargmax(r))
+                out.append((self.q[k, j], float(r[k])))
+        return out
+
     def loss_metrics(self, t: FloatArray, q: FloatArray, tolerance: float) -> dict:
         """The link-loss entries of ``metrics.json``, from the true (or reported) flight.
 

@@ -32,6 +32,7 @@ def flight_figure(
     tolerance: float,
     q_est: FloatArray | None = None,
     title: str = "",
+    lost: list[tuple[FloatArray, float]] | None = None,
 ):
     """Four panels: 3D paths with slots and obstacles, the top view, altitudes, formation RMS.
 
@@ -48,6 +49,8 @@ def flight_figure(
         Drawn on the RMS panel.
     q_est : (T, n, 3) ndarray or None, [m]
         Positions the mission saw (WSN estimates), drawn on the RMS panel too.
+    lost : list of (centre (3,), radius) or None, [m]
+        Lost vehicles' spheres at their largest, drawn dashed on the top view.
     """
     import matplotlib
     from matplotlib.figure import Figure
@@ -79,8 +82,11 @@ def flight_figure(
     for center, radius in zip(obstacles.centers, obstacles.radii, strict=True):
         ax3.plot_surface(*_sphere_mesh(center, radius), color="tab:red", alpha=0.35, lw=0)
         top.add_patch(Circle(center[:2], radius, color="tab:red", alpha=0.35))
+    for center, radius in lost or []:
+        top.add_patch(Circle(center[:2], radius, fill=False, ls="--", color="tab:red"))
     ax3.set(xlabel="x [m]", ylabel="y [m]", zlabel="z [m]", title="paths (o start, * slot)")
-    top.set(xlabel="x (east) [m]", ylabel="y (north) [m]", title="top view")
+    top.set(xlabel="x (east) [m]", ylabel="y (north) [m]",
+            title="top view" + (" (x lost, dashed: its sphere)" if lost else ""))  # fmt: skip
     top.set_aspect("equal", adjustable="datalim")
     top.legend(fontsize=7, loc="best")
     alt.set(xlabel="t [s]", ylabel="altitude z [m]", title="altitude (dotted: slot)")

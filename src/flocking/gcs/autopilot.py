@@ -12,7 +12,8 @@ time (``now``, [s]). The facts it reproduces are ArduCopter 4.x's:
 - SET_POSITION_TARGET_LOCAL_NED only for this system (or broadcast), only in GUIDED and
   airborne (a target during the takeoff replaces the takeoff, as in ArduCopter), honouring
   type_mask;
-  velocity and acceleration targets stop after GUID_TIMEOUT, position targets do not;
+  velocity and acceleration targets stop after GUID_TIMEOUT (a position target with them stops
+  where it had got to), position targets do not;
 - the GCS failsafe: once a heartbeat from SYSID_MYGCS has been seen, FS_GCS_TIMEOUT without one
   while armed triggers FS_GCS_ENABLE's action (land for 4/5/7, RTL otherwise); FS_GCS_ENABLE 0
   (ArduCopter's default) keeps flying;
@@ -791,9 +792,13 @@ class CopterAutopilot:
                 self.cmd_p = self.cmd_p + self.cmd_v * dt
                 out_v, out_a = self.cmd_v.copy(), self.cmd_a.copy()
             elif kind == "posvel":
-                age = now - self.goal_t
+                # ArduCopter's pos-vel-accel target times out too (GUIDED_POSVEL_TIMEOUT_MS,
+                # GUID_TIMEOUT): the target stops where it had got to, nothing flies on
+                age = min(now - self.goal_t, self.params["GUID_TIMEOUT"])
                 self.cmd_p = self.goal + self.goal_v * age + 0.5 * self.goal_a * age**2
                 out_v, out_a = self.goal_v + self.goal_a * age, self.goal_a.copy()
+                if now - self.goal_t > self.params["GUID_TIMEOUT"]:
+                    out_v, out_a = np.zeros(3), np.zeros(3)
             else:
                 if kind == "land" or (kind == "rtl" and self.rtl_phase == "land"):
                     speed = (
