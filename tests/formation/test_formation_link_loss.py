@@ -123,8 +123,8 @@ def test_the_partial_layer_is_the_rule_s_best_choice(rule, m):
 
 def test_slots_a_lost_sphere_covers_are_left_out_while_others_remain():
     centre = SLOTS[0] + [0.1, 0.0, 0.0]  # the front vehicle lost at its slot
-    spheres = LostSpheres(np.array([0]), centre[None, :], np.array([0.3]))
-    clear = slot_clearance(SLOTS, spheres, np.array([1.4]), 0.5)
+    spheres = LostSpheres(np.array([0]), centre[None, :], np.array([0.3]), np.array([1.4]))
+    clear = slot_clearance(SLOTS, spheres, 0.5)
     assert clear[0] < 0 and (clear[1:] > 0).all()
     q = SLOTS[1:] + 0.1
     slot_of, _ = remaining_slots(q, SLOTS, LAYERS, "paper", clear)
@@ -165,9 +165,9 @@ def _others_outside(r, vehicle):
 
 
 def test_reassign_the_remaining_five_form_the_new_slots_clear_of_the_lost_one():
-    r = lose("reassign", vehicle=2, at=3.0)
+    r = lose("reassign", vehicle=2, at=1.0)
     m, log = r.metrics, r.log
-    assert m["lost"] == [2] and m["lost_at"] == [3.0] and m["reassigned_at"] == [3.0]
+    assert m["lost"] == [2] and m["lost_at"] == [1.0] and m["reassigned_at"] == [1.0]
     ra = log.reassignments[0]
     assert list(ra.vehicles) == [0, 1, 3, 4, 5] and len(set(ra.slots)) == 5
     # the remaining five reach the re-assigned slots (the truth, not the mission's view)
@@ -179,14 +179,16 @@ def test_reassign_the_remaining_five_form_the_new_slots_clear_of_the_lost_one():
     assert m["collision_steps"] == 0
     assert m["lost_sphere_inside_steps"] == 0 and m["lost_sphere_min_clearance"] > 0
     assert _others_outside(r, 2) > 0
-    # the sphere grew from the body radius to its cap
+    # the sphere grew from the body radius to its cap: braking from its last speed + leash
     radii = log.lost_radius[:, 2]
     radii = radii[np.isfinite(radii)]
     assert radii[0] == pytest.approx(r.plan.lost_radius, abs=1e-9)
-    assert radii[-1] == pytest.approx(r.plan.lost_radius + r.plan.travel_cap)
-    # the lost vehicle heard nothing after the loss: it stayed near its last target
-    k = np.searchsorted(tr.t, 3.0)
-    assert np.linalg.norm(tr.q[-1, 2] - tr.q[k, 2]) < r.plan.travel_cap
+    k = np.searchsorted(tr.t, 1.0 - 1e-9)
+    s0 = np.linalg.norm(tr.p[k, 2])
+    cap = s0**2 / (2 * r.plan.max_accel) + r.plan.leash
+    assert s0 > 0.3 and radii[-1] == pytest.approx(r.plan.lost_radius + cap)
+    # the lost vehicle heard nothing after the loss: it braked to its last target, in its sphere
+    assert np.linalg.norm(tr.q[k:, 2] - tr.q[k, 2], axis=1).max() < cap
     assert not tr.channels["ok"][-1, 2] and tr.channels["ok"][-1, [0, 1, 3, 4, 5]].all()
 
 

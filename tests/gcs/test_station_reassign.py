@@ -6,10 +6,12 @@ from __future__ import annotations
 
 import matplotlib
 import numpy as np
+import pytest
 from mavtest import free_udp_port
-from stationtest import Background, make_mission, wait_all_disarmed, wait_flying, wait_transit
+from stationtest import Background, mission_dict, wait_all_disarmed, wait_flying, wait_transit
 
-from flocking.formation.metrics import formation_rms_series
+from flocking.formation.metrics import formation_rms_series, lost_sphere_clearance
+from flocking.gcs.mission_file import mission_from_dict
 from flocking.gcs.plant import PointMassPlant
 from flocking.gcs.station import fly_mission
 
@@ -22,7 +24,11 @@ SCALE = 5.0
 def test_reassign_flies_the_remaining_five_into_formation_clear_of_the_lost_one(fleets, tmp_path):
     port = free_udp_port()
     fleet = fleets(f"udpout:127.0.0.1:{port}", count=N, plant=PointMassPlant(), time_scale=SCALE)
-    mission = make_mission([f"udpin:127.0.0.1:{port}"] * N, max_speed=0.5, on_loss="reassign")
+    d = mission_dict([f"udpin:127.0.0.1:{port}"] * N, max_speed=0.5, on_loss="reassign")
+    # slots 4 m apart: room beside the lost vehicle's sphere, which with ArduCopter's 3 s of
+    # flying on (GUID_TIMEOUT) reaches 0.4 + 0.5 x 3 + 0.5 m and more from where it was heard
+    d["formation"]["L"] = 3.5
+    mission = mission_from_dict(d, "test mission")
     bg = Background(lambda: fly_mission(mission, tmp_path / "flight"))
     wait_flying(fleet)
     wait_transit(fleet)
@@ -43,11 +49,23 @@ def test_reassign_flies_the_remaining_five_into_formation_clear_of_the_lost_one(
     rms = formation_rms_series(tr.q[k][:, ra.vehicles], run.result.plan.slots[ra.slots])
     assert rms[-1] < run.result.plan.tolerance
     assert m["time_to_reformation"] is not None
-    assert m["lost_sphere_inside_steps"] == 0 and m["lost_sphere_min_clearance"] > 0
+    # the sphere appears at the declaration, already grown by 3 s of possible travel: a
+    # vehicle it covers then is pushed out; none enters it afterwards, all end outside
+    c = lost_sphere_clearance(tr.t, tr.q, log.t, log.q, log.lost_radius)[:, :, 2]
+    c = c[log.t >= ra.t][:, ra.vehicles]
+    assert (c[-1] > 0).all()
+    for series in c.T:
+        outside = np.flatnonzero(series >= 0)
+        assert len(outside) and (series[outside[0] :] >= 0).all()
     assert m["collision_steps"] == 0
     # the station landed the five; the lost one landed by its own failsafe
     wait_all_disarmed(fleet, timeout=20)
     landed = {e["sysid"] for e in run.station["events"] if e["what"].endswith("-> LAND")}
     assert {1, 2, 4, 5, 6} <= landed
     assert any(text == "GCS Failsafe" for _, text in fleet.autopilots[2].events)
-    assert np.isfinite(log.lost_radius[-1, 2])
+    # its sphere at full size: its radius + its last speed x GUID_TIMEOUT + braking + leash
+    plan = run.result.plan
+    assert plan.lost_coast == 3.0
+    s0 = np.linalg.norm(tr.p[-1, 2])  # its last report, kept by the station
+    cap = s0 * 3.0 + s0**2 / (2 * plan.max_accel) + plan.leash
+    assert 0.2 < s0 < 1.0 and log.lost_radius[-1, 2] == pytest.approx(plan.lost_radius + cap)

@@ -20,12 +20,17 @@ to ``v_max = max(max_speed, s0)`` (the plan's limits, which the guidance asked i
 the exact reach of a double integrator under those limits. Without a cap the sphere would grow
 forever and end up covering the room, so it stops growing at ``cap`` [m]: beyond it the mission
 trusts the lost vehicle's autopilot to have stopped. The default cap is
-``max_speed^2 / (2 max_accel) + leash``: the braking distance from full speed plus how far ahead
-of the vehicle its last position target can be (the guidance's reference runs at most ``leash``
-ahead), the travel of a vehicle that brakes at once to its last position target. An ArduCopter
-keeps a velocity target GUID_TIMEOUT (3 s) after the last SET_POSITION_TARGET_LOCAL_NED, and
-so can go up to ``3 s * speed`` further than that: a larger ``lost_travel_cap`` covers it, at the
-price of a larger blocked region. A vehicle whose link comes back is observed afresh (``age``
+
+    cap = s0 T_coast + s0^2 / (2 max_accel) + leash:
+
+the vehicle flies on at its last reported speed ``s0`` for ``T_coast``, then brakes to its last
+position target, which is at most ``leash`` ahead of it (the guidance's reference runs at most
+that far ahead). ``T_coast`` is ``MissionPlan.lost_coast``: 0 for the simulated formation's
+lost vehicles (they drop their feed-forward at once), GUID_TIMEOUT (3 s by default) for an
+ArduCopter, which keeps a velocity target that long after the last SET_POSITION_TARGET_LOCAL_NED
+(the ground station's plan). A fixed ``lost_travel_cap`` replaces the rule. The larger the cap,
+the larger the blocked region: a sphere that covers neighbouring slots leaves the others fewer
+slots to reach (see below). A vehicle whose link comes back is observed afresh (``age``
 near 0), so its sphere shrinks back around it.
 
 A sphere does not cover the column under the vehicle: a lost ArduCopter whose GCS failsafe
@@ -70,14 +75,18 @@ def check_on_loss(value: str, key: str = "on_loss") -> str:
     return value
 
 
-def default_travel_cap(max_speed: float, max_accel: float, leash: float) -> float:
-    """``max_speed^2 / (2 max_accel) + leash`` [m]: braking from full speed to a position target
-    at most ``leash`` ahead (see the module docstring)."""
-    return max_speed**2 / (2.0 * max_accel) + leash
+def default_travel_cap(
+    speed: FloatArray, max_accel: float, leash: float, coast: float = 0.0
+) -> FloatArray:
+    """``speed coast + speed^2 / (2 max_accel) + leash`` [m]: flying on at the last reported
+    ``speed`` [m/s] for ``coast`` [s], then braking to a position target at most ``leash`` [m]
+    ahead (see the module docstring)."""
+    speed = np.asarray(speed, dtype=float)
+    return speed * coast + speed**2 / (2.0 * max_accel) + leash
 
 
 def possible_travel(
-    age: FloatArray, speed: FloatArray, max_speed: float, max_accel: float, cap: float
+    age: FloatArray, speed: FloatArray, max_speed: float, max_accel: float, cap
 ) -> FloatArray:
     """Farthest a vehicle can be from where it was seen, ``min(D(age), cap)`` [m].
 
@@ -89,7 +98,7 @@ def possible_travel(
         Its speed when last observed.
     max_speed : float, [m/s]
     max_accel : float, [m/s^2]
-    cap : float, [m]
+    cap : float or (k,) ndarray, [m]
 
     Returns
     -------
@@ -118,11 +127,14 @@ class LostSpheres:
         Their last observed positions.
     radii : (k,) ndarray, [m]
         ``r_v + min(D(age), cap)``.
+    caps : (k,) ndarray, [m]
+        Each one's ``r_v + cap``: its sphere at full size.
     """
 
     vehicles: NDArray[np.intp]
     centers: FloatArray
     radii: FloatArray
+    caps: FloatArray
 
     def obstacles(self, base: Obstacles) -> Obstacles:
         """``base`` with these spheres appended."""
@@ -148,7 +160,9 @@ def lost_spheres(
     radius: float,
     max_speed: float,
     max_accel: float,
-    cap: float,
+    cap: float | None,
+    leash: float = 0.0,
+    coast: float = 0.0,
 ) -> LostSpheres:
     """The sphere of every ``lost`` vehicle that has a last position.
 
@@ -161,25 +175,32 @@ def lost_spheres(
         Time since each position was observed.
     radius : float, [m]
         The vehicle's radius ``r_v``.
-    max_speed, max_accel, cap : float
+    max_speed, max_accel : float
         See :func:`possible_travel`.
+    cap : float or None, [m]
+        None: :func:`default_travel_cap` of each one's last speed, with ``leash`` [m] and
+        ``coast`` [s].
     """
     idx = np.flatnonzero(lost & np.all(np.isfinite(q), axis=1))
-    speed = np.linalg.norm(p[idx], axis=1)
-    travel = possible_travel(age[idx], speed, max_speed, max_accel, cap)
-    return LostSpheres(idx.astype(np.intp), np.array(q[idx], dtype=float), radius + travel)
+    speed = np.nan_to_num(np.linalg.norm(p[idx], axis=1), nan=max_speed)
+    if cap is None:
+        caps = default_travel_cap(speed, max_accel, leash, coast)
+    else:
+        caps = np.full(len(idx), float(cap))
+    travel = possible_travel(age[idx], speed, max_speed, max_accel, caps)
+    return LostSpheres(
+        idx.astype(np.intp), np.array(q[idx], dtype=float), radius + travel, radius + caps
+    )
 
 
-def slot_clearance(
-    slots: FloatArray, spheres: LostSpheres, cap_radius: FloatArray, margin: float
-) -> FloatArray:
-    """How far each slot (n,) [m] is outside every lost sphere at full size ``cap_radius`` (k,)
-    [m] grown by ``margin`` [m] for the vehicle that would fly there; negative: covered
-    (``inf`` without spheres)."""
+def slot_clearance(slots: FloatArray, spheres: LostSpheres, margin: float) -> FloatArray:
+    """How far each slot (n,) [m] is outside every lost sphere at full size (``caps``) grown by
+    ``margin`` [m] for the vehicle that would fly there; negative: covered (``inf`` without
+    spheres)."""
     if len(spheres.vehicles) == 0:
         return np.full(len(slots), np.inf)
     d = np.linalg.norm(slots[:, None, :] - spheres.centers[None, :, :], axis=2)
-    return (d - cap_radius[None, :] - margin).min(axis=1)
+    return (d - spheres.caps[None, :] - margin).min(axis=1)
 
 
 def _relabel(layers: NDArray) -> NDArray[np.intp]:

@@ -45,7 +45,6 @@ from flocking.formation.guidance import CaptGuidance, Guidance, LawGuidance, for
 from flocking.formation.link_loss import (
     LostSpheres,
     check_on_loss,
-    default_travel_cap,
     lost_spheres,
     remaining_slots,
     slot_clearance,
@@ -105,8 +104,12 @@ class MissionPlan:
     lost_radius : float, [m]
         A lost vehicle's sphere at the instant it was last seen: the vehicle's radius.
     lost_travel_cap : float or None, [m]
-        Largest growth of a lost vehicle's sphere; None: ``max_speed^2 / (2 max_accel) +
-        leash`` (:func:`~flocking.formation.link_loss.default_travel_cap`).
+        Largest growth of a lost vehicle's sphere; None: ``s0 lost_coast + s0^2 / (2
+        max_accel) + leash`` for its last reported speed ``s0``
+        (:func:`~flocking.formation.link_loss.default_travel_cap`).
+    lost_coast : float, [s]
+        How long a lost vehicle may fly on at its last velocity before it brakes (an
+        ArduCopter: GUID_TIMEOUT; the simulated formation's vehicles: 0).
     """
 
     slots: FloatArray
@@ -132,22 +135,16 @@ class MissionPlan:
     loss_hold: float | None = None
     lost_radius: float = 0.25
     lost_travel_cap: float | None = None
+    lost_coast: float = 0.0
 
     def __post_init__(self) -> None:
         check_on_loss(self.on_loss, "on_loss")
-        for name in ("loss_hold", "lost_travel_cap"):
+        for name in ("loss_hold", "lost_travel_cap", "lost_coast"):
             v = getattr(self, name)
             if v is not None and not (np.isfinite(v) and v >= 0):
                 raise FormationError(f"{name}: must be a finite time/length >= 0, got {v!r}")
         if not (np.isfinite(self.lost_radius) and self.lost_radius >= 0):
             raise FormationError(f"lost_radius: must be >= 0 [m], got {self.lost_radius!r}")
-
-    @property
-    def travel_cap(self) -> float:
-        """Largest growth of a lost vehicle's sphere, [m]."""
-        if self.lost_travel_cap is not None:
-            return float(self.lost_travel_cap)
-        return default_travel_cap(self.max_speed, self.max_accel, self.leash)
 
 
 @dataclass(frozen=True)
@@ -336,11 +333,10 @@ def reassign_guidance(
 ) -> tuple[LawGuidance, NDArray[np.intp], Assignment]:
     """New slots and guidance for the remaining vehicles observed at ``q`` (m, 3) [m]; slots
     the lost ``spheres`` cover at full size are left out while others remain."""
-    cap_radius = np.full(len(spheres.vehicles), plan.lost_radius + plan.travel_cap)
     keep_off = max(
         plan.law_params.get("d_prime", 0.0), 0.5 * (plan.d_safe or 0.0), plan.lost_radius
     )
-    clear = slot_clearance(plan.slots, spheres, cap_radius, keep_off)
+    clear = slot_clearance(plan.slots, spheres, keep_off)
     slot_of, chosen = remaining_slots(q, plan.slots, plan.layers, plan.assignment, clear)
     return _law_guidance(plan, plan.slots[slot_of], True, {}), slot_of, chosen
 
@@ -348,7 +344,7 @@ def reassign_guidance(
 def _spheres(plan: MissionPlan, gone: NDArray[np.bool_], obs, lead: float = 0.0) -> LostSpheres:
     return lost_spheres(
         gone, obs.q, obs.p, obs.age + lead, plan.lost_radius, plan.max_speed, plan.max_accel,
-        plan.travel_cap,
+        plan.lost_travel_cap, plan.leash, plan.lost_coast,
     )  # fmt: skip
 
 

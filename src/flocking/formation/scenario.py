@@ -75,7 +75,7 @@ class GuidanceTable:
     leash: float = 0.5
     safety: str = "on"
     d_safe: float = 0.0  # 0: the preset's diameter + 0.3 m
-    lost_travel_cap: float = 0.0  # 0: max_speed^2 / (2 max_accel) + leash
+    lost_travel_cap: float = 0.0  # 0: last speed^2 / (2 max_accel) + leash
     params: dict[str, float] = field(default_factory=dict)
 
 

@@ -37,6 +37,7 @@ from flocking.trajectory import Trajectory
 
 TLOG = "flight.tlog"
 ID_LISTEN = 0.5  # [s] wall: listening for two senders with one system id
+GUID_TIMEOUT = 3.0  # [s] ArduCopter's default: a lost vehicle may fly on this long
 
 
 @dataclass
@@ -64,7 +65,8 @@ class StationRun:
 
 def station_plan(mission: GcsMission) -> MissionPlan:
     """The formation scenario's plan with the station's takeoff, hold and loss policy (the
-    mission flies a lost vehicle's hold, ``loss_hold``; the station lands at the end itself)."""
+    mission flies a lost vehicle's hold, ``loss_hold``; the station lands at the end itself);
+    a lost vehicle may fly on GUID_TIMEOUT before it brakes (its sphere's default cap)."""
     st = mission.station
     n = len(mission.vehicles)
     return replace(
@@ -75,6 +77,7 @@ def station_plan(mission: GcsMission) -> MissionPlan:
         land=False,
         on_loss=st.on_loss,
         loss_hold=st.loss_hold,
+        lost_coast=st.set_params.get("GUID_TIMEOUT", GUID_TIMEOUT),
     )
 
 
