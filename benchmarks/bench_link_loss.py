@@ -3,7 +3,8 @@
 1. Simulated formation (`flocking formation`): formation-same-height, vehicle 2 lost at 3 s,
    seeds 0-4, `on_loss` reassign and hold: time to re-formation (from the loss until the RMS
    of the remaining five stays below 0.1 m) and final RMS, or how far the holding vehicles
-   moved; the others' least clearance from the lost vehicle's sphere; collision frames.
+   moved; the others' least clearance from the lost vehicle's sphere; collision frames. Then a
+   grid: three scenarios, FMOA and CAPT, seeds 0-2, a loss at 2 s or 5 s.
 2. The ground station over MAVLink: six simulated ArduCopters (point-mass plant, shared
    port, time x5, max_speed 0.5 m/s), `on_loss = "reassign"`, vehicle 3's radio stopped once
    the transit began; the paper formation with L = 2 m (slots 2.31 m apart) and 3.5 m.
@@ -24,6 +25,7 @@ import numpy as np
 matplotlib.use("Agg")
 
 from flocking.formation.builtin_scenarios import load_formation  # noqa: E402
+from flocking.formation.metrics import lost_sphere_clearance  # noqa: E402
 from flocking.formation.run import run_formation  # noqa: E402
 from flocking.gcs.mission_file import mission_from_dict  # noqa: E402
 from flocking.gcs.plant import PointMassPlant  # noqa: E402
@@ -66,6 +68,32 @@ def simulated() -> None:
             )
 
 
+def grid() -> None:
+    """Three scenarios (FMOA, and CAPT on the same-height one), seeds 0-2, vehicle ``seed``
+    lost at 2 s or 5 s, 20 s flights: does every one re-form?"""
+    times, finals = [], []
+    for name, law in [("formation-same-height", "fmoa"), ("formation-same-height", "capt"),
+                      ("formation-obstacle", "fmoa"), ("formation-layers", "fmoa")]:  # fmt: skip
+        for seed in range(3):
+            for at in (2.0, 5.0):
+                s = load_formation(
+                    name,
+                    ["faults.on_loss=reassign", f"faults.lose=[{{vehicle = {seed}, at = {at}}}]",
+                     "simulation.duration=20", f"guidance.law={law}"],
+                    seed,
+                )  # fmt: skip
+                m = run_formation(s).metrics
+                times.append(m["time_to_reformation"])
+                finals.append(m["formation_rms_final"])
+                assert m["collision_steps"] == 0 and m["lost_sphere_inside_steps"] == 0
+    formed = [t for t in times if t is not None]
+    print(
+        f"grid: {len(formed)} of {len(times)} re-formed within the 20 s, time to re-formation "
+        f"{min(formed):.2f}-{max(formed):.2f} s, final RMS at most {100 * max(finals):.2f} cm; "
+        "no collision, never inside a lost sphere"
+    )
+
+
 def free_port() -> int:
     with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as sock:
         sock.bind(("127.0.0.1", 0))
@@ -103,7 +131,11 @@ def station(out: str, L: float) -> None:
     finally:
         fleet.stop()
     run = result["run"]
-    m = run.result.metrics
+    m, log, tr = run.result.metrics, run.result.log, run.result.trajectory
+    c = lost_sphere_clearance(tr.t, tr.q, log.t, log.q, log.lost_radius)[:, :, 2]
+    c = c[log.t >= log.reassignments[0].t]
+    inside_at_start = int((c[0] < 0).sum())
+    final = float(np.nanmin(c[-1]))
     lost = [e for e in run.station["events"] if e["what"] == "lost"][0]
     print(
         f"station, L = {L:g} m: vehicle {lost['sysid']} lost after {lost['silence']:.3f} s "
@@ -112,13 +144,15 @@ def station(out: str, L: float) -> None:
         f"{_fmt(m['time_to_reformation'], ' s')} later (mission time), final RMS "
         f"{100 * m['formation_rms_final']:.2f} cm, least clearance from the lost sphere "
         f"{m['lost_sphere_min_clearance']:.2f} m (its largest radius "
-        f"{max(r for _, r in run.result.log.lost_sphere_list()):.2f} m), collision frames "
+        f"{max(r for _, r in log.lost_sphere_list()):.2f} m; {inside_at_start} inside it when "
+        f"it appeared; least clearance at the end {final:.2f} m), collision frames "
         f"{m['collision_steps']}"
     )
 
 
 if __name__ == "__main__":
     simulated()
+    grid()
     with tempfile.TemporaryDirectory() as tmp:
         for L in (2.0, 3.5):
             station(f"{tmp}/reassign-{L:g}", L)
