@@ -263,3 +263,56 @@ def test_the_command_line_reports_the_loss(tmp_path):
     assert m["on_loss"] == "reassign" and m["lost"] == [0] and m["reassigned_at"] == [2.5]
     assert m["time_to_reformation"] is not None
     assert "lose" in (out / "scenario.toml").read_text()
+
+
+# ---------------------------------------------------------------- obstacles that change
+@pytest.mark.parametrize("law", ["fmoa", "direct"])
+def test_the_guidance_flies_round_a_sphere_that_appears_and_grows(law):
+    """A reference flying straight at its goal meets a sphere that appears in its way after
+    0.5 s and grows: the beta term (FMOA) or the safety layer (both) keep it out."""
+    from flocking.formation.guidance import LawGuidance, formation_law
+    from flocking.obstacles import Obstacles
+
+    goal = np.array([[6.0, 0.0, 2.0], [6.0, 3.0, 2.0]])
+    q = np.array([[0.0, 0.0, 2.0], [0.0, 3.0, 2.0]])
+    g = LawGuidance(
+        formation_law(law, 3.0, False, {"d_prime": 0.5, "r_safe": 0.5}), goal,
+        Obstacles.none(3), 0.02, max_speed=2.0, leash=10.0, max_accel=3.0, d_safe=0.8,
+    )  # fmt: skip
+    p = np.zeros_like(q)
+    centre = np.array([3.0, 0.05, 2.0])
+    worst = np.inf
+    for k in range(400):
+        t = 0.02 * k
+        if t >= 0.5:
+            radius = min(0.3 + 0.5 * (t - 0.5), 1.0)
+            sphere = Obstacles.from_lists(3, [(list(centre), radius)])
+            g.set_obstacles(sphere)
+            worst = min(worst, float(np.linalg.norm(q[0] - centre) - radius))
+        sp, _ = g.setpoints(t, q, p)
+        q, p = sp.position, sp.velocity  # the vehicles track their references exactly
+    assert worst > 0
+    np.testing.assert_allclose(q[1], goal[1], atol=0.05)  # the other one was not disturbed
+    if law == "fmoa":  # round it and on to its goal (the safety layer alone only slides)
+        assert np.linalg.norm(q[0] - goal[0]) < 0.5
+    assert q[0, 0] > centre[0]  # past it
+
+
+@settings(max_examples=80, deadline=None)
+@given(st.integers(1, 10), st.integers(0, 2**31), st.sampled_from(["paper", "sum", "bottleneck"]))
+def test_remaining_slots_are_distinct_and_leave_covered_ones_out_when_they_can(m, seed, rule):
+    slots = FormationSpec(count=10).slots()
+    layers = row_layers(10)
+    rng = np.random.default_rng(seed)
+    q = rng.uniform([0, 0, 1], [9, 8, 3], (m, 3))
+    clearance = rng.normal(0.5, 1.0, 10)
+    slot_of, a = remaining_slots(q, slots, layers, rule, clearance)
+    assert len(set(slot_of)) == m
+    covered = clearance < 0
+    used_covered = covered[slot_of].sum()
+    assert used_covered == max(0, m - int((~covered).sum()))
+    if used_covered:  # the least covered ones
+        worst_used = clearance[slot_of][covered[slot_of]].min()
+        unused = np.setdiff1d(np.flatnonzero(covered), slot_of)
+        assert (clearance[unused] <= worst_used).all()
+    np.testing.assert_allclose(a.distances, np.linalg.norm(q - slots[slot_of], axis=1))

@@ -81,6 +81,11 @@ class Fleet(Protocol):
         """Hold every vehicle where it is: a position-only target, no feed-forward."""
         ...
 
+    def show_goals(self, goals: FloatArray) -> None:
+        """Each vehicle's goal (n, 3) [m] from now on (NaN rows: in no formation), for status
+        displays; told after a re-assignment. Nothing is flown from it."""
+        ...
+
     def land(self, timeout: float) -> None:
         """Land every vehicle and wait until all are down (:class:`FleetError` after
         ``timeout`` [s])."""

@@ -427,6 +427,7 @@ def fly_formation(fleet: Fleet, plan: MissionPlan) -> MissionLog:
                     reassigned.append(Reassignment(obs.t, rows, slot_of, chosen_now))
                     t_reached = None
                 changes.append((obs.t, goals.copy()))
+                fleet.show_goals(goals)
             rows = np.flatnonzero(active)
             if active.all():
                 setpoint, lab = guidance.setpoints(obs.t, obs.q, obs.p)

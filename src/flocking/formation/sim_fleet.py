@@ -110,6 +110,7 @@ class SimFleet:
         self.lost = np.zeros(initial.n, dtype=bool)
         self._last_seen: dict[int, tuple[float, FloatArray, FloatArray]] = {}
         self._own = np.array(initial.q)  # a lost vehicle's own position target
+        self.goals: FloatArray | None = None  # for displays (show_goals)
         self.commanded = Setpoint(position=np.array(initial.q))
         self.setpoint = self.commanded
         self.record = FlightRecord()
@@ -205,6 +206,9 @@ class SimFleet:
             if self.state.t - start > timeout:
                 raise FleetError(f"takeoff: not at altitude after {timeout:g} s")
             self.wait_until(self.state.t + 0.5)
+
+    def show_goals(self, goals: FloatArray) -> None:
+        self.goals = np.array(goals, dtype=float)
 
     def hold(self) -> None:
         self.command(Setpoint(position=self._estimate()))

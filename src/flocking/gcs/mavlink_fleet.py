@@ -227,6 +227,10 @@ class MavlinkFleet:
         with self._lock:
             self._await_assignment = True
 
+    def show_goals(self, goals: FloatArray) -> None:
+        with self._lock:
+            self.goals = np.array(goals, dtype=float)
+
     def hold(self) -> None:
         q, _, _, _, ok = self._state(self.clock())
         hold = Setpoint(position=q)

@@ -19,7 +19,7 @@ def status_lines(fleet) -> list[str]:
         link = "LOST" if i in fleet.lost else "ok"
         x, y, z = q[i]
         err = "  slot err   -   "
-        if goals is not None and np.all(np.isfinite(q[i])):
+        if goals is not None and np.all(np.isfinite(q[i])) and np.all(np.isfinite(goals[i])):
             err = f"  slot err {np.linalg.norm(q[i] - goals[i]):5.2f} m"
         lines.append(
             f"  sysid {h.sysid:3d}  {h.mode or '?':9s} {'ARMED   ' if h.armed else 'disarmed'}"
