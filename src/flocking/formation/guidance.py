@@ -118,7 +118,16 @@ class LawGuidance:
         """Fly among ``obstacles`` (3D spheres) from the next step on: obstacles that change
         over time, such as a lost vehicle's growing sphere. The beta term and the safety layer
         see them at once; a reference agent already inside one is pushed out (the safety
-        layer's barrier never lets its clearance shrink)."""
+        layer's barrier never lets its clearance shrink). The same obstacles again change
+        nothing (the neighbour lists stay valid)."""
+        old = self.world.obstacles
+        if (
+            np.array_equal(old.centers, obstacles.centers)
+            and np.array_equal(old.radii, obstacles.radii)
+            and np.array_equal(old.wall_points, obstacles.wall_points)
+            and np.array_equal(old.wall_normals, obstacles.wall_normals)
+        ):
+            return
         self.world = World(obstacles, self.world.target)
         if self.stepper is not None:
             self.stepper.replace_world(self.world)

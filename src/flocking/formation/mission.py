@@ -188,7 +188,8 @@ class MissionLog:
     t_reached : float or None, [s]
         When the observed formation RMS fell below ``tolerance`` (with ``stop_when_held``: the
         start of the last stretch below it).
-        After a re-assignment, over the remaining vehicles and their new slots.
+        After a re-assignment, over the remaining vehicles and their new slots; None after a
+        ``"hold"`` loss (the formation is given up).
     lost : tuple of int
         Vehicles that stopped being ``ok`` during the mission, in the order they were lost.
     lost_at : tuple of float, [s]
