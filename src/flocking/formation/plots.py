@@ -32,6 +32,7 @@ def flight_figure(
     tolerance: float,
     q_est: FloatArray | None = None,
     title: str = "",
+    lost: list[tuple[FloatArray, float]] | None = None,
 ):
     """Four panels: 3D paths with slots and obstacles, the top view, altitudes, formation RMS.
 
@@ -40,13 +41,16 @@ def flight_figure(
     t : (T,) ndarray, [s]
     q : (T, n, 3) ndarray, [m]
         True positions.
-    goals : (n, 3) ndarray, [m]
-        Each vehicle's slot.
+    goals : (n, 3) or (T, n, 3) ndarray, [m]
+        Each vehicle's slot (per frame when slots changed after a loss; NaN: lost). The
+        markers show the last slots; a lost vehicle's path ends in an x where it was lost.
     obstacles : Obstacles
     tolerance : float, [m]
         Drawn on the RMS panel.
     q_est : (T, n, 3) ndarray or None, [m]
         Positions the mission saw (WSN estimates), drawn on the RMS panel too.
+    lost : list of (centre (3,), radius) or None, [m]
+        Lost vehicles' spheres at their largest, drawn dashed on the top view.
     """
     import matplotlib
     from matplotlib.figure import Figure
@@ -55,6 +59,8 @@ def flight_figure(
     fig = Figure(figsize=(12, 9))
     colors = matplotlib.rcParams["axes.prop_cycle"].by_key()["color"]
     n = q.shape[1]
+    series = np.broadcast_to(goals, q.shape)
+    last = series[-1]
     ax3 = fig.add_subplot(2, 2, 1, projection="3d")
     top = fig.add_subplot(2, 2, 2)
     alt = fig.add_subplot(2, 2, 3)
@@ -63,17 +69,24 @@ def flight_figure(
         c = colors[i % len(colors)]
         ax3.plot(q[:, i, 0], q[:, i, 1], q[:, i, 2], color=c, lw=1.2)
         ax3.scatter(*q[0, i], color=c, marker="o", s=18)
-        ax3.scatter(*goals[i], color=c, marker="*", s=90, edgecolor="k", linewidth=0.5)
         top.plot(q[:, i, 0], q[:, i, 1], color=c, lw=1.2, label=f"vehicle {i}")
         top.plot(*q[0, i, :2], "o", color=c, ms=4)
-        top.plot(*goals[i, :2], "*", color=c, ms=12, mec="k", mew=0.5)
         alt.plot(t, q[:, i, 2], color=c, lw=1.2)
-        alt.axhline(goals[i, 2], color=c, ls=":", lw=0.8)
+        if np.all(np.isfinite(last[i])):
+            ax3.scatter(*last[i], color=c, marker="*", s=90, edgecolor="k", linewidth=0.5)
+            top.plot(*last[i, :2], "*", color=c, ms=12, mec="k", mew=0.5)
+            alt.axhline(last[i, 2], color=c, ls=":", lw=0.8)
+        else:
+            k = int(np.argmax(~np.all(np.isfinite(series[:, i]), axis=1)))
+            top.plot(*q[k, i, :2], "x", color=c, ms=10, mew=2)
     for center, radius in zip(obstacles.centers, obstacles.radii, strict=True):
         ax3.plot_surface(*_sphere_mesh(center, radius), color="tab:red", alpha=0.35, lw=0)
         top.add_patch(Circle(center[:2], radius, color="tab:red", alpha=0.35))
+    for center, radius in lost or []:
+        top.add_patch(Circle(center[:2], radius, fill=False, ls="--", color="tab:red"))
     ax3.set(xlabel="x [m]", ylabel="y [m]", zlabel="z [m]", title="paths (o start, * slot)")
-    top.set(xlabel="x (east) [m]", ylabel="y (north) [m]", title="top view")
+    top.set(xlabel="x (east) [m]", ylabel="y (north) [m]",
+            title="top view" + (" (x lost, dashed: its sphere)" if lost else ""))  # fmt: skip
     top.set_aspect("equal", adjustable="datalim")
     top.legend(fontsize=7, loc="best")
     alt.set(xlabel="t [s]", ylabel="altitude z [m]", title="altitude (dotted: slot)")
