@@ -25,12 +25,16 @@ from flocking.localization import builtin_layout, crlb_rmse
 
 N = 6
 SCALE = 5.0
+#: the flight test's time scale: the vehicles' fixes time out after 0.5 s of simulated time
+#: (EXTNAV_TIMEOUT), which at x5 is 100 ms of wall time, less than a loaded machine may hold
+#: the station's WSN thread off the CPU (measured: 0.3 s at load 4-6); at x2.5 it is 200 ms
+FLIGHT_SCALE = 2.5
 EXTNAV = {"EK3_SRC1_POSXY": 6, "EK3_SRC1_POSZ": 6, "VISO_TYPE": 1}
 LOCALIZATION = {"enabled": True, "layout": "paper-room", "estimator": "nls", "sigma": 0.1}
 
 
-def wsn_mission(urls, localization=None, **station):
-    d = mission_dict(urls, scale=SCALE, **station)
+def wsn_mission(urls, localization=None, scale=SCALE, **station):
+    d = mission_dict(urls, scale=scale, **station)
     d["localization"] = {**LOCALIZATION, "rate": 10.0, **(localization or {})}
     d["formation"]["centre"] = [5.0, 4.0, 0.0]  # the middle of the 10 m x 8 m room
     # the mission sees estimates (RMSE about 0.075 m at the slots): held within 0.2 m
@@ -113,10 +117,13 @@ def rate_between(times, t0: float, t1: float) -> float:
 
 
 def test_six_vehicles_fly_the_formation_on_wsn_estimates(fleets, tmp_path):
-    fleet, urls = wsn_fleet(fleets)  # ArduCopter defaults: the station sets the extnav params
+    # ArduCopter defaults: the station sets the extnav params
+    fleet, urls = wsn_fleet(fleets, time_scale=FLIGHT_SCALE)
     fixes = record_fixes(fleet)
     ranges = record_ranges(fleet)
-    mission = wsn_mission(urls, hold=2.0, set_params={"FS_GCS_ENABLE": 5, **EXTNAV})
+    mission = wsn_mission(
+        urls, scale=FLIGHT_SCALE, hold=2.0, set_params={"FS_GCS_ENABLE": 5, **EXTNAV}
+    )
     truth = TruthRecorder(fleet)
     try:
         run = fly_mission(mission, tmp_path / "flight")
