@@ -16,7 +16,6 @@ from __future__ import annotations
 
 import socket
 import tempfile
-import threading
 import time
 
 import matplotlib
@@ -24,13 +23,11 @@ import numpy as np
 
 matplotlib.use("Agg")
 
+from bench_station import fly_and_cut_a_radio  # noqa: E402 (benchmarks/, run as a script)
 from flocking.formation.builtin_scenarios import load_formation  # noqa: E402
 from flocking.formation.metrics import lost_sphere_clearance  # noqa: E402
 from flocking.formation.run import run_formation  # noqa: E402
 from flocking.gcs.mission_file import mission_from_dict  # noqa: E402
-from flocking.gcs.plant import PointMassPlant  # noqa: E402
-from flocking.gcs.sim_vehicle import SimFleet  # noqa: E402
-from flocking.gcs.station import fly_mission  # noqa: E402
 
 SCALE = 5.0
 
@@ -112,25 +109,7 @@ def station(out: str, L: float) -> None:
                     "on_loss": "reassign", "set_params": {"FS_GCS_ENABLE": 5}},
     }  # fmt: skip
     mission = mission_from_dict(d, "benchmark")
-    fleet = SimFleet(f"udpout:127.0.0.1:{port}", count=6, plant=PointMassPlant(),
-                     time_scale=SCALE).start()  # fmt: skip
-    result = {}
-    th = threading.Thread(target=lambda: result.update(run=fly_mission(mission, out)))
-    th.start()
-    try:
-        start = None
-        while True:  # the transit has begun
-            p = fleet.snapshot().p
-            if start is None and (p[:, 2] > 1.45).all():
-                start = p[:, :2].copy()
-            if start is not None and np.linalg.norm(p[:, :2] - start, axis=1).max() > 0.3:
-                break
-            time.sleep(0.02)
-        fleet.vehicles[2].endpoint.stop()
-        th.join(120)
-    finally:
-        fleet.stop()
-    run = result["run"]
+    run = fly_and_cut_a_radio(mission, port, out, SCALE)
     m, log, tr = run.result.metrics, run.result.log, run.result.trajectory
     c = lost_sphere_clearance(tr.t, tr.q, log.t, log.q, log.lost_radius)[:, :, 2]
     c = c[log.t >= log.reassignments[0].t]

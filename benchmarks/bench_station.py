@@ -80,12 +80,14 @@ def flight(out: str) -> None:
           f"{100 * m['formation_rms_final']:.2f} cm")  # fmt: skip
 
 
-def loss(out: str) -> None:
-    port = free_port()
+def fly_and_cut_a_radio(mission, port: int, out: str, scale: float, vehicle: int = 2):
+    """Fly ``mission`` with six simulated point-mass vehicles on ``port`` and stop vehicle
+    ``vehicle``'s radio once the transit has begun (a vehicle 0.3 m from where it climbed
+    to); the station's run."""
     fleet = SimFleet(f"udpout:127.0.0.1:{port}", count=6, plant=PointMassPlant(),
-                     time_scale=SCALE).start()  # fmt: skip
+                     time_scale=scale).start()  # fmt: skip
     result = {}
-    th = threading.Thread(target=lambda: result.update(run=fly_mission(mission(port), out)))
+    th = threading.Thread(target=lambda: result.update(run=fly_mission(mission, out)))
     th.start()
     try:
         start = None
@@ -96,11 +98,17 @@ def loss(out: str) -> None:
             if start is not None and np.linalg.norm(p[:, :2] - start, axis=1).max() > 0.3:
                 break
             time.sleep(0.02)
-        fleet.vehicles[2].endpoint.stop()
+        fleet.vehicles[vehicle].endpoint.stop()
         th.join(120)
     finally:
         fleet.stop()
-    lost = [e for e in result["run"].station["events"] if e["what"] == "lost"]
+    return result["run"]
+
+
+def loss(out: str) -> None:
+    port = free_port()
+    run = fly_and_cut_a_radio(mission(port), port, out, SCALE)
+    lost = [e for e in run.station["events"] if e["what"] == "lost"]
     print(f"link loss: vehicle {lost[0]['sysid']} declared lost after {lost[0]['silence']:.3f} s "
           "of silence (lost_timeout 3 s)")  # fmt: skip
 
