@@ -7,6 +7,7 @@ import itertools
 import json
 import subprocess
 import sys
+from math import comb
 
 import numpy as np
 import pytest
@@ -118,7 +119,7 @@ def test_the_partial_layer_is_the_rule_s_best_choice(rule, m):
         r = rule if rule != "paper" or (sub_layers == 0).sum() == 1 else "sum"
         values.append(assign(q, SLOTS[cols], r, sub_layers if r == "paper" else None).value)
     assert a.value <= min(values) + 1e-9
-    np.testing.assert_allclose(a.goals(SLOTS[np.sort(slot_of)]).shape, (m, 3))
+    assert len(set(slot_of.tolist())) == m  # m distinct slots
 
 
 def test_slots_a_lost_sphere_covers_are_left_out_while_others_remain():
@@ -133,8 +134,7 @@ def test_slots_a_lost_sphere_covers_are_left_out_while_others_remain():
     clear2 = clear.copy()
     clear2[[1, 2]] = [-0.1, -2.0]
     slot_of, _ = remaining_slots(q, SLOTS, LAYERS, "paper", clear2)
-    assert sorted(slot_of) == [1, 3, 4, 5, 0] or sorted(slot_of) == [0, 1, 3, 4, 5]
-    assert 2 not in slot_of
+    assert sorted(slot_of) == [0, 1, 3, 4, 5]
 
 
 def test_on_loss_is_checked_everywhere_it_is_read():
@@ -316,3 +316,43 @@ def test_remaining_slots_are_distinct_and_leave_covered_ones_out_when_they_can(m
         unused = np.setdiff1d(np.flatnonzero(covered), slot_of)
         assert (clearance[unused] <= worst_used).all()
     np.testing.assert_allclose(a.distances, np.linalg.norm(q - slots[slot_of], axis=1))
+
+
+def test_a_wide_layer_is_filled_by_one_transport_choice():
+    """More subsets than MAX_SUBSETS: the extra slots come from one rectangular assignment,
+    which for the sum of squares is the best subset (checked against trying them all on a
+    layer just small enough to try)."""
+    from flocking.formation import link_loss
+
+    rng = np.random.default_rng(3)
+    slots = np.column_stack([np.arange(16.0), np.zeros(16), np.full(16, 2.0)])
+    layers = np.zeros(16, dtype=int)
+    q = np.column_stack([rng.uniform(0, 15, 8), rng.uniform(-3, 3, 8), np.full(8, 2.0)])
+    best = min(
+        assign(q, slots[list(c)], "sumsq").value for c in itertools.combinations(range(16), 8)
+    )  # 12,870 subsets
+    assert comb(16, 8) > link_loss.MAX_SUBSETS
+    slot_of, a = remaining_slots(q, slots, layers, "sumsq")
+    assert len(set(slot_of.tolist())) == 8
+    assert a.value == pytest.approx(best, rel=1e-12)
+
+
+def test_the_commanded_velocity_bounds_a_lost_vehicle_that_was_accelerating():
+    """A vehicle commanded 2 m/s but reported at 0.5 m/s (still accelerating) flies on at the
+    commanded speed after the loss: its sphere grows from the faster one."""
+    from flocking.formation.fleet import Observation
+    from flocking.formation.mission import _spheres
+
+    plan = MissionPlan(SLOTS, LAYERS, max_speed=2.0, max_accel=2.0, lost_coast=3.0)
+    q = SLOTS.copy()
+    p = np.zeros_like(q)
+    p[0] = [0.5, 0.0, 0.0]
+    obs = Observation(0.0, q, p, np.full(len(q), 1.0), np.ones(len(q), dtype=bool))
+    gone = np.zeros(len(q), dtype=bool)
+    gone[0] = True
+    slow = _spheres(plan, gone, obs, np.zeros_like(q))
+    cmd = np.zeros_like(q)
+    cmd[0] = [2.0, 0.0, 0.0]
+    fast = _spheres(plan, gone, obs, cmd)
+    assert fast.caps[0] > slow.caps[0] + 3.0 * 1.5 - 1e-9  # the 3 s coast at 2 instead of 0.5
+    assert fast.radii[0] > slow.radii[0]

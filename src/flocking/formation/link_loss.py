@@ -11,8 +11,10 @@ observation (``Observation.age``)::
 ``r_v`` is the vehicle's radius (half its diameter): the sphere bounds its body, and the
 others keep their own margins (the beta term's ``d'``, the safety layer's ``d_safe / 2``) off
 its surface. ``D(tau)`` bounds the distance a vehicle can fly in ``tau`` from speed
-``s0 = ||p_last||`` (its last reported velocity) with accelerations up to ``a_max`` and speeds up
-to ``v_max = max(max_speed, s0)`` (the plan's limits, which the guidance asked it to keep):
+``s0 = ||p_last||`` (the faster of its last reported velocity and the last velocity it was
+commanded: an ArduCopter flies on at the commanded one) with accelerations up to ``a_max``
+and speeds up to ``v_max = max(max_speed, s0)`` (the plan's limits, which the guidance asked
+it to keep):
 
     D(tau) = s0 tau + a_max tau^2 / 2                     for tau <= t1 = (v_max - s0) / a_max
     D(tau) = D(t1) + v_max (tau - t1)                      after,
@@ -55,9 +57,11 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 from itertools import combinations
+from math import comb
 
 import numpy as np
 from numpy.typing import NDArray
+from scipy.optimize import linear_sum_assignment
 
 from flocking.formation.assignment import Assignment, assign
 from flocking.formation.errors import FormationError
@@ -265,8 +269,13 @@ def remaining_slots(
             if len(chosen) == m:
                 break
             continue
+        k = m - len(chosen)
+        if comb(len(members), k) > MAX_SUBSETS:  # a wide layer: the transport choice
+            cols = np.array(chosen + _extra_by_transport(q, slots, chosen, members))
+            a = _assign_subset(q, slots[cols], layers[cols], rule)
+            return cols[a.permutation].astype(np.intp), a
         best = None
-        for extra in combinations(members, m - len(chosen)):
+        for extra in combinations(members, k):
             cols = np.array(chosen + list(extra))
             a = _assign_subset(q, slots[cols], layers[cols], rule)
             if best is None or a.value < best[1].value - 1e-12:
@@ -276,3 +285,21 @@ def remaining_slots(
     cols = np.array(chosen)
     a = _assign_subset(q, slots[cols], layers[cols], rule)
     return cols[a.permutation].astype(np.intp), a
+
+
+#: more subsets of a layer than this are not tried one by one (20 slots, 10 to fill: 184,756)
+MAX_SUBSETS = 2000
+
+
+def _extra_by_transport(
+    q: FloatArray, slots: FloatArray, chosen: list[int], members: list[int]
+) -> list[int]:
+    """The slots of ``members`` that the vehicles ``q`` (m, 3) take besides ``chosen``, by one
+    rectangular assignment minimising the sum of squared distances in which every ``chosen``
+    slot must be taken (a bonus larger than any sum of costs): exact for ``"sumsq"``, a good
+    choice for the other rules, and polynomial where trying every subset is not."""
+    cols = chosen + members
+    cost = np.sum((q[:, None, :] - slots[cols][None, :, :]) ** 2, axis=2)
+    cost[:, : len(chosen)] -= cost.sum() + 1.0
+    _, c = linear_sum_assignment(cost)
+    return [cols[j] for j in c if j >= len(chosen)]

@@ -342,9 +342,15 @@ def reassign_guidance(
     return _law_guidance(plan, plan.slots[slot_of], True, {}), slot_of, chosen
 
 
-def _spheres(plan: MissionPlan, gone: NDArray[np.bool_], obs, lead: float = 0.0) -> LostSpheres:
+def _spheres(
+    plan: MissionPlan, gone: NDArray[np.bool_], obs, cmd_v: FloatArray, lead: float = 0.0
+) -> LostSpheres:
+    # a lost vehicle flies on at its last commanded velocity (GUID_TIMEOUT), which exceeds its
+    # reported one while it accelerates: the bound takes the faster of the two
+    faster = np.linalg.norm(cmd_v, axis=1) > np.nan_to_num(np.linalg.norm(obs.p, axis=1))
+    p = np.where(faster[:, None], cmd_v, obs.p)
     return lost_spheres(
-        gone, obs.q, obs.p, obs.age + lead, plan.lost_radius, plan.max_speed, plan.max_accel,
+        gone, obs.q, p, obs.age + lead, plan.lost_radius, plan.max_speed, plan.max_accel,
         plan.lost_travel_cap, plan.leash, plan.lost_coast,
     )  # fmt: skip
 
@@ -396,6 +402,7 @@ def fly_formation(fleet: Fleet, plan: MissionPlan) -> MissionLog:
     lost: list[int] = []
     lost_at: list[float] = []
     reassigned: list[Reassignment] = []
+    cmd_v = np.zeros((n, 3))  # each vehicle's last commanded velocity [m/s]
     k = 0
     try:
         while k < last_step:
@@ -411,11 +418,11 @@ def fly_formation(fleet: Fleet, plan: MissionPlan) -> MissionLog:
                 goals = np.where(active[:, None], goals, np.nan)
                 if plan.on_loss == "land" or not active.any():
                     labels.append(labels[-1] if labels else None)
-                    radii.append(_spheres(plan, ~active, obs).radius_row(n))
+                    radii.append(_spheres(plan, ~active, obs, cmd_v).radius_row(n))
                     changes.append((obs.t, goals.copy()))
                     break
                 rows = np.flatnonzero(active)
-                spheres = _spheres(plan, ~active, obs)
+                spheres = _spheres(plan, ~active, obs, cmd_v)
                 if plan.on_loss == "hold":
                     guidance = hold_guidance(plan, obs.q[rows])
                     holding = True
@@ -434,16 +441,19 @@ def fly_formation(fleet: Fleet, plan: MissionPlan) -> MissionLog:
                 setpoint, lab = guidance.setpoints(obs.t, obs.q, obs.p)
                 radii.append(np.full(n, np.nan))
             else:
-                ahead = _spheres(plan, ~active, obs, sphere_lead(plan))
+                ahead = _spheres(plan, ~active, obs, cmd_v, sphere_lead(plan))
                 guidance.set_obstacles(ahead.obstacles(plan.obstacles))
                 sub, lab_sub = guidance.setpoints(obs.t, obs.q[rows], obs.p[rows])
                 setpoint = _widen(sub, rows, obs.q)
-                radii.append(_spheres(plan, ~active, obs).radius_row(n))
+                radii.append(_spheres(plan, ~active, obs, cmd_v).radius_row(n))
                 lab = None
                 if lab_sub is not None:
                     lab = np.full(n, -1, dtype=np.int8)
                     lab[rows] = lab_sub
             fleet.command(setpoint)
+            if setpoint.velocity is not None:
+                v = np.asarray(setpoint.velocity, dtype=float)
+                cmd_v[active] = np.nan_to_num(v[active])
             labels.append(lab)
             k += 1
             if holding:
@@ -467,8 +477,11 @@ def fly_formation(fleet: Fleet, plan: MissionPlan) -> MissionLog:
 
 
 def _labels(labels: list) -> NDArray[np.int8] | None:
-    if not labels or labels[0] is None:
+    """(K, n) labels, -1 where a step had none (a CAPT plan that turns to FMOA after a loss
+    has none before it); None when no step had any."""
+    given = [lab for lab in labels if lab is not None]
+    if not given:
         return None
-    width = len(labels[0])
+    width = len(given[0])
     rows = [np.full(width, -1) if lab is None else lab for lab in labels]
     return np.stack(rows).astype(np.int8)

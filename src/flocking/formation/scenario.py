@@ -110,8 +110,10 @@ class FaultsTable:
         What the others do (``MissionPlan.on_loss``; the ground station's is
         ``[station] on_loss``).
     lose : tuple of (vehicle, at)
-        Vehicle index (0-based, as in the run's arrays) and simulated time [s] from the
-        assignment at which its radio dies (``lose = [{vehicle = 2, at = 8.0}]``).
+        Vehicle index (0-based, as in the run's arrays) and the simulated time [s] at which
+        its radio dies (``lose = [{vehicle = 2, at = 8.0}]``). The simulator's vehicles start
+        hovering and are assigned their slots at t = 0, so it is also the time from the
+        assignment.
     """
 
     on_loss: str = "hold"
