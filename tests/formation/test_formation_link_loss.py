@@ -341,7 +341,7 @@ def test_the_commanded_velocity_bounds_a_lost_vehicle_that_was_accelerating():
     """A vehicle commanded 2 m/s but reported at 0.5 m/s (still accelerating) flies on at the
     commanded speed after the loss: its sphere grows from the faster one."""
     from flocking.formation.fleet import Observation
-    from flocking.formation.mission import _spheres
+    from flocking.formation.loss_guidance import spheres_of
 
     plan = MissionPlan(SLOTS, LAYERS, max_speed=2.0, max_accel=2.0, lost_coast=3.0)
     q = SLOTS.copy()
@@ -350,9 +350,9 @@ def test_the_commanded_velocity_bounds_a_lost_vehicle_that_was_accelerating():
     obs = Observation(0.0, q, p, np.full(len(q), 1.0), np.ones(len(q), dtype=bool))
     gone = np.zeros(len(q), dtype=bool)
     gone[0] = True
-    slow = _spheres(plan, gone, obs, np.zeros_like(q))
+    slow = spheres_of(plan, gone, obs, np.zeros_like(q))
     cmd = np.zeros_like(q)
     cmd[0] = [2.0, 0.0, 0.0]
-    fast = _spheres(plan, gone, obs, cmd)
+    fast = spheres_of(plan, gone, obs, cmd)
     assert fast.caps[0] > slow.caps[0] + 3.0 * 1.5 - 1e-9  # the 3 s coast at 2 instead of 0.5
     assert fast.radii[0] > slow.radii[0]

@@ -19,16 +19,16 @@ good, and the others follow the plan's ``on_loss``:
 With ``hold`` and ``reassign`` each lost vehicle is an obstacle for the others: a sphere at its
 last observed position that grows with its possible travel
 (:mod:`flocking.formation.link_loss`), handed to the guidance at every step as it will be
-:func:`sphere_lead` later (so the others start giving way before the bound reaches them; the
-log and the metrics keep the sphere of the moment). The guidance after a
-loss is the plan's law (FMOA for a ``capt`` plan: CAPT's open-loop lines start at rest and avoid
-no obstacle), on the remaining vehicles only; for the hold its alpha term is off (held vehicles
-are not pushed to the lattice spacing) and each vehicle's goal is where it was at the loss, so
-a vehicle the growing sphere reaches is pushed out by the beta term and the safety layer and
-holds at the sphere's edge, as near its hold point as the sphere lets it. Losses may come one
-after another; each is handled from the state of that moment. A lost vehicle whose link comes
-back stays out of the formation: it is sent a position-only hold where it is now seen.
-"""
+:func:`~flocking.formation.loss_guidance.sphere_lead` later (so the others start giving way
+before the bound reaches them; the log and the metrics keep the sphere of the moment). The
+guidance after a loss is the plan's law (FMOA for a ``capt`` plan: CAPT's open-loop lines start
+at rest and avoid no obstacle), on the remaining vehicles only; for the hold its alpha term is
+off (held vehicles are not pushed to the lattice spacing) and each vehicle's goal is where it
+was at the loss, so a vehicle the growing sphere reaches is pushed out by the beta term and the
+safety layer and holds at the sphere's edge, as near its hold point as the sphere lets it.
+Losses may come one after another; each is handled from the state of that moment. A lost vehicle
+whose link comes back stays out of the formation: it is sent a position-only hold where it is
+now seen. """
 
 from __future__ import annotations
 
@@ -42,17 +42,17 @@ from flocking.formation.capt import plan_capt
 from flocking.formation.errors import FormationError
 from flocking.formation.fleet import Fleet, FleetError
 from flocking.formation.guidance import CaptGuidance, Guidance, LawGuidance, formation_law
-from flocking.formation.link_loss import (
-    LostSpheres,
-    check_on_loss,
-    lost_spheres,
-    remaining_slots,
-    slot_clearance,
+from flocking.formation.link_loss import check_on_loss
+from flocking.formation.loss_guidance import (
+    hold_guidance,
+    reassign_guidance,
+    sphere_lead,
+    spheres_of,
+    widen_setpoint,
 )
 from flocking.formation.metrics import formation_rms_series, lost_sphere_clearance, time_below
 from flocking.formation.slots import lattice_report
 from flocking.obstacles import Obstacles
-from flocking.quad.setpoint import Setpoint
 
 FloatArray = NDArray[np.float64]
 
@@ -309,71 +309,6 @@ def formation_rms(q: FloatArray, goals: FloatArray) -> float:
     return float(np.sqrt(np.mean(np.sum((q - goals) ** 2, axis=1))))
 
 
-def after_loss_law(plan: MissionPlan) -> str:
-    """The law the remaining vehicles fly after a loss: the plan's, FMOA for ``capt``."""
-    return "fmoa" if plan.guidance == "capt" else plan.guidance
-
-
-def _law_guidance(plan: MissionPlan, goals: FloatArray, lattice: bool, overrides: dict):
-    report = lattice_report(plan.slots)
-    law = formation_law(after_loss_law(plan), report.spacing, lattice and report.is_lattice,
-                        {**plan.law_params, **overrides})  # fmt: skip
-    return LawGuidance(
-        law, goals, plan.obstacles, 1.0 / plan.guidance_hz, plan.max_speed, plan.leash,
-        plan.max_accel, plan.d_safe,
-    )  # fmt: skip
-
-
-def hold_guidance(plan: MissionPlan, hold_at: FloatArray) -> LawGuidance:
-    """The others' guidance after a ``"hold"`` loss: goals where they are, alpha term off."""
-    return _law_guidance(plan, hold_at, False, {"c1_alpha": 0.0, "c2_alpha": 0.0})
-
-
-def reassign_guidance(
-    plan: MissionPlan, q: FloatArray, spheres: LostSpheres
-) -> tuple[LawGuidance, NDArray[np.intp], Assignment]:
-    """New slots and guidance for the remaining vehicles observed at ``q`` (m, 3) [m]; slots
-    the lost ``spheres`` cover at full size are left out while others remain."""
-    keep_off = max(
-        plan.law_params.get("d_prime", 0.0), 0.5 * (plan.d_safe or 0.0), plan.lost_radius
-    )
-    clear = slot_clearance(plan.slots, spheres, keep_off)
-    slot_of, chosen = remaining_slots(q, plan.slots, plan.layers, plan.assignment, clear)
-    return _law_guidance(plan, plan.slots[slot_of], True, {}), slot_of, chosen
-
-
-def _spheres(
-    plan: MissionPlan, gone: NDArray[np.bool_], obs, cmd_v: FloatArray, lead: float = 0.0
-) -> LostSpheres:
-    # a lost vehicle flies on at its last commanded velocity (GUID_TIMEOUT), which exceeds its
-    # reported one while it accelerates: the bound takes the faster of the two
-    faster = np.linalg.norm(cmd_v, axis=1) > np.nan_to_num(np.linalg.norm(obs.p, axis=1))
-    p = np.where(faster[:, None], cmd_v, obs.p)
-    return lost_spheres(
-        gone, obs.q, p, obs.age + lead, plan.lost_radius, plan.max_speed, plan.max_accel,
-        plan.lost_travel_cap, plan.leash, plan.lost_coast,
-    )  # fmt: skip
-
-
-def sphere_lead(plan: MissionPlan) -> float:
-    """How far ahead [s] the guidance sees a lost vehicle's sphere: ``max_speed / max_accel``,
-    the time another vehicle needs to reach full speed away from it."""
-    return plan.max_speed / plan.max_accel
-
-
-def _widen(sp: Setpoint, rows: NDArray[np.intp], q: FloatArray) -> Setpoint:
-    """The setpoint of the vehicles ``rows`` as one for all n; the others get a position-only
-    hold at ``q`` (ignored while they are not ``ok``)."""
-    n = len(q)
-    pos, vel, acc = np.array(q, dtype=float), np.full((n, 3), np.nan), np.full((n, 3), np.nan)
-    pos[rows] = sp.position
-    if sp.velocity is not None:
-        vel[rows] = sp.velocity
-    if sp.acceleration is not None:
-        acc[rows] = sp.acceleration
-    return Setpoint(position=pos, velocity=vel, acceleration=acc)
-
-
 def fly_formation(fleet: Fleet, plan: MissionPlan) -> MissionLog:
     """Fly ``plan`` with ``fleet``: take off (or hover), assign, transit, hold, land.
 
@@ -418,11 +353,11 @@ def fly_formation(fleet: Fleet, plan: MissionPlan) -> MissionLog:
                 goals = np.where(active[:, None], goals, np.nan)
                 if plan.on_loss == "land" or not active.any():
                     labels.append(labels[-1] if labels else None)
-                    radii.append(_spheres(plan, ~active, obs, cmd_v).radius_row(n))
+                    radii.append(spheres_of(plan, ~active, obs, cmd_v).radius_row(n))
                     changes.append((obs.t, goals.copy()))
                     break
                 rows = np.flatnonzero(active)
-                spheres = _spheres(plan, ~active, obs, cmd_v)
+                spheres = spheres_of(plan, ~active, obs, cmd_v)
                 if plan.on_loss == "hold":
                     guidance = hold_guidance(plan, obs.q[rows])
                     holding = True
@@ -441,11 +376,11 @@ def fly_formation(fleet: Fleet, plan: MissionPlan) -> MissionLog:
                 setpoint, lab = guidance.setpoints(obs.t, obs.q, obs.p)
                 radii.append(np.full(n, np.nan))
             else:
-                ahead = _spheres(plan, ~active, obs, cmd_v, sphere_lead(plan))
+                ahead = spheres_of(plan, ~active, obs, cmd_v, sphere_lead(plan))
                 guidance.set_obstacles(ahead.obstacles(plan.obstacles))
                 sub, lab_sub = guidance.setpoints(obs.t, obs.q[rows], obs.p[rows])
-                setpoint = _widen(sub, rows, obs.q)
-                radii.append(_spheres(plan, ~active, obs, cmd_v).radius_row(n))
+                setpoint = widen_setpoint(sub, rows, obs.q)
+                radii.append(spheres_of(plan, ~active, obs, cmd_v).radius_row(n))
                 lab = None
                 if lab_sub is not None:
                     lab = np.full(n, -1, dtype=np.int8)
