@@ -28,7 +28,7 @@ was at the loss, so a vehicle the growing sphere reaches is pushed out by the be
 safety layer and holds at the sphere's edge, as near its hold point as the sphere lets it.
 Losses may come one after another; each is handled from the state of that moment. A lost vehicle
 whose link comes back stays out of the formation: it is sent a position-only hold where it is
-now seen. """
+now seen."""
 
 from __future__ import annotations
 
