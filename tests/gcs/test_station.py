@@ -170,3 +170,29 @@ def test_refuses_a_radio_budget_above_the_link_rate(tmp_path, capsys):
     err = capsys.readouterr().err.strip().splitlines()
     assert code == 2
     assert len(err) == 1 and "radio budget" in err[0] and "7200 B/s" in err[0]
+
+
+class _PlanMade(Exception):
+    """Raised by a stand-in for warm_up: the plan is made, nothing has flown."""
+
+
+def test_the_lost_coast_is_the_largest_guid_timeout_the_vehicles_report(
+    fleets, tmp_path, monkeypatch
+):
+    """A lost vehicle flies on for its own GUID_TIMEOUT: the plan's lost_coast (the sphere's
+    cap) is read from the vehicles in preflight, the largest of them, not assumed."""
+    import flocking.gcs.station as station
+
+    fleet, urls = _fleet_for(fleets, "port each", n=3)
+    fleet.autopilots[1].params.set("GUID_TIMEOUT", 10.0)  # ArduCopter's default is 3 s
+    plans = []
+
+    def capture(plan):
+        plans.append(plan)
+        raise _PlanMade
+
+    monkeypatch.setattr(station, "warm_up", capture)
+    with pytest.raises(_PlanMade):
+        fly_mission(make_mission(urls), tmp_path / "flight")
+    assert plans[0].lost_coast == 10.0
+    assert not fleet.snapshot().armed.any()

@@ -29,7 +29,10 @@ SCALE = 5.0
 #: (EXTNAV_TIMEOUT), which at x5 is 100 ms of wall time, less than a loaded machine may hold
 #: the station's WSN thread off the CPU (measured: 0.3 s at load 4-6); at x2.5 it is 200 ms
 FLIGHT_SCALE = 2.5
-EXTNAV = {"EK3_SRC1_POSXY": 6, "EK3_SRC1_POSZ": 6, "VISO_TYPE": 1}
+#: what the station may set (ArduPilot switches EKF sources live) ...
+EKF_SOURCES = {"EK3_SRC1_POSXY": 6, "EK3_SRC1_POSZ": 6}
+#: ... and a vehicle booted for external navigation (VISO_TYPE is read at boot only)
+EXTNAV = {**EKF_SOURCES, "VISO_TYPE": 1}
 LOCALIZATION = {"enabled": True, "layout": "paper-room", "estimator": "nls", "sigma": 0.1}
 
 
@@ -76,38 +79,39 @@ class TruthRecorder:
         self._thread.join(2.0)
 
 
-def record_fixes(fleet) -> list[list[float]]:
-    """Simulated times at which each vehicle received a VISION_POSITION_ESTIMATE."""
+def record_calls(fleet, method: str, keep=lambda args, out: True) -> list[list[float]]:
+    """Simulated times at which each vehicle's ``method(*args, now)`` ran and ``keep(args,
+    out)`` held (``out``: what it returned); wraps the method on every autopilot."""
     times: list[list[float]] = []
     for ap in fleet.autopilots:
         got: list[float] = []
         times.append(got)
-        orig = ap._on_vision_position_estimate
+        orig = getattr(ap, method)
 
-        def wrapped(msg, now, orig=orig, got=got):
-            got.append(now)
-            return orig(msg, now)
+        def wrapped(*args, orig=orig, got=got):
+            out = orig(*args)
+            if keep(args[:-1], out):
+                got.append(args[-1])
+            return out
 
-        ap._on_vision_position_estimate = wrapped
+        setattr(ap, method, wrapped)
     return times
+
+
+def record_fixes(fleet) -> list[list[float]]:
+    """When each vehicle received a VISION_POSITION_ESTIMATE."""
+    return record_calls(fleet, "_on_vision_position_estimate")
 
 
 def record_ranges(fleet) -> list[list[float]]:
-    """Simulated times at which each vehicle sent its WSN ranges (DEBUG_FLOAT_ARRAY)."""
-    times: list[list[float]] = []
-    for ap in fleet.autopilots:
-        got: list[float] = []
-        times.append(got)
-        orig = ap._message
-
-        def wrapped(mid, now, orig=orig, got=got):
-            m = orig(mid, now)
-            if mid == mavlink.MAVLINK_MSG_ID_DEBUG_FLOAT_ARRAY and m is not None and m is not False:
-                got.append(now)
-            return m
-
-        ap._message = wrapped
-    return times
+    """When each vehicle sent its WSN ranges (DEBUG_FLOAT_ARRAY)."""
+    return record_calls(
+        fleet,
+        "_message",
+        lambda args, m: (
+            args[0] == mavlink.MAVLINK_MSG_ID_DEBUG_FLOAT_ARRAY and m is not None and m is not False
+        ),
+    )
 
 
 def rate_between(times, t0: float, t1: float) -> float:
@@ -117,12 +121,14 @@ def rate_between(times, t0: float, t1: float) -> float:
 
 
 def test_six_vehicles_fly_the_formation_on_wsn_estimates(fleets, tmp_path):
-    # ArduCopter defaults: the station sets the extnav params
+    # ArduCopter defaults but VISO_TYPE 1 (booted for the fixes, as flocking sitl --wsn): the
+    # station sets the EKF sources
     fleet, urls = wsn_fleet(fleets, time_scale=FLIGHT_SCALE)
+    assert all(ap.params["EK3_SRC1_POSXY"] == 3 for ap in fleet.autopilots)
     fixes = record_fixes(fleet)
     ranges = record_ranges(fleet)
     mission = wsn_mission(
-        urls, scale=FLIGHT_SCALE, hold=2.0, set_params={"FS_GCS_ENABLE": 5, **EXTNAV}
+        urls, scale=FLIGHT_SCALE, hold=2.0, set_params={"FS_GCS_ENABLE": 5, **EKF_SOURCES}
     )
     truth = TruthRecorder(fleet)
     try:
@@ -151,10 +157,10 @@ def test_six_vehicles_fly_the_formation_on_wsn_estimates(fleets, tmp_path):
     assert 0.5 * rmse.mean() < ekf < 2.5 * rmse.mean(), (ekf, rmse)
     # VISION_POSITION_ESTIMATE (vehicle time, in flight) at most at the rate the ranges came,
     # and never faster than the localization rate. One fix per broadcast when the station
-    # keeps up; at x5 six vehicles' broadcasts are 300 NLS estimates per wall second, which a
-    # loaded machine cannot make, and the station then estimates the newest broadcast and
-    # drops the older ones (a stale fix is worse than none), so the rate falls: measured
-    # 5.5-8.8 Hz here at load 4-6, 10.0 Hz at x1 (README).
+    # keeps up; at x2.5 (FLIGHT_SCALE) six vehicles' broadcasts are 150 NLS estimates per wall
+    # second, which a loaded machine may not make, and the station then estimates the newest
+    # broadcast and drops the older ones (a stale fix is worse than none), so the rate falls
+    # (measured at x5: 5.5-8.8 Hz at load 4-6; 10.0 Hz at x1, README).
     for got, sent in zip(fixes, ranges, strict=True):
         rate, source = rate_between(got, s[0].t, t_land), rate_between(sent, s[0].t, t_land)
         assert 9.0 <= source <= 11.0, source  # the simulated vehicles' 10 Hz ranges
@@ -205,15 +211,37 @@ def _refused(fleets, tmp_path, match, n=3, station=None, localization=None, **fl
 def test_refuses_a_vehicle_not_on_external_navigation(fleets, tmp_path):
     """EK3_SRC1_POSXY 3 (GPS, ArduCopter's default): it would not fly on the estimates."""
     fleet = _refused(fleets, tmp_path, "EK3_SRC1_POSXY is 3, not 6")
-    assert not any(ap.extnav_t for ap in fleet.autopilots)
+    assert all(ap.params["EK3_SRC1_POSXY"] == 3 for ap in fleet.autopilots)  # left as it was
 
 
 @pytest.mark.parametrize(
-    ("name", "value"), [("EK3_SRC1_POSZ", 1), ("VISO_TYPE", 0)], ids=["baro height", "no viso"]
-)
-def test_refuses_other_extnav_parameters(fleets, tmp_path, name, value):
+    ("name", "value", "match"),
+    [("EK3_SRC1_POSZ", 1, "EK3_SRC1_POSZ is 1, not 6"),
+     ("VISO_TYPE", 0, r"VISO_TYPE is 0: set it to 1 on the vehicle and reboot it \(it takes "
+      r"effect at boot\)$")],
+    ids=["baro height", "no viso"],
+)  # fmt: skip
+def test_refuses_other_extnav_parameters(fleets, tmp_path, name, value, match):
     params = {**EXTNAV, name: value}
-    _refused(fleets, tmp_path, f"{name} is {value}, not", params=params)
+    _refused(fleets, tmp_path, match, params=params)
+
+
+def test_a_mission_may_not_set_viso_type():
+    """VISO_TYPE takes effect at boot: written by the station it would not for this flight
+    (the vehicle would drop every fix, and preflight would say "no position")."""
+    from flocking.scenarios.schema import ScenarioError
+
+    urls = [f"udpin:127.0.0.1:{14550 + i}" for i in range(N)]
+    with pytest.raises(ScenarioError, match="VISO_TYPE.*only at boot.*reboot it"):
+        wsn_mission(urls, set_params={"FS_GCS_ENABLE": 5, **EXTNAV})
+    assert wsn_mission(urls, set_params={"FS_GCS_ENABLE": 5, **EKF_SOURCES})
+
+
+def test_the_builtin_mission_sets_only_what_takes_effect_live():
+    from flocking.gcs.mission_file import load_mission
+
+    st = load_mission("six-sitl-wsn").station
+    assert st.set_params == {"FS_GCS_ENABLE": 5, **EKF_SOURCES}
 
 
 def test_refuses_vehicles_sharing_a_link(fleets, tmp_path):

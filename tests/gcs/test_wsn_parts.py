@@ -104,14 +104,22 @@ def test_the_covariance_is_the_bound_of_the_nodes_that_heard():
     assert position_covariance(layout, q, np.full(23, np.nan)) is None
 
 
-def test_viso_type_0_drops_the_fixes_and_baro_height_is_kept():
+def test_viso_type_0_drops_the_fixes_until_a_reboot_and_baro_height_is_kept():
     params = {"EK3_SRC1_POSXY": 6, "EK3_SRC1_POSZ": 6, "VISO_TYPE": 0}
     ap = CopterAutopilot(1, ParamStore.defaults(**params), origin=(47.0, 8.0, 400.0))
     fix = M.MAVLink_vision_position_estimate_message(0, 1.0, 2.0, -0.5, 0, 0, 0)
     ap.handle(fix, 1.0)
     ap.observe(1.0, np.zeros(3), np.zeros(3), np.zeros(3), np.zeros(3))
     assert not ap.has_position and ap.extnav_t is None
-    ap.params.set("VISO_TYPE", 1)
+    # VISO_TYPE 1 by PARAM_SET: stored and echoed, as ArduPilot does, but read at boot only
+    set_viso = M.MAVLink_param_set_message(1, 1, b"VISO_TYPE", 1.0, M.MAV_PARAM_TYPE_INT8)
+    (echo,) = ap.handle(set_viso, 1.0)
+    assert echo.get_type() == "PARAM_VALUE" and echo.param_value == 1.0
+    assert ap.params["VISO_TYPE"] == 1
+    ap.handle(fix, 1.0)
+    ap.observe(1.0, np.zeros(3), np.zeros(3), np.zeros(3), np.zeros(3))
+    assert not ap.has_position and ap.extnav_t is None  # still dropped
+    ap.reboot()
     ap.handle(fix, 1.0)
     ap.observe(1.0, np.array([0.9, 2.1, -0.4]), np.zeros(3), np.zeros(3), np.zeros(3))
     assert ap.has_position

@@ -24,7 +24,9 @@ time (``now``, [s]). The facts it reproduces are ArduCopter 4.x's:
   the true velocity as the EKF would with its IMU), so a biased fix moves the real vehicle;
   losing it in flight for EKF_FAILSAFE_TIME lands it (FS_EKF_ACTION 1, ArduCopter's default);
   the fixes are used only with VISO_TYPE 1 (ArduPilot has no visual-odometry backend with
-  VISO_TYPE 0, its default, and drops them); the height is the fix's with EK3_SRC1_POSZ 6,
+  VISO_TYPE 0, its default, and drops them); VISO_TYPE is read at boot only (ArduPilot's
+  ``@RebootRequired``: a PARAM_SET is stored and echoed, and takes effect at the next boot,
+  :meth:`CopterAutopilot.reboot`); the height is the fix's with EK3_SRC1_POSZ 6,
   else the barometer's (here: the true height);
 - with a WSN tag (:attr:`CopterAutopilot.wsn`), the ranges the room's reference nodes
   measure to the vehicle, as DEBUG_FLOAT_ARRAY (:mod:`flocking.gcs.wsn_ranges`), at the rate
@@ -57,6 +59,8 @@ LANDED_VZ = 0.25  # [m/s]
 SOURCE_EXTNAV = 6  # EK3_SRC1_POSXY value for external navigation
 EXTNAV_TIMEOUT = 0.5  # [s] an external fix older than this is no position estimate
 EKF_FAILSAFE_TIME = 1.0  # [s] without a position estimate in flight: EKF failsafe
+#: parameters read at boot only (ArduPilot's ``@RebootRequired: True``)
+BOOT_PARAMS = ("VISO_TYPE",)
 
 #: default message rates [Hz] (ArduPilot's SRn_ defaults are of this order)
 DEFAULT_RATES = {
@@ -170,6 +174,8 @@ class CopterAutopilot:
         self.compid = M.MAV_COMP_ID_AUTOPILOT1
         self.params = params or ParamStore.defaults()
         self.params.set("SYSID_THISMAV", sysid)
+        self.boot_params: dict[str, float] = {}
+        self._read_boot_params()
         self.lock = threading.RLock()
         self.origin = origin
         self.gps = origin is not None  # a configured origin stands for a GPS with a 3D fix
@@ -215,6 +221,17 @@ class CopterAutopilot:
         self.ekf_failsafe = False
         #: the room's WSN measuring this vehicle: true NED position -> ranges (m,) [m]
         self.wsn = None
+
+    def _read_boot_params(self) -> None:
+        self.boot_params = {name: self.params[name] for name in BOOT_PARAMS}
+
+    def reboot(self) -> None:
+        """Read the boot-only parameters again (what a reboot does to them; nothing else of
+        a reboot is modelled). Only on the ground, disarmed."""
+        with self.lock:
+            if self.armed:
+                raise RuntimeError(f"vehicle {self.sysid} is armed: no reboot in flight")
+            self._read_boot_params()
 
     # ------------------------------------------------------------------ state summaries
     @property
@@ -501,8 +518,8 @@ class CopterAutopilot:
         return []
 
     def _extnav_fix(self, ned, now) -> list:
-        if int(self.params["VISO_TYPE"]) == 0:
-            return []  # no visual-odometry backend: ArduPilot drops the message
+        if int(self.boot_params["VISO_TYPE"]) == 0:
+            return []  # no visual-odometry backend (chosen at boot): ArduPilot drops it
         self.extnav_p = np.asarray(ned, dtype=float)
         self.extnav_t = now
         return []

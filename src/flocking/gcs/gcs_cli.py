@@ -55,6 +55,7 @@ def run(args) -> int:
     mission = load_mission(args.mission, args.set)
     from flocking.formation.fleet import FleetError
     from flocking.gcs.station import fly_mission
+    from flocking.io import jsonable
 
     try:
         run_ = fly_mission(mission, args.out)
@@ -68,6 +69,6 @@ def run(args) -> int:
     if "wsn" in run_.station:
         shown["formation_rms_final_estimated"] = m.get("formation_rms_final_estimated")
         shown["estimate_hz_achieved"] = run_.station["wsn"]["estimate_hz_achieved"]
-    print(json.dumps(shown, indent=1))
+    print(json.dumps(jsonable(shown), indent=1, allow_nan=False))  # strict JSON: no NaN
     print(f"wrote {args.out}", file=sys.stderr)
     return 1 if run_.station["lost"] else 0

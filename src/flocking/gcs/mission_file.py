@@ -42,6 +42,9 @@ from flocking.scenarios.schema import ScenarioError, TableReader
 from flocking.scenarios.toml_io import read_toml
 
 BUILTIN_DIR = "builtin"
+#: parameters the station checks that ArduPilot reads at boot only (``@RebootRequired: True``
+#: in its parameter docs; VISO_TYPE: AP_VisualOdom picks its backend at start-up)
+REBOOT_REQUIRED = frozenset({"VISO_TYPE"})
 URL_KINDS = ("udpin:", "udpout:", "udp:", "tcp:", "tcpin:", "/dev/", "com")
 
 
@@ -103,7 +106,8 @@ class StationConfig:
         are from the mission file's folder.
     set_params : dict name -> value
         Parameters the station writes on every vehicle before its checks (e.g. FS_GCS_ENABLE
-        = 5); the checks read them back.
+        = 5); the checks read them back. None of :data:`REBOOT_REQUIRED` (a value written
+        now would take effect only at the next boot).
     retries : int
         Extra attempts of a command or request that got no answer.
     command_timeout : float, [s] wall
@@ -223,6 +227,13 @@ def _station(rd: TableReader, s: Any) -> StationConfig:
         if len(k) > 16:
             raise rd.fail(f"station.set_params.{k}", "a MAVLink parameter name has <= 16 chars")
     set_params = {k.upper(): rd.number(params, k, f"station.set_params.{k}") for k in params}
+    for k in set_params:
+        if k in REBOOT_REQUIRED:
+            raise rd.fail(
+                f"station.set_params.{k}",
+                f"{k} takes effect only at boot (ArduPilot: RebootRequired), so the station "
+                "cannot set it for this flight; set it on the vehicle and reboot it",
+            )
     sysid = rd.integer(s, "sysid", "station.sysid", d.sysid, minimum=1)
     if sysid > 255:
         raise rd.fail("station.sysid", f"must be <= 255, got {sysid}")

@@ -5,8 +5,11 @@ fly on with a dead link), whose SYSID_MYGCS is not this station (its failsafe wo
 reset by our heartbeats, nor honour them), two vehicles with one system id (on two links, or
 on one shared link: their sequence numbers interleave), a vehicle without a position once the
 EKF origin is sent, and a radio budget above a link's rate. With ``localization.enabled``: a
-vehicle not set up for external navigation (EK3_SRC1_POSXY and EK3_SRC1_POSZ 6, VISO_TYPE 1),
-one whose ranges do not come, or come for another layout, and one without a WSN estimate.
+vehicle not set up for external navigation (EK3_SRC1_POSXY and EK3_SRC1_POSZ 6, which
+``station.set_params`` may set, as ArduPilot switches EKF sources live; VISO_TYPE 1, which it
+may not: ArduPilot reads it at boot), one whose ranges do not come, or come for another
+layout, and one without a WSN estimate. Read, not refused: every vehicle's GUID_TIMEOUT
+(:func:`guided_timeout`), how long a lost one may fly on.
 """
 
 from __future__ import annotations
@@ -160,6 +163,15 @@ def check_vehicle(h: VehicleHandle, mission) -> None:
         )
 
 
+def guided_timeout(h: VehicleHandle) -> float:
+    """The vehicle's GUID_TIMEOUT [s]: how long it flies on its last velocity target once the
+    station is silent (a lost vehicle's sphere covers that much travel)."""
+    value = _param(h, "GUID_TIMEOUT")
+    if not (np.isfinite(value) and value >= 0):
+        raise PreflightError(f"vehicle {h.sysid}: GUID_TIMEOUT is {value:g}, not a duration")
+    return float(value)
+
+
 def set_origin_and_check_position(h: VehicleHandle, mission, timeout: float) -> None:
     """Send the EKF origin (indoors there is no GPS), then wait for a fresh position."""
     lat, lon, alt = mission.station.origin
@@ -182,17 +194,24 @@ def set_rates(h: VehicleHandle, hz: float) -> None:
             warn(f"vehicle {h.sysid}: message {mid} at {hz:g} Hz not set: {exc}")
 
 
-#: what ArduCopter needs to fly on VISION_POSITION_ESTIMATE: name -> (value, why)
+#: what ArduCopter needs to fly on VISION_POSITION_ESTIMATE: name -> (value, why); the EKF
+#: sources switch live (station.set_params may set them), VISO_TYPE only at boot
 EXTNAV_PARAMS = {
     "EK3_SRC1_POSXY": (6, "horizontal position from external navigation"),
     "EK3_SRC1_POSZ": (6, "height from external navigation, the frame the station flies in"),
-    "VISO_TYPE": (1, "MAVLink visual odometry: without it the fixes are dropped"),
 }
+VISO_TYPE_MAVLINK = 1  # AP_VisualOdom's MAVLink backend; 0 (the default) drops the fixes
 
 
 def check_external_navigation(h: VehicleHandle, i: int, nav, timeout: float) -> None:
     """Localization on: vehicle ``h`` (``i`` in the mission's order) flies on the station's
     WSN estimates. Its parameters, then its ranges at the mission's rate, then an estimate."""
+    viso = _param(h, "VISO_TYPE")
+    if int(viso) != VISO_TYPE_MAVLINK:
+        raise PreflightError(
+            f"vehicle {h.sysid}: VISO_TYPE is {int(viso)}: set it to {VISO_TYPE_MAVLINK} on the "
+            "vehicle and reboot it (it takes effect at boot)"
+        )
     for name, (value, why) in EXTNAV_PARAMS.items():
         got = _param(h, name)
         if int(got) != value:

@@ -179,7 +179,9 @@ class SimFleet:
         A signing key already stored on the vehicles.
     wsn : WsnConfig or None
         A room WSN: every vehicle sends the ranges its reference nodes measure
-        (:mod:`flocking.gcs.wsn_ranges`).
+        (:mod:`flocking.gcs.wsn_ranges`), and boots with VISO_TYPE 1 (configured for the
+        fixes a station makes of them; VISO_TYPE is read at boot only) unless ``params`` says
+        otherwise.
     """
 
     def __init__(
@@ -217,9 +219,12 @@ class SimFleet:
         self.t = 0.0
         home_ned = self.room.pos_to_ned(p0)
         yaw_ned = self.room.yaw_to_ned(yaw0)
+        params = dict(params or {})
+        if wsn is not None:
+            params.setdefault("VISO_TYPE", 1)
         self.autopilots = [
             CopterAutopilot(
-                s, ParamStore.defaults(**(params or {})), home_ned[i], origin, float(yaw_ned[i])
+                s, ParamStore.defaults(**params), home_ned[i], origin, float(yaw_ned[i])
             )
             for i, s in enumerate(sysids)
         ]

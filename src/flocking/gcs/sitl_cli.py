@@ -53,7 +53,9 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
         metavar="LAYOUT",
         help="a room WSN (a built-in 3D layout: paper-room, box; or a layout .toml): every "
         "vehicle sends the ranges its reference nodes measure, as DEBUG_FLOAT_ARRAY "
-        '"WSN" (id 350), for a station that estimates positions (localization.enabled)',
+        '"WSN" (id 350), for a station that estimates positions (localization.enabled); the '
+        "vehicles boot with VISO_TYPE=1 (configured for the station's fixes: ArduPilot reads "
+        "VISO_TYPE at boot only; --param VISO_TYPE=0 boots them without)",
     )
     p.add_argument(
         "--wsn-sigma",
@@ -88,7 +90,8 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
         action="append",
         default=[],
         metavar="NAME=VALUE",
-        help="set a parameter on every vehicle, e.g. FS_GCS_ENABLE=5 (repeatable)",
+        help="set a parameter on every vehicle at boot, e.g. FS_GCS_ENABLE=5 (repeatable; "
+        "VISO_TYPE takes effect at boot only, as in ArduPilot)",
     )
     p.add_argument(
         "--signing-key-file",

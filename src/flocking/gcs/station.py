@@ -20,7 +20,7 @@ import numpy as np
 
 from flocking.errors import warn
 from flocking.formation.fleet import FleetError
-from flocking.formation.metrics import flight_metrics
+from flocking.formation.metrics import flight_metrics, formation_rms_series
 from flocking.formation.mission import MissionLog, MissionPlan, fly_formation, make_guidance
 from flocking.formation.run import FormationResult, mission_plan
 from flocking.gcs import preflight
@@ -40,7 +40,7 @@ from flocking.trajectory import Trajectory
 
 TLOG = "flight.tlog"
 ID_LISTEN = 0.5  # [s] wall: listening for two senders with one system id
-GUID_TIMEOUT = 3.0  # [s] ArduCopter's default: a lost vehicle may fly on this long
+GUID_TIMEOUT = 3.0  # [s] ArduCopter's default (the plan's without a fleet to read it from)
 
 
 @dataclass
@@ -66,10 +66,12 @@ class StationRun:
     tlog_messages: int = 0
 
 
-def station_plan(mission: GcsMission) -> MissionPlan:
+def station_plan(mission: GcsMission, lost_coast: float = GUID_TIMEOUT) -> MissionPlan:
     """The formation scenario's plan with the station's takeoff, hold and loss policy (the
-    mission flies a lost vehicle's hold, ``loss_hold``; the station lands at the end itself);
-    a lost vehicle may fly on GUID_TIMEOUT before it brakes (its sphere's default cap)."""
+    mission flies a lost vehicle's hold, ``loss_hold``; the station lands at the end itself).
+
+    ``lost_coast`` [s]: how long a lost vehicle may fly on before it brakes (its sphere's
+    cap): the largest GUID_TIMEOUT the vehicles reported in preflight."""
     st = mission.station
     n = len(mission.vehicles)
     return replace(
@@ -80,7 +82,7 @@ def station_plan(mission: GcsMission) -> MissionPlan:
         land=False,
         on_loss=st.on_loss,
         loss_hold=st.loss_hold,
-        lost_coast=st.set_params.get("GUID_TIMEOUT", GUID_TIMEOUT),
+        lost_coast=float(lost_coast),
     )
 
 
@@ -137,7 +139,8 @@ def wsn_navigator(mission: GcsMission) -> WsnNavigator | None:
 def connect_and_check(
     mission: GcsMission, station: Station, key: SecretKey | None, nav: WsnNavigator | None = None
 ):
-    """Discovery and every preflight check; the handles in the mission's vehicle order. With
+    """Discovery and every preflight check: the handles in the mission's vehicle order, the
+    links' radio budgets, and the largest GUID_TIMEOUT [s] the vehicles reported. With
     ``nav``, the WSN estimates start flowing to the vehicles before their position is checked."""
     st = mission.station
     sysids = [v.sysid for v in mission.vehicles]
@@ -158,9 +161,11 @@ def connect_and_check(
     if nav is not None:
         ordered = [found[s] for s in sysids]
         nav.attach(ordered, MavlinkRangeSource(ordered))
+    guid_timeout: dict[int, float] = {}
 
     def check(h):
         preflight.check_vehicle(h, mission)
+        guid_timeout[h.sysid] = preflight.guided_timeout(h)
         if nav is not None:
             preflight.check_external_navigation(h, sysids.index(h.sysid), nav, position_wait)
         preflight.set_origin_and_check_position(h, mission, position_wait)
@@ -172,7 +177,7 @@ def connect_and_check(
         checks = [pool.submit(check, found[s]) for s in sysids]
         for c in checks:
             c.result()
-    return [found[s] for s in sysids], budgets
+    return [found[s] for s in sysids], budgets, max(guid_timeout.values())
 
 
 def fly_mission(mission: GcsMission, out: Path, status_stream=None) -> StationRun:
@@ -198,8 +203,8 @@ def fly_mission(mission: GcsMission, out: Path, status_stream=None) -> StationRu
     fleet = printer = None
     nav = wsn_navigator(mission)
     try:
-        handles, budgets = connect_and_check(mission, station, key, nav)
-        plan = station_plan(mission)
+        handles, budgets, guid_timeout = connect_and_check(mission, station, key, nav)
+        plan = station_plan(mission, lost_coast=guid_timeout)
         if nav is not None:
             preflight.warn_tolerance(mission, plan.slots, nav.layout)
         warm_up(plan)
@@ -304,9 +309,7 @@ def _result(mission: GcsMission, plan: MissionPlan, log: MissionLog, fleet: Mavl
         )
         q_est = rec["q_est"][keep]
         channels["q_est"] = q_est
-        metrics["formation_rms_final_estimated"] = float(
-            np.sqrt(np.mean(np.sum((q_est[-1] - log.goals) ** 2, axis=1)))
-        )
+        metrics["formation_rms_final_estimated"] = final_rms(q_est[-1], log.goals)
     step = np.linalg.norm(np.diff(q, axis=0), axis=2)
     path = np.concatenate([np.zeros((1, q.shape[1])), np.cumsum(step, axis=0)])
     traj = Trajectory(
@@ -316,6 +319,27 @@ def _result(mission: GcsMission, plan: MissionPlan, log: MissionLog, fleet: Mavl
         channels={"goal_q": goals, "att": att, "ok": rec["ok"][keep], **channels},
     )  # fmt: skip
     return FormationResult(s, plan, log, traj, metrics)
+
+
+def final_rms(q: np.ndarray, goals: np.ndarray) -> float | None:
+    """RMS distance [m] of the vehicles still in the formation from their slots.
+
+    Parameters
+    ----------
+    q : (n, 3) ndarray, [m]
+        Positions at one instant (NaN rows: not observed).
+    goals : (n, 3) ndarray, [m]
+        NaN rows: vehicles lost (in no formation), left out.
+
+    Returns
+    -------
+    float or None
+        None when no vehicle counts (every one lost or unobserved): never NaN.
+    """
+    counted = np.isfinite(q).all(axis=1) & np.isfinite(goals).all(axis=1)
+    if not counted.any():
+        return None
+    return float(formation_rms_series(q[None, counted], goals[counted])[0])
 
 
 def _wsn_metrics(fleet: MavlinkFleet, nav: WsnNavigator, log: MissionLog) -> dict[str, Any]:
