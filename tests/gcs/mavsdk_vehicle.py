@@ -29,11 +29,8 @@ What this module adds, the minimum MAVSDK's server side leaves to an autopilot:
 
 from __future__ import annotations
 
-import contextlib
 import ctypes
 import json
-import select
-import socket
 import threading
 import time
 
@@ -53,7 +50,7 @@ from mavsdk.plugins.telemetry_server import (
     VelocityNed,
     VtolState,
 )
-from mavtest import M
+from mavtest import M, UdpRelay
 
 # PX4 custom mode (main mode, sub mode) <-> ArduCopter custom mode, for the modes the station
 # uses; any other ArduCopter mode becomes PX4 main mode 0, which MAVSDK refuses
@@ -64,32 +61,26 @@ MODE_NAMES = {FlightMode.OFFBOARD: "GUIDED", FlightMode.LAND: "LAND"}
 
 #: params as ArduCopter names them, served with MAVSDK's types (int32 or float)
 DEFAULT_INT_PARAMS = {"FS_GCS_ENABLE": 0, "SYSID_MYGCS": 255, "SYSID_THISMAV": 1}
-DEFAULT_FLOAT_PARAMS = {"FS_GCS_TIMEOUT": 5.0, "WPNAV_SPEED": 1000.0}
+DEFAULT_FLOAT_PARAMS = {"FS_GCS_TIMEOUT": 5.0, "WPNAV_SPEED": 1000.0, "GUID_TIMEOUT": 3.0}
 
 # not wrapped by mavsdk's Configuration: the heartbeat's MAV_TYPE (quadrotor, not generic)
 _cmavsdk_lib.mavsdk_configuration_set_mav_type.argtypes = [ctypes.c_void_p, ctypes.c_int]
 
 
-class ModeBridge:
+class ModeBridge(UdpRelay):
     """UDP relay between MAVSDK (``udpout`` to :attr:`port`) and the station's ``udpin`` port,
     rewriting flight-mode numbers only (see the module docstring)."""
 
+    name = "mode bridge"
+
     def __init__(self, station_port: int):
-        self.station = ("127.0.0.1", station_port)
-        self.vside = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-        self.vside.bind(("127.0.0.1", 0))
-        self.port = self.vside.getsockname()[1]
-        self.sside = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-        self.sside.bind(("127.0.0.1", 0))
-        self.vehicles: set = set()
+        super().__init__(station_port)
         self.rewritten = 0
         self.targets: dict[int, int] = {}  # target_system of the messages relayed to MAVSDK
         self._parser = M.MAVLink(None)
         self._parser.robust_parsing = True
         self._codec = M.MAVLink(None)
-        self._stop = threading.Event()
-        self._thread = threading.Thread(target=self._run, name="mode bridge", daemon=True)
-        self._thread.start()
+        self._start()
 
     def _repack(self, msg) -> bytes:
         self._codec.srcSystem, self._codec.srcComponent = (
@@ -122,25 +113,12 @@ class ModeBridge:
                 out.append(bytes(m.get_msgbuf()))
         return b"".join(out)
 
-    def _run(self) -> None:
-        while not self._stop.is_set():
-            r, _, _ = select.select([self.vside, self.sside], [], [], 0.01)
-            for s in r:
-                with contextlib.suppress(OSError):
-                    data, addr = s.recvfrom(65536)
-                    if s is self.vside:
-                        self.vehicles.add(addr)
-                        self.sside.sendto(self._translate(data, True), self.station)
-                    else:
-                        data = self._translate(data, False)
-                        for a in list(self.vehicles):
-                            self.vside.sendto(data, a)
-
-    def close(self) -> None:
-        self._stop.set()
-        self._thread.join(2.0)
-        self.vside.close()
-        self.sside.close()
+    def relay(self, data: bytes, to_station: bool, now: float) -> None:
+        data = self._translate(data, to_station)
+        if to_station:
+            self.send_to_station(data)
+        else:
+            self.send_to_vehicles(data)
 
 
 class MavsdkVehicle:

@@ -4,6 +4,7 @@
 from __future__ import annotations
 
 import contextlib
+import heapq
 import os
 import socket
 import time
@@ -165,20 +166,18 @@ class PlainStation:
         return m if m is not None and m.time_boot_ms > after_ms else None
 
 
-class LossyRelay:
-    """A UDP radio stand-in between vehicles and a station: drops a fraction of packets in
-    each direction and delays the rest. Vehicles send to ``relay.port``; the relay forwards to
-    the station's ``udpin`` port and sends the station's packets to every vehicle it heard."""
+class UdpRelay:
+    """A UDP relay between vehicles and a station: vehicles send to :attr:`port`, the relay
+    hands each datagram to :meth:`relay` (to the station's ``udpin`` port, or to every
+    vehicle it has heard) and calls :meth:`tick` every ``poll`` seconds at least. Subclasses
+    set up their own state, then call :meth:`_start`."""
 
-    def __init__(self, station_port: int, drop: float = 0.2, delay: float = 0.1, seed: int = 0):
-        import heapq
-        import random
+    name = "udp relay"
+    poll = 0.01  # [s] wall
+
+    def __init__(self, station_port: int):
         import threading
 
-        self._heapq = heapq
-        self.rng = random.Random(seed)
-        self.drop, self.delay = drop, delay
-        self.drop_to_vehicles: float | None = None  # station -> vehicles only, when set
         self.station = ("127.0.0.1", station_port)
         self.vside = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
         self.vside.bind(("127.0.0.1", 0))
@@ -186,43 +185,88 @@ class LossyRelay:
         self.sside = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
         self.sside.bind(("127.0.0.1", 0))
         self.vehicles: set = set()
-        self.queue: list = []
-        self.passed = self.dropped = 0
-        self._n = 0
         self._stop = threading.Event()
-        self._thread = threading.Thread(target=self._run, name="lossy relay", daemon=True)
+        self._thread = threading.Thread(target=self._run, name=self.name, daemon=True)
+
+    def _start(self) -> None:
         self._thread.start()
 
-    def _run(self):
+    def relay(self, data: bytes, to_station: bool, now: float) -> None:
+        """One datagram from a vehicle (``to_station``) or from the station."""
+        raise NotImplementedError
+
+    def tick(self, now: float) -> None:
+        """After every poll (``now``: wall time [s])."""
+
+    def send_to_station(self, data: bytes) -> None:
+        with contextlib.suppress(OSError):
+            self.sside.sendto(data, self.station)
+
+    def send_to_vehicles(self, data: bytes) -> None:
+        for a in list(self.vehicles):
+            with contextlib.suppress(OSError):
+                self.vside.sendto(data, a)
+
+    def _run(self) -> None:
         import select
 
         while not self._stop.is_set():
-            r, _, _ = select.select([self.vside, self.sside], [], [], 0.005)
+            r, _, _ = select.select([self.vside, self.sside], [], [], self.poll)
             now = time.monotonic()
             for s in r:
-                data, addr = s.recvfrom(65536)
+                try:
+                    data, addr = s.recvfrom(65536)
+                except OSError:
+                    continue
                 if s is self.vside:
                     self.vehicles.add(addr)
-                    dests = [(self.sside, self.station)]
-                else:
-                    dests = [(self.vside, a) for a in self.vehicles]
-                drop = self.drop
-                if s is self.sside and self.drop_to_vehicles is not None:
-                    drop = self.drop_to_vehicles
-                if self.rng.random() < drop:
-                    self.dropped += 1
-                    continue
-                self.passed += 1
-                for sock, dest in dests:
-                    self._n += 1
-                    self._heapq.heappush(self.queue, (now + self.delay, self._n, sock, dest, data))
-            while self.queue and self.queue[0][0] <= now:
-                _, _, sock, dest, data = self._heapq.heappop(self.queue)
-                with contextlib.suppress(OSError):
-                    sock.sendto(data, dest)
+                self.relay(data, s is self.vside, now)
+            self.tick(now)
 
-    def close(self):
+    def close(self) -> None:
         self._stop.set()
         self._thread.join(2.0)
         self.vside.close()
         self.sside.close()
+
+
+class LossyRelay(UdpRelay):
+    """A UDP radio stand-in between vehicles and a station: drops a fraction of packets in
+    each direction and delays the rest. Vehicles send to ``relay.port``; the relay forwards to
+    the station's ``udpin`` port and sends the station's packets to every vehicle it heard."""
+
+    name = "lossy relay"
+    poll = 0.005
+
+    def __init__(self, station_port: int, drop: float = 0.2, delay: float = 0.1, seed: int = 0):
+        import random
+
+        super().__init__(station_port)
+        self.rng = random.Random(seed)
+        self.drop, self.delay = drop, delay
+        self.drop_to_vehicles: float | None = None  # station -> vehicles only, when set
+        self.queue: list = []
+        self.passed = self.dropped = 0
+        self._n = 0
+        self._start()
+
+    def relay(self, data: bytes, to_station: bool, now: float) -> None:
+        drop = self.drop
+        if not to_station and self.drop_to_vehicles is not None:
+            drop = self.drop_to_vehicles
+        if self.rng.random() < drop:
+            self.dropped += 1
+            return
+        self.passed += 1
+        dests = [(self.sside, self.station)] if to_station else [
+            (self.vside, a) for a in self.vehicles
+        ]  # fmt: skip
+        for sock, dest in dests:
+            self._n += 1
+            heapq.heappush(self.queue, (now + self.delay, self._n, sock, dest, data))
+
+    def tick(self, now: float) -> None:
+        while self.queue and self.queue[0][0] <= now:
+            _, _, sock, dest, data = heapq.heappop(self.queue)
+            with contextlib.suppress(OSError):
+                sock.sendto(data, dest)

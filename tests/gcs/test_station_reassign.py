@@ -37,9 +37,14 @@ def test_reassign_flies_the_remaining_five_into_formation_clear_of_the_lost_one(
     m, log = run.result.metrics, run.result.log
     assert run.station["lost"] == [3] and m["lost"] == [2]
     assert m["on_loss"] == "reassign" and len(m["reassigned_at"]) == 1
-    # declared lost after lost_timeout: its sphere had grown to its cap at once
+    # declared lost after lost_timeout: its sphere had grown to its cap at once. The silence
+    # is mission time (wall x SCALE): it is at least lost_timeout, and more by however long
+    # the station's thread waited for the CPU before it looked, which on a loaded machine is
+    # wall time (a station thread held off 0.3 s at load 4-6, test_station_wsn.py): allowed
+    # 0.5 s of wall time, x SCALE (at x5 the former 3.5 allowed 0.1 s of wall time: flaky)
+    lost_timeout = mission.station.lost_timeout
     lost_event = next(e for e in run.station["events"] if e["what"] == "lost")
-    assert 3.0 < lost_event["silence"] < 3.5
+    assert lost_timeout < lost_event["silence"] < lost_timeout + 0.5 * SCALE
     ra = log.reassignments[0]
     assert list(ra.vehicles) == [0, 1, 3, 4, 5] and len(set(ra.slots)) == 5
     # the five held the new formation (stop_when_held) on what they reported

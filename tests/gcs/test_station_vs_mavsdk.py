@@ -111,9 +111,16 @@ def wait(pred, seconds, what):
         time.sleep(0.01)
 
 
+def _text(field) -> str:
+    """A char[] field of a message the station built (bytes) or decoded (str)."""
+    return field.decode() if isinstance(field, bytes) else field
+
+
 def discovered(station, sysids):
     handles = station.wait_for(sysids, 10.0)
-    assert all(h.heartbeat is not None for h in handles.values())  # discovery by heartbeat
+    for h in handles.values():  # discovered by the autopilot's heartbeat, as MAVSDK sends it
+        assert h.heartbeat.type == M.MAV_TYPE_QUADROTOR
+        assert h.heartbeat.autopilot == M.MAV_AUTOPILOT_GENERIC
     return handles
 
 
@@ -121,10 +128,11 @@ def discovered(station, sysids):
 def test_discovery_and_parameters_with_mavsdks_types(rig, mavsdk_log):
     station, (v,), _ = rig([3], int_params={"FS_GCS_ENABLE": 1})
     h = discovered(station, [3])[3]
-    hb = h.heartbeat
-    assert hb.type == M.MAV_TYPE_QUADROTOR and hb.autopilot == M.MAV_AUTOPILOT_GENERIC
     assert not h.armed and h.mode == "STABILIZE"
     # and MAVSDK discovered the station by its heartbeat: system 255, component 190, connected
+    # (in its own time: the station may hear MAVSDK's heartbeat before MAVSDK hears the
+    # station's, 0.2 s apart; seen empty once on a loaded machine)
+    wait(lambda: any(g.is_connected() for g in v.sdk.get_systems()), 5.0, "MAVSDK's discovery")
     (gcs,) = v.sdk.get_systems()
     assert gcs.get_system_id() == 255 and gcs.component_ids() == [190]
     assert gcs.is_connected() and not gcs.has_autopilot()
@@ -141,11 +149,19 @@ def test_discovery_and_parameters_with_mavsdks_types(rig, mavsdk_log):
     assert h.set_param("FS_GCS_TIMEOUT", 2.5) == 2.5
     assert v.params.retrieve_param_float("FS_GCS_TIMEOUT") == 2.5
     assert not [m for m in mavsdk_log if "wrong type" in m[1]]
-    # a PARAM_SET of another type is refused by MAVSDK (PARAM_ERROR), at once, not retried
-    t0 = time.monotonic()
+    # a PARAM_SET of another type is refused by MAVSDK (PARAM_ERROR), at once: one PARAM_SET
+    # sent, none of the handle's retries
+    assert h.retries > 0
+    sent: list = []
+    send = h.send
+    h.send = lambda msg: (sent.append(msg), send(msg))[1]
     with pytest.raises(ParamRefused, match="FS_GCS_ENABLE"):
         h.set_param("FS_GCS_ENABLE", 1, param_type=M.MAV_PARAM_TYPE_REAL32)
-    assert time.monotonic() - t0 < h.timeout
+    del h.send
+    param_sets = [m for m in sent if m.get_type() == "PARAM_SET"]
+    assert [(_text(m.param_id), m.param_type) for m in param_sets] == [
+        ("FS_GCS_ENABLE", M.MAV_PARAM_TYPE_REAL32)
+    ]
     assert v.params.retrieve_param_int("FS_GCS_ENABLE") == 5
     assert [m for m in mavsdk_log if "wrong type" in m[1]]
 
@@ -306,8 +322,12 @@ def test_the_station_flies_the_formation_on_mavsdk_vehicles(mavsdk_log, tmp_path
     vehicles = []
     try:
         for k in range(n):
+            # vehicle 4 flies on 4.5 s when lost (GUID_TIMEOUT, a float MAVSDK serves)
+            floats = {"GUID_TIMEOUT": 4.5} if k == 3 else {}
             vehicles.append(
-                MavsdkVehicle(k + 1, port, time_scale=FLIGHT_SCALE, start_ned=starts[k])
+                MavsdkVehicle(
+                    k + 1, port, time_scale=FLIGHT_SCALE, start_ned=starts[k], float_params=floats
+                )
             )
         mission = make_mission(
             [f"udpin:127.0.0.1:{port}"] * n, scale=FLIGHT_SCALE, discover_timeout=10.0
@@ -318,6 +338,7 @@ def test_the_station_flies_the_formation_on_mavsdk_vehicles(mavsdk_log, tmp_path
         for v in vehicles:
             v.close()
     assert fs_gcs == [5] * n  # the mission's set_params, as MAVSDK holds them
+    assert run.result.plan.lost_coast == 4.5  # the largest GUID_TIMEOUT, read in preflight
     for v in vehicles:
         assert v.error is None
     result, mf = run.result, run.fleet
