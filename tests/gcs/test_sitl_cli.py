@@ -99,7 +99,8 @@ def test_sitl_reports_an_unknown_parameter(capsys):
 
 def test_sitl_wsn_sends_every_vehicles_ranges(capsys):
     """--wsn box: each vehicle relays its 8 nodes' ranges (DEBUG_FLOAT_ARRAY "WSN") at
-    --wsn-rate; --grid-at puts the first vehicle there, so the ranges are its distances."""
+    --wsn-rate, booted with VISO_TYPE 1; --grid-at puts the first vehicle there, so the ranges
+    are its distances."""
     import numpy as np
 
     from flocking.gcs.wsn_ranges import ranges_of
@@ -112,6 +113,11 @@ def test_sitl_wsn_sends_every_vehicles_ranges(capsys):
             "--wsn-sigma", "0.001", "--wsn-rate", "20", "--grid-at", "3,2"]  # fmt: skip
     try:
         t, result = run_in_thread(parse(argv))
+        st.wait_vehicles([1, 2])
+        for s in (1, 2):  # booted for the station's fixes: VISO_TYPE is read at boot only
+            st.mav(s).param_request_read_send(s, 1, b"VISO_TYPE", -1)
+        st.pump(5, lambda: all((s, "PARAM_VALUE") in st.latest for s in (1, 2)), "VISO_TYPE")
+        assert [st.latest[(s, "PARAM_VALUE")].param_value for s in (1, 2)] == [1.0, 1.0]
         st.pump(10, lambda: not t.is_alive(), "the end of flocking sitl")
         assert not t.is_alive() and result["rc"] == 0
     finally:
