@@ -234,7 +234,16 @@ def test_a_mission_may_not_set_viso_type():
     urls = [f"udpin:127.0.0.1:{14550 + i}" for i in range(N)]
     with pytest.raises(ScenarioError, match="VISO_TYPE.*only at boot.*reboot it"):
         wsn_mission(urls, set_params={"FS_GCS_ENABLE": 5, **EXTNAV})
-    assert wsn_mission(urls, set_params={"FS_GCS_ENABLE": 5, **EKF_SOURCES})
+    ok = wsn_mission(urls, set_params={"FS_GCS_ENABLE": 5, **EKF_SOURCES})
+    # a mission built in code is refused by preflight, before any parameter is written
+    from dataclasses import replace
+    from types import SimpleNamespace
+
+    from flocking.gcs.preflight import check_vehicle
+
+    st = replace(ok.station, set_params={**ok.station.set_params, "VISO_TYPE": 1})
+    with pytest.raises(PreflightError, match="VISO_TYPE: it takes effect only at boot"):
+        check_vehicle(SimpleNamespace(sysid=1), replace(ok, station=st))
 
 
 def test_the_builtin_mission_sets_only_what_takes_effect_live():

@@ -24,6 +24,7 @@ from flocking.errors import UsageError, warn
 from flocking.gcs import wsn_ranges
 from flocking.gcs.budget import DOWNLINK_DEFAULT, RadioBudget, radio_budget
 from flocking.gcs.mav import mavlink
+from flocking.gcs.mission_file import REBOOT_REQUIRED
 from flocking.gcs.vehicle_handle import (
     CommandRefused,
     CommandTimeout,
@@ -141,6 +142,11 @@ def check_vehicle(h: VehicleHandle, mission) -> None:
     """Parameters first (written as the mission says, then read back), then the failsafe."""
     st = mission.station
     for name, value in st.set_params.items():
+        if name in REBOOT_REQUIRED:  # (a mission file refuses it already)
+            raise PreflightError(
+                f"station.set_params.{name}: it takes effect only at boot; set it on vehicle "
+                f"{h.sysid} and reboot it"
+            )
         try:
             h.set_param(name, value)
         except CommandTimeout:
