@@ -141,12 +141,13 @@ def _param(h: VehicleHandle, name: str) -> float:
 def check_vehicle(h: VehicleHandle, mission) -> None:
     """Parameters first (written as the mission says, then read back), then the failsafe."""
     st = mission.station
+    boot_only = sorted(REBOOT_REQUIRED & set(st.set_params))  # (a mission file refuses them)
+    if boot_only:
+        raise PreflightError(
+            f"station.set_params.{boot_only[0]}: it takes effect only at boot; set it on "
+            f"vehicle {h.sysid} and reboot it"
+        )
     for name, value in st.set_params.items():
-        if name in REBOOT_REQUIRED:  # (a mission file refuses it already)
-            raise PreflightError(
-                f"station.set_params.{name}: it takes effect only at boot; set it on vehicle "
-                f"{h.sysid} and reboot it"
-            )
         try:
             h.set_param(name, value)
         except CommandTimeout:
