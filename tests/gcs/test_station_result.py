@@ -74,3 +74,27 @@ def test_no_vehicle_left_is_no_number():
     assert final_rms(q, goals) is None
     goals[1] = [1.0, 1.0, 2.0]
     assert final_rms(q, goals) == pytest.approx(1.0)
+
+
+def test_the_cli_prints_strict_json_whatever_the_metrics_hold(monkeypatch, tmp_path, capsys):
+    """`flocking gcs` prints the headline metrics as JSON: a NaN among them (a metric of a
+    flight that gave none) is printed null, not as the non-JSON token NaN."""
+    import argparse
+
+    import flocking.gcs.station as station
+    from flocking.gcs import gcs_cli
+
+    metrics = {"time_to_formation": float("nan"), "formation_rms_final": np.float64(0.05)}
+    metrics["formation_rms_final_estimated"] = float("inf")
+    done = SimpleNamespace(
+        result=SimpleNamespace(metrics=metrics),
+        station={"setpoint_hz_achieved": 10.0, "lost": [], "wsn": {"estimate_hz_achieved": []}},
+    )
+    monkeypatch.setattr(station, "fly_mission", lambda mission, out: done)
+    parser = argparse.ArgumentParser(prog="flocking")
+    gcs_cli.add_parser(parser.add_subparsers(dest="command"))
+    args = parser.parse_args(["gcs", "six-sitl-wsn", "--out", str(tmp_path / "out")])
+    assert args.func(args) == 0
+    shown = json.loads(capsys.readouterr().out, parse_constant=_refuse)
+    assert shown["time_to_formation"] is None and shown["formation_rms_final"] == 0.05
+    assert shown["formation_rms_final_estimated"] is None
