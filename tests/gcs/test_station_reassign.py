@@ -28,6 +28,9 @@ def test_reassign_flies_the_remaining_five_into_formation_clear_of_the_lost_one(
     # slots 4 m apart: room beside the lost vehicle's sphere, which with ArduCopter's 3 s of
     # flying on (GUID_TIMEOUT) reaches 0.4 + 0.5 x 3 + 0.5 m and more from where it was heard
     d["formation"]["L"] = 3.5
+    # re-forming after the loss took 15-32 s (mission time): room for it and the 1 s hold (the
+    # mission ends early once the formation is held)
+    d["simulation"]["duration"] = 50.0
     mission = mission_from_dict(d, "test mission")
     bg = Background(lambda: fly_mission(mission, tmp_path / "flight"))
     wait_flying(fleet)
