@@ -41,9 +41,15 @@ def scene(seed: int, dim: int, n: int = 40):
 
 
 def evaluate(law: FlockingLaw, state: SwarmState, world: World, nbrs: Neighborhood):
+    """One explicit step's parts: the control, the damping, the velocity after the redirect and
+    the after-rule accelerations (so every test below covers all four), and the labels."""
     u = law.control(state, world, nbrs)
     w = law.damping(state, world, nbrs)
     p_next, labels = law.redirect(state, world, nbrs, state.p + u * 0.01)
+    a = law.after_rule(state, world, nbrs)
+    if a is not None:
+        assert a.shape == state.q.shape and np.isfinite(a).all()
+        p_next = p_next + a * 0.01
     return u, w, p_next, labels
 
 
