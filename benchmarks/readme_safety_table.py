@@ -23,11 +23,16 @@ BEFORE = {
 
 
 def grouped(path: str) -> dict[tuple[str, str], list[dict]]:
-    out: dict[tuple[str, str], list[dict]] = {}
+    """Rows per (scenario, algorithm), one per run id (the last write wins, as in the store)."""
+    rows: dict[str, dict] = {}
     with open(path) as fh:
         for line in fh:
-            r = json.loads(line)
-            out.setdefault((r["scenario"], r["algorithm"]), []).append(r)
+            if line.strip():
+                r = json.loads(line)
+                rows[r["id"]] = r
+    out: dict[tuple[str, str], list[dict]] = {}
+    for r in rows.values():
+        out.setdefault((r["scenario"], r["algorithm"]), []).append(r)
     return out
 
 

@@ -23,8 +23,14 @@ from flocking.metrics import success_flags
 
 
 def load(path: str) -> list[dict]:
+    """The rows of a ``runs.jsonl``, one per run id (the last write wins, as in the store)."""
+    rows: dict[str, dict] = {}
     with open(path) as fh:
-        return [json.loads(line) for line in fh if line.strip()]
+        for line in fh:
+            if line.strip():
+                r = json.loads(line)
+                rows[r["id"]] = r
+    return list(rows.values())
 
 
 def groups(rows: list[dict]) -> dict[tuple[str, str], list[dict]]:
