@@ -6,10 +6,10 @@ Run from the repository root: ``python benchmarks/readme_safety_table.py ON.json
 
 from __future__ import annotations
 
-import json
 import sys
 
 from flocking.metrics import success_flags
+from safety_tables import load  # benchmarks/, run as a script
 
 ORDER = (
     "paper", "head-on", "behind", "staggered", "door", "corridor", "sparse-field", "dense-field",
@@ -23,15 +23,9 @@ BEFORE = {
 
 
 def grouped(path: str) -> dict[tuple[str, str], list[dict]]:
-    """Rows per (scenario, algorithm), one per run id (the last write wins, as in the store)."""
-    rows: dict[str, dict] = {}
-    with open(path) as fh:
-        for line in fh:
-            if line.strip():
-                r = json.loads(line)
-                rows[r["id"]] = r
+    """Rows per (scenario, algorithm), one per run id (:func:`safety_tables.load`)."""
     out: dict[tuple[str, str], list[dict]] = {}
-    for r in rows.values():
+    for r in load(path):
         out.setdefault((r["scenario"], r["algorithm"]), []).append(r)
     return out
 
