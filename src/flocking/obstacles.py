@@ -6,7 +6,7 @@ point ``y_k`` with a unit normal ``a_k`` pointing into the free side.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, fields
 
 import numpy as np
 from numpy.typing import NDArray
@@ -58,6 +58,12 @@ class Obstacles:
         if len(normals):
             normals = normals / np.linalg.norm(normals, axis=1, keepdims=True)
         return cls(centers, radii, points, normals)
+
+    def same_as(self, other: Obstacles) -> bool:
+        """Every sphere and wall equal to ``other``'s, element for element."""
+        return all(
+            np.array_equal(getattr(self, f.name), getattr(other, f.name)) for f in fields(self)
+        )
 
     @property
     def n_spheres(self) -> int:

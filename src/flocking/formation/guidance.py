@@ -120,13 +120,7 @@ class LawGuidance:
         see them at once; a reference agent already inside one is pushed out (the safety
         layer's barrier never lets its clearance shrink). The same obstacles again change
         nothing (the neighbour lists stay valid)."""
-        old = self.world.obstacles
-        if (
-            np.array_equal(old.centers, obstacles.centers)
-            and np.array_equal(old.radii, obstacles.radii)
-            and np.array_equal(old.wall_points, obstacles.wall_points)
-            and np.array_equal(old.wall_normals, obstacles.wall_normals)
-        ):
+        if obstacles.same_as(self.world.obstacles):
             return
         self.world = World(obstacles, self.world.target)
         if self.stepper is not None:
