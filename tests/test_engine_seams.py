@@ -185,3 +185,16 @@ def test_a_per_agent_velocity_with_a_shared_position_is_recorded():
     traj = simulate(formation_law(), SwarmState(0.0, q0, np.zeros_like(q0)), world, config)
     assert traj.target_q.shape == (traj.n_frames, 3, 2)
     np.testing.assert_allclose(traj.target_q[-1], world.target.at(traj.t[-1])[0])
+
+
+def test_obstacles_same_as_compares_every_sphere_and_wall():
+    from flocking.obstacles import Obstacles
+
+    a = Obstacles.from_lists(3, [([1.0, 2.0, 3.0], 0.5)], [([0.0, 0.0, 0.0], [0.0, 0.0, 1.0])])
+    b = Obstacles.from_lists(3, [([1.0, 2.0, 3.0], 0.5)], [([0.0, 0.0, 0.0], [0.0, 0.0, 1.0])])
+    assert a.same_as(b) and b.same_as(a)
+    assert not a.same_as(
+        Obstacles.from_lists(3, [([1.0, 2.0, 3.0], 0.6)], [([0.0] * 3, [0, 0, 1])])
+    )
+    assert not a.same_as(Obstacles.from_lists(3, [([1.0, 2.0, 3.0], 0.5)]))  # no wall
+    assert not a.same_as(Obstacles.none(3))
