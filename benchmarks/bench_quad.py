@@ -52,7 +52,7 @@ def main() -> None:
     parser.add_argument("--backends", default=None, help="comma list (default: all available)")
     parser.add_argument("--quick", action="store_true", help="a tenth of the simulated time")
     args = parser.parse_args()
-    from flocking.fast import numba_available
+    from flocking.core.compiled import numba_available
 
     backends = (
         args.backends.split(",")

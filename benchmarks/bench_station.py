@@ -19,9 +19,9 @@ import numpy as np
 matplotlib.use("Agg")
 
 from flocking.gcs.mission_file import mission_from_dict  # noqa: E402
-from flocking.gcs.plant import PointMassPlant  # noqa: E402
-from flocking.gcs.sim_vehicle import SimFleet  # noqa: E402
 from flocking.gcs.station import fly_mission  # noqa: E402
+from flocking.sitl.plant import PointMassPlant  # noqa: E402
+from flocking.sitl.sim_vehicle import SimFleet  # noqa: E402
 
 SCALE = 5.0
 

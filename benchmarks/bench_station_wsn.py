@@ -22,11 +22,11 @@ import numpy as np
 matplotlib.use("Agg")
 
 from flocking.gcs.mission_file import VehicleEntry, load_mission  # noqa: E402
-from flocking.gcs.plant import PointMassPlant  # noqa: E402
-from flocking.gcs.sim_vehicle import SimFleet, default_plant, grid_positions  # noqa: E402
 from flocking.gcs.station import fly_mission  # noqa: E402
-from flocking.gcs.wsn_ranges import WsnConfig  # noqa: E402
 from flocking.localization import builtin_layout, crlb_rmse  # noqa: E402
+from flocking.mavlink.wsn_ranges import WsnConfig  # noqa: E402
+from flocking.sitl.plant import PointMassPlant  # noqa: E402
+from flocking.sitl.sim_vehicle import SimFleet, default_plant, grid_positions  # noqa: E402
 
 
 def free_port() -> int:

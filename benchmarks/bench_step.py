@@ -2,7 +2,8 @@
 
 For each size, each law (Olfati-Saber, FMOA) and each world, a fresh subprocess (so that sizes do
 not pollute each other's memory) builds a flock on a grid at the lattice distance (7 m), steps it
-with :func:`flocking.simulation.step` and the Verlet lists the simulation loop uses, and prints
+with :func:`flocking.engine.simulation.step` and the Verlet lists the simulation loop uses, and
+prints
 the mean time per step over a window long enough to contain the lists' rebuilds at their natural
 rate, and the process's peak resident memory. A full step is every term of the law, FMOA's
 redirect and the integration; recording is off. Worlds:
@@ -13,7 +14,7 @@ redirect and the integration; recording is off. Worlds:
 
 Next to them, up to 10,000 agents, a plain dense-numpy reference step (all n x n pairs of the same
 alpha/beta/gamma law, in row blocks) is timed, and its accelerations checked against the fast
-step's. Whole runs of :func:`flocking.simulation.simulate` are timed for n = 100 and 1,000.
+step's. Whole runs of :func:`flocking.engine.simulation.simulate` are timed for n = 100 and 1,000.
 
 Run: ``.venv/bin/python benchmarks/bench_step.py [--sizes 100,1000] [--steps N] [--no-runs]
 [--safety on|off] [--integrator implicit-damping|explicit]`` (``make bench``; the defaults are the
@@ -54,8 +55,8 @@ def default_steps(n: int) -> int:
 
 def make_world(n: int, world: str, dim: int = 2):
     """Agents on a grid of spacing 7 m (n, dim) and the world; returns (state, world)."""
-    from flocking.obstacles import Obstacles
-    from flocking.world import SwarmState, Target, World
+    from flocking.model.obstacles import Obstacles
+    from flocking.model.world import SwarmState, Target, World
 
     rng = np.random.default_rng(0)
     if world == "obstacles":
@@ -157,7 +158,7 @@ def peak_rss_mb() -> float:
 
 
 def loop_config(safety: str, integrator: str):
-    from flocking.simulation import SimConfig
+    from flocking.engine.simulation import SimConfig
 
     return SimConfig(dt=0.01, safety=safety, integrator=integrator)
 
@@ -171,8 +172,8 @@ def worker_step(
     safety: str = "on",
     integrator: str = "implicit-damping",
 ) -> dict:
-    from flocking.fast import resolve_backend
-    from flocking.simulation import default_plant, make_cache, step
+    from flocking.core.compiled import resolve_backend
+    from flocking.engine.simulation import default_plant, make_cache, step
 
     state, world = make_world(n, world_name)
     law = make_law(algorithm, backend)
@@ -190,7 +191,7 @@ def worker_step(
     if case is not None:
         detecting = float(np.mean(case != 0))
     nbrs = cache.get(state.q, world.obstacles.centers, world.obstacles.radii)
-    from flocking.obstacles import near_clearance
+    from flocking.model.obstacles import near_clearance
 
     share = float(np.mean(near_clearance(state.q, world.obstacles, law.r + 2.0, nbrs=nbrs) < 1e9))
     return {
@@ -241,7 +242,7 @@ def worker_run(
     safety: str = "on",
     integrator: str = "implicit-damping",
 ) -> dict:
-    from flocking.simulation import SimConfig, simulate
+    from flocking.engine.simulation import SimConfig, simulate
 
     state, world = make_world(n, "obstacles")
     law = make_law(algorithm, backend)
@@ -309,7 +310,7 @@ def main(argv: list[str] | None = None) -> int:
         print(json.dumps(res))
         return 0
 
-    from flocking.fast import numba_available, resolve_backend
+    from flocking.core.compiled import numba_available, resolve_backend
 
     LOOP[:] = [a.safety, a.integrator]
     sizes = [int(s.replace("_", "")) for s in a.sizes.split(",") if s]

@@ -38,7 +38,7 @@ SETTINGS = {
 
 
 def one(args):
-    from flocking.runner import run_scenario
+    from flocking.runs.runner import run_scenario
 
     setting, law, seed, safety = args
     sets = [*SETTINGS[setting], f"simulation.duration={DURATION}", f'simulation.safety="{safety}"']

@@ -7,7 +7,7 @@ Run from the repository root after the four sweeps (``examples/grid-*.toml``)::
 One row per grid key, layout, value and safety setting: FMOA's and Olfati-Saber's mean flocking
 path length over their settled runs, the paired ratio FMOA / Olfati-Saber (geometric mean, 95%
 CI, seeds where both settled), the mean settle times, and the successes
-(:func:`flocking.metrics.success_flags`: settled, never inside, no collision, one component).
+(:func:`flocking.model.metrics.success_flags`: settled, never inside, no collision, one component).
 """
 
 from __future__ import annotations
@@ -19,7 +19,7 @@ from collections import defaultdict
 from pathlib import Path
 
 from flocking.experiments.stats import format_number, paired_ratio_ci
-from flocking.metrics import success_flags
+from flocking.model.metrics import success_flags
 
 GRID_KEYS = ("params.r_safe", "params.d", "params.r", "agents.count")
 LAWS = ("fmoa", "olfati-saber")

@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import sys
 
-from flocking.metrics import success_flags
+from flocking.model.metrics import success_flags
 from safety_tables import load  # benchmarks/, run as a script
 
 ORDER = (

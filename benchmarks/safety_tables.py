@@ -1,7 +1,8 @@
 """Tables of the safety re-measurement from ``runs.jsonl`` files of ``flocking compare``.
 
 ``python benchmarks/safety_tables.py suite OUT/runs.jsonl`` prints, per scenario and law, the
-runs, the success rate by :func:`flocking.metrics.success_flags` (zero collisions required), the
+runs, the success rate by :func:`flocking.model.metrics.success_flags` (zero collisions required),
+the
 settled count, the flocking path length and settle time (mean and 95% CI over settled runs),
 the collision steps, the smallest distance, the agent-steps inside obstacles and the peak speed
 and acceleration.
@@ -19,7 +20,7 @@ import sys
 from collections import defaultdict
 
 from flocking.experiments.stats import format_number, mean_ci, success_rate
-from flocking.metrics import success_flags
+from flocking.model.metrics import success_flags
 
 
 def load(path: str) -> list[dict]:

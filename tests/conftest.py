@@ -6,7 +6,7 @@ import os
 
 import pytest
 
-from flocking.fast import ENV_VAR, numba_available
+from flocking.core.compiled import ENV_VAR, numba_available
 
 BACKENDS = ["numpy", pytest.param("numba", marks=pytest.mark.skipif(
     not numba_available(), reason="numba is not installed"))]  # fmt: skip

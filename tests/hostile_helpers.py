@@ -85,9 +85,9 @@ def temporaries(folder: Path) -> list[Path]:
 _DRIVER = r"""
 import io, json, os, sys, traceback
 import flocking.cli
-from flocking.errors import user_errors
+from flocking.base.errors import user_errors
 user_errors()  # import what a refusal needs once, before forking
-import flocking.scenarios.resolve, flocking.validate, flocking.experiments.compare  # noqa
+import flocking.scenarios.resolve, flocking.scenarios.validate, flocking.experiments.compare  # noqa
 for line in sys.stdin:
     req = json.loads(line)
     out_path, err_path = req["stdout"], req["stderr"]

@@ -13,8 +13,8 @@ import numpy as np
 import pytest
 
 from cli_helpers import flocking, write_tiny
-from flocking.atomic import atomic_path, file_mode, remove_stale_temporaries, write_text
-from flocking.run_cli import TimeProgress
+from flocking.base.atomic import atomic_path, file_mode, remove_stale_temporaries, write_text
+from flocking.runs.cli import TimeProgress
 from hostile_helpers import env
 
 
@@ -54,7 +54,7 @@ def test_a_rerun_that_fails_leaves_the_folder_marked_partial(tmp_path):
     assert flocking("run", str(scen), "--out", str(out), "--no-plot", "--quiet").returncode == 0
     assert (out / "complete.json").exists()
     (out / ".trajectory.npz.abcd1234.tmp.npz").write_bytes(b"PK")  # left by a kill -9
-    from flocking.outdir import writing_folder
+    from flocking.base.outdir import writing_folder
 
     with pytest.raises(RuntimeError), writing_folder(out):
         raise RuntimeError("the run died")
@@ -72,9 +72,9 @@ def test_stale_temporaries_are_recognised_and_nothing_else(tmp_path):
 def test_library_plotting_does_not_choose_a_backend(tmp_path):
     code = (
         "import matplotlib, numpy as np\n"
-        "from flocking.obstacles import Obstacles\n"
-        "from flocking.plots import panels_figure, save_figure\n"
-        "from flocking.trajectory import Trajectory\n"
+        "from flocking.model.obstacles import Obstacles\n"
+        "from flocking.runs.plots import panels_figure, save_figure\n"
+        "from flocking.model.trajectory import Trajectory\n"
         "n=3; T=2\n"
         "tr=Trajectory(t=np.arange(T)*1.0,q=np.random.default_rng(0).uniform(0,9,(T,n,2)),"
         "p=np.ones((T,n,2)),path=np.zeros((T,n)),labels=None,target_q=None,target_p=None,"
@@ -162,8 +162,8 @@ def test_an_unwritable_out_is_refused_before_the_run(tmp_path):
 
 def test_demo_calls_the_commands_and_checks_its_seeds_first(tmp_path, monkeypatch):
     import flocking.experiments.cli as ecli
-    import flocking.run_cli as rcli
-    from flocking.errors import UsageError
+    import flocking.runs.cli as rcli
+    from flocking.base.errors import UsageError
 
     calls = []
     monkeypatch.setattr(rcli, "run_command", lambda *a, **k: calls.append(("run", a, k)) or 0)

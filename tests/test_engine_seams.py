@@ -8,12 +8,12 @@ from dataclasses import dataclass
 import numpy as np
 
 from flocking.algorithms import OlfatiSaber, OlfatiSaberParams
+from flocking.engine.simulation import SimConfig, default_plant, simulate
+from flocking.engine.stepper import Stepper
 from flocking.formation import assign
-from flocking.io import load_trajectory, save_trajectory
-from flocking.settle import SettleRule
-from flocking.simulation import SimConfig, default_plant, simulate
-from flocking.stepper import Stepper
-from flocking.world import SwarmState, Target, World
+from flocking.model.settle import SettleRule
+from flocking.model.world import SwarmState, Target, World
+from flocking.runs.io import load_trajectory, save_trajectory
 
 SPACING = 4.0
 
@@ -169,7 +169,7 @@ def test_per_agent_goals_keep_their_agents_when_the_stepper_would_reorder():
 
 def test_the_settle_test_judges_each_agent_against_its_own_destination():
     """Agents on their own slots are settled; the same agents on each other's slots are not."""
-    from flocking.settle import target_reached
+    from flocking.model.settle import target_reached
 
     slots = hexagon_slots(np.zeros(2))
     rule = SettleRule(d=SPACING, r=1.2 * SPACING, radius=1.0)
@@ -188,7 +188,7 @@ def test_a_per_agent_velocity_with_a_shared_position_is_recorded():
 
 
 def test_obstacles_same_as_compares_every_sphere_and_wall():
-    from flocking.obstacles import Obstacles
+    from flocking.model.obstacles import Obstacles
 
     a = Obstacles.from_lists(3, [([1.0, 2.0, 3.0], 0.5)], [([0.0, 0.0, 0.0], [0.0, 0.0, 1.0])])
     b = Obstacles.from_lists(3, [([1.0, 2.0, 3.0], 0.5)], [([0.0, 0.0, 0.0], [0.0, 0.0, 1.0])])

@@ -11,12 +11,12 @@ import pytest
 from scipy.spatial import cKDTree
 
 from flocking.algorithms import FMOA, FMOAParams, OlfatiSaber
+from flocking.core.compiled import BackendError, numba_available, resolve_backend
 from flocking.core.neighborhood import Neighborhood, VerletCache
-from flocking.fast import BackendError, numba_available, resolve_backend
-from flocking.obstacles import Obstacles
+from flocking.engine.simulation import SimConfig, make_cache, morton_order, simulate, step
+from flocking.model.obstacles import Obstacles
+from flocking.model.world import SwarmState, Target, World
 from flocking.scenarios.placement import _uniform_separated
-from flocking.simulation import SimConfig, make_cache, morton_order, simulate, step
-from flocking.world import SwarmState, Target, World
 
 needs_numba = pytest.mark.skipif(not numba_available(), reason="numba is not installed")
 TOL = 1e-9

@@ -14,10 +14,10 @@ import numpy as np
 import pytest
 
 from flocking.algorithms import FMOA, FMOAParams
-from flocking.fast import numba_available
-from flocking.obstacles import Obstacles
-from flocking.simulation import SimConfig, simulate
-from flocking.world import SwarmState, Target, World
+from flocking.core.compiled import numba_available
+from flocking.engine.simulation import SimConfig, simulate
+from flocking.model.obstacles import Obstacles
+from flocking.model.world import SwarmState, Target, World
 
 BACKENDS = ["numpy", "numba"] if numba_available() else ["numpy"]
 CIRCLES = Obstacles.from_lists(2, [([119.3, -8.2], 2.6), ([112.9, 4.8], 3.9), ([131.7, -6.7], 2.4)])

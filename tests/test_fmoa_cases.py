@@ -16,12 +16,12 @@ from hypothesis import HealthCheck, assume, given, settings
 from hypothesis import strategies as st
 
 from flocking.algorithms import FMOA, Case, FMOAParams
-from flocking.algorithms.fmoa import decide
+from flocking.algorithms.fmoa_decision import decide
 from flocking.algorithms.fmoa_geometry import danger_pairs, in_cone
 from flocking.core.geometry import det2, tangent_vectors
 from flocking.core.neighborhood import Neighborhood
-from flocking.obstacles import Obstacles
-from flocking.world import SwarmState, Target, World
+from flocking.model.obstacles import Obstacles
+from flocking.model.world import SwarmState, Target, World
 
 R_SAFE = 2.0
 DETECT = 8.8

@@ -9,11 +9,11 @@ import pytest
 
 from flocking.algorithms import FMOA, FMOAParams
 from flocking.algorithms.fmoa_cases import Case
+from flocking.core.compiled import numba_available
 from flocking.core.neighborhood import Neighborhood
-from flocking.fast import numba_available
-from flocking.obstacles import Obstacles
-from flocking.simulation import SimConfig, simulate
-from flocking.world import SwarmState, Target, World
+from flocking.engine.simulation import SimConfig, simulate
+from flocking.model.obstacles import Obstacles
+from flocking.model.world import SwarmState, Target, World
 
 BACKENDS = ["numpy", "numba"] if numba_available() else ["numpy"]
 WORLD = World(
@@ -117,7 +117,7 @@ def test_fmoa_damping_is_the_same_on_both_backends():
 def test_work_magnitude_gives_no_speed_to_a_normal_push():
     """A push across the new direction (the repulsion of the obstacle being slid along) turns
     the agent but adds no speed; a push along it does."""
-    from flocking.algorithms.fmoa import Redirect, apply_magnitude
+    from flocking.algorithms.fmoa_decision import Redirect, apply_magnitude
 
     before = np.array([[1.0, 0.0], [1.0, 0.0]])
     after = np.array([[1.0, 0.5], [1.3, 0.5]])  # normal push; normal and forward push

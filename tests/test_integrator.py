@@ -7,9 +7,9 @@ import numpy as np
 
 from flocking.algorithms import make_law
 from flocking.core.neighborhood import Neighborhood
-from flocking.plant import DoubleIntegrator
-from flocking.simulation import SimConfig, simulate
-from flocking.world import SwarmState, World
+from flocking.engine.plant import DoubleIntegrator
+from flocking.engine.simulation import SimConfig, simulate
+from flocking.model.world import SwarmState, World
 
 
 def crowd_run(integrator):

@@ -14,11 +14,11 @@ import pytest
 
 from flocking.algorithms import ALGORITHMS, make_law
 from flocking.algorithms.base import FlockingLaw
+from flocking.core.compiled import numba_available
 from flocking.core.neighborhood import Neighborhood
-from flocking.fast import numba_available
-from flocking.obstacles import Obstacles
-from flocking.stepper import make_cache
-from flocking.world import SwarmState, Target, World
+from flocking.engine.stepper import make_cache
+from flocking.model.obstacles import Obstacles
+from flocking.model.world import SwarmState, Target, World
 
 LAWS = sorted(ALGORITHMS)
 BACKENDS = ["numpy"] + (["numba"] if numba_available() else [])

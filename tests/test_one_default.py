@@ -6,10 +6,10 @@ from dataclasses import fields
 
 import pytest
 
+from flocking.engine.simulation import SimConfig
+from flocking.model.settle import SettleRule
 from flocking.scenarios import build_run, load_scenario, scenario_from_dict
 from flocking.scenarios.schema import SimulationSpec, StopSpec
-from flocking.settle import SettleRule
-from flocking.simulation import SimConfig
 
 
 def test_simulation_spec_defaults_are_simconfig_defaults():

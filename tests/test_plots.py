@@ -4,9 +4,9 @@ from __future__ import annotations
 
 import numpy as np
 
-from flocking.obstacles import Obstacles
-from flocking.plots import draw_frame, panels_figure, save_figure, snapshot_figure
-from flocking.trajectory import Trajectory
+from flocking.model.obstacles import Obstacles
+from flocking.model.trajectory import Trajectory
+from flocking.runs.plots import draw_frame, panels_figure, save_figure, snapshot_figure
 
 
 def _traj(n: int, frames: int = 3) -> Trajectory:

@@ -15,8 +15,8 @@ import pytest
 
 from flocking.algorithms import FMOA, FMOAParams, OlfatiSaber, OlfatiSaberParams
 from flocking.core.neighborhood import Neighborhood
-from flocking.obstacles import Obstacles
-from flocking.world import SwarmState, Target, World
+from flocking.model.obstacles import Obstacles
+from flocking.model.world import SwarmState, Target, World
 
 # every test here runs on each backend (a law reads FLOCKING_BACKEND when it is built)
 pytestmark = pytest.mark.usefixtures("each_backend")

@@ -9,10 +9,9 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
+from flocking.core.compiled import numba_available
 from flocking.core.neighborhood import Neighborhood, VerletCache
-from flocking.fast import numba_available
-from flocking.obstacles import Obstacles
-from flocking.safety import (
+from flocking.engine.safety import (
     TOL,
     SafetyFilter,
     candidates,
@@ -20,6 +19,7 @@ from flocking.safety import (
     make_safety_filter,
     might_bind,
 )
+from flocking.model.obstacles import Obstacles
 
 D_SAFE = 1.0
 

@@ -6,12 +6,12 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from flocking.metrics import success_flags
-from flocking.runner import run_scenario
+from flocking.engine.simulation import SimConfig, simulate
+from flocking.engine.stepper import CollisionMonitor, MotionMonitor
+from flocking.model.metrics import success_flags
+from flocking.model.world import SwarmState
+from flocking.runs.runner import run_scenario
 from flocking.scenarios import load_scenario
-from flocking.simulation import SimConfig, simulate
-from flocking.stepper import CollisionMonitor, MotionMonitor
-from flocking.world import SwarmState
 
 
 def compressed(algorithm, dim, safety, seed=0, duration=8.0):
@@ -82,7 +82,7 @@ def test_success_requires_no_collision():
 
 def test_max_accel_limits_the_change_of_velocity():
     from flocking.algorithms import make_law
-    from flocking.world import World
+    from flocking.model.world import World
 
     rng = np.random.default_rng(0)
     q = rng.uniform(0, 20, (30, 2))
@@ -102,9 +102,9 @@ def test_summary_takes_the_per_step_minimum_distance_and_peaks():
     """Two agents crossing between recorded frames: the frames miss the closest approach, the
     per-step monitor does not."""
     from flocking.algorithms import make_law
-    from flocking.metrics import summary
-    from flocking.settle import SettleRule
-    from flocking.world import World
+    from flocking.model.metrics import summary
+    from flocking.model.settle import SettleRule
+    from flocking.model.world import World
 
     q = np.array([[0.0, 0.0], [30.0, 0.6]])  # they pass at t = 3 s
     p = np.array([[5.0, 0.0], [-5.0, 0.0]])

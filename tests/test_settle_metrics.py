@@ -1,4 +1,5 @@
-"""Unit tests of ``flocking.settle`` and ``flocking.metrics`` on hand-made states and runs."""
+"""Unit tests of ``flocking.model.settle`` and ``flocking.model.metrics`` on hand-made states and
+runs."""
 
 from __future__ import annotations
 
@@ -10,18 +11,18 @@ import pytest
 
 from flocking.algorithms.base import LawDefaults
 from flocking.core.neighborhood import Neighborhood
-from flocking.metrics import frame_metrics, summary
-from flocking.obstacles import Obstacles
-from flocking.settle import (
+from flocking.engine.simulation import SimConfig, simulate
+from flocking.model.metrics import frame_metrics, summary
+from flocking.model.obstacles import Obstacles
+from flocking.model.settle import (
     SettleRule,
     formed_agents,
     largest_component_share,
     settle_index,
     settled_frame,
 )
-from flocking.simulation import SimConfig, simulate
-from flocking.trajectory import Trajectory
-from flocking.world import SwarmState, Target, World
+from flocking.model.trajectory import Trajectory
+from flocking.model.world import SwarmState, Target, World
 
 D = 7.0
 R = 8.8

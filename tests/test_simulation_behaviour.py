@@ -11,14 +11,14 @@ import numpy as np
 import pytest
 
 from flocking.algorithms import OlfatiSaber, OlfatiSaberParams, make_law
-from flocking.metrics import frame_metrics
-from flocking.runner import run_scenario
+from flocking.engine.simulation import SimConfig, simulate
+from flocking.model.metrics import frame_metrics
+from flocking.model.settle import SettleRule
+from flocking.model.world import SwarmState, Target, World
+from flocking.runs.runner import run_scenario
 from flocking.scenarios import build_run, load_scenario
 from flocking.scenarios.placement import place_agents
 from flocking.scenarios.schema import AgentsSpec
-from flocking.settle import SettleRule
-from flocking.simulation import SimConfig, simulate
-from flocking.world import SwarmState, Target, World
 
 GOLDEN = Path(__file__).resolve().parent / "golden"
 

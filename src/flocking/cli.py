@@ -20,7 +20,7 @@ import importlib
 import os
 import sys
 
-from flocking.errors import (
+from flocking.base.errors import (
     EXIT_FAILED,
     EXIT_INTERRUPTED,
     EXIT_USAGE,
@@ -31,12 +31,13 @@ from flocking.errors import (
 
 #: Modules that register subcommands, in the order ``--help`` lists them.
 COMMANDS = (
-    "flocking.run_cli",  # run, scenarios, animate
-    "flocking.experiments.cli",  # compare, sweep, demo
+    "flocking.runs.cli",  # run, scenarios, animate
+    "flocking.experiments.cli",  # compare, sweep
+    "flocking.demo",  # demo
     "flocking.localization.cli",  # localize
     "flocking.formation.cli",  # formation
-    "flocking.gcs.sitl_cli",  # sitl
-    "flocking.gcs.gcs_cli",  # gcs
+    "flocking.sitl.cli",  # sitl
+    "flocking.gcs.cli",  # gcs
 )
 
 TRACEBACK_ENV = "FLOCKING_TRACEBACK"
@@ -52,7 +53,7 @@ class Parser(argparse.ArgumentParser):
 
 
 def build_parser() -> argparse.ArgumentParser:
-    from flocking import __version__
+    from flocking.base.version import __version__
 
     parser = Parser(
         prog="flocking",
@@ -74,7 +75,7 @@ def subcommands() -> list[str]:
 
 def _check_out(args: argparse.Namespace) -> None:
     """Refuse a bad ``--out`` before any subcommand spends its work (see the module doc)."""
-    from flocking.outdir import check_out_dir, check_out_file
+    from flocking.base.outdir import check_out_dir, check_out_file
 
     out = getattr(args, "out", None)
     kind = getattr(args, "out_kind", "dir")

@@ -1,44 +1,5 @@
-"""Run a resolved scenario and measure it: the result object every front end consumes."""
+"""Deprecated path: see :mod:`flocking.base.moved`."""
 
-from __future__ import annotations
+from flocking.base.moved import alias
 
-from dataclasses import dataclass
-from typing import Any
-
-from flocking.metrics import FrameMetrics, frame_metrics, summary
-from flocking.scenarios import Scenario, build_run
-from flocking.simulation import ProgressFn, simulate
-from flocking.trajectory import Trajectory
-from flocking.world import World
-
-
-@dataclass(frozen=True)
-class RunResult:
-    """A scenario, its trajectory and its metrics."""
-
-    scenario: Scenario
-    world: World
-    trajectory: Trajectory
-    frames: FrameMetrics
-    metrics: dict[str, Any]
-
-
-def run_scenario(
-    scenario: Scenario, progress: ProgressFn | None = None, source: str = "scenario"
-) -> RunResult:
-    """Simulate ``scenario`` and compute its metrics."""
-    setup = build_run(scenario, source)
-    traj = simulate(setup.law, setup.initial, setup.world, setup.config, progress)
-    frames = frame_metrics(traj, setup.world.obstacles, setup.config.settle)
-    metrics = summary(traj, setup.world.obstacles, setup.config.settle, frames)
-    sim = scenario.simulation
-    metrics = {
-        "scenario": scenario.name,
-        "algorithm": scenario.algorithm,
-        "seed": scenario.seed,
-        "safety": sim.safety,
-        "d_safe": sim.d_safe,
-        "integrator": sim.integrator,
-        **metrics,
-    }
-    return RunResult(scenario, setup.world, traj, frames, metrics)
+alias(__name__)

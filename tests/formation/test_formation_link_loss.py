@@ -271,7 +271,7 @@ def test_the_guidance_flies_round_a_sphere_that_appears_and_grows(law):
     """A reference flying straight at its goal meets a sphere that appears in its way after
     0.5 s and grows: the beta term (FMOA) or the safety layer (both) keep it out."""
     from flocking.formation.guidance import LawGuidance, formation_law
-    from flocking.obstacles import Obstacles
+    from flocking.model.obstacles import Obstacles
 
     goal = np.array([[6.0, 0.0, 2.0], [6.0, 3.0, 2.0]])
     q = np.array([[0.0, 0.0, 2.0], [0.0, 3.0, 2.0]])

@@ -10,7 +10,7 @@ def fleets():
     """Start simulated fleets through ``fleets(...)``; every one is stopped afterwards."""
     from mavtest import SCALE
 
-    from flocking.gcs.sim_vehicle import SimFleet
+    from flocking.sitl.sim_vehicle import SimFleet
 
     started = []
 

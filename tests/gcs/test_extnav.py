@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 from mavtest import M, free_udp_port, settled_at
 
-from flocking.gcs.plant import PointMassPlant
+from flocking.sitl.plant import PointMassPlant
 
 RATE = 20.0  # [Hz] simulated, the external fixes
 EXTNAV = {"EK3_SRC1_POSXY": 6, "EK3_SRC1_POSZ": 6, "VISO_TYPE": 1}

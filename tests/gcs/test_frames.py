@@ -5,7 +5,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from flocking.gcs.frames import RoomFrame, wrap_angle
+from flocking.mavlink.frames import RoomFrame, wrap_angle
 
 finite = st.floats(-1e4, 1e4, allow_nan=False)
 angles = st.floats(-10.0, 10.0, allow_nan=False)

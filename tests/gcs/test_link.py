@@ -11,10 +11,10 @@ from mavtest import ORIGIN, SCALE, LossyRelay, M, free_udp_port, mavutil
 
 from flocking.gcs.budget import DOWNLINK_DEFAULT, packed_size, radio_budget
 from flocking.gcs.link import Link, Station
-from flocking.gcs.plant import PointMassPlant
-from flocking.gcs.signing import SecretKey
-from flocking.gcs.tlog import TlogWriter
 from flocking.gcs.vehicle_handle import CommandRefused, CommandTimeout
+from flocking.mavlink.signing import SecretKey
+from flocking.mavlink.tlog import TlogWriter
+from flocking.sitl.plant import PointMassPlant
 
 HB = 1.0 / SCALE  # the station's heartbeat: 1 Hz in simulated time
 

@@ -10,7 +10,7 @@ from hypothesis import assume, given
 from hypothesis import strategies as st
 from mavtest import M
 
-from flocking.gcs import param_codec as pc
+from flocking.mavlink import param_codec as pc
 
 RANGES = {
     M.MAV_PARAM_TYPE_INT8: (-(2**7), 2**7 - 1),

@@ -8,10 +8,10 @@ import pytest
 
 pytest.importorskip("flocking.quad")
 pytest.importorskip("pymavlink")
-from flocking.gcs.plant import Setpoint  # noqa: E402
-from flocking.gcs.quad_plant import QuadPlant, euler_frd  # noqa: E402
 from flocking.quad import rotation  # noqa: E402
 from flocking.quad.setpoint import Setpoint as QuadSetpoint  # noqa: E402
+from flocking.sitl.plant import Setpoint  # noqa: E402
+from flocking.sitl.quad_plant import QuadPlant, euler_frd  # noqa: E402
 
 
 def test_euler_signs_match_ardupilot():

@@ -10,9 +10,9 @@ import numpy as np
 import pytest
 from mavtest import M, free_udp_port
 
-from flocking.gcs import signing
-from flocking.gcs.plant import PointMassPlant
-from flocking.gcs.signing import SecretKey
+from flocking.mavlink import signing
+from flocking.mavlink.signing import SecretKey
+from flocking.sitl.plant import PointMassPlant
 
 KEY = SecretKey.from_passphrase("fleet secret for the tests")
 OTHER = SecretKey.from_passphrase("someone else's secret")

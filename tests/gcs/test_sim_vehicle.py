@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 from mavtest import ORIGIN, M, free_udp_port, settled_at
 
-from flocking.gcs.plant import PointMassPlant
+from flocking.sitl.plant import PointMassPlant
 
 ALT = 2.0
 
@@ -329,7 +329,7 @@ def test_tcp_vehicle_serves_a_station(fleets, station_factory):
 def test_a_turned_room_reports_ned_through_the_one_conversion(fleets, station_factory):
     """Room x-axis pointing North (yaw 90 deg): a vehicle at room (3, 1, 0) is NED (3, -1, 0);
     a NED target (0, 2, -2) is room (0, -2, 2)."""
-    from flocking.gcs.frames import RoomFrame
+    from flocking.mavlink.frames import RoomFrame
 
     port = free_udp_port()
     st = station_factory(f"udpin:127.0.0.1:{port}")

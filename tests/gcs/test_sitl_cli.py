@@ -8,7 +8,7 @@ import threading
 import pytest
 from mavtest import PlainStation, free_udp_port
 
-from flocking.gcs import sitl_cli
+from flocking.sitl import cli as sitl_cli
 
 
 def parse(argv):
@@ -103,8 +103,8 @@ def test_sitl_wsn_sends_every_vehicles_ranges(capsys):
     are its distances."""
     import numpy as np
 
-    from flocking.gcs.wsn_ranges import ranges_of
     from flocking.localization import builtin_layout
+    from flocking.mavlink.wsn_ranges import ranges_of
 
     port = free_udp_port()
     st = PlainStation([f"udpin:127.0.0.1:{port}"], scale=5.0)

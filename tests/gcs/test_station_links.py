@@ -23,8 +23,8 @@ from stationtest import (
     wait_transit,
 )
 
-from flocking.gcs.plant import PointMassPlant
 from flocking.gcs.station import fly_mission
+from flocking.sitl.plant import PointMassPlant
 
 matplotlib.use("Agg")
 
@@ -219,7 +219,7 @@ def test_signed_station_flies_and_keeps_the_key_out_of_its_files(fleets, tmp_pat
     assert all(v.signed for v in fleet.vehicles)
     assert run.result.log.t_reached is not None
     assert not fleet.snapshot().armed.any()
-    from flocking.gcs.signing import SecretKey
+    from flocking.mavlink.signing import SecretKey
 
     secret = SecretKey.from_file(key_file).value
     for f in (tmp_path / "flight").iterdir():

@@ -12,8 +12,8 @@ from stationtest import Background, mission_dict, wait_all_disarmed, wait_flying
 
 from flocking.formation.metrics import formation_rms_series, lost_sphere_clearance
 from flocking.gcs.mission_file import mission_from_dict
-from flocking.gcs.plant import PointMassPlant
 from flocking.gcs.station import fly_mission
+from flocking.sitl.plant import PointMassPlant
 
 matplotlib.use("Agg")
 

@@ -82,7 +82,7 @@ def test_the_cli_prints_strict_json_whatever_the_metrics_hold(monkeypatch, tmp_p
     import argparse
 
     import flocking.gcs.station as station
-    from flocking.gcs import gcs_cli
+    from flocking.gcs import cli as gcs_cli
 
     metrics = {"time_to_formation": float("nan"), "formation_rms_final": np.float64(0.05)}
     metrics["formation_rms_final_estimated"] = float("inf")

@@ -47,10 +47,8 @@ from mavsdk_vehicle import MavsdkVehicle  # noqa: E402
 from mavtest import ORIGIN, M, free_udp_port  # noqa: E402
 from stationtest import make_mission  # noqa: E402
 
-from flocking.gcs import param_codec, preflight  # noqa: E402
-from flocking.gcs.frames import RoomFrame  # noqa: E402
+from flocking.gcs import preflight  # noqa: E402
 from flocking.gcs.link import Link, Station  # noqa: E402
-from flocking.gcs.mav import TYPE_MASK_POS_VEL, TYPE_MASK_POSITION  # noqa: E402
 from flocking.gcs.mavlink_fleet import MavlinkFleet, attitude_quaternion, type_mask  # noqa: E402
 from flocking.gcs.station import fly_mission  # noqa: E402
 from flocking.gcs.vehicle_handle import (  # noqa: E402
@@ -58,6 +56,9 @@ from flocking.gcs.vehicle_handle import (  # noqa: E402
     CommandTimeout,
     ParamRefused,
 )
+from flocking.mavlink import param_codec  # noqa: E402
+from flocking.mavlink.frames import RoomFrame  # noqa: E402
+from flocking.mavlink.mav import TYPE_MASK_POS_VEL, TYPE_MASK_POSITION  # noqa: E402
 from flocking.quad.setpoint import Setpoint  # noqa: E402
 
 SCALE = 2.0  # MAVSDK's heartbeat and ACK timing are wall-clock: a mild speed-up only

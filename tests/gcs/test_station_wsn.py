@@ -14,14 +14,14 @@ import pytest
 from mavtest import free_udp_port, mavutil
 from stationtest import mission_dict
 
-from flocking.gcs.mav import mavlink
 from flocking.gcs.mission_file import mission_from_dict
-from flocking.gcs.plant import PointMassPlant
 from flocking.gcs.preflight import PreflightError
-from flocking.gcs.sim_vehicle import grid_positions
 from flocking.gcs.station import fly_mission
-from flocking.gcs.wsn_ranges import WsnConfig
 from flocking.localization import builtin_layout, crlb_rmse
+from flocking.mavlink.mav import mavlink
+from flocking.mavlink.wsn_ranges import WsnConfig
+from flocking.sitl.plant import PointMassPlant
+from flocking.sitl.sim_vehicle import grid_positions
 
 N = 6
 SCALE = 5.0
@@ -268,7 +268,7 @@ def test_refuses_ranges_for_another_layout(fleets, tmp_path):
 
 def test_a_mission_with_localization_is_accepted_and_budgeted():
     from flocking.gcs.preflight import budgets
-    from flocking.gcs.wsn_ranges import message_size
+    from flocking.mavlink.wsn_ranges import message_size
 
     urls = [f"udpin:127.0.0.1:{14550 + i}" for i in range(N)]
     plain = budgets(wsn_mission(urls, {"enabled": False}), signed=False)[0].budget

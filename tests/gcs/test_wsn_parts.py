@@ -11,13 +11,13 @@ import pytest
 from mavtest import M
 
 from flocking.formation.localizer import Localizer, estimate_positions
-from flocking.gcs.autopilot import CopterAutopilot
-from flocking.gcs.frames import RoomFrame
-from flocking.gcs.mav import new_codec
-from flocking.gcs.params import ParamStore
 from flocking.gcs.wsn_nav import covariance_field, position_covariance
-from flocking.gcs.wsn_ranges import WsnConfig, message_size, ranges_message, ranges_of
 from flocking.localization import RangingModel, builtin_layout
+from flocking.mavlink.frames import RoomFrame
+from flocking.mavlink.mav import new_codec
+from flocking.mavlink.wsn_ranges import WsnConfig, message_size, ranges_message, ranges_of
+from flocking.sitl.autopilot import CopterAutopilot
+from flocking.sitl.params import ParamStore
 
 
 def _wire(msg):

@@ -18,10 +18,10 @@ from pathlib import Path
 import numpy as np
 
 from flocking.algorithms import FMOA, FMOAParams, OlfatiSaber, OlfatiSaberParams
-from flocking.obstacles import Obstacles
-from flocking.simulation import SimConfig, simulate
-from flocking.trajectory import Trajectory
-from flocking.world import SwarmState, Target, World
+from flocking.engine.simulation import SimConfig, simulate
+from flocking.model.obstacles import Obstacles
+from flocking.model.trajectory import Trajectory
+from flocking.model.world import SwarmState, Target, World
 
 HERE = Path(__file__).resolve().parent
 

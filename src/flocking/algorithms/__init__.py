@@ -7,7 +7,8 @@ from dataclasses import dataclass, fields
 from typing import Any
 
 from flocking.algorithms.base import FlockingLaw
-from flocking.algorithms.fmoa import FMOA, Case, FMOAParams
+from flocking.algorithms.fmoa import FMOA, FMOAParams
+from flocking.algorithms.fmoa_cases import Case
 from flocking.algorithms.olfati_saber import OlfatiSaber
 from flocking.algorithms.params import OlfatiSaberParams, ParameterError
 

@@ -9,7 +9,7 @@ from numpy.typing import NDArray
 
 from flocking.algorithms.backend import Backend
 from flocking.core.neighborhood import Neighborhood
-from flocking.world import SwarmState, World
+from flocking.model.world import SwarmState, World
 
 FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.int8]
@@ -19,7 +19,8 @@ IntArray = NDArray[np.int8]
 class FlockingLaw(Protocol):
     """A flocking law: accelerations for all agents at once, then an optional velocity redirect.
 
-    The loop (:class:`flocking.stepper.Stepper`) calls, each step, with ``nbrs`` listing the pairs
+    The loop (:class:`flocking.engine.stepper.Stepper`) calls, each step, with ``nbrs`` listing the
+    pairs
     within ``self.r`` at ``state.q``::
 
         u = law.control(state, world, nbrs)              # (n, dim) [m/s^2]

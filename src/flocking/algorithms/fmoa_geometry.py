@@ -18,7 +18,7 @@ from scipy.spatial import cKDTree
 from flocking.algorithms.fmoa_cases import CONE_TOL, EDGE_TOL, ESCAPE_MARGIN, PERP_TOL
 from flocking.core.geometry import cone_half_angle
 from flocking.core.neighborhood import Neighborhood
-from flocking.obstacles import Obstacles, sphere_pairs
+from flocking.model.obstacles import Obstacles, sphere_pairs
 
 FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.intp]
@@ -75,7 +75,7 @@ def danger_pairs(
     r : float, [m]
         Detection range.
     tree, nbrs : optional
-        See :func:`flocking.obstacles.sphere_pairs`.
+        See :func:`flocking.model.obstacles.sphere_pairs`.
     """
     # d' = r itself is detected: surface distances up to r + r_safe, inclusive
     agent, sphere, rho = sphere_pairs(q, obstacles, r + r_safe, tree, nbrs, inclusive=True)

@@ -7,16 +7,11 @@ from dataclasses import dataclass, field
 import numpy as np
 from numpy.typing import NDArray
 
-from flocking.algorithms.backend import Backend, get_backend
+from flocking.algorithms.backend import Backend, alpha_term, beta_term, gamma_term, get_backend
 from flocking.algorithms.params import OlfatiSaberParams
-from flocking.algorithms.terms import (
-    alpha_term,
-    beta_damping,
-    beta_term,
-    gamma_term,
-)
+from flocking.algorithms.terms import beta_damping
 from flocking.core.neighborhood import Neighborhood
-from flocking.world import SwarmState, World
+from flocking.model.world import SwarmState, World
 
 FloatArray = NDArray[np.float64]
 

@@ -14,10 +14,11 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, fields
 
+from flocking.base.errors import FlockingError
 from flocking.core.potentials import sigma_norm_of_length
 
 
-class ParameterError(ValueError):
+class ParameterError(FlockingError):
     """A parameter value outside its domain."""
 
 

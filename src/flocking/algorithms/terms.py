@@ -2,8 +2,11 @@
 FMOA paper; Olfati-Saber 2006, eqs. 23, 59 and 67).
 
 Each term has two implementations with the same results (to rounding), behind a
-:class:`~flocking.algorithms.backend.Backend`: the vectorised numpy code below (``*_numpy``, the
-reference) and the compiled loops of :mod:`flocking.fast.kernels`. Pair lists may be supersets
+:class:`~flocking.algorithms.backend.Backend` (whose
+:func:`~flocking.algorithms.backend.alpha_term`,
+``beta_term`` and ``gamma_term`` dispatch to one): the vectorised numpy code below (``*_numpy``, the
+reference, plain numpy that never calls back into a backend) and the compiled loops of
+:mod:`flocking.algorithms.kernels.pairs`. Pair lists may be supersets
 (Verlet lists): pairs beyond ``r`` add exactly zero (``rho_h`` vanishes there) in the numpy code
 and are skipped by the kernels.
 """
@@ -13,41 +16,12 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import NDArray
 
-from flocking.algorithms.backend import Backend, get_backend
 from flocking.algorithms.params import OlfatiSaberParams
 from flocking.core.neighborhood import Neighborhood, scatter_add, scatter_antisymmetric
 from flocking.core.potentials import bump, phi_alpha, phi_beta, sigma_1_vec, sigma_grad, sigma_norm
-from flocking.obstacles import BetaAgents, Obstacles, beta_agents
-from flocking.world import Target
+from flocking.model.obstacles import BetaAgents, Obstacles, beta_agents
 
 FloatArray = NDArray[np.float64]
-
-
-def alpha_term(
-    q: FloatArray,
-    p: FloatArray,
-    nbrs: Neighborhood,
-    prm: OlfatiSaberParams,
-    backend: Backend | str = "numpy",
-) -> FloatArray:
-    """Lattice term ``u_alpha``.
-
-    ``u_i = c1_alpha sum_j phi_alpha(||q_j - q_i||_sigma) n_ij + c2_alpha sum_j a_ij (p_j - p_i)``
-    with ``n_ij = sigma_grad(q_j - q_i)`` and ``a_ij = rho_h(||q_j - q_i||_sigma / r_alpha)``.
-
-    Parameters
-    ----------
-    q : (n, dim) ndarray, [m]
-    p : (n, dim) ndarray, [m/s]
-    nbrs : Neighborhood
-        Pairs within ``prm.r`` (or a superset).
-    backend : Backend or {"numpy", "numba"}
-
-    Returns
-    -------
-    (n, dim) ndarray, [m/s^2]
-    """
-    return get_backend(backend).alpha(q, p, nbrs, prm)
 
 
 def alpha_numpy(
@@ -110,24 +84,6 @@ def beta_term_from_agents(
     return scatter_add(i, f, len(q))
 
 
-def beta_term(
-    q: FloatArray,
-    p: FloatArray,
-    obstacles: Obstacles,
-    nbrs: Neighborhood,
-    prm: OlfatiSaberParams,
-    c2_beta: float | None = None,
-    backend: Backend | str = "numpy",
-) -> FloatArray:
-    """``u_beta`` for the beta-agents within ``r'`` (see :func:`beta_term_from_agents`).
-
-    With the numba backend the beta-agents are formed inside the kernel, from the agent-sphere
-    candidates of ``nbrs`` (or a tree search when it has none).
-    """
-    c2 = prm.c2_beta if c2_beta is None else c2_beta
-    return get_backend(backend).beta(q, p, obstacles, nbrs, prm, c2)
-
-
 def beta_numpy(
     q: FloatArray,
     p: FloatArray,
@@ -139,31 +95,6 @@ def beta_numpy(
     """The numpy reference of :func:`beta_term`."""
     beta = beta_agents(q, p, obstacles, prm.r_prime, nbrs=nbrs)
     return beta_term_from_agents(q, p, beta, prm, c2)
-
-
-def gamma_term(
-    q: FloatArray,
-    p: FloatArray,
-    goal: tuple[FloatArray, FloatArray] | Target,
-    t: float,
-    prm: OlfatiSaberParams,
-    backend: Backend | str = "numpy",
-) -> FloatArray:
-    """Navigational feedback ``u_gamma = -c1_gamma sigma_1(q_i - q_r) - c2_gamma (p_i - p_r)``.
-
-    Parameters
-    ----------
-    goal : (q_r, p_r) or Target
-        The navigation target: ``q_r`` [m], ``p_r`` [m/s], each (dim,) (one goal for every agent)
-        or (n, dim) (one per agent); a :class:`Target` is evaluated at ``t``.
-    t : float, [s]
-
-    Returns
-    -------
-    (n, dim) ndarray, [m/s^2]
-    """
-    q_r, p_r = goal.at(t) if isinstance(goal, Target) else goal
-    return get_backend(backend).gamma(q, p, q_r, p_r, prm)
 
 
 def gamma_numpy(

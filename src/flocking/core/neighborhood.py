@@ -196,7 +196,7 @@ def max_sq_displacement(q: FloatArray, q_ref: FloatArray, compiled: bool = False
     """``max_i ||q_i - q_ref_i||^2`` [m^2] over agents, (n, dim) each; ``compiled`` uses the
     numba kernel for large ``n``."""
     if compiled and len(q) > 256:
-        from flocking.fast.kernels import max_sq_displacement as kernel
+        from flocking.core.kernels import max_sq_displacement as kernel
 
         return float(kernel(q, q_ref))
     diff = q - q_ref

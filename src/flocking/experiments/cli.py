@@ -12,7 +12,7 @@ import argparse
 import sys
 from pathlib import Path
 
-from flocking.errors import UsageError, warn
+from flocking.base.errors import UsageError, warn
 
 MAX_SEEDS = 10_000
 MAX_TASKS = 200_000
@@ -89,8 +89,8 @@ def _report(cmp, out: Path, title: str) -> int:
 
 def execute(plan, out: Path, workers, scheduler, quiet: bool, title: str) -> int:
     """Run a validated plan into ``out`` (locked) and write its report."""
+    from flocking.base.outdir import writing_folder
     from flocking.experiments.compare import run_plan
-    from flocking.outdir import writing_folder
 
     with writing_folder(out, sub=("runs",)):
         cmp = run_plan(plan, out, workers, scheduler, not quiet, warn=warn)
@@ -108,9 +108,9 @@ def compare_command(
     quiet: bool = False,
 ) -> int:
     """``flocking compare``: every algorithm on the same scenarios and seeds."""
+    from flocking.base.outdir import check_out_dir
     from flocking.experiments.compare import plan_comparison
     from flocking.experiments.suite import SUITE
-    from flocking.outdir import check_out_dir
 
     algs = parse_algorithms(algorithms) if isinstance(algorithms, str) else list(algorithms)
     seed_list = seeds_from_count(seeds)
@@ -119,41 +119,19 @@ def compare_command(
     _check_size(len(specs) * len(algs) * len(seed_list), "--seeds")
     folder = check_out_dir(out)
     _check_store(folder)
-    from flocking.formation.compare import is_formation_spec
+    from flocking.runs.kinds import kind_of, kinds_of
 
-    kinds = {is_formation_spec(s) for s in specs}
-    if kinds == {True}:
-        return _compare_formations(specs, algs, seed_list, folder, overrides, workers,
-                                   scheduler, quiet)  # fmt: skip
+    kinds = kinds_of(specs)
     if len(kinds) > 1:
-        from flocking.errors import UsageError
-
-        raise UsageError("scenarios", "mixes formation and flocking scenarios; compare each apart")
+        named = " and ".join([*sorted(k for k in kinds if k), *(["flocking"] * (None in kinds))])
+        raise UsageError("scenarios", f"mixes {named} scenarios; compare each apart")
+    if kinds != {None}:
+        return kind_of(specs[0]).compare(
+            specs, algs, seed_list, folder, overrides, workers, scheduler, quiet
+        )
     plan = plan_comparison(specs, algs, seed_list, overrides, None, folder / "runs")
     check_scheduler(scheduler)
     return execute(plan, folder, workers, scheduler, quiet, "flocking compare")
-
-
-def _compare_formations(
-    specs, laws, seeds, folder, overrides, workers, scheduler, quiet, grid_points=None
-) -> int:
-    """``flocking compare`` or ``sweep`` of formation scenarios
-    (see :mod:`flocking.formation.compare`)."""
-    from flocking.formation.compare import execute_formations, plan_formation_comparison
-    from flocking.io import write_marker
-    from flocking.outdir import writing_folder
-
-    plan = plan_formation_comparison(specs, laws, seeds, overrides, grid_points)
-    check_scheduler(scheduler)
-    with writing_folder(folder):
-        cmp, md, written = execute_formations(plan, folder, workers, scheduler, quiet, warn)
-        write_marker(folder, written)
-    print(md)
-    print(f"\nwrote {folder}/{', '.join([*written, 'complete.json'])}")
-    failed = cmp.failed
-    if failed:
-        warn(f"{len(failed)} of {len(cmp.rows)} runs raised; see {folder}/runs.jsonl")
-    return 1 if failed and len(failed) == len(cmp.rows) else 0
 
 
 def sweep_command(
@@ -164,9 +142,9 @@ def sweep_command(
     quiet: bool = False,
 ) -> int:
     """``flocking sweep``: a grid of scenarios x parameters x algorithms x seeds."""
+    from flocking.base.outdir import check_out_dir
     from flocking.experiments.compare import plan_comparison
     from flocking.experiments.sweep_spec import load_sweep_spec
-    from flocking.outdir import check_out_dir
     from flocking.scenarios.resolve import set_overrides
 
     sw = load_sweep_spec(Path(spec))
@@ -175,10 +153,11 @@ def sweep_command(
     _check_size(n, f"{spec}: grid")
     folder = check_out_dir(out if out is not None else Path("out") / Path(spec).stem)
     _check_store(folder)
-    from flocking.formation.compare import is_formation_spec
+    from flocking.runs.kinds import kind_of
 
-    if all(is_formation_spec(s) for s in sw.scenarios):
-        return _compare_formations(
+    kind = kind_of(sw.scenarios[0])
+    if kind is not None:
+        return kind.compare(
             sw.scenarios, sw.algorithms, sw.seeds, folder, sw.overrides, workers, scheduler,
             quiet, sw.grid_points,
         )  # fmt: skip
@@ -201,23 +180,6 @@ def sweep_command(
     return execute(plan, folder, workers, scheduler, quiet, f"flocking sweep {spec}")
 
 
-def demo_command(out: str | Path = "out", seeds: int = 3, quiet: bool = False) -> int:
-    """``flocking demo``: the paper scenario once, then a comparison on the demo suite."""
-    from flocking.experiments.suite import DEMO
-    from flocking.outdir import check_out_dir
-    from flocking.run_cli import prepare_run, run_command
-
-    seeds_from_count(seeds)
-    folder = check_out_dir(out)
-    check_out_dir(folder / "paper-fmoa")
-    check_out_dir(folder / "compare")
-    prepare_run("paper", algorithm="fmoa")
-    code = run_command("paper", folder / "paper-fmoa", algorithm="fmoa", quiet=quiet)
-    if code:
-        return code
-    return compare_command(list(DEMO), "fmoa,olfati-saber", seeds, folder / "compare", quiet=quiet)
-
-
 def _add_exec(p: argparse.ArgumentParser) -> None:
     p.add_argument("--workers", type=int, help="processes (default: every core)")
     p.add_argument(
@@ -229,7 +191,7 @@ def _add_exec(p: argparse.ArgumentParser) -> None:
 
 
 def add_parser(sub: argparse._SubParsersAction) -> None:
-    """Register ``compare``, ``sweep`` and ``demo``."""
+    """Register ``compare`` and ``sweep``."""
     p = sub.add_parser("compare", help="run algorithms on the same scenarios and seeds")
     p.add_argument("scenarios", nargs="*", help="built-in names or files (default: the suite)")
     p.add_argument(
@@ -255,9 +217,3 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     p.set_defaults(
         func=lambda a: sweep_command(a.spec, a.out, a.workers, a.scheduler, a.quiet), plots=True
     )
-
-    p = sub.add_parser("demo", help="what `make demo` runs: the paper scenario and a comparison")
-    p.add_argument("--out", default="out")
-    p.add_argument("--seeds", type=int, default=3)
-    p.add_argument("--quiet", action="store_true")
-    p.set_defaults(func=lambda a: demo_command(a.out, a.seeds, a.quiet), plots=True)

@@ -56,7 +56,7 @@ def _toml(v: Any) -> str:
 
 
 def _unique(values: list[Any], source: str, what: str) -> None:
-    from flocking.errors import UsageError
+    from flocking.base.errors import UsageError
 
     if not values:
         raise UsageError(source, f"no {what} given")
@@ -107,7 +107,7 @@ def plan_comparison(
         One line naming the input that is wrong; nothing has run.
     """
     from flocking.algorithms import ALGORITHMS
-    from flocking.errors import UsageError
+    from flocking.base.errors import UsageError
     from flocking.scenarios import scenario_source
     from flocking.scenarios.resolve import Override, resolve_raw, set_overrides
 
@@ -207,7 +207,7 @@ def row_problem(row: dict[str, Any]) -> str | None:
 
 def stale_rows(store: RunStore, tasks: list[Task]) -> dict[str, str]:
     """Ids of ``tasks`` whose stored row is unusable, or whose run folder is not this task's."""
-    from flocking.io import read_marker
+    from flocking.runs.io import read_marker
 
     stored = store.rows_by_id()
     bad: dict[str, str] = {}
@@ -271,7 +271,7 @@ def run_plan(
             f"{store.path}: {len(bad)} stored row(s) cannot be reused and run again "
             f"(first: {first_id}: {why})"
         )
-    from flocking.experiments.run_task import run_metadata
+    from flocking.runs.io import run_metadata
 
     meta = run_metadata()  # a failed row gets this process's; a finished one its worker's
 

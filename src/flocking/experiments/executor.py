@@ -24,6 +24,7 @@ from concurrent.futures.process import BrokenProcessPool
 from dataclasses import dataclass
 from typing import Any, NamedTuple
 
+from flocking.base.errors import FlockingError
 from flocking.experiments.progress import ProgressBar, ProgressUpdate
 from flocking.experiments.store import RunStore
 
@@ -36,7 +37,7 @@ RESERVED_KEYS = ("id", "status", "error", "elapsed_s")
 _TRACEBACK_FRAMES = 3
 
 
-class ExecutorError(RuntimeError):
+class ExecutorError(FlockingError, RuntimeError):
     """The sweep cannot run (bad configuration, missing dask, unreachable cluster)."""
 
 

@@ -2,7 +2,7 @@
 
 ``runs.csv`` (every row), ``summary.md`` (the tables), ``figure7.png`` (path lengths, when there
 is no grid), ``figure6-STEM.png`` (FMOA's seed-0 run of each scenario of this comparison), then
-``complete.json`` last (see :mod:`flocking.io`). Every file is written atomically.
+``complete.json`` last (see :mod:`flocking.runs.io`). Every file is written atomically.
 """
 
 from __future__ import annotations
@@ -13,7 +13,7 @@ import time
 from pathlib import Path
 from typing import Any
 
-from flocking.atomic import write_text
+from flocking.base.atomic import write_text
 from flocking.experiments.compare import Comparison, comparison_markdown
 
 RUNS_CSV = "runs.csv"
@@ -59,10 +59,10 @@ def write_figures(cmp: Comparison, out: Path) -> list[str]:
     panels of an earlier comparison in the same ``out`` are removed, so a reused ``--out`` never
     shows panels of another comparison.
     """
-    from flocking.io import load_run, read_marker
-    from flocking.plots import panels_figure, path_length_figure, save_figure
+    from flocking.runs.io import load_run, read_marker
+    from flocking.runs.plots import panels_figure, path_length_figure, save_figure
     from flocking.scenarios import build_world
-    from flocking.validate import scenario_param
+    from flocking.scenarios.validate import scenario_param
 
     written = []
     ok = [r for r in cmp.rows if r.get("status") == "ok"]
@@ -102,8 +102,7 @@ def write_report(cmp: Comparison, out: Path, title: str) -> tuple[str, list[str]
     written : list of str
         The file names written into ``out``, ``runs.jsonl`` first.
     """
-    from flocking.experiments.run_task import run_metadata
-    from flocking.io import write_marker
+    from flocking.runs.io import run_metadata, write_marker
 
     out = Path(out)
     write_rows_csv(cmp.rows, out / RUNS_CSV)

@@ -17,14 +17,7 @@ from pathlib import Path
 from typing import Any
 
 from flocking.experiments.executor import Task
-
-
-def run_metadata() -> dict[str, str]:
-    """``backend`` (numpy or numba) and ``version`` (of this package), recorded with every run."""
-    from flocking import __version__
-    from flocking.fast import resolve_backend
-
-    return {"backend": resolve_backend(None), "version": __version__}
+from flocking.runs.io import run_metadata
 
 
 def run_one(payload: dict[str, Any]) -> dict[str, Any]:
@@ -41,14 +34,14 @@ def run_one(payload: dict[str, Any]) -> dict[str, Any]:
     Returns
     -------
     dict
-        The metrics of :func:`flocking.metrics.summary` plus the labels, ``backend``,
+        The metrics of :func:`flocking.model.metrics.summary` plus the labels, ``backend``,
         ``version`` and three success flags: ``safe`` (no agent ever inside an obstacle),
         ``reached`` (the run settled at the destination), ``connected`` (one component at the
         end); ``success`` is all three.
     """
-    from flocking.io import save_run
-    from flocking.metrics import success_flags
-    from flocking.runner import run_scenario
+    from flocking.model.metrics import success_flags
+    from flocking.runs.io import save_run
+    from flocking.runs.runner import run_scenario
     from flocking.scenarios import scenario_from_dict
 
     source = payload.get("source", "scenario")
@@ -73,7 +66,7 @@ def run_one(payload: dict[str, Any]) -> dict[str, Any]:
 
 def task_id(resolved: dict[str, Any], labels: dict[str, Any] | None = None) -> str:
     """``NAME-ALGORITHM-sSEED-DIGEST``: DIGEST hashes everything the run depends on."""
-    from flocking import __version__
+    from flocking.base.version import __version__
 
     key = {
         "scenario": resolved,

@@ -9,12 +9,14 @@ from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
+from flocking.base.errors import FlockingError
+
 __all__ = ["RunStore", "StoreError", "encode_row"]
 
 RUNS_FILENAME = "runs.jsonl"
 
 
-class StoreError(OSError):
+class StoreError(FlockingError, OSError):
     """``runs.jsonl`` cannot be read or written (e.g. it is a directory)."""
 
 

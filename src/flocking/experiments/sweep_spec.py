@@ -53,10 +53,10 @@ def load_sweep_spec(path: Path) -> SweepSpec:
     algs = d.get("algorithms", ["fmoa", "olfati-saber"])
     if not isinstance(algs, list) or not algs:
         raise ScenarioError(f"{src}: algorithms: must be a non-empty list")
-    from flocking.formation.compare import is_formation_spec
-    from flocking.formation.guidance import LAWS
+    from flocking.runs.kinds import kind_of
 
-    known = LAWS if scen and all(is_formation_spec(s) for s in scen) else tuple(ALGORITHMS)
+    kind = kind_of(scen[0]) if scen else None
+    known = kind.laws if kind is not None else tuple(ALGORITHMS)
     for a in algs:
         if not isinstance(a, str) or a not in known:
             raise ScenarioError(f"{src}: algorithms: unknown {a!r} ({', '.join(known)})")

@@ -5,6 +5,7 @@ placement; :mod:`.assignment` the paper's front-then-layers rule and optimal ass
 :mod:`.capt` synchronised straight-line trajectories (Turpin, Michael & Kumar 2014).
 """
 
+from . import compare as _compare  # noqa: F401  (registers the formation run kind)
 from .assignment import RULES, Assignment, assign
 from .capt import CaptPlan, plan_capt
 from .errors import FormationError

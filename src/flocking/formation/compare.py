@@ -17,6 +17,7 @@ from typing import Any
 
 from flocking.experiments.compare import Comparison, Plan
 from flocking.experiments.executor import Task
+from flocking.runs.kinds import RunKind, register
 
 METRICS = (
     "formation_rms_final",
@@ -61,7 +62,7 @@ def formation_row(payload: dict[str, Any]) -> dict[str, Any]:
     """One formation flight -> one flat row: its metrics, ``formed`` (the RMS fell below the
     tolerance and stayed), ``safe`` (no collision, no vehicle inside an obstacle) and
     ``success`` (both)."""
-    from flocking import __version__
+    from flocking.base.version import __version__
     from flocking.formation.run import run_formation
     from flocking.formation.scenario import formation_from_dict
 
@@ -81,7 +82,7 @@ def formation_row(payload: dict[str, Any]) -> dict[str, Any]:
 def formation_task(
     resolved: dict[str, Any], source: str, label: str, labels: dict[str, Any] | None = None
 ) -> Task:
-    from flocking import __version__
+    from flocking.base.version import __version__
 
     labels = dict(labels or {})
     key = {"kind": KIND, "scenario": resolved, "labels": labels, "version": __version__}
@@ -104,7 +105,7 @@ def plan_formation_comparison(
 ) -> Plan:
     """Validate every formation scenario once and build every (scenario, grid point, law, seed)
     task; a grid point's keys become columns."""
-    from flocking.errors import UsageError
+    from flocking.base.errors import UsageError
     from flocking.formation.builtin_scenarios import load_formation
     from flocking.formation.guidance import LAWS
 
@@ -175,7 +176,7 @@ def execute_formations(
     plan: Plan, out: Path, workers, scheduler, quiet: bool, warn
 ) -> tuple[Comparison, str, list[str]]:
     """Run (or resume) ``plan`` into ``out``: ``runs.jsonl``, ``runs.csv``, ``summary.md``."""
-    from flocking.atomic import write_text
+    from flocking.base.atomic import write_text
     from flocking.experiments.executor import run_tasks
     from flocking.experiments.report import write_rows_csv
     from flocking.experiments.store import RunStore
@@ -194,3 +195,43 @@ def execute_formations(
     write_rows_csv(cmp.rows, out / "runs.csv")
     write_text(out / "summary.md", "# flocking compare (formations)\n\n" + md)
     return cmp, md, ["runs.jsonl", "runs.csv", "summary.md"]
+
+
+def compare_formations_command(
+    specs, laws, seeds, folder, overrides, workers, scheduler, quiet, grid_points=None
+) -> int:
+    """``flocking compare`` or ``sweep`` of formation scenarios: every law on the same
+    scenarios and seeds, written into ``folder`` (see :class:`flocking.runs.kinds.RunKind`)."""
+    from flocking.base.errors import warn
+    from flocking.base.outdir import writing_folder
+    from flocking.experiments.cli import check_scheduler
+    from flocking.runs.io import write_marker
+
+    plan = plan_formation_comparison(specs, laws, seeds, overrides, grid_points)
+    check_scheduler(scheduler)
+    with writing_folder(folder):
+        cmp, md, written = execute_formations(plan, folder, workers, scheduler, quiet, warn)
+        write_marker(folder, written)
+    print(md)
+    print(f"\nwrote {folder}/{', '.join([*written, 'complete.json'])}")
+    failed = cmp.failed
+    if failed:
+        warn(f"{len(failed)} of {len(cmp.rows)} runs raised; see {folder}/runs.jsonl")
+    return 1 if failed and len(failed) == len(cmp.rows) else 0
+
+
+def _load_formation_run(run_dir):
+    from flocking.formation.io import load_formation_run
+
+    return load_formation_run(run_dir)
+
+
+def _laws() -> tuple[str, ...]:
+    from flocking.formation.guidance import LAWS
+
+    return tuple(LAWS)
+
+
+FORMATION_RUNS = register(
+    RunKind(KIND, is_formation_spec, _laws(), compare_formations_command, _load_formation_run)
+)

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from flocking.base.errors import FlockingError
 
-class FormationError(ValueError):
+
+class FormationError(FlockingError):
     """A formation input outside its domain; the message names the offending key first."""

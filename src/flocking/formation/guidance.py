@@ -33,13 +33,13 @@ from numpy.typing import NDArray
 
 from flocking.algorithms import FMOA, FMOAParams, OlfatiSaber, OlfatiSaberParams
 from flocking.algorithms.base import FlockingLaw
+from flocking.engine.plant import DoubleIntegrator
+from flocking.engine.safety import make_safety_filter
+from flocking.engine.stepper import Stepper
 from flocking.formation.capt import CaptPlan
-from flocking.obstacles import Obstacles
-from flocking.plant import DoubleIntegrator
+from flocking.model.obstacles import Obstacles
+from flocking.model.world import SwarmState, Target, World
 from flocking.quad.setpoint import Setpoint
-from flocking.safety import make_safety_filter
-from flocking.stepper import Stepper
-from flocking.world import SwarmState, Target, World
 
 FloatArray = NDArray[np.float64]
 
@@ -60,7 +60,8 @@ class LawGuidance:
     rate that the vehicles track.
 
     The law acts on a *reference*: double-integrator agents (the paper's model) stepped by
-    :class:`~flocking.stepper.Stepper` at the guidance period, started at the vehicles' observed
+    :class:`~flocking.engine.stepper.Stepper` at the guidance period, started at the vehicles'
+    observed
     positions and velocities. Each vehicle gets its reference's position, velocity and
     acceleration as targets. Feeding the law's accelerations to the vehicles directly does not
     work: its velocity feedback (``c2_alpha``, ``c2_gamma``, several per second) closed through
@@ -85,7 +86,7 @@ class LawGuidance:
         Cap on the reference's acceleration (the autopilot's WPNAV_ACCEL), so the vehicles are
         asked for what they can fly.
     d_safe : float or None, [m]
-        The safety layer on the reference (:mod:`flocking.safety`): no two reference agents
+        The safety layer on the reference (:mod:`flocking.engine.safety`): no two reference agents
         closer than ``d_safe``, none closer than ``d_safe / 2`` to an obstacle; None: off.
     """
 

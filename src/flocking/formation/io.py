@@ -6,7 +6,7 @@ from __future__ import annotations
 from pathlib import Path
 
 from flocking.formation.run import FormationResult
-from flocking.io import (
+from flocking.runs.io import (
     METRICS,
     SCENARIO,
     TRAJECTORY,
@@ -41,7 +41,7 @@ def save_formation_run(
     written = [out / SCENARIO, out / TRAJECTORY, out / METRICS]
     if figures:
         from flocking.formation.plots import flight_figure
-        from flocking.plots import save_figure
+        from flocking.runs.plots import save_figure
 
         tr = result.trajectory
         s = result.scenario
@@ -56,18 +56,18 @@ def save_formation_run(
         save_figure(fig, out / FIGURE)
         written.append(out / FIGURE)
     if marker:
-        # last: a folder without complete.json is partial (see flocking.io)
+        # last: a folder without complete.json is partial (see flocking.runs.io)
         write_marker(out, [p.name for p in written], kind="formation")
     return written
 
 
 def load_formation_run(folder: Path):
     """``(obstacles, trajectory, slot spacing [m], tolerance [m])`` of a formation run folder,
-    for :func:`flocking.plots.animate` (a top view of the flight)."""
+    for :func:`flocking.runs.plots.animate` (a top view of the flight)."""
     from flocking.formation.builtin_scenarios import load_formation
     from flocking.formation.slots import nearest_spacing
-    from flocking.io import load_trajectory
-    from flocking.obstacles import Obstacles
+    from flocking.model.obstacles import Obstacles
+    from flocking.runs.io import load_trajectory
 
     folder = Path(folder)
     scenario = load_formation(str(folder / SCENARIO))

@@ -65,7 +65,7 @@ from scipy.optimize import linear_sum_assignment
 
 from flocking.formation.assignment import Assignment, assign
 from flocking.formation.errors import FormationError
-from flocking.obstacles import Obstacles
+from flocking.model.obstacles import Obstacles
 
 FloatArray = NDArray[np.float64]
 

@@ -4,24 +4,19 @@ as the guidance sees them, and a setpoint for the remaining vehicles widened to 
 
 from __future__ import annotations
 
-from typing import TYPE_CHECKING
-
 import numpy as np
 from numpy.typing import NDArray
 
 from flocking.formation.assignment import Assignment
-from flocking.formation.guidance import LawGuidance, formation_law
+from flocking.formation.guidance import LawGuidance
 from flocking.formation.link_loss import (
     LostSpheres,
     lost_spheres,
     remaining_slots,
     slot_clearance,
 )
-from flocking.formation.slots import lattice_report
+from flocking.formation.plan import MissionPlan, law_guidance
 from flocking.quad.setpoint import Setpoint
-
-if TYPE_CHECKING:
-    from flocking.formation.mission import MissionPlan
 
 FloatArray = NDArray[np.float64]
 
@@ -31,19 +26,11 @@ def after_loss_law(plan: MissionPlan) -> str:
     return "fmoa" if plan.guidance == "capt" else plan.guidance
 
 
-def law_guidance(plan: MissionPlan, goals: FloatArray, lattice: bool, overrides: dict):
-    report = lattice_report(plan.slots)
-    law = formation_law(after_loss_law(plan), report.spacing, lattice and report.is_lattice,
-                        {**plan.law_params, **overrides})  # fmt: skip
-    return LawGuidance(
-        law, goals, plan.obstacles, 1.0 / plan.guidance_hz, plan.max_speed, plan.leash,
-        plan.max_accel, plan.d_safe,
-    )  # fmt: skip
-
-
 def hold_guidance(plan: MissionPlan, hold_at: FloatArray) -> LawGuidance:
     """The others' guidance after a ``"hold"`` loss: goals where they are, alpha term off."""
-    return law_guidance(plan, hold_at, False, {"c1_alpha": 0.0, "c2_alpha": 0.0})
+    return law_guidance(
+        plan, hold_at, after_loss_law(plan), False, {"c1_alpha": 0.0, "c2_alpha": 0.0}
+    )
 
 
 def reassign_guidance(
@@ -56,7 +43,7 @@ def reassign_guidance(
     )
     clear = slot_clearance(plan.slots, spheres, keep_off)
     slot_of, chosen = remaining_slots(q, plan.slots, plan.layers, plan.assignment, clear)
-    return law_guidance(plan, plan.slots[slot_of], True, {}), slot_of, chosen
+    return law_guidance(plan, plan.slots[slot_of], after_loss_law(plan)), slot_of, chosen
 
 
 def spheres_of(

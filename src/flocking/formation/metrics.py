@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import NDArray
 
-from flocking.obstacles import Obstacles
+from flocking.model.obstacles import Obstacles
 from flocking.quad import rotation
 
 FloatArray = NDArray[np.float64]

@@ -32,17 +32,13 @@ now seen."""
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import NDArray
 
-from flocking.formation.assignment import Assignment, assign
-from flocking.formation.capt import plan_capt
-from flocking.formation.errors import FormationError
+from flocking.formation.assignment import Assignment
 from flocking.formation.fleet import Fleet, FleetError
-from flocking.formation.guidance import CaptGuidance, Guidance, LawGuidance, formation_law
-from flocking.formation.link_loss import check_on_loss
 from flocking.formation.loss_guidance import (
     hold_guidance,
     reassign_guidance,
@@ -51,100 +47,9 @@ from flocking.formation.loss_guidance import (
     widen_setpoint,
 )
 from flocking.formation.metrics import formation_rms_series, lost_sphere_clearance, time_below
-from flocking.formation.slots import lattice_report
-from flocking.obstacles import Obstacles
+from flocking.formation.plan import MissionPlan, make_guidance
 
 FloatArray = NDArray[np.float64]
-
-
-@dataclass(frozen=True)
-class MissionPlan:
-    """Everything the mission needs besides the fleet.
-
-    Attributes
-    ----------
-    slots : (n, 3) ndarray, [m]
-        World-frame slots (room ENU).
-    layers : (n,) ndarray of int
-        Layer of each slot (0 = front), for the paper's assignment rule.
-    assignment : {"paper", "sum", "sumsq", "bottleneck"}
-    guidance : {"fmoa", "olfati-saber", "direct", "capt"}
-    law_params : dict
-        Overrides of the law's parameters (``c1_gamma``, ``r_safe``, ...).
-    guidance_hz : float, [Hz]
-    obstacles : Obstacles
-        3D spheres.
-    max_speed : float, [m/s]
-        Cap on commanded speeds (and CAPT's cruise speed).
-    max_accel : float, [m/s^2]
-        Acceleration bound of the law's reference and of CAPT.
-    leash : float, [m]
-        How far a law's reference may run ahead of its vehicle (see :class:`LawGuidance`).
-    d_safe : float or None, [m]
-        Separation the safety layer keeps between the law's reference agents; None: off.
-    duration : float, [s]
-        Time from the assignment to the end of the mission (transit and hold).
-    tolerance : float, [m]
-        Formation RMS under which the formation counts as reached.
-    hold : float, [s]
-        With ``stop_when_held``: how long the formation must stay reached before the mission
-        ends early.
-    stop_when_held : bool
-    takeoff_altitude : (n,) ndarray or None, [m]
-        Climb to these altitudes first (a fleet already hovering does nothing).
-    takeoff_timeout, land_timeout : float, [s]
-    land : bool
-        Land every vehicle at the end.
-    on_loss : {"hold", "land", "reassign"}
-        What the others do when a vehicle is lost: hold where they are, land, or take new
-        slots and fly on (see the module docstring).
-    loss_hold : float or None, [s]
-        With ``"hold"``: how long the others hold after a loss before the mission ends (it may
-        run past ``duration``); None: to the end of ``duration``.
-    lost_radius : float, [m]
-        A lost vehicle's sphere at the instant it was last seen: the vehicle's radius.
-    lost_travel_cap : float or None, [m]
-        Largest growth of a lost vehicle's sphere; None: ``s0 lost_coast + s0^2 / (2
-        max_accel) + leash`` for its last reported speed ``s0``
-        (:func:`~flocking.formation.link_loss.default_travel_cap`).
-    lost_coast : float, [s]
-        How long a lost vehicle may fly on at its last velocity before it brakes (an
-        ArduCopter: GUID_TIMEOUT; the simulated formation's vehicles: 0).
-    """
-
-    slots: FloatArray
-    layers: NDArray[np.intp]
-    assignment: str = "paper"
-    guidance: str = "fmoa"
-    law_params: dict = field(default_factory=dict)
-    guidance_hz: float = 50.0
-    obstacles: Obstacles = field(default_factory=lambda: Obstacles.none(3))
-    max_speed: float = 2.0
-    max_accel: float = 2.0
-    leash: float = 0.5
-    d_safe: float | None = None
-    duration: float = 40.0
-    tolerance: float = 0.1
-    hold: float = 5.0
-    stop_when_held: bool = False
-    takeoff_altitude: FloatArray | None = None
-    takeoff_timeout: float = 20.0
-    land: bool = False
-    land_timeout: float = 30.0
-    on_loss: str = "hold"
-    loss_hold: float | None = None
-    lost_radius: float = 0.25
-    lost_travel_cap: float | None = None
-    lost_coast: float = 0.0
-
-    def __post_init__(self) -> None:
-        check_on_loss(self.on_loss, "on_loss")
-        for name in ("loss_hold", "lost_travel_cap", "lost_coast"):
-            v = getattr(self, name)
-            if v is not None and not (np.isfinite(v) and v >= 0):
-                raise FormationError(f"{name}: must be a finite time/length >= 0, got {v!r}")
-        if not (np.isfinite(self.lost_radius) and self.lost_radius >= 0):
-            raise FormationError(f"lost_radius: must be >= 0 [m], got {self.lost_radius!r}")
 
 
 @dataclass(frozen=True)
@@ -279,29 +184,6 @@ class MissionLog:
                     np.count_nonzero(np.nan_to_num(c, nan=1.0) < 0)
                 )
         return out
-
-
-def make_guidance(plan: MissionPlan, q0: FloatArray, t0: float) -> tuple[Guidance, Assignment]:
-    """The guidance of ``plan`` for vehicles observed at ``q0`` (n, 3) [m] at ``t0`` [s]."""
-    if plan.guidance == "capt":
-        capt = plan_capt(
-            q0, plan.slots, plan.max_speed, plan.max_accel, t0=t0, objective=_capt_objective(plan)
-        )
-        return CaptGuidance(capt), capt.assignment
-    chosen = assign(q0, plan.slots, plan.assignment, plan.layers)
-    report = lattice_report(plan.slots)
-    law = formation_law(plan.guidance, report.spacing, report.is_lattice, plan.law_params)
-    goals = chosen.goals(plan.slots)
-    guidance = LawGuidance(
-        law, goals, plan.obstacles, 1.0 / plan.guidance_hz, plan.max_speed, plan.leash,
-        plan.max_accel, plan.d_safe,
-    )  # fmt: skip
-    return guidance, chosen
-
-
-def _capt_objective(plan: MissionPlan) -> str:
-    # CAPT's guarantee holds for the sum of squares; the paper rule has no CAPT form
-    return "sumsq" if plan.assignment == "paper" else plan.assignment
 
 
 def formation_rms(q: FloatArray, goals: FloatArray) -> float:

@@ -10,7 +10,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from flocking.formation.metrics import formation_rms_series
-from flocking.obstacles import Obstacles
+from flocking.model.obstacles import Obstacles
 
 FloatArray = NDArray[np.float64]
 

@@ -13,12 +13,12 @@ from flocking.formation.mission import MissionLog, MissionPlan, fly_formation
 from flocking.formation.scenario import FormationScenario
 from flocking.formation.sim_fleet import SimFleet
 from flocking.localization import builtin_layout
-from flocking.obstacles import Obstacles
+from flocking.model.obstacles import Obstacles
+from flocking.model.trajectory import Trajectory
 from flocking.quad.fleet import LoopRates, QuadFleet
 from flocking.quad.params import preset
 from flocking.scenarios.placement import PlacementError, place_agents
 from flocking.scenarios.schema import AgentsSpec, ScenarioError
-from flocking.trajectory import Trajectory
 
 
 @dataclass(frozen=True)

@@ -5,8 +5,8 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from flocking.gcs import autopilot, mav
-from flocking.gcs.mav import mavlink
+from flocking.mavlink import ardupilot, mav
+from flocking.mavlink.mav import mavlink
 
 SIGNATURE_BYTES = mavlink.MAVLINK_SIGNATURE_BLOCK_LEN
 
@@ -15,7 +15,7 @@ UPLINK_DEFAULT = {"SET_POSITION_TARGET_LOCAL_NED": 10.0}
 #: what each vehicle sends [Hz]: the simulated vehicles' default rates (a real ArduCopter's
 #: depend on its SRn_ parameters and on the station's SET_MESSAGE_INTERVAL requests)
 DOWNLINK_DEFAULT = {
-    mavlink.mavlink_map[mid].msgname: hz for mid, hz in autopilot.DEFAULT_RATES.items()
+    mavlink.mavlink_map[mid].msgname: hz for mid, hz in ardupilot.DEFAULT_RATES.items()
 }
 
 

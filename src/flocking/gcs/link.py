@@ -11,11 +11,11 @@ from __future__ import annotations
 import threading
 import time
 
-from flocking.gcs import signing
-from flocking.gcs.endpoint import MavEndpoint
-from flocking.gcs.mav import mavlink
-from flocking.gcs.tlog import TlogWriter
 from flocking.gcs.vehicle_handle import VehicleHandle
+from flocking.mavlink import signing
+from flocking.mavlink.endpoint import MavEndpoint
+from flocking.mavlink.mav import mavlink
+from flocking.mavlink.tlog import TlogWriter
 
 GCS_SYSID = 255
 GCS_COMPID = mavlink.MAV_COMP_ID_MISSIONPLANNER  # 190

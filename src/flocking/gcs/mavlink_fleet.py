@@ -4,7 +4,7 @@ vehicles (real, or ``flocking sitl``) behind the station's links.
 - ``clock()``: the wall clock times ``time_scale`` (the simulated vehicles' factor; 1 for real
   vehicles), so the mission, the setpoint rate and the link-loss timeout share one time base.
 - ``observe()``: LOCAL_POSITION_NED of each vehicle in the room frame (one conversion,
-  :class:`~flocking.gcs.frames.RoomFrame`); ``ok`` is False for a vehicle that is lost (silent
+  :class:`~flocking.mavlink.frames.RoomFrame`); ``ok`` is False for a vehicle that is lost (silent
   for ``lost_timeout``), has no position, is disarmed or has left GUIDED (its own failsafe).
   With WSN navigation (``positions``), the mission sees the station's WSN estimates instead,
   and the frames keep both (``q``: reported, ``q_est``: estimated).
@@ -28,8 +28,9 @@ import numpy as np
 from numpy.typing import NDArray
 
 from flocking.formation.fleet import FleetError, Observation
-from flocking.gcs.frames import RoomFrame
-from flocking.gcs.mav import (
+from flocking.gcs.vehicle_handle import CommandRefused, CommandTimeout, VehicleHandle
+from flocking.mavlink.frames import RoomFrame
+from flocking.mavlink.mav import (
     COPTER_MODES,
     MASK_ACC,
     MASK_POS,
@@ -38,7 +39,6 @@ from flocking.gcs.mav import (
     MASK_YAW_RATE,
     mavlink,
 )
-from flocking.gcs.vehicle_handle import CommandRefused, CommandTimeout, VehicleHandle
 from flocking.quad import rotation
 from flocking.quad.setpoint import Setpoint
 

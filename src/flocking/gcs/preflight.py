@@ -20,10 +20,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from flocking.errors import UsageError, warn
-from flocking.gcs import wsn_ranges
+from flocking.base.errors import UsageError, warn
 from flocking.gcs.budget import DOWNLINK_DEFAULT, RadioBudget, radio_budget
-from flocking.gcs.mav import mavlink
 from flocking.gcs.mission_file import REBOOT_REQUIRED
 from flocking.gcs.vehicle_handle import (
     CommandRefused,
@@ -32,6 +30,8 @@ from flocking.gcs.vehicle_handle import (
     VehicleHandle,
 )
 from flocking.localization import builtin_layout, crlb_rmse
+from flocking.mavlink import wsn_ranges
+from flocking.mavlink.mav import mavlink
 
 M = mavlink
 #: sequence numbers going back this often in the listening window: two vehicles, one id

@@ -2,7 +2,7 @@
 
 :class:`RangeSource` is all the station's WSN navigation (:mod:`flocking.gcs.wsn_nav`) reads.
 :class:`MavlinkRangeSource` takes the ranges the vehicles relay on their MAVLink links
-(:mod:`flocking.gcs.wsn_ranges`: what ``flocking sitl --wsn`` sends). A real WSN whose sink
+(:mod:`flocking.mavlink.wsn_ranges`: what ``flocking sitl --wsn`` sends). A real WSN whose sink
 node talks to the PC over its own serial port or network would be another implementation of
 the same two methods (not written: no such hardware here).
 """
@@ -15,9 +15,9 @@ from typing import Protocol
 import numpy as np
 from numpy.typing import NDArray
 
-from flocking.gcs.mav import mavlink
 from flocking.gcs.vehicle_handle import VehicleHandle
-from flocking.gcs.wsn_ranges import ranges_of
+from flocking.mavlink.mav import mavlink
+from flocking.mavlink.wsn_ranges import ranges_of
 
 FloatArray = NDArray[np.float64]
 

@@ -9,8 +9,8 @@ import time
 from collections import deque
 from dataclasses import dataclass
 
-from flocking.gcs import param_codec, signing
-from flocking.gcs.mav import COPTER_MODE_NAMES, COPTER_MODES, FORCE_MAGIC, mavlink
+from flocking.mavlink import param_codec, signing
+from flocking.mavlink.mav import COPTER_MODE_NAMES, COPTER_MODES, FORCE_MAGIC, mavlink
 
 M = mavlink
 

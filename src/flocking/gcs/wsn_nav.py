@@ -5,7 +5,7 @@ RangeSource`, at most ``rate`` broadcasts per second of the source's clock (its 
 source at the rate has every broadcast used, a faster one is thinned), estimates its position
 with the mission's estimator (:func:`flocking.formation.localizer.estimate_positions`, the
 simulator's code), keeps the estimate for the mission's observations, and sends it to the vehicle as
-VISION_POSITION_ESTIMATE (room -> local NED through :class:`~flocking.gcs.frames.RoomFrame`),
+VISION_POSITION_ESTIMATE (room -> local NED through :class:`~flocking.mavlink.frames.RoomFrame`),
 so that a vehicle with EK3_SRC1_POSXY = 6 flies on it.
 
 The message carries:
@@ -32,11 +32,11 @@ import numpy as np
 from numpy.typing import NDArray
 
 from flocking.formation.localizer import estimate_positions
-from flocking.gcs.frames import RoomFrame
-from flocking.gcs.mav import mavlink
 from flocking.gcs.range_source import RangeFrame, RangeSource
 from flocking.gcs.vehicle_handle import VehicleHandle
 from flocking.localization import Layout, fisher_information
+from flocking.mavlink.frames import RoomFrame
+from flocking.mavlink.mav import mavlink
 
 FloatArray = NDArray[np.float64]
 M = mavlink

@@ -225,8 +225,8 @@ def run(args: argparse.Namespace) -> int:
         out = Path(str(args.out))
         if out.exists() and not out.is_dir():
             raise _BadInput(f"--out {out} exists and is not a directory")
-        from flocking.errors import UsageError
-        from flocking.outdir import check_out_dir
+        from flocking.base.errors import UsageError
+        from flocking.base.outdir import check_out_dir
 
         try:
             check_out_dir(out)
@@ -251,8 +251,8 @@ def run(args: argparse.Namespace) -> int:
             out.mkdir(parents=True, exist_ok=True)
         except OSError as exc:
             raise _BadInput(f"cannot create --out {out}: {exc.strerror or exc}") from None
-        from flocking.atomic import remove_stale_temporaries
-        from flocking.io import begin_folder
+        from flocking.base.atomic import remove_stale_temporaries
+        from flocking.runs.io import begin_folder
 
         remove_stale_temporaries(out)
         begin_folder(out)  # complete.json again only once every file is written
@@ -274,7 +274,7 @@ def run(args: argparse.Namespace) -> int:
     )
     print(head)
     print(format_summary(summary), end="")
-    from flocking.atomic import atomic_write
+    from flocking.base.atomic import atomic_write
 
     def whole(path: Path, write) -> Path:
         atomic_write(path, write)
@@ -288,7 +288,7 @@ def run(args: argparse.Namespace) -> int:
     if map_opts is not None:
         m = error_map(layout, config, rng, progress=_Progress("map", args.quiet), **map_opts)
         written.append(whole(out / "error_map.png", lambda p: plot_error_map(m, layout, p)))
-    from flocking.io import COMPLETE, write_marker
+    from flocking.runs.io import COMPLETE, write_marker
 
     write_marker(out, [p.name for p in written], seed=seed, trials=config.n_trials)
     for p in written:

@@ -23,7 +23,7 @@ def _figure(figsize: tuple[float, float]):
 
 
 def _save(fig, path: str | Path) -> Path:
-    from flocking.atomic import atomic_write
+    from flocking.base.atomic import atomic_write
 
     return atomic_write(Path(path), lambda tmp: fig.savefig(tmp, dpi=120, format="png"))
 

@@ -13,7 +13,7 @@ import math
 import numpy as np
 from numba import njit
 
-from flocking.fast.kernels import JIT
+from flocking.core.compiled import JIT
 from flocking.quad.physics_kernel import rk4_step_one
 
 

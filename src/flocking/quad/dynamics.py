@@ -174,9 +174,9 @@ def integrate(
     dt : float, [s]
     steps : int
     backend : {"auto", "numpy", "numba"} or None
-        See :func:`flocking.fast.resolve_backend`.
+        See :func:`flocking.core.compiled.resolve_backend`.
     """
-    from flocking.fast import resolve_backend
+    from flocking.core.compiled import resolve_backend
 
     if resolve_backend(backend) == "numba":
         from flocking.quad.physics_kernel import integrate_numba

@@ -156,7 +156,7 @@ class QuadFleet:
         self.params = params
         self.gains = gains
         self.rates = rates if rates is not None else LoopRates()
-        from flocking.fast import resolve_backend
+        from flocking.core.compiled import resolve_backend
 
         self.backend = resolve_backend(backend)
         self._torque_unit = torque_unit(params)

@@ -11,7 +11,7 @@ from functools import lru_cache
 import numpy as np
 from numba import njit
 
-from flocking.fast.kernels import JIT
+from flocking.core.compiled import JIT
 from flocking.quad.params import QuadParams
 
 

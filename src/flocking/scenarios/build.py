@@ -8,16 +8,16 @@ import numpy as np
 
 from flocking.algorithms import ALGORITHMS, make_params
 from flocking.algorithms.base import FlockingLaw
-from flocking.obstacles import Obstacles
+from flocking.engine.simulation import SimConfig
+from flocking.model.obstacles import Obstacles
+from flocking.model.world import SwarmState, Target, World
 from flocking.scenarios.placement import PlacementError, place_agents
 from flocking.scenarios.schema import Scenario, ScenarioError
-from flocking.simulation import SimConfig
-from flocking.world import SwarmState, Target, World
 
 
 @dataclass(frozen=True)
 class RunSetup:
-    """Everything :func:`flocking.simulation.simulate` takes."""
+    """Everything :func:`flocking.engine.simulation.simulate` takes."""
 
     law: FlockingLaw
     initial: SwarmState

@@ -8,6 +8,7 @@ import numpy as np
 from numpy.typing import NDArray
 from scipy.spatial import cKDTree
 
+from flocking.base.errors import FlockingError
 from flocking.scenarios.schema import AgentsSpec
 
 FloatArray = NDArray[np.float64]
@@ -18,7 +19,7 @@ _GROWTH_WIDTHS = (1.25, 1.02)
 _GROWTH_CANDIDATES = 12  # candidates per active point and round of front growth
 
 
-class PlacementError(ValueError):
+class PlacementError(FlockingError):
     """The agents cannot be placed as asked."""
 
 

@@ -141,7 +141,7 @@ def drop_derived_params(raw: dict[str, Any]) -> dict[str, Any]:
 def _check(raw: dict[str, Any], source: str, check: bool) -> Scenario:
     scenario = scenario_from_dict(raw, source)
     if check:
-        from flocking.validate import check_runnable
+        from flocking.scenarios.validate import check_runnable
 
         check_runnable(scenario, source)
     return scenario
@@ -202,7 +202,8 @@ def resolve_scenario(
     algorithm, seed : optional
         Replace the scenario's (named ``algorithm_source`` / ``seed_source`` in errors).
     check : bool, default True
-        Also run :func:`flocking.validate.check_runnable` (the run can start and fits in memory).
+        Also run :func:`flocking.scenarios.validate.check_runnable` (the run can start and fits in
+        memory).
 
     Returns
     -------

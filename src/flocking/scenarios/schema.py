@@ -12,13 +12,14 @@ from typing import Any
 
 from flocking.algorithms import ALGORITHMS, all_param_names, make_params
 from flocking.algorithms.params import ParameterError
-from flocking.plant import INTEGRATORS
-from flocking.safety import SAFETY_MODES
-from flocking.settle import SettleRule
-from flocking.simulation import SimConfig
+from flocking.base.errors import FlockingError
+from flocking.engine.plant import INTEGRATORS
+from flocking.engine.safety import SAFETY_MODES
+from flocking.engine.simulation import SimConfig
+from flocking.model.settle import SettleRule
 
 
-class ScenarioError(ValueError):
+class ScenarioError(FlockingError):
     """A scenario that cannot be run: the message names the source, the key and what is wrong."""
 
 
@@ -87,7 +88,8 @@ class SimulationSpec:
 
 @dataclass(frozen=True)
 class StopSpec(SettleRule):
-    """The ``[stop]`` table: the settle rule itself (:class:`~flocking.settle.SettleRule`, whose
+    """The ``[stop]`` table: the settle rule itself (:class:`~flocking.model.settle.SettleRule`,
+    whose
     ``d`` and ``r`` come from the law's parameters) and whether a settled run ends early.
 
     ``delta_d`` and ``delta_v`` default to ``params.delta_d`` / ``params.delta_v`` when the

@@ -113,6 +113,6 @@ SCENARIO_HEADER = (
 
 def write_scenario(scenario: Scenario, path: Path) -> None:
     """Write the fully resolved scenario atomically; reading it back gives an equal scenario."""
-    from flocking.atomic import write_text
+    from flocking.base.atomic import write_text
 
     write_text(path, SCENARIO_HEADER + dumps(scenario.to_dict()))

@@ -1,0 +1,50 @@
+"""The one error path of the command line: refusals that name their source, and warnings.
+
+Every refusal a user can cause is an exception whose message is one line,
+``SOURCE: KEY: PROBLEM``, where ``SOURCE`` is what is wrong: a file, a ``--set KEY=VALUE`` or a
+flag. The command line prints it as ``flocking: error: <message>`` and exits with code 2.
+"""
+
+from __future__ import annotations
+
+import sys
+
+PREFIX = "flocking"
+EXIT_USAGE = 2
+EXIT_FAILED = 1
+EXIT_INTERRUPTED = 130
+
+
+class FlockingError(ValueError):
+    """The base of every error a user's input can cause; the command line prints its message as
+    one line, ``flocking: error: ...``, and exits with code 2."""
+
+
+class UsageError(FlockingError):
+    """A bad argument, file or combination of them; the message is one line naming its source."""
+
+    def __init__(self, source: str, problem: str) -> None:
+        super().__init__(f"{source}: {problem}" if source else problem)
+        self.source = source
+        self.problem = problem
+
+
+def one_line(message: object) -> str:
+    """``message`` as a single line (newlines and tabs become spaces, runs of spaces collapse)."""
+    return " ".join(str(message).split())
+
+
+def error_line(message: object) -> str:
+    """The text the command line prints for a refusal."""
+    return f"{PREFIX}: error: {one_line(message)}"
+
+
+def warn(message: object) -> None:
+    """One ``flocking: warning: ...`` line on stderr."""
+    print(f"{PREFIX}: warning: {one_line(message)}", file=sys.stderr, flush=True)
+
+
+def user_errors() -> tuple[type[BaseException], ...]:
+    """The exception classes the command line reports as one line and exit code 2: every
+    subclass of :class:`FlockingError`."""
+    return (FlockingError,)

@@ -1,0 +1,163 @@
+"""A MAVLink connection and the one thread that may touch it.
+
+pymavlink connections are not thread-safe (a concurrent recv and write raise "Set changed
+size during iteration"), so each connection gets one I/O thread: it reads and parses, hands
+every message to ``on_message``, calls ``on_tick`` between reads, and is the only caller of
+``send``. Other threads queue messages with :meth:`MavEndpoint.post`.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import logging
+import queue
+import threading
+import time
+from collections.abc import Callable
+
+from flocking.mavlink import mav
+
+log = logging.getLogger(__name__)
+
+
+class MavEndpoint:
+    """One pymavlink connection served by one I/O thread.
+
+    Parameters
+    ----------
+    url : str
+        pymavlink connection string (``udpin:``, ``udpout:``, ``tcp:``, ``tcpin:``, serial).
+    source_system, source_component : int
+        This end's ids.
+    on_message : callable(endpoint, msg)
+        Called in the I/O thread for every decoded message (bad data is counted, not passed).
+    on_tick : callable(endpoint) or None
+        Called in the I/O thread after every read (at least every ``poll`` seconds).
+    on_sent : callable(endpoint, msg) or None
+        Called in the I/O thread after every message written (for logs such as the .tlog).
+    poll : float, [s]
+        Longest wait for input before ``on_tick`` runs.
+    """
+
+    def __init__(
+        self,
+        url: str,
+        source_system: int,
+        source_component: int,
+        on_message: Callable,
+        on_tick: Callable | None = None,
+        on_sent: Callable | None = None,
+        poll: float = 0.005,
+        baud: int = 57600,
+        name: str = "mavlink",
+    ):
+        self.url = url
+        self.conn = mav.connect(url, source_system, source_component, baud=baud)
+        self.on_message = on_message
+        self.on_tick = on_tick
+        self.on_sent = on_sent
+        self.poll = poll
+        self.name = name
+        self.bad_data = 0
+        self.received = 0
+        self.sent = 0
+        self._outbox: queue.SimpleQueue = queue.SimpleQueue()
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._run, name=f"{name} I/O", daemon=True)
+        self.error: BaseException | None = None
+
+    @property
+    def mav(self):
+        """The connection's MAVLink codec (ids, sequence numbers, signing state)."""
+        return self.conn.mav
+
+    def start(self) -> MavEndpoint:
+        self._thread.start()
+        return self
+
+    def stop(self, timeout: float = 2.0) -> None:
+        """Stop the I/O thread and close the connection."""
+        self._stop.set()
+        if self._thread.is_alive() and threading.current_thread() is not self._thread:
+            self._thread.join(timeout)
+        with contextlib.suppress(OSError):
+            self.conn.close()
+
+    @property
+    def alive(self) -> bool:
+        return self._thread.is_alive()
+
+    def post(self, msg) -> None:
+        """Queue a message for the I/O thread to send (safe from any thread)."""
+        self._outbox.put(msg)
+
+    def call(self, fn, timeout: float = 5.0) -> None:
+        """Run ``fn(endpoint)`` in the I/O thread and wait for it (e.g. to change signing)."""
+        done = threading.Event()
+        result: list = []
+
+        def run(ep):
+            try:
+                fn(ep)
+            except Exception as exc:
+                result.append(exc)
+            done.set()
+
+        self._outbox.put(run)
+        if not done.wait(timeout):
+            raise TimeoutError(f"{self.name}: the I/O thread did not run the call")
+        if result:
+            raise result[0]
+
+    def send(self, msg) -> None:
+        """Write a message now. Only from the I/O thread (inside on_message / on_tick)."""
+        self.conn.mav.send(msg)
+        self.sent += 1
+        if self.on_sent is not None:
+            self.on_sent(self, msg)
+
+    def _read(self) -> list:
+        try:
+            if not self.conn.select(self.poll):
+                return []
+            data = self.conn.recv(65536)
+        except OSError:
+            time.sleep(self.poll)
+            return []
+        if not data:
+            return []
+        if isinstance(data, str):
+            data = data.encode("latin-1")
+        msgs = []
+        try:
+            m = self.conn.mav.parse_char(data)
+            while m is not None:
+                msgs.append(m)
+                m = self.conn.mav.parse_char(b"")
+        except mav.mavlink.MAVError:
+            self.bad_data += 1
+        return msgs
+
+    def _run(self) -> None:
+        try:
+            while not self._stop.is_set():
+                for msg in self._read():
+                    if msg.get_type() == "BAD_DATA":
+                        self.bad_data += 1
+                        continue
+                    self.received += 1
+                    self.on_message(self, msg)
+                while True:
+                    try:
+                        out = self._outbox.get_nowait()
+                    except queue.Empty:
+                        break
+                    if callable(out):
+                        out(self)
+                    else:
+                        self.send(out)
+                if self.on_tick is not None:
+                    self.on_tick(self)
+        except Exception as exc:  # the thread must not die silently
+            self.error = exc
+            log.exception("%s I/O thread stopped", self.name)

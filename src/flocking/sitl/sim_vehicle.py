@@ -1,0 +1,328 @@
+"""Simulated ArduCopter-compatible vehicles: a batched plant, one autopilot and one MAVLink 2
+endpoint (with its own I/O thread) per vehicle, all in one process.
+
+Each vehicle connects to the ground station the way vehicles do: to one shared UDP port
+(``udpout:HOST:PORT`` for every vehicle; the station's ``udpin`` sends everything to all of
+them, so each vehicle filters on target_system) or to a port each, or as a server
+(``udpin:``/``tcpin:``) that the station connects to. A physics thread advances every vehicle
+in simulated time, ``time_scale`` times faster than the wall clock.
+"""
+
+from __future__ import annotations
+
+import logging
+import threading
+import time
+from dataclasses import dataclass
+
+import numpy as np
+
+from flocking.mavlink import signing
+from flocking.mavlink.endpoint import MavEndpoint
+from flocking.mavlink.frames import RoomFrame
+from flocking.mavlink.mav import COPTER_MODE_NAMES, mavlink
+from flocking.mavlink.wsn_ranges import WsnConfig
+from flocking.sitl.autopilot import CopterAutopilot
+from flocking.sitl.params import ParamStore
+from flocking.sitl.plant import Plant, PointMassPlant, Setpoint
+
+log = logging.getLogger(__name__)
+
+
+def grid_positions(count: int, spacing: float = 1.5, columns: int = 3) -> np.ndarray:
+    """Room positions (count, 3) [m] of vehicles standing on a grid on the ground."""
+    i = np.arange(count)
+    return np.column_stack([spacing * (i % columns), spacing * (i // columns), np.zeros(count)])
+
+
+def port_each(url: str, count: int) -> list[str]:
+    """``count`` URLs with consecutive ports from ``url`` (``udpout:127.0.0.1:14550`` ->
+    14550, 14551, ...)."""
+    head, port = url.rsplit(":", 1)
+    return [f"{head}:{int(port) + i}" for i in range(count)]
+
+
+def default_plant() -> Plant:
+    """The quadrotor cascade of :mod:`flocking.quad` (Iris); the point-mass stand-in only
+    where flocking.quad is not installed."""
+    try:
+        from flocking.sitl.quad_plant import QuadPlant
+    except ImportError:
+        return PointMassPlant()
+    return QuadPlant()
+
+
+class SimVehicle:
+    """One simulated vehicle's MAVLink side: its endpoint, its autopilot, its signing.
+
+    Parameters
+    ----------
+    fleet : SimFleet
+        Provides the simulated time.
+    autopilot : CopterAutopilot
+    url : str
+        Where this vehicle connects (pymavlink spelling).
+    key : SecretKey or None
+        A fleet key already set up on the vehicle (as if stored from an earlier SETUP_SIGNING).
+    """
+
+    def __init__(
+        self,
+        fleet: SimFleet,
+        autopilot: CopterAutopilot,
+        url: str,
+        key: signing.SecretKey | None = None,
+    ):
+        self.fleet = fleet
+        self.autopilot = autopilot
+        self.sysid = autopilot.sysid
+        self.endpoint = MavEndpoint(
+            url,
+            self.sysid,
+            autopilot.compid,
+            self._on_message,
+            name=f"sim vehicle {self.sysid}",
+        )
+        self.signed = False
+        self.rejected_signing_setups = 0
+        if key is not None:
+            self._enable_signing(key, signing.timestamp_now())
+
+    def _enable_signing(self, key: signing.SecretKey, stamp: int) -> None:
+        signing.enable(self.endpoint.conn, key, initial_timestamp=stamp)
+        self.signed = True
+
+    def _on_message(self, ep: MavEndpoint, msg) -> None:
+        if msg.get_type() == "SETUP_SIGNING":
+            self._on_setup_signing(msg)
+            return
+        for reply in self.autopilot.handle(msg, self.fleet.now()):
+            ep.send(reply)
+
+    def _on_setup_signing(self, msg) -> None:
+        if msg.target_system != self.sysid:
+            return
+        if self.autopilot.armed:  # a key is not changed in flight
+            self.rejected_signing_setups += 1
+            return
+        key = bytes(msg.secret_key)
+        if msg.initial_timestamp == 0 and not any(key):
+            signing.disable(self.endpoint.conn)
+            self.signed = False
+            log.info("vehicle %d: signing disabled", self.sysid)
+            return
+        self._enable_signing(signing.SecretKey(key), int(msg.initial_timestamp))
+        log.info("vehicle %d: signing enabled", self.sysid)  # never the key
+
+    def emit_telemetry(self, now: float) -> None:
+        """Queue the telemetry due at simulated time ``now`` (called by the physics loop, so
+        rates hold in simulated time; the I/O thread writes it out)."""
+        for m in self.autopilot.telemetry(now):
+            self.endpoint.post(m)
+
+    @property
+    def rejected(self) -> int:
+        """Incoming packets dropped by signing or parsing (bad signature, replay, garbage)."""
+        return self.endpoint.bad_data
+
+
+@dataclass(frozen=True)
+class FleetSnapshot:
+    """Room-frame state of a simulated fleet at one simulated time (for tests and displays).
+
+    Attributes
+    ----------
+    t : float, [s]
+    p : (n, 3) ndarray, room [m]
+    v : (n, 3) ndarray, room [m/s]
+    armed, airborne : (n,) bool ndarray
+    mode : tuple of str
+    p_nav : (n, 3) ndarray, room [m]
+        Where each autopilot believes it is (its EKF: the truth, or the external fixes).
+    """
+
+    t: float
+    p: np.ndarray
+    v: np.ndarray
+    armed: np.ndarray
+    airborne: np.ndarray
+    mode: tuple
+    p_nav: np.ndarray | None = None
+
+
+class SimFleet:
+    """Several simulated ArduCopters in one process.
+
+    Parameters
+    ----------
+    urls : str or list of str
+        One URL for all vehicles (a shared port) or one per vehicle.
+    count : int
+    sysids : list of int or None
+        System ids (1..count when None).
+    positions : (count, 3) array_like or None
+        Room positions on the ground [m]; a 1.5 m grid when None.
+    plant : Plant or None
+        The vehicle model; :func:`default_plant` (the quadrotor cascade) when None.
+    time_scale : float
+        Simulated seconds per wall-clock second.
+    dt : float, [s]
+        Autopilot loop period in simulated time.
+    room : RoomFrame
+        The room's placement; the vehicles' local NED frame is the room's (its EKF origin).
+    origin : (lat, lon, alt) or None
+        A configured EKF origin (GPS-like); None means indoors: the station must send
+        SET_GPS_GLOBAL_ORIGIN before GUIDED.
+    params : dict or None
+        Parameter overrides applied to every vehicle (e.g. ``{"FS_GCS_ENABLE": 5}``).
+    key : SecretKey or None
+        A signing key already stored on the vehicles.
+    wsn : WsnConfig or None
+        A room WSN: every vehicle sends the ranges its reference nodes measure
+        (:mod:`flocking.mavlink.wsn_ranges`), and boots with VISO_TYPE 1 (configured for the
+        fixes a station makes of them; VISO_TYPE is read at boot only) unless ``params`` says
+        otherwise.
+    """
+
+    def __init__(
+        self,
+        urls,
+        count: int = 1,
+        sysids=None,
+        positions=None,
+        plant: Plant | None = None,
+        time_scale: float = 1.0,
+        dt: float = 0.02,
+        room: RoomFrame | None = None,
+        origin=None,
+        params: dict | None = None,
+        key: signing.SecretKey | None = None,
+        wsn: WsnConfig | None = None,
+    ):
+        urls = [urls] * count if isinstance(urls, str) else list(urls)
+        if len(urls) != count:
+            raise ValueError("give one URL for all vehicles or one per vehicle")
+        listening = [u for u in urls if u.startswith(("udpin:", "tcpin:"))]
+        if len(set(listening)) != len(listening):
+            raise ValueError(
+                "vehicles cannot share a listening port (udpin:/tcpin:): give one port each "
+                "(flocking sitl --port-each), or let them connect out to the station (udpout:)"
+            )
+        sysids = list(range(1, count + 1)) if sysids is None else list(sysids)
+        self.room = room or RoomFrame()
+        self.plant = plant if plant is not None else default_plant()
+        self.time_scale = float(time_scale)
+        self.dt = float(dt)
+        p0 = grid_positions(count) if positions is None else np.asarray(positions, float)
+        yaw0 = np.zeros(count)
+        self.state = self.plant.initial(p0, yaw0)
+        self.t = 0.0
+        home_ned = self.room.pos_to_ned(p0)
+        yaw_ned = self.room.yaw_to_ned(yaw0)
+        params = dict(params or {})
+        if wsn is not None:
+            params.setdefault("VISO_TYPE", 1)
+        self.autopilots = [
+            CopterAutopilot(
+                s, ParamStore.defaults(**params), home_ned[i], origin, float(yaw_ned[i])
+            )
+            for i, s in enumerate(sysids)
+        ]
+        if wsn is not None:
+            for ap in self.autopilots:
+                ap.wsn = wsn.tag(self.room, ap.sysid)
+                ap.rates_hz[mavlink.MAVLINK_MSG_ID_DEBUG_FLOAT_ARRAY] = wsn.rate
+        self.vehicles = [
+            SimVehicle(self, ap, u, key) for ap, u in zip(self.autopilots, urls, strict=True)
+        ]
+        self._lock = threading.Lock()
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._run, name="sim physics", daemon=True)
+        self.error: BaseException | None = None
+        self._observe()
+
+    def now(self) -> float:
+        """Simulated time [s] (advances only as the physics steps)."""
+        return self.t
+
+    def start(self) -> SimFleet:
+        for v in self.vehicles:
+            v.endpoint.start()
+        self._thread.start()
+        return self
+
+    def stop(self) -> None:
+        self._stop.set()
+        if self._thread.is_alive():
+            self._thread.join(5.0)
+        for v in self.vehicles:
+            v.endpoint.stop()
+
+    def __enter__(self) -> SimFleet:
+        return self.start()
+
+    def __exit__(self, *exc) -> None:
+        self.stop()
+
+    def _run(self) -> None:
+        wall0 = time.monotonic()
+        t0 = self.t
+        try:
+            while not self._stop.is_set():
+                target = t0 + self.time_scale * (time.monotonic() - wall0)
+                steps = 0
+                while self.t + self.dt <= target and steps < 50:
+                    self.step()
+                    steps += 1
+                if steps == 50:  # running behind: let the simulated clock slip, not pile up
+                    wall0 = time.monotonic()
+                    t0 = self.t
+                self._stop.wait(min(0.002, self.dt / self.time_scale))
+        except Exception as exc:
+            self.error = exc
+            log.exception("simulated fleet physics stopped")
+
+    def step(self) -> None:
+        """Advance every vehicle by one autopilot period ``dt``."""
+        with self._lock:
+            t = self.t + self.dt
+            outs = [ap.setpoint(t, self.dt) for ap in self.autopilots]
+            rest = np.array([o[0] for o in outs])
+            if not rest.all():  # all on the ground: nothing moves, the plant is not stepped
+                room = self.room
+                sp = Setpoint(
+                    p=room.pos_to_room(np.array([o[1] for o in outs])),
+                    v=room.vec_to_room(np.array([o[2] for o in outs])),
+                    a=room.vec_to_room(np.array([o[3] for o in outs])),
+                    yaw=room.yaw_to_room(np.array([o[4] for o in outs])),
+                )
+                state = self.plant.advance(self.state, sp, self.dt)
+                # the ground: vehicles not flying, and any that reach it, rest on it
+                below = self.plant.observe(state).p[:, 2] < 0.0
+                self.state = self.plant.rest(state, rest | below)
+            self.t = t
+            self._observe()
+            for v in self.vehicles:
+                v.emit_telemetry(t)
+
+    def _observe(self) -> None:
+        obs = self.plant.observe(self.state)
+        p = self.room.pos_to_ned(obs.p)
+        v = self.room.vec_to_ned(obs.v)
+        yaw = self.room.yaw_to_ned(obs.euler[:, 2])
+        for i, ap in enumerate(self.autopilots):
+            euler = np.array([obs.euler[i, 0], obs.euler[i, 1], yaw[i]])
+            ap.observe(self.t, p[i], v[i], euler, obs.rates[i])
+
+    def snapshot(self) -> FleetSnapshot:
+        with self._lock:
+            obs = self.plant.observe(self.state)
+            return FleetSnapshot(
+                t=self.t,
+                p=obs.p.copy(),
+                v=obs.v.copy(),
+                armed=np.array([ap.armed for ap in self.autopilots]),
+                airborne=np.array([ap.airborne for ap in self.autopilots]),
+                mode=tuple(COPTER_MODE_NAMES.get(ap.mode, str(ap.mode)) for ap in self.autopilots),
+                p_nav=self.room.pos_to_room(np.array([ap.p for ap in self.autopilots])),
+            )
