@@ -2,11 +2,9 @@
 
 from __future__ import annotations
 
-import os
-
 import pytest
 
-from flocking.core.compiled import ENV_VAR, numba_available
+from flocking.core.compiled import numba_available
 
 BACKENDS = ["numpy", pytest.param("numba", marks=pytest.mark.skipif(
     not numba_available(), reason="numba is not installed"))]  # fmt: skip
@@ -14,12 +12,6 @@ BACKENDS = ["numpy", pytest.param("numba", marks=pytest.mark.skipif(
 
 @pytest.fixture(scope="module", params=BACKENDS)
 def each_backend(request):
-    """Run every test of a module once per backend: laws built without an explicit backend read
-    ``FLOCKING_BACKEND`` when they are built."""
-    old = os.environ.get(ENV_VAR)
-    os.environ[ENV_VAR] = request.param
-    yield request.param
-    if old is None:
-        os.environ.pop(ENV_VAR, None)
-    else:
-        os.environ[ENV_VAR] = old
+    """The backend a test builds its laws with (``backend=each_backend``), once per backend;
+    nothing reads it from the environment."""
+    return request.param

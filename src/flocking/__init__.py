@@ -7,7 +7,7 @@ move. Each name is imported on first use, so ``import flocking`` is quick::
 
     scenario = flocking.load_scenario("paper", algorithm="fmoa", seed=0)
     result = flocking.run_scenario(scenario)
-    result.metrics["success"]
+    result.metrics["flocking_path_length"], result.trajectory.q.shape
 
 The wings have their own public names: :mod:`flocking.quad`, :mod:`flocking.formation`,
 :mod:`flocking.localization`, :mod:`flocking.experiments`, :mod:`flocking.gcs` (the ground
@@ -15,7 +15,7 @@ station) and :mod:`flocking.sitl` (simulated vehicles).
 """
 
 from flocking.base.lazy import lazy_names
-from flocking.base.version import __version__
+from flocking.base.version import __version__ as __version__
 
 _WHERE = {
     # the engine

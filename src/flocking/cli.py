@@ -94,7 +94,12 @@ def _use_agg() -> None:
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = build_parser()
+    """Run the command line ``flocking ARGS``; returns the exit code (see the module doc)."""
+    try:
+        parser = build_parser()
+    except KeyboardInterrupt:  # Ctrl-C while the subcommands are still being imported
+        print("flocking: interrupted", file=sys.stderr)
+        return EXIT_INTERRUPTED
     args = parser.parse_args(argv)
     try:
         _check_out(args)

@@ -53,15 +53,15 @@ CONFIG = SimConfig(
 )
 
 
-def golden_laws() -> dict:
+def golden_laws(backend: str | None = None) -> dict:
     return {
-        "olfati-saber": OlfatiSaber(OlfatiSaberParams(**SHAPES)),
-        "fmoa": FMOA(FMOAParams(**SHAPES, **FMOA_EXTRA)),
+        "olfati-saber": OlfatiSaber(OlfatiSaberParams(**SHAPES), backend=backend),
+        "fmoa": FMOA(FMOAParams(**SHAPES, **FMOA_EXTRA), backend=backend),
     }
 
 
-def run(name: str) -> Trajectory:
-    law = golden_laws()[name]
+def run(name: str, backend: str | None = None) -> Trajectory:
+    law = golden_laws(backend)[name]
     return simulate(law, SwarmState(0.0, Q0.copy(), P0.copy()), WORLD, CONFIG)
 
 

@@ -56,7 +56,7 @@ def load_sweep_spec(path: Path) -> SweepSpec:
     from flocking.runs.kinds import kind_of
 
     kind = kind_of(scen[0]) if scen else None
-    known = kind.laws if kind is not None else tuple(ALGORITHMS)
+    known = kind.laws() if kind is not None else tuple(ALGORITHMS)
     for a in algs:
         if not isinstance(a, str) or a not in known:
             raise ScenarioError(f"{src}: algorithms: unknown {a!r} ({', '.join(known)})")

@@ -17,7 +17,6 @@ from typing import Any
 
 from flocking.experiments.compare import Comparison, Plan
 from flocking.experiments.executor import Task
-from flocking.runs.kinds import RunKind, register
 
 METRICS = (
     "formation_rms_final",
@@ -218,20 +217,3 @@ def compare_formations_command(
     if failed:
         warn(f"{len(failed)} of {len(cmp.rows)} runs raised; see {folder}/runs.jsonl")
     return 1 if failed and len(failed) == len(cmp.rows) else 0
-
-
-def _load_formation_run(run_dir):
-    from flocking.formation.io import load_formation_run
-
-    return load_formation_run(run_dir)
-
-
-def _laws() -> tuple[str, ...]:
-    from flocking.formation.guidance import LAWS
-
-    return tuple(LAWS)
-
-
-FORMATION_RUNS = register(
-    RunKind(KIND, is_formation_spec, _laws(), compare_formations_command, _load_formation_run)
-)

@@ -26,7 +26,7 @@ class RunKind:
         The kind's name, e.g. ``"formation"``.
     claims : callable(spec: str) -> bool
         Whether a scenario spec (a built-in name or a TOML file) is of this kind.
-    laws : tuple of str
+    laws : callable() -> tuple of str
         The algorithm names its comparisons take (``--algorithms``).
     compare : callable
         ``compare(specs, laws, seeds, folder, overrides, workers, scheduler, quiet,
@@ -39,7 +39,7 @@ class RunKind:
 
     name: str
     claims: Callable[[str], bool]
-    laws: tuple[str, ...]
+    laws: Callable[[], tuple[str, ...]]
     compare: Callable[..., int]
     load_run: Callable[[Path], tuple[Any, Any, float, float]]
 

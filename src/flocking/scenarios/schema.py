@@ -7,6 +7,7 @@ gives the same run bit for bit.
 from __future__ import annotations
 
 import math
+import re
 from dataclasses import asdict, dataclass, field, fields
 from typing import Any
 
@@ -158,6 +159,10 @@ def _listify(x: Any) -> Any:
     return x
 
 
+#: a TOML bare key: printed as it is; any other key is printed with ``repr``
+_BARE_KEY = re.compile(r"[A-Za-z0-9_-]+")
+
+
 class TableReader:
     """Walks a TOML dictionary, checking types and refusing unknown keys."""
 
@@ -172,7 +177,10 @@ class TableReader:
             raise self.fail(key, f"must be a table, got {type(d).__name__}")
         for k in d:
             if k not in allowed:
-                full = f"{key}.{k}" if key else k
+                name = (
+                    k if _BARE_KEY.fullmatch(k) else repr(k)
+                )  # a key with a newline stays one line
+                full = f"{key}.{name}" if key else name
                 raise self.fail(full, f"unknown key (allowed: {', '.join(sorted(allowed))})")
         return d
 

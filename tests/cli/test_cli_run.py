@@ -163,7 +163,7 @@ def test_animate_refuses_a_folder_that_is_not_a_run(tmp_path):
     assert "is this a `flocking run` folder?" in res.stderr
 
 
-EXAMPLES = Path(__file__).resolve().parents[1] / "examples"
+EXAMPLES = Path(__file__).resolve().parents[2] / "examples"
 
 
 def test_the_3d_example_runs_in_3d(tmp_path):

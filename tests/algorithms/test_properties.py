@@ -11,7 +11,6 @@ from __future__ import annotations
 import math
 
 import numpy as np
-import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
@@ -20,8 +19,7 @@ from flocking.core.neighborhood import Neighborhood
 from flocking.model.obstacles import Obstacles
 from flocking.model.world import SwarmState, Target, World
 
-# every test here runs on each backend (a law reads FLOCKING_BACKEND when it is built)
-pytestmark = pytest.mark.usefixtures("each_backend")
+# every test here runs on each backend: each law is built with ``backend=each_backend``
 
 TOL = {"rtol": 1e-9, "atol": 1e-9}
 SETTINGS = settings(max_examples=120, deadline=None)
@@ -104,10 +102,10 @@ seeds = st.integers(0, 2**32 - 1)
 angle = st.floats(-math.pi, math.pi, allow_nan=False)
 
 
-def build_law(name: str):
+def build_law(name: str, backend: str):
     if name == "fmoa":
-        return FMOA(FMOAParams())
-    return OlfatiSaber(OlfatiSaberParams())
+        return FMOA(FMOAParams(), backend=backend)
+    return OlfatiSaber(OlfatiSaberParams(), backend=backend)
 
 
 # --- permutation ---------------------------------------------------------------------------------
@@ -121,8 +119,8 @@ def build_law(name: str):
     law_name=LAWS,
     perm_seed=seeds,
 )
-def test_control_is_permutation_equivariant(seed, n, dim, law_name, perm_seed):
-    law = build_law(law_name)
+def test_control_is_permutation_equivariant(seed, n, dim, law_name, perm_seed, each_backend):
+    law = build_law(law_name, each_backend)
     state, world, _ = make_setup(seed, n, dim, spheres=True, walls=True, target=True)
     perm = np.random.default_rng(perm_seed).permutation(state.n)
     u = control(law, state, world)
@@ -138,8 +136,8 @@ def test_control_is_permutation_equivariant(seed, n, dim, law_name, perm_seed):
     target=st.booleans(),
     perm_seed=seeds,
 )
-def test_fmoa_redirect_is_permutation_equivariant(seed, n, dim, target, perm_seed):
-    law = FMOA(FMOAParams())
+def test_fmoa_redirect_is_permutation_equivariant(seed, n, dim, target, perm_seed, each_backend):
+    law = FMOA(FMOAParams(), backend=each_backend)
     state, world, p_next = make_setup(seed, n, dim, spheres=True, walls=False, target=target)
     perm = np.random.default_rng(perm_seed).permutation(state.n)
     v, case = redirect(law, state, world, p_next)
@@ -149,9 +147,9 @@ def test_fmoa_redirect_is_permutation_equivariant(seed, n, dim, target, perm_see
     np.testing.assert_allclose(v_perm, v[perm], **TOL)
 
 
-def test_fmoa_redirect_examples_are_not_trivial():
+def test_fmoa_redirect_examples_are_not_trivial(each_backend):
     """The generator used above does make FMOA turn agents (else the property is vacuous)."""
-    law = FMOA(FMOAParams())
+    law = FMOA(FMOAParams(), backend=each_backend)
     turned = 0
     cases = set()
     for seed in range(20):
@@ -176,8 +174,8 @@ shift_coord = st.floats(-100.0, 100.0, allow_nan=False)
     law_name=LAWS,
     shift=st.tuples(shift_coord, shift_coord, shift_coord),
 )
-def test_control_is_translation_invariant(seed, n, dim, law_name, shift):
-    law = build_law(law_name)
+def test_control_is_translation_invariant(seed, n, dim, law_name, shift, each_backend):
+    law = build_law(law_name, each_backend)
     state, world, _ = make_setup(seed, n, dim, spheres=True, walls=True, target=True)
     s = np.array(shift[:dim])
     u = control(law, state, world)
@@ -193,8 +191,8 @@ def test_control_is_translation_invariant(seed, n, dim, law_name, shift):
     shift=st.tuples(shift_coord, shift_coord),
     target=st.booleans(),
 )
-def test_fmoa_redirect_is_translation_invariant(seed, n, shift, target):
-    law = FMOA(FMOAParams())
+def test_fmoa_redirect_is_translation_invariant(seed, n, shift, target, each_backend):
+    law = FMOA(FMOAParams(), backend=each_backend)
     state, world, p_next = make_setup(seed, n, 2, spheres=True, walls=False, target=target)
     s = np.array(shift)
     v, case = redirect(law, state, world, p_next)
@@ -216,9 +214,9 @@ def test_fmoa_redirect_is_translation_invariant(seed, n, shift, target):
     target=st.booleans(),
 )
 def test_olfati_saber_control_is_rotation_equivariant_without_obstacles(
-    seed, n, dim, angles, target
+    seed, n, dim, angles, target, each_backend
 ):
-    law = OlfatiSaber(OlfatiSaberParams())
+    law = OlfatiSaber(OlfatiSaberParams(), backend=each_backend)
     state, world, _ = make_setup(seed, n, dim, spheres=False, walls=False, target=target)
     rot = rotation(dim, angles)
     u = control(law, state, world)
@@ -234,8 +232,10 @@ def test_olfati_saber_control_is_rotation_equivariant_without_obstacles(
     dim=st.sampled_from([2, 3]),
     angles=st.tuples(angle, angle, angle),
 )
-def test_olfati_saber_control_is_rotation_equivariant_with_obstacles(seed, n, dim, angles):
-    law = OlfatiSaber(OlfatiSaberParams())
+def test_olfati_saber_control_is_rotation_equivariant_with_obstacles(
+    seed, n, dim, angles, each_backend
+):
+    law = OlfatiSaber(OlfatiSaberParams(), backend=each_backend)
     state, world, _ = make_setup(seed, n, dim, spheres=True, walls=True, target=True)
     rot = rotation(dim, angles)
     u = control(law, state, world)
@@ -246,8 +246,8 @@ def test_olfati_saber_control_is_rotation_equivariant_with_obstacles(seed, n, di
 
 @SETTINGS
 @given(seed=seeds, n=st.integers(1, 30), a=angle, target=st.booleans())
-def test_fmoa_redirect_is_rotation_equivariant_2d(seed, n, a, target):
-    law = FMOA(FMOAParams())
+def test_fmoa_redirect_is_rotation_equivariant_2d(seed, n, a, target, each_backend):
+    law = FMOA(FMOAParams(), backend=each_backend)
     state, world, p_next = make_setup(seed, n, 2, spheres=True, walls=False, target=target)
     rot = rotation(2, (a, 0.0, 0.0))
     v, case = redirect(law, state, world, p_next)
@@ -263,8 +263,8 @@ def test_fmoa_redirect_is_rotation_equivariant_2d(seed, n, a, target):
 @given(
     seed=seeds, n=st.integers(1, 30), angles=st.tuples(angle, angle, angle), target=st.booleans()
 )
-def test_fmoa_redirect_is_rotation_equivariant_3d(seed, n, angles, target):
-    law = FMOA(FMOAParams())
+def test_fmoa_redirect_is_rotation_equivariant_3d(seed, n, angles, target, each_backend):
+    law = FMOA(FMOAParams(), backend=each_backend)
     state, world, p_next = make_setup(seed, n, 3, spheres=True, walls=False, target=target)
     rot = rotation(3, angles)
     v, case = redirect(law, state, world, p_next)

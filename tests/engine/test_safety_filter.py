@@ -271,3 +271,24 @@ def test_compiled_screen_never_misses_a_candidate(seed, dim, spacing, speed, dt,
     if not might_bind(q, vmax, nbrs, obstacles, dt, D_SAFE):
         cand = candidates(q, vmax, nbrs, obstacles, dt, D_SAFE)
         assert len(cand.i) == 0 and len(cand.agent) == 0
+
+
+@pytest.mark.parametrize("dim", [2, 3])
+def test_the_screen_prunes_a_spread_slow_flock_and_flags_a_closing_pair(dim):
+    """might_bind is the cheap screen that lets a step skip the filter: it must say False for a
+    lattice at 7 m moving at 1 m/s far from any obstacle (else it prunes nothing), and True as
+    soon as one pair can reach ``d_safe`` within the step, or an agent an obstacle."""
+    side = 5
+    axes = np.meshgrid(*[np.arange(side) * 7.0] * dim, indexing="ij")
+    q = np.stack([a.ravel() for a in axes], axis=1)
+    far = Obstacles.from_lists(dim, [([500.0] * dim, 2.0)])
+    cache = VerletCache(8.8, 1.0, 10.0)
+    dt = 0.01
+    assert not might_bind(q, 1.0, cache.get(q, far.centers, far.radii), far, dt, D_SAFE)
+    close = q.copy()
+    close[1] = close[0] + np.r_[D_SAFE * 1.001, np.zeros(dim - 1)]
+    cache = VerletCache(8.8, 1.0, 10.0)
+    assert might_bind(close, 1.0, cache.get(close, far.centers, far.radii), far, dt, D_SAFE)
+    near = Obstacles.from_lists(dim, [(list(q[0] + np.r_[2.0 + 0.501, np.zeros(dim - 1)]), 2.0)])
+    cache = VerletCache(8.8, 1.0, 10.0)
+    assert might_bind(q, 1.0, cache.get(q, near.centers, near.radii), near, dt, D_SAFE)

@@ -18,8 +18,7 @@ from flocking.core.neighborhood import Neighborhood
 from flocking.model.obstacles import Obstacles
 from flocking.model.world import SwarmState, Target, World
 
-# every test here runs on each backend (a law reads FLOCKING_BACKEND when it is built)
-pytestmark = pytest.mark.usefixtures("each_backend")
+# the laws' tests run on each backend: each law is built with ``backend=each_backend``
 
 RTOL = 1e-9
 ATOL = 1e-9
@@ -303,7 +302,7 @@ CONFIGS = [
 
 @pytest.mark.parametrize("seed", [0, 1, 2, 3])
 @pytest.mark.parametrize(("dim", "spheres", "walls", "target"), CONFIGS)
-def test_olfati_saber_matches_reference(seed, dim, spheres, walls, target):
+def test_olfati_saber_matches_reference(seed, dim, spheres, walls, target, each_backend):
     rng = np.random.default_rng(1000 * seed + 10 * dim + 4 * spheres + 2 * walls + target)
     k = random_params(rng)
     case = random_case(
@@ -318,20 +317,20 @@ def test_olfati_saber_matches_reference(seed, dim, spheres, walls, target):
         assert np.abs(u_b).max() > 1e-3
     if target:
         assert np.abs(u_g).max() > 1e-3
-    u = _control(OlfatiSaber(package_params(k)), case)
+    u = _control(OlfatiSaber(package_params(k), backend=each_backend), case)
     np.testing.assert_allclose(u, u_a + u_b + u_g, rtol=RTOL, atol=ATOL)
 
 
 @pytest.mark.parametrize("seed", [0, 1, 2])
 @pytest.mark.parametrize("dim", [2, 3])
-def test_beta_velocity_matching_is_in_the_law(seed, dim):
+def test_beta_velocity_matching_is_in_the_law(seed, dim, each_backend):
     """The c2_beta term of Olfati-Saber is present: changing c2_beta changes u by exactly it."""
     rng = np.random.default_rng(77 + seed + 10 * dim)
     k = random_params(rng)
     case = random_case(rng, k, dim, 18, with_spheres=True, with_walls=True, with_target=False)
-    u1 = _control(OlfatiSaber(package_params(k)), case)
+    u1 = _control(OlfatiSaber(package_params(k), backend=each_backend), case)
     k0 = RefParams(**{**k.__dict__, "c2_beta": 0.0})
-    u0 = _control(OlfatiSaber(package_params(k0)), case)
+    u0 = _control(OlfatiSaber(package_params(k0), backend=each_backend), case)
     _, ub1, _ = reference_control(case.q, case.p, case.t, case.spheres, case.walls, None, k)
     _, ub0, _ = reference_control(case.q, case.p, case.t, case.spheres, case.walls, None, k0)
     assert np.abs(ub1 - ub0).max() > 1e-3
@@ -340,12 +339,14 @@ def test_beta_velocity_matching_is_in_the_law(seed, dim):
 
 @pytest.mark.parametrize("seed", [0, 1, 2])
 @pytest.mark.parametrize("dim", [2, 3])
-def test_alpha_only_law_is_the_alpha_term(seed, dim):
+def test_alpha_only_law_is_the_alpha_term(seed, dim, each_backend):
     """``olfati-saber-alpha`` (Algorithm 1) is u_alpha alone, even in a world with obstacles."""
     rng = np.random.default_rng(500 + seed + 10 * dim)
     k = random_params(rng)
     case = random_case(rng, k, dim, 22, with_spheres=True, with_walls=False, with_target=True)
-    law = OlfatiSaber(package_params(k), obstacle_term=False, navigation_term=False)
+    law = OlfatiSaber(
+        package_params(k), obstacle_term=False, navigation_term=False, backend=each_backend
+    )
     u_a, _, _ = reference_control(
         case.q, case.p, case.t, case.spheres, case.walls, case.target, k, False, False
     )
@@ -355,7 +356,7 @@ def test_alpha_only_law_is_the_alpha_term(seed, dim):
 @pytest.mark.parametrize("seed", [0, 1, 2, 3])
 @pytest.mark.parametrize(("dim", "spheres", "walls", "target"), CONFIGS)
 def test_fmoa_control_matches_reference_without_beta_velocity_matching(
-    seed, dim, spheres, walls, target
+    seed, dim, spheres, walls, target, each_backend
 ):
     """FMOA's acceleration: alpha + gamma judged by the rule, then beta with c2_beta = 0 (the
     paper's flaw (b)) after it; with ``beta = "judged"`` all three in the judged part."""
@@ -368,10 +369,10 @@ def test_fmoa_control_matches_reference_without_beta_velocity_matching(
     )
     # FMOA's own c2_beta is set non-zero on purpose: FMOA must not use it
     r_safe = float(rng.uniform(0.5, 3.0))
-    law = FMOA(package_params(k, FMOAParams, r_safe=r_safe))
+    law = FMOA(package_params(k, FMOAParams, r_safe=r_safe), backend=each_backend)
     np.testing.assert_allclose(_control(law, case), u_a + u_g, rtol=RTOL, atol=ATOL)
     np.testing.assert_allclose(_after_rule(law, case), u_b, rtol=RTOL, atol=ATOL)
-    judged = FMOA(package_params(k, FMOAParams, r_safe=r_safe, beta="judged"))
+    judged = FMOA(package_params(k, FMOAParams, r_safe=r_safe, beta="judged"), backend=each_backend)
     np.testing.assert_allclose(_control(judged, case), u_a + u_b + u_g, rtol=RTOL, atol=ATOL)
     assert _after_rule(judged, case) is None
 

@@ -163,15 +163,16 @@ def test_an_unwritable_out_is_refused_before_the_run(tmp_path):
 def test_demo_calls_the_commands_and_checks_its_seeds_first(tmp_path, monkeypatch):
     import flocking.experiments.cli as ecli
     import flocking.runs.cli as rcli
+    from flocking import demo
     from flocking.base.errors import UsageError
 
     calls = []
     monkeypatch.setattr(rcli, "run_command", lambda *a, **k: calls.append(("run", a, k)) or 0)
     monkeypatch.setattr(ecli, "compare_command", lambda *a, **k: calls.append(("cmp", a, k)) or 0)
     with pytest.raises(UsageError, match="--seeds"):
-        ecli.demo_command(tmp_path / "o", seeds=0)
+        demo.demo_command(tmp_path / "o", seeds=0)
     assert calls == []
-    assert ecli.demo_command(tmp_path / "o", seeds=2, quiet=True) == 0
+    assert demo.demo_command(tmp_path / "o", seeds=2, quiet=True) == 0
     assert [c[0] for c in calls] == ["run", "cmp"]
     assert calls[0][1] == ("paper", tmp_path / "o" / "paper-fmoa")
     assert calls[1][1] == (["paper", "head-on", "behind"], "fmoa,olfati-saber", 2,

@@ -232,7 +232,7 @@ def random_decision_scene(dim: int, seed: int, n: int = 40, n_obs: int = 12):
 @pytest.mark.parametrize("goal", ["shared", "per-agent", "none"])
 def test_numba_fmoa_decision_matches_numpy(dim, goal):
     from flocking.algorithms.backend import NUMBA, NUMPY
-    from flocking.algorithms.fmoa import Case
+    from flocking.algorithms.fmoa_cases import Case
 
     seen = set()
     for seed in range(25):

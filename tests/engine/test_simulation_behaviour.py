@@ -20,7 +20,7 @@ from flocking.scenarios import build_run, load_scenario
 from flocking.scenarios.placement import place_agents
 from flocking.scenarios.schema import AgentsSpec
 
-GOLDEN = Path(__file__).resolve().parent / "golden"
+GOLDEN = Path(__file__).resolve().parents[1] / "golden"
 
 
 def _load_make_golden():
@@ -155,7 +155,7 @@ def test_golden_trajectory(algorithm, each_backend):
     path = mg.golden_path(algorithm)
     assert path.exists(), f"missing {path}: run tests/golden/make_golden.py"
     golden = np.load(path)
-    now = mg.arrays(mg.run(algorithm))
+    now = mg.arrays(mg.run(algorithm, each_backend))
     assert set(now) == set(golden.files)
     for key in ("t", "q", "p", "path"):
         np.testing.assert_allclose(now[key], golden[key], rtol=1e-9, atol=1e-12, err_msg=key)
