@@ -196,7 +196,10 @@ class WallClock:
     """
 
     def __init__(
-        self, time_scale: float = 1.0, poll: float = 0.01, source: Callable[[], float] = time.monotonic
+        self,
+        time_scale: float = 1.0,
+        poll: float = 0.01,
+        source: Callable[[], float] = time.monotonic,
     ):
         time_scale = float(time_scale)
         if not (math.isfinite(time_scale) and time_scale > 0):

@@ -4,6 +4,11 @@ pymavlink connections are not thread-safe (a concurrent recv and write raise "Se
 size during iteration"), so each connection gets one I/O thread: it reads and parses, hands
 every message to ``on_message``, calls ``on_tick`` between reads, and is the only caller of
 ``send``. Other threads queue messages with :meth:`MavEndpoint.post`.
+
+The loop is paced by a :class:`~flocking.base.clock.Clock`'s I/O pacer: on a wall clock it
+waits up to ``poll`` for input; on a lockstep clock it polls without waiting and then waits
+in the clock for the next change (so mission time moves only once every message sent has
+been read and handled).
 """
 
 from __future__ import annotations
@@ -15,6 +20,7 @@ import threading
 import time
 from collections.abc import Callable
 
+from flocking.base.clock import INF, Clock, WallClock
 from flocking.gcs import mav
 
 log = logging.getLogger(__name__)
@@ -31,12 +37,15 @@ class MavEndpoint:
         This end's ids.
     on_message : callable(endpoint, msg)
         Called in the I/O thread for every decoded message (bad data is counted, not passed).
-    on_tick : callable(endpoint) or None
-        Called in the I/O thread after every read (at least every ``poll`` seconds).
+    on_tick : callable(endpoint) -> float or None, or None
+        Called in the I/O thread after every read (at least every ``poll`` seconds); returns
+        the mission time [s] by which it must run again (None: after the next input).
     on_sent : callable(endpoint, msg) or None
         Called in the I/O thread after every message written (for logs such as the .tlog).
-    poll : float, [s]
-        Longest wait for input before ``on_tick`` runs.
+    poll : float, [s] wall
+        Longest wait for input before ``on_tick`` runs (wall clock).
+    clock : Clock or None
+        Mission time (a wall clock when None).
     """
 
     def __init__(
@@ -50,6 +59,7 @@ class MavEndpoint:
         poll: float = 0.005,
         baud: int = 57600,
         name: str = "mavlink",
+        clock: Clock | None = None,
     ):
         self.url = url
         self.conn = mav.connect(url, source_system, source_component, baud=baud)
@@ -58,7 +68,10 @@ class MavEndpoint:
         self.on_sent = on_sent
         self.poll = poll
         self.name = name
+        self.clock = clock if clock is not None else WallClock()
+        self._io = None
         self.bad_data = 0
+        self.bytes_in = 0
         self.received = 0
         self.sent = 0
         self._outbox: queue.SimpleQueue = queue.SimpleQueue()
@@ -72,12 +85,15 @@ class MavEndpoint:
         return self.conn.mav
 
     def start(self) -> MavEndpoint:
+        self._io = self.clock.io(f"{self.name} I/O", self.poll)
         self._thread.start()
         return self
 
     def stop(self, timeout: float = 2.0) -> None:
         """Stop the I/O thread and close the connection."""
         self._stop.set()
+        if self._io is not None:
+            self._io.close()
         if self._thread.is_alive() and threading.current_thread() is not self._thread:
             self._thread.join(timeout)
         with contextlib.suppress(OSError):
@@ -90,6 +106,8 @@ class MavEndpoint:
     def post(self, msg) -> None:
         """Queue a message for the I/O thread to send (safe from any thread)."""
         self._outbox.put(msg)
+        if self._io is not None:
+            self._io.kick()
 
     def call(self, fn, timeout: float = 5.0) -> None:
         """Run ``fn(endpoint)`` in the I/O thread and wait for it (e.g. to change signing)."""
@@ -103,7 +121,7 @@ class MavEndpoint:
                 result.append(exc)
             done.set()
 
-        self._outbox.put(run)
+        self.post(run)
         if not done.wait(timeout):
             raise TimeoutError(f"{self.name}: the I/O thread did not run the call")
         if result:
@@ -116,18 +134,21 @@ class MavEndpoint:
         if self.on_sent is not None:
             self.on_sent(self, msg)
 
-    def _read(self) -> list:
+    def _read(self, timeout: float) -> list | None:
+        """Messages read (waiting up to ``timeout`` [s wall]); None after a socket error."""
         try:
-            if not self.conn.select(self.poll):
+            if not self.conn.select(timeout):
                 return []
             data = self.conn.recv(65536)
         except OSError:
-            time.sleep(self.poll)
-            return []
+            if timeout > 0:
+                time.sleep(timeout)
+            return None
         if not data:
             return []
         if isinstance(data, str):
             data = data.encode("latin-1")
+        self.bytes_in += len(data)
         msgs = []
         try:
             m = self.conn.mav.parse_char(data)
@@ -139,9 +160,14 @@ class MavEndpoint:
         return msgs
 
     def _run(self) -> None:
+        io = self._io
         try:
             while not self._stop.is_set():
-                for msg in self._read():
+                token = io.begin()
+                before = (self.bytes_in, self.sent)
+                msgs = self._read(io.read_timeout)
+                busy = msgs is None  # a socket error: look again before calling it idle
+                for msg in msgs or ():
                     if msg.get_type() == "BAD_DATA":
                         self.bad_data += 1
                         continue
@@ -152,12 +178,18 @@ class MavEndpoint:
                         out = self._outbox.get_nowait()
                     except queue.Empty:
                         break
+                    busy = True
                     if callable(out):
                         out(self)
                     else:
                         self.send(out)
+                wake = None
                 if self.on_tick is not None:
-                    self.on_tick(self)
+                    wake = self.on_tick(self)
+                busy = busy or before != (self.bytes_in, self.sent)
+                io.end(token, busy, INF if wake is None else wake)
         except Exception as exc:  # the thread must not die silently
             self.error = exc
             log.exception("%s I/O thread stopped", self.name)
+        finally:
+            io.close()

@@ -53,12 +53,14 @@ def run(args) -> int:
     if not args.out:
         raise UsageError("--out", "an output folder is required")
     mission = load_mission(args.mission, args.set)
+    from flocking.base.clock import WallClock
     from flocking.formation.fleet import FleetError
     from flocking.gcs.station import fly_mission
     from flocking.io import jsonable
 
     try:
-        run_ = fly_mission(mission, args.out)
+        # real vehicles (or flocking sitl in another process): the wall clock, scaled
+        run_ = fly_mission(mission, args.out, clock=WallClock(mission.station.time_scale))
     except FleetError as exc:
         print(error_line(f"flight: {exc}"), file=sys.stderr)
         return 1

@@ -9,8 +9,8 @@ the links of a fleet and finds each vehicle's handle wherever it was heard.
 from __future__ import annotations
 
 import threading
-import time
 
+from flocking.base.clock import Clock, WallClock
 from flocking.gcs import signing
 from flocking.gcs.endpoint import MavEndpoint
 from flocking.gcs.mav import mavlink
@@ -36,7 +36,10 @@ class Link:
     tlog : TlogWriter or None
         Where every message in and out is logged.
     heartbeat_period : float, [s]
-        Wall-clock period of the GCS heartbeat (1 s; shorter for time-scaled simulations).
+        Period of the GCS heartbeat, mission time (ArduPilot's GCS failsafe counts it in its
+        own time, which is the mission's).
+    clock : Clock or None
+        Mission time (a wall clock when None).
     """
 
     def __init__(
@@ -48,13 +51,15 @@ class Link:
         tlog: TlogWriter | None = None,
         heartbeat_period: float = 1.0,
         baud: int = 57600,
+        clock: Clock | None = None,
     ):
         self.url = url
+        self.clock = clock if clock is not None else WallClock()
         self.sysid = source_system
         self.tlog = tlog
         self.heartbeat_period = heartbeat_period
         self.heartbeats = True
-        self._next_heartbeat = 0.0
+        self._next_heartbeat = -float("inf")
         self._handles: dict[int, VehicleHandle] = {}
         self._lock = threading.Lock()
         self._heard = threading.Condition(self._lock)
@@ -67,6 +72,7 @@ class Link:
             self._on_sent,
             baud=baud,
             name=f"station link {url}",
+            clock=self.clock,
         )
         self.signed = key is not None
         if key is not None:
@@ -102,15 +108,14 @@ class Link:
             return dict(self._handles)
 
     def wait_for(self, sysids, timeout: float) -> bool:
-        """Wait until every system id in ``sysids`` has been heard (wall seconds)."""
-        end = time.monotonic() + timeout
-        with self._heard:
-            while not all(s in self._handles for s in sysids):
-                left = end - time.monotonic()
-                if left <= 0:
-                    return False
-                self._heard.wait(left)
-        return True
+        """Wait until every system id in ``sysids`` has been heard (``timeout`` [s] mission
+        time)."""
+
+        def heard() -> bool:
+            with self._lock:
+                return all(s in self._handles for s in sysids)
+
+        return self.clock.wait_for(heard, self.clock.now() + timeout)
 
     # --- I/O thread ---------------------------------------------------------------------
     def _on_message(self, ep, msg) -> None:
@@ -122,14 +127,17 @@ class Link:
         with self._lock:
             h = self._handles.get(sysid)
             if h is None:
-                h = self._handles[sysid] = VehicleHandle(self, sysid)
+                h = self._handles[sysid] = VehicleHandle(self, sysid, clock=self.clock)
                 self._heard.notify_all()
-                self._next_heartbeat = 0.0  # a new vehicle hears the station at once
+                self._next_heartbeat = -float("inf")  # a new vehicle hears the station at once
         h.deliver(msg)
 
-    def _on_tick(self, ep) -> None:
-        now = time.monotonic()
-        if self.heartbeats and now >= self._next_heartbeat:
+    def _on_tick(self, ep) -> float | None:
+        """The GCS heartbeat when due; returns when it is due next (mission time)."""
+        if not self.heartbeats:
+            return None
+        now = self.clock.now()
+        if now >= self._next_heartbeat:
             ep.send(
                 mavlink.MAVLink_heartbeat_message(
                     mavlink.MAV_TYPE_GCS,
@@ -141,6 +149,7 @@ class Link:
                 )
             )
             self._next_heartbeat = now + self.heartbeat_period
+        return self._next_heartbeat
 
     def _on_sent(self, ep, msg) -> None:
         if self.tlog is not None:
@@ -155,8 +164,11 @@ class Station:
     links : list of Link
     """
 
-    def __init__(self, links: list[Link]):
+    def __init__(self, links: list[Link], clock: Clock | None = None):
         self.links = list(links)
+        self.clock = (
+            clock if clock is not None else (self.links[0].clock if self.links else WallClock())
+        )
 
     def start(self) -> Station:
         for link in self.links:
@@ -194,13 +206,14 @@ class Station:
         return their handles. Any message makes a handle, but a vehicle is discovered by its
         heartbeat: until then its armed state, its mode and its parameter encoding are
         unknown (a vehicle that starts before the station is first heard by whatever it
-        streams)."""
-        end = time.monotonic() + timeout
-        while True:
-            found = {s: h for s, h in self.vehicles().items() if h.heartbeat is not None}
-            if all(s in found for s in sysids):
-                return {s: found[s] for s in sysids}
-            if time.monotonic() > end:
-                missing = sorted(set(sysids) - set(found))
-                raise TimeoutError(f"vehicles not heard: {missing}")
-            time.sleep(0.01)
+        streams). ``timeout`` [s] mission time."""
+
+        def found() -> dict[int, VehicleHandle]:
+            return {s: h for s, h in self.vehicles().items() if h.heartbeat is not None}
+
+        self.clock.wait_for(lambda: all(s in found() for s in sysids), self.clock.now() + timeout)
+        got = found()
+        missing = sorted(set(sysids) - set(got))
+        if missing:
+            raise TimeoutError(f"vehicles not heard: {missing}")
+        return {s: got[s] for s in sysids}

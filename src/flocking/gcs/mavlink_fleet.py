@@ -1,8 +1,9 @@
 """The formation mission's :class:`~flocking.formation.fleet.Fleet` over MAVLink: ArduCopter
 vehicles (real, or ``flocking sitl``) behind the station's links.
 
-- ``clock()``: the wall clock times ``time_scale`` (the simulated vehicles' factor; 1 for real
-  vehicles), so the mission, the setpoint rate and the link-loss timeout share one time base.
+- ``clock()``: mission time since the fleet was made, on the station's
+  :class:`~flocking.base.clock.Clock` (a wall clock times ``time_scale`` for real flights), so
+  the mission, the setpoint rate and the link-loss timeout share one time base.
 - ``observe()``: LOCAL_POSITION_NED of each vehicle in the room frame (one conversion,
   :class:`~flocking.gcs.frames.RoomFrame`); ``ok`` is False for a vehicle that is lost (silent
   for ``lost_timeout``), has no position, is disarmed or has left GUIDED (its own failsafe).
@@ -19,14 +20,13 @@ vehicles (real, or ``flocking sitl``) behind the station's links.
 from __future__ import annotations
 
 import threading
-import time
 from collections.abc import Callable
-from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
 
 import numpy as np
 from numpy.typing import NDArray
 
+from flocking.base.clock import Clock, WallClock, run_parallel
 from flocking.formation.fleet import FleetError, Observation
 from flocking.gcs.frames import RoomFrame
 from flocking.gcs.mav import (
@@ -116,8 +116,9 @@ class MavlinkFleet:
     handles : list of VehicleHandle
         In the mission's vehicle order.
     room : RoomFrame
-    time_scale : float
-        Mission seconds per wall second.
+    clock : Clock or float
+        Mission time (the handles' clock); a number is a wall clock's time scale (mission
+        seconds per wall second).
     setpoint_hz : float, [Hz]
         Setpoint stream per vehicle, mission time.
     lost_timeout : float, [s]
@@ -134,7 +135,7 @@ class MavlinkFleet:
         self,
         handles: list[VehicleHandle],
         room: RoomFrame,
-        time_scale: float = 1.0,
+        clock: Clock | float = 1.0,
         setpoint_hz: float = 10.0,
         lost_timeout: float = 3.0,
         on_assign: Callable | None = None,
@@ -144,11 +145,14 @@ class MavlinkFleet:
         self.positions = positions
         self.takeoff_tolerance = TAKEOFF_TOLERANCE  # [m]
         self.room = room
-        self.time_scale = float(time_scale)
+        if not hasattr(clock, "now"):
+            clock = WallClock(float(clock))
+        self._clock = clock
+        self.time_scale = clock.time_scale
         self.setpoint_hz = float(setpoint_hz)
         self.lost_timeout = float(lost_timeout)
         self.on_assign = on_assign
-        self._wall0 = time.monotonic()
+        self._t0 = clock.now()
         self._lock = threading.RLock()
         self.frames = FlightFrames()
         self.events: list[LinkEvent] = []
@@ -160,8 +164,7 @@ class MavlinkFleet:
         self.sent = np.zeros(self.n, dtype=int)
         self.send_times: list[float] = []
         self._stop = threading.Event()
-        self._sender = threading.Thread(target=self._stream, name="station setpoints", daemon=True)
-        self._sender.start()
+        self._sender = clock.start_thread(self._stream, "station setpoints")
 
     # ------------------------------------------------------------------ Fleet protocol
     @property
@@ -169,10 +172,11 @@ class MavlinkFleet:
         return len(self.handles)
 
     def clock(self) -> float:
-        return (time.monotonic() - self._wall0) * self.time_scale
+        return self._clock.now() - self._t0
 
-    def wall_of(self, t: float) -> float:
-        return self._wall0 + t / self.time_scale
+    def clock_time_of(self, t: float) -> float:
+        """The station clock's reading [s] at mission time ``t``."""
+        return self._t0 + t
 
     def observe(self) -> Observation:
         t = self.clock()
@@ -199,11 +203,7 @@ class MavlinkFleet:
             self.target = setpoint
 
     def wait_until(self, t: float) -> None:
-        while True:
-            left = t - self.clock()
-            if left <= 0:
-                return
-            time.sleep(min(left / self.time_scale, 0.05))
+        self._clock.sleep_until(self._t0 + t)
 
     def takeoff(self, altitude: FloatArray, timeout: float) -> None:
         alt = np.broadcast_to(np.asarray(altitude, dtype=float), (self.n,))
@@ -224,9 +224,7 @@ class MavlinkFleet:
                 raise FleetError(f"takeoff: vehicle {h.sysid}: {exc}") from None
 
         # every vehicle at once: on a lossy link the retries of six would add up
-        with ThreadPoolExecutor(self.n, thread_name_prefix="takeoff") as pool:
-            for f in [pool.submit(climb, i) for i in range(self.n)]:
-                f.result()
+        run_parallel(self._clock, [lambda i=i: climb(i) for i in range(self.n)], "takeoff")
         start = self.clock()
         while True:
             q, _, _, _, _ = self._state(self.clock())
@@ -246,7 +244,7 @@ class MavlinkFleet:
                 raise FleetError(
                     f"takeoff: vehicles {ids} not at altitude, armed in GUIDED after {timeout:g} s"
                 )
-            self.wait_until(self.clock() + 0.05 * self.time_scale)
+            self.wait_until(self.clock() + self._clock.from_wall(0.05))
         with self._lock:
             self._await_assignment = True
 
@@ -284,8 +282,7 @@ class MavlinkFleet:
         # all at once: one silent vehicle's retries must not hold back the others' landing
         reachable = [self.handles[i] for i in np.flatnonzero(~np.array(lost))]
         if reachable:
-            with ThreadPoolExecutor(len(reachable), thread_name_prefix="land") as pool:
-                list(pool.map(land_one, reachable))
+            run_parallel(self._clock, [lambda h=h: land_one(h) for h in reachable], "land")
         start = self.clock()
         while True:
             self.poll()
@@ -295,14 +292,14 @@ class MavlinkFleet:
             if self.clock() - start > timeout:
                 up = [h.sysid for h in self.handles if h.armed]
                 raise FleetError(f"land: vehicles {up} still armed after {timeout:g} s")
-            self.wait_until(self.clock() + 0.05 * self.time_scale)
+            self.wait_until(self.clock() + self._clock.from_wall(0.05))
 
     # ------------------------------------------------------------------ the station's side
     def stop(self) -> None:
         """Stop the setpoint stream (the links are the station's to stop)."""
         self._stop.set()
-        if self._sender.is_alive():
-            self._sender.join(2.0)
+        self._clock.notify()
+        self._clock.join(self._sender, self._clock.now() + self._clock.from_wall(2.0))
 
     def poll(self) -> None:
         """Update link-loss and mode events (also done by every observation)."""
@@ -319,15 +316,15 @@ class MavlinkFleet:
         att = np.tile([1.0, 0.0, 0.0, 0.0], (n, 1))
         age = np.full(n, np.inf)
         ok = np.zeros(n, dtype=bool)
-        now = time.monotonic()
+        now = self._clock.now()
         for i, h in enumerate(self.handles):
-            silence = h.silence * self.time_scale
+            silence = h.silence
             self._track_link(i, h, t, silence)
             lp = h.latest.get("LOCAL_POSITION_NED")
             if lp is not None:
                 q[i] = self.room.pos_to_room((lp.x, lp.y, lp.z))
                 p[i] = self.room.vec_to_room((lp.vx, lp.vy, lp.vz))
-                age[i] = (now - h.heard_at.get("LOCAL_POSITION_NED", now)) * self.time_scale
+                age[i] = now - h.heard_at.get("LOCAL_POSITION_NED", now)
             a = h.latest.get("ATTITUDE")
             if a is not None:
                 att[i] = attitude_quaternion(a.roll, a.pitch, self.room.yaw_to_room(a.yaw))[0]
@@ -381,7 +378,7 @@ class MavlinkFleet:
         while not self._stop.is_set():
             now = self.clock()
             if now < nxt:
-                self._stop.wait(min((nxt - now) / self.time_scale, 0.05))
+                self._clock.wait_for(self._stop.is_set, self._t0 + nxt)
                 continue
             with self._lock:
                 target = self.target

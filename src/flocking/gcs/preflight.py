@@ -14,7 +14,6 @@ layout, and one without a WSN estimate. Read, not refused: every vehicle's GUID_
 
 from __future__ import annotations
 
-import time
 from collections import defaultdict
 from dataclasses import dataclass
 
@@ -113,9 +112,10 @@ def check_own_links(mission) -> None:
 
 
 def check_ids(station, handles: dict[int, VehicleHandle], listen: float) -> None:
-    """Refuse system ids heard on two links, or from two senders on one link."""
+    """Refuse system ids heard on two links, or from two senders on one link, after
+    listening ``listen`` [s] mission time."""
     marks = {s: h.seq_backwards for s, h in handles.items()}
-    time.sleep(listen)  # every link has been heard for a while
+    station.clock.sleep_until(station.clock.now() + listen)  # every link heard for a while
     dup = station.duplicates()
     if dup:
         raise PreflightError(f"duplicate system ids {dup}: heard on more than one link")
@@ -180,14 +180,15 @@ def guided_timeout(h: VehicleHandle) -> float:
 
 
 def set_origin_and_check_position(h: VehicleHandle, mission, timeout: float) -> None:
-    """Send the EKF origin (indoors there is no GPS), then wait for a fresh position."""
+    """Send the EKF origin (indoors there is no GPS), then wait ``timeout`` [s] mission time
+    for a fresh position."""
     lat, lon, alt = mission.station.origin
     try:
         h.set_origin(lat, lon, alt)
     except CommandTimeout:
         raise PreflightError(f"vehicle {h.sysid}: the EKF origin was not accepted") from None
-    since = time.monotonic()
-    if not h.wait(lambda h: h.heard_at.get("LOCAL_POSITION_NED", 0.0) > since, timeout):
+    since = h.clock.now()
+    if not h.wait(lambda h: h.heard_at.get("LOCAL_POSITION_NED", -float("inf")) > since, timeout):
         raise PreflightError(
             f"vehicle {h.sysid}: no position (no LOCAL_POSITION_NED after the EKF origin)"
         )
@@ -212,7 +213,8 @@ VISO_TYPE_MAVLINK = 1  # AP_VisualOdom's MAVLink backend; 0 (the default) drops 
 
 def check_external_navigation(h: VehicleHandle, i: int, nav, timeout: float) -> None:
     """Localization on: vehicle ``h`` (``i`` in the mission's order) flies on the station's
-    WSN estimates. Its parameters, then its ranges at the mission's rate, then an estimate."""
+    WSN estimates. Its parameters, then its ranges at the mission's rate, then an estimate
+    (within ``timeout`` [s] mission time)."""
     viso = _param(h, "VISO_TYPE")
     if int(viso) != VISO_TYPE_MAVLINK:
         raise PreflightError(
@@ -235,19 +237,18 @@ def check_external_navigation(h: VehicleHandle, i: int, nav, timeout: float) -> 
         ) from None
     except CommandTimeout:
         raise PreflightError(f"vehicle {h.sysid}: no answer for the WSN range rate") from None
-    end = time.monotonic() + timeout
-    while not nav.has_estimate(i):
-        if i in nav.wrong_count:
-            raise PreflightError(
-                f"vehicle {h.sysid}: ranges to {nav.wrong_count[i]} WSN nodes, the mission's "
-                f"layout {nav.layout.name} has {len(nav.layout.nodes)}"
-            )
-        if time.monotonic() > end:
-            raise PreflightError(
-                f"vehicle {h.sysid}: no WSN position estimate (no usable ranges) after "
-                f"{timeout:g} s"
-            )
-        time.sleep(0.01)
+    clock = nav.clock
+    clock.wait_for(lambda: nav.has_estimate(i) or i in nav.wrong_count, clock.now() + timeout)
+    if nav.has_estimate(i):
+        return
+    if i in nav.wrong_count:
+        raise PreflightError(
+            f"vehicle {h.sysid}: ranges to {nav.wrong_count[i]} WSN nodes, the mission's "
+            f"layout {nav.layout.name} has {len(nav.layout.nodes)}"
+        )
+    raise PreflightError(
+        f"vehicle {h.sysid}: no WSN position estimate (no usable ranges) after {timeout:g} s"
+    )
 
 
 def warn_tolerance(mission, slots, layout) -> None:

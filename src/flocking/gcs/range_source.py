@@ -32,7 +32,7 @@ class RangeFrame:
         The source's time stamp of the broadcast (for the sim vehicles: their boot time);
         a new stamp is a new broadcast.
     received : float, [s]
-        Wall clock (``time.monotonic``) when the station got it.
+        The station's clock (mission time) when it got it.
     ranges : (m,) ndarray, [m]
         Per reference node (layout order); NaN where the node did not receive it.
     """

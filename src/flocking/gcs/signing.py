@@ -64,6 +64,9 @@ class SecretKey:
 
 def timestamp_now(wall: float | None = None) -> int:
     """Signing timestamp [10 us since 2015-01-01] for Unix time ``wall`` (now if None)."""
+    # the real wall clock, never the mission clock: MAVLink signing timestamps are Unix time
+    # (the replay protection compares them across systems and reboots), whatever the clock
+    # the mission runs on
     wall = time.time() if wall is None else wall
     return int(max(wall - EPOCH_2015, 0) * 100_000)
 

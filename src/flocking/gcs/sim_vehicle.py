@@ -5,18 +5,19 @@ Each vehicle connects to the ground station the way vehicles do: to one shared U
 (``udpout:HOST:PORT`` for every vehicle; the station's ``udpin`` sends everything to all of
 them, so each vehicle filters on target_system) or to a port each, or as a server
 (``udpin:``/``tcpin:``) that the station connects to. A physics thread advances every vehicle
-in simulated time, ``time_scale`` times faster than the wall clock.
+in simulated time on a :class:`~flocking.base.clock.Clock`: ``time_scale`` times faster than
+the wall clock, or in lockstep with a station in the same process.
 """
 
 from __future__ import annotations
 
 import logging
 import threading
-import time
 from dataclasses import dataclass
 
 import numpy as np
 
+from flocking.base.clock import Clock, ClockThread, WallClock
 from flocking.gcs import signing
 from flocking.gcs.autopilot import CopterAutopilot
 from flocking.gcs.endpoint import MavEndpoint
@@ -82,6 +83,7 @@ class SimVehicle:
             autopilot.compid,
             self._on_message,
             name=f"sim vehicle {self.sysid}",
+            clock=fleet.clock,
         )
         self.signed = False
         self.rejected_signing_setups = 0
@@ -165,7 +167,8 @@ class SimFleet:
     plant : Plant or None
         The vehicle model; :func:`default_plant` (the quadrotor cascade) when None.
     time_scale : float
-        Simulated seconds per wall-clock second.
+        Simulated seconds per wall-clock second (of the wall clock made when ``clock`` is
+        None).
     dt : float, [s]
         Autopilot loop period in simulated time.
     room : RoomFrame
@@ -182,6 +185,9 @@ class SimFleet:
         (:mod:`flocking.gcs.wsn_ranges`), and boots with VISO_TYPE 1 (configured for the
         fixes a station makes of them; VISO_TYPE is read at boot only) unless ``params`` says
         otherwise.
+    clock : Clock or None
+        The time the physics runs on (its I/O threads too); simulated time ``now()`` is the
+        clock's time since :meth:`start`.
     """
 
     def __init__(
@@ -198,6 +204,7 @@ class SimFleet:
         params: dict | None = None,
         key: signing.SecretKey | None = None,
         wsn: WsnConfig | None = None,
+        clock: Clock | None = None,
     ):
         urls = [urls] * count if isinstance(urls, str) else list(urls)
         if len(urls) != count:
@@ -211,7 +218,8 @@ class SimFleet:
         sysids = list(range(1, count + 1)) if sysids is None else list(sysids)
         self.room = room or RoomFrame()
         self.plant = plant if plant is not None else default_plant()
-        self.time_scale = float(time_scale)
+        self.clock = clock if clock is not None else WallClock(time_scale)
+        self.time_scale = self.clock.time_scale
         self.dt = float(dt)
         p0 = grid_positions(count) if positions is None else np.asarray(positions, float)
         yaw0 = np.zeros(count)
@@ -237,7 +245,7 @@ class SimFleet:
         ]
         self._lock = threading.Lock()
         self._stop = threading.Event()
-        self._thread = threading.Thread(target=self._run, name="sim physics", daemon=True)
+        self._thread: ClockThread | None = None
         self.error: BaseException | None = None
         self._observe()
 
@@ -248,13 +256,14 @@ class SimFleet:
     def start(self) -> SimFleet:
         for v in self.vehicles:
             v.endpoint.start()
-        self._thread.start()
+        self._thread = self.clock.start_thread(self._run, "sim physics")
         return self
 
     def stop(self) -> None:
         self._stop.set()
-        if self._thread.is_alive():
-            self._thread.join(5.0)
+        self.clock.notify()
+        if self._thread is not None:
+            self.clock.join(self._thread, self.clock.now() + self.clock.from_wall(5.0))
         for v in self.vehicles:
             v.endpoint.stop()
 
@@ -265,19 +274,20 @@ class SimFleet:
         self.stop()
 
     def _run(self) -> None:
-        wall0 = time.monotonic()
+        clock = self.clock
+        c0 = clock.now()
         t0 = self.t
         try:
             while not self._stop.is_set():
-                target = t0 + self.time_scale * (time.monotonic() - wall0)
+                target = t0 + (clock.now() - c0)
                 steps = 0
-                while self.t + self.dt <= target and steps < 50:
+                while self.t + self.dt <= target + 1e-9 and steps < 50:
                     self.step()
                     steps += 1
                 if steps == 50:  # running behind: let the simulated clock slip, not pile up
-                    wall0 = time.monotonic()
+                    c0 = clock.now()
                     t0 = self.t
-                self._stop.wait(min(0.002, self.dt / self.time_scale))
+                clock.wait_for(self._stop.is_set, c0 + (self.t + self.dt - t0))
         except Exception as exc:
             self.error = exc
             log.exception("simulated fleet physics stopped")

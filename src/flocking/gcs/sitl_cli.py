@@ -11,6 +11,8 @@ import math
 import sys
 import time
 
+from flocking.base.clock import WallClock
+
 
 def add_parser(subparsers) -> argparse.ArgumentParser:
     p = subparsers.add_parser(
@@ -224,7 +226,7 @@ def run(args) -> int:
             sysids=range(args.sysid, args.sysid + args.count),
             positions=grid_positions(args.count, args.spacing) + [gx, gy, 0.0],
             plant=plant,
-            time_scale=args.time_scale,
+            clock=WallClock(args.time_scale),  # a station in another process: the wall clock
             room=RoomFrame(yaw=math.radians(args.room_yaw)),
             origin=origin,
             params=_params(args.param),

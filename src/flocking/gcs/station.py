@@ -10,14 +10,13 @@ import math
 import signal
 import sys
 import threading
-import time
-from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
+from flocking.base.clock import Clock, WallClock, run_parallel
 from flocking.errors import warn
 from flocking.formation.fleet import FleetError
 from flocking.formation.metrics import flight_metrics, formation_rms_series
@@ -40,6 +39,8 @@ from flocking.trajectory import Trajectory
 
 TLOG = "flight.tlog"
 ID_LISTEN = 0.5  # [s] wall: listening for two senders with one system id
+SIGNED_HEARTBEAT_WAIT = (5.0, 1.0)  # [s] mission (5 heartbeats) + [s] wall (round trips)
+POSITION_WAIT = (3.0, 2.0)  # [s] mission + [s] wall: a fresh position or WSN estimate
 GUID_TIMEOUT = 3.0  # [s] ArduCopter's default (the plan's without a fleet to read it from)
 
 
@@ -86,9 +87,13 @@ def station_plan(mission: GcsMission, lost_coast: float = GUID_TIMEOUT) -> Missi
     )
 
 
-def open_links(mission: GcsMission, tlog: TlogWriter, key: SecretKey | None) -> list[Link]:
-    """One :class:`Link` per distinct URL (vehicles sharing a URL share its link)."""
+def open_links(
+    mission: GcsMission, tlog: TlogWriter, key: SecretKey | None, clock: Clock | None = None
+) -> list[Link]:
+    """One :class:`Link` per distinct URL (vehicles sharing a URL share its link), on
+    ``clock`` (a wall clock at ``station.time_scale`` when None)."""
     st = mission.station
+    clock = clock if clock is not None else WallClock(st.time_scale)
     links: dict[str, Link] = {}
     for v in mission.vehicles:
         if v.url not in links:
@@ -97,8 +102,9 @@ def open_links(mission: GcsMission, tlog: TlogWriter, key: SecretKey | None) -> 
                 source_system=st.sysid,
                 source_component=st.component,
                 tlog=tlog,
-                heartbeat_period=1.0 / st.time_scale,
+                heartbeat_period=1.0,  # [s] mission time
                 baud=v.baud,
+                clock=clock,
             )
     del key  # signing is switched on after discovery (see _signing)
     return list(links.values())
@@ -117,23 +123,26 @@ def _signing(mission: GcsMission, station: Station, handles, key: SecretKey | No
         link.enable_signing(key)
     for h in handles.values():
         h.setup_signing(key)
-    wait = 5.0 / mission.station.time_scale + 1.0
+    mission_s, wall_s = SIGNED_HEARTBEAT_WAIT
+    wait = mission_s + station.clock.from_wall(wall_s)
     for h in handles.values():
-        since = time.monotonic()
-        if not h.wait(lambda h, since=since: h.heard_at.get("HEARTBEAT", 0.0) > since, wait):
+        since = h.clock.now()
+        if not h.wait(lambda h, since=since: h.heard_at.get("HEARTBEAT", -math.inf) > since, wait):
             raise preflight.PreflightError(
                 f"vehicle {h.sysid}: no signed heartbeat after SETUP_SIGNING (another key?)"
             )
 
 
-def wsn_navigator(mission: GcsMission) -> WsnNavigator | None:
-    """The WSN navigation of a mission with ``localization.enabled`` (None without)."""
+def wsn_navigator(mission: GcsMission, clock: Clock | None = None) -> WsnNavigator | None:
+    """The WSN navigation of a mission with ``localization.enabled`` (None without), on
+    ``clock`` (a wall clock at ``station.time_scale`` when None)."""
     loc = mission.scenario.localization
     if not loc.enabled:
         return None
     layout = builtin_layout(loc.layout).with_sigma(loc.sigma)
     room = RoomFrame(yaw=math.radians(mission.station.room_yaw_deg))
-    return WsnNavigator(layout, loc.estimator, loc.rate, room, mission.station.time_scale)
+    clock = clock if clock is not None else WallClock(mission.station.time_scale)
+    return WsnNavigator(layout, loc.estimator, loc.rate, room, clock)
 
 
 def connect_and_check(
@@ -149,15 +158,16 @@ def connect_and_check(
         raise preflight.PreflightError(f"duplicate system ids {dup} in the mission's [[vehicle]]")
     budgets = preflight.check_budget(mission, signed=key is not None)
     preflight.check_own_links(mission)
+    clock = station.clock
     try:
-        found = station.wait_for(sysids, st.discover_timeout)
+        found = station.wait_for(sysids, clock.from_wall(st.discover_timeout))
     except TimeoutError as exc:
         raise preflight.PreflightError(f"{exc} after {st.discover_timeout:g} s") from None
     for h in found.values():
         h.timeout, h.retries = st.command_timeout, st.retries
-    preflight.check_ids(station, found, ID_LISTEN)
+    preflight.check_ids(station, found, clock.from_wall(ID_LISTEN))
     _signing(mission, station, found, key)
-    position_wait = 3.0 / st.time_scale + 2.0
+    position_wait = POSITION_WAIT[0] + clock.from_wall(POSITION_WAIT[1])
     if nav is not None:
         ordered = [found[s] for s in sysids]
         nav.attach(ordered, MavlinkRangeSource(ordered))
@@ -173,15 +183,18 @@ def connect_and_check(
 
     # every vehicle at once (a lossy link's retries would add up); the first refusal in the
     # mission's order is reported
-    with ThreadPoolExecutor(len(sysids), thread_name_prefix="preflight") as pool:
-        checks = [pool.submit(check, found[s]) for s in sysids]
-        for c in checks:
-            c.result()
+    run_parallel(clock, [lambda h=found[s]: check(h) for s in sysids], "preflight")
     return [found[s] for s in sysids], budgets, max(guid_timeout.values())
 
 
-def fly_mission(mission: GcsMission, out: Path, status_stream=None) -> StationRun:
+def fly_mission(
+    mission: GcsMission, out: Path, status_stream=None, clock: Clock | None = None
+) -> StationRun:
     """Fly ``mission`` and write the run folder ``out``.
+
+    ``clock`` is mission time for the station and everything it starts (a wall clock at
+    ``station.time_scale`` when None; a :class:`~flocking.base.clock.LockstepClock` shared
+    with simulated vehicles in tests). The calling thread is one of its participants.
 
     Raises
     ------
@@ -192,16 +205,21 @@ def fly_mission(mission: GcsMission, out: Path, status_stream=None) -> StationRu
     KeyboardInterrupt
         After landing every vehicle.
     """
-    out = Path(out)
+    clock = clock if clock is not None else WallClock(mission.station.time_scale)
+    with clock.participant("station"):
+        return _fly(mission, Path(out), status_stream, clock)
+
+
+def _fly(mission: GcsMission, out: Path, status_stream, clock: Clock) -> StationRun:
     out.mkdir(parents=True, exist_ok=True)
     st = mission.station
     key_path = mission.key_path()
     key = SecretKey.from_file(key_path) if key_path is not None else None
     begin_folder(out)  # complete.json goes, to be written again last
     tlog = TlogWriter(out / TLOG)
-    station = Station(open_links(mission, tlog, key)).start()
+    station = Station(open_links(mission, tlog, key, clock), clock).start()
     fleet = printer = None
-    nav = wsn_navigator(mission)
+    nav = wsn_navigator(mission, clock)
     try:
         handles, budgets, guid_timeout = connect_and_check(mission, station, key, nav)
         plan = station_plan(mission, lost_coast=guid_timeout)
@@ -213,12 +231,10 @@ def fly_mission(mission: GcsMission, out: Path, status_stream=None) -> StationRu
         def goals_of(q0, t0):
             return make_guidance(plan, q0, t0)[1].goals(plan.slots)
 
-        fleet = MavlinkFleet(
-            handles, room, st.time_scale, st.setpoint_hz, st.lost_timeout, goals_of, nav
-        )
+        fleet = MavlinkFleet(handles, room, clock, st.setpoint_hz, st.lost_timeout, goals_of, nav)
         if nav is not None:  # the reported height jitters with the fixes: allow 3 sd more
             fleet.takeoff_tolerance += 3.0 * max(nav.height_sd(i) for i in range(nav.n))
-        printer = StatusPrinter(fleet, st.status_every, status_stream).start()
+        printer = StatusPrinter(fleet, st.status_every, status_stream, clock).start()
         t_takeoff = fleet.clock()
         try:
             log = fly_formation(fleet, plan)
@@ -344,7 +360,7 @@ def final_rms(q: np.ndarray, goals: np.ndarray) -> float | None:
 
 def _wsn_metrics(fleet: MavlinkFleet, nav: WsnNavigator, log: MissionLog) -> dict[str, Any]:
     """Estimates sent (VISION_POSITION_ESTIMATE) per vehicle and their rate in the mission."""
-    rates = nav.rate_achieved(fleet.wall_of(log.t_start), fleet.wall_of(log.t[-1]))
+    rates = nav.rate_achieved(fleet.clock_time_of(log.t_start), fleet.clock_time_of(log.t[-1]))
     return {
         "layout": nav.layout.name,
         "estimator": nav.method,

@@ -7,6 +7,8 @@ import threading
 
 import numpy as np
 
+from flocking.base.clock import Clock, ClockThread, WallClock
+
 
 def status_lines(fleet) -> list[str]:
     """Lines for every vehicle of a :class:`~flocking.gcs.mavlink_fleet.MavlinkFleet`."""
@@ -15,7 +17,7 @@ def status_lines(fleet) -> list[str]:
     goals = fleet.goals
     lines = [f"t = {t:7.1f} s"]
     for i, h in enumerate(fleet.handles):
-        silence = h.silence * fleet.time_scale
+        silence = h.silence
         link = "LOST" if i in fleet.lost else "ok"
         x, y, z = q[i]
         err = "  slot err   -   "
@@ -31,25 +33,37 @@ def status_lines(fleet) -> list[str]:
 
 class StatusPrinter:
     """Prints :func:`status_lines` and new link events on ``stream`` every ``every`` wall
-    seconds, in its own thread, until stopped."""
+    seconds (``clock.from_wall(every)`` of mission time), in its own thread, until stopped.
 
-    def __init__(self, fleet, every: float, stream=None):
+    Parameters
+    ----------
+    fleet : MavlinkFleet
+    every : float, [s] wall
+    stream : file or None
+        stderr when None.
+    clock : Clock or None
+        The fleet's (a wall clock at the fleet's time scale when None).
+    """
+
+    def __init__(self, fleet, every: float, stream=None, clock: Clock | None = None):
         self.fleet = fleet
         self.every = every
         self.stream = stream if stream is not None else sys.stderr
+        self.clock = clock if clock is not None else WallClock(fleet.time_scale)
         self._stop = threading.Event()
         self._shown = 0
-        self._thread = threading.Thread(target=self._run, name="station status", daemon=True)
+        self._thread: ClockThread | None = None
 
     def start(self) -> StatusPrinter:
         if self.every > 0:
-            self._thread.start()
+            self._thread = self.clock.start_thread(self._run, "station status")
         return self
 
     def stop(self) -> None:
         self._stop.set()
-        if self._thread.is_alive():
-            self._thread.join(2.0)
+        self.clock.notify()
+        if self._thread is not None:
+            self.clock.join(self._thread, self.clock.now() + self.clock.from_wall(2.0))
         self.events()
 
     def events(self) -> None:
@@ -60,6 +74,7 @@ class StatusPrinter:
         self.stream.flush()
 
     def _run(self) -> None:
-        while not self._stop.wait(self.every):
+        period = self.clock.from_wall(self.every)
+        while not self.clock.wait_for(self._stop.is_set, self.clock.now() + period):
             self.events()
             print("\n".join(status_lines(self.fleet)), file=self.stream, flush=True)

@@ -9,6 +9,7 @@ import time
 from collections import deque
 from dataclasses import dataclass
 
+from flocking.base.clock import Clock, WallClock
 from flocking.gcs import param_codec, signing
 from flocking.gcs.mav import COPTER_MODE_NAMES, COPTER_MODES, FORCE_MAGIC, mavlink
 
@@ -60,26 +61,35 @@ class VehicleHandle:
     ----------
     link : Link
     sysid : int
+    compid : int
+    clock : Clock or None
+        Mission time (the link's clock when None); every time a handle keeps is on it.
     """
 
-    #: defaults of every request's wall-clock timeout per attempt [s] and extra attempts
+    #: defaults of every request's timeout per attempt [s, wall: a link's round trip, as
+    #: mission time ``clock.from_wall``] and extra attempts
     timeout = 1.0
     retries = 3
 
-    def __init__(self, link, sysid: int, compid: int = M.MAV_COMP_ID_AUTOPILOT1):
+    def __init__(
+        self, link, sysid: int, compid: int = M.MAV_COMP_ID_AUTOPILOT1, clock: Clock | None = None
+    ):
         self.link = link
+        if clock is None:
+            clock = getattr(link, "clock", None) or WallClock()
+        self.clock = clock
         self.sysid = sysid
         self.compid = compid
         self._cond = threading.Condition()
         self.latest: dict[str, object] = {}
-        self.heard_at: dict[str, float] = {}  # message type -> wall time it last came
+        self.heard_at: dict[str, float] = {}  # message type -> mission time it last came
         self.params: dict[str, float] = {}  # decoded values (see param_codec)
         self.param_types: dict[str, int] = {}  # MAV_PARAM_TYPE the vehicle gave each one
         self.param_errors: dict[str, int] = {}  # PARAM_ERROR codes, by parameter name
         self.other_components: dict[int, int] = {}  # messages from components not ``compid``
         self._acks: deque = deque(maxlen=64)
         self._seq = 0  # counts deliveries, so waits see only what came after them
-        self.last_heard = time.monotonic()
+        self.last_heard = clock.now()
         self.received = 0
         self._last_seq: int | None = None
         self.seq_backwards = 0  # sequence numbers repeated or gone back: two senders, one id
@@ -101,7 +111,7 @@ class VehicleHandle:
         with self._cond:
             kind = msg.get_type()
             self.latest[kind] = msg
-            self.last_heard = self.heard_at[kind] = time.monotonic()
+            self.last_heard = self.heard_at[kind] = self.clock.now()
             self.received += 1
             self._seq += 1
             seq = msg.get_seq()
@@ -119,6 +129,7 @@ class VehicleHandle:
             elif kind == "PARAM_ERROR":
                 self.param_errors[msg.param_id] = msg.error
             self._cond.notify_all()
+        self.clock.notify()
 
     # --- state --------------------------------------------------------------------------
     @property
@@ -152,19 +163,18 @@ class VehicleHandle:
 
     @property
     def silence(self) -> float:
-        """Wall seconds since anything was heard from the vehicle."""
-        return time.monotonic() - self.last_heard
+        """Mission seconds since anything was heard from the vehicle."""
+        return self.clock.now() - self.last_heard
 
     def wait(self, predicate, timeout: float) -> bool:
-        """Wait (wall seconds) until ``predicate(handle)`` holds after a delivery."""
-        end = time.monotonic() + timeout
-        with self._cond:
-            while not predicate(self):
-                left = end - time.monotonic()
-                if left <= 0:
-                    return False
-                self._cond.wait(left)
-        return True
+        """Wait ``timeout`` [s] mission time until ``predicate(handle)`` holds after a
+        delivery (checked with the handle's lock held)."""
+
+        def holds() -> bool:
+            with self._cond:
+                return bool(predicate(self))
+
+        return self.clock.wait_for(holds, self.clock.now() + timeout)
 
     # --- sending ------------------------------------------------------------------------
     def send(self, msg) -> None:
@@ -191,7 +201,7 @@ class VehicleHandle:
         ----------
         command : int, MAV_CMD
         params : up to 7 floats
-        timeout : float, [s] wall time per attempt
+        timeout : float, [s] wall time per attempt (a round trip; ``clock.from_wall`` of it)
         retries : int, extra attempts after the first
         check : bool, raise CommandRefused unless the result is ACCEPTED (or its effect seen)
         effect : callable(VehicleHandle) -> bool, or None
@@ -216,7 +226,7 @@ class VehicleHandle:
                     attempt > 0
                     and ack.result != M.MAV_RESULT_ACCEPTED
                     and effect is not None
-                    and self.wait(effect, effect_timeout)
+                    and self.wait(effect, self.clock.from_wall(effect_timeout))
                 )
                 res = CommandResult(
                     command, ack.result, attempt + 1, time.monotonic() - t0, bool(seen)
@@ -229,20 +239,28 @@ class VehicleHandle:
         )
 
     def _wait_ack(self, command: int, mark: int, timeout: float):
-        end = time.monotonic() + timeout
-        with self._cond:
-            while True:
+        """The first final ACK of ``command`` after delivery ``mark``; IN_PROGRESS restarts
+        the ``timeout`` [s wall] (None when it runs out)."""
+        clock = self.clock
+        found: list = []
+        state = {"mark": mark, "end": clock.now() + clock.from_wall(timeout)}
+
+        def answered() -> bool:
+            with self._cond:
                 for seq, ack in self._acks:
-                    if seq > mark and ack.command == command:
+                    if seq > state["mark"] and ack.command == command:
                         if ack.result == M.MAV_RESULT_IN_PROGRESS:
-                            end = time.monotonic() + timeout
-                            mark = seq
-                            continue
-                        return ack
-                left = end - time.monotonic()
-                if left <= 0:
-                    return None
-                self._cond.wait(left)
+                            state["end"] = clock.now() + clock.from_wall(timeout)
+                            state["mark"] = seq
+                            return True  # a new deadline: wait again
+                        found.append(ack)
+                        return True
+            return False
+
+        while clock.wait_for(answered, state["end"]):
+            if found:
+                return found[0]
+        return None
 
     def _request(self, msg, got, timeout: float, retries: int, what: str):
         """Send ``msg`` until ``got(handle)`` holds after a delivery that followed the send."""
@@ -252,7 +270,8 @@ class VehicleHandle:
             with self._cond:
                 mark = self._seq
             self.send(msg)
-            if self.wait(lambda h, mark=mark: h._seq > mark and got(h), timeout):
+            wait = self.clock.from_wall(timeout)
+            if self.wait(lambda h, mark=mark: h._seq > mark and got(h), wait):
                 return
         raise CommandTimeout(f"vehicle {self.sysid}: no {what} after {retries + 1} attempts")
 

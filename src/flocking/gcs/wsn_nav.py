@@ -26,11 +26,11 @@ its EKF failsafe (not the station) lands it.
 from __future__ import annotations
 
 import threading
-import time
 
 import numpy as np
 from numpy.typing import NDArray
 
+from flocking.base.clock import INF, Clock, ClockThread, WallClock
 from flocking.formation.localizer import estimate_positions
 from flocking.gcs.frames import RoomFrame
 from flocking.gcs.mav import mavlink
@@ -85,23 +85,26 @@ class WsnNavigator:
         ``[localization] rate``: estimates (and VISION_POSITION_ESTIMATEs) per vehicle per
         mission second, at most.
     room : RoomFrame
-    time_scale : float
-        Mission seconds per wall second.
+    clock : Clock or float
+        Mission time (the handles'); a number is a wall clock's time scale.
     """
 
     def __init__(
-        self, layout: Layout, method: str, rate: float, room: RoomFrame, time_scale: float = 1.0
+        self, layout: Layout, method: str, rate: float, room: RoomFrame, clock: Clock | float = 1.0
     ):
         self.layout = layout
         self.method = method
         self.rate = float(rate)
         self.room = room
-        self.time_scale = float(time_scale)
+        if not hasattr(clock, "now"):
+            clock = WallClock(float(clock))
+        self.clock = clock
+        self.time_scale = clock.time_scale
         self.handles: list[VehicleHandle] = []
         self.source: RangeSource | None = None
         self._lock = threading.Lock()
         self._stop = threading.Event()
-        self._thread: threading.Thread | None = None
+        self._thread: ClockThread | None = None
 
     # ------------------------------------------------------------------ set-up
     def attach(self, handles: list[VehicleHandle], source: RangeSource) -> WsnNavigator:
@@ -110,19 +113,19 @@ class WsnNavigator:
         self.handles, self.source = list(handles), source
         self.q = np.full((n, 3), np.nan)  # room [m]
         self.cov: list[FloatArray | None] = [None] * n
-        self.fixed_at = np.full(n, -np.inf)  # wall time the estimate's ranges arrived
+        self.fixed_at = np.full(n, -np.inf)  # clock time the estimate's ranges arrived
         self.stamps: list[int | None] = [None] * n
-        self.sent_at: list[list[float]] = [[] for _ in range(n)]  # wall times
+        self.sent_at: list[list[float]] = [[] for _ in range(n)]  # clock times
         self.wrong_count: dict[int, int] = {}  # vehicle -> ranges per frame, if not m
         self._next = np.full(n, -np.inf)  # [us] source stamp from which the next is used
-        self._thread = threading.Thread(target=self._run, name="station WSN", daemon=True)
-        self._thread.start()
+        self._thread = self.clock.start_thread(self._run, "station WSN")
         return self
 
     def stop(self) -> None:
         self._stop.set()
-        if self._thread is not None and self._thread.is_alive():
-            self._thread.join(2.0)
+        self.clock.notify()
+        if self._thread is not None:
+            self.clock.join(self._thread, self.clock.now() + self.clock.from_wall(2.0))
 
     @property
     def n(self) -> int:
@@ -134,7 +137,7 @@ class WsnNavigator:
         [s, mission time] since their ranges arrived."""
         with self._lock:
             q, fixed = self.q.copy(), self.fixed_at.copy()
-        return q, (time.monotonic() - fixed) * self.time_scale
+        return q, self.clock.now() - fixed
 
     def has_estimate(self, i: int) -> bool:
         with self._lock:
@@ -147,21 +150,23 @@ class WsnNavigator:
             c = self.cov[i]
         return float(np.sqrt(c[2, 2])) if c is not None else float("inf")
 
-    def rate_achieved(self, wall_from: float, wall_to: float) -> list[float | None]:
-        """Estimates sent per mission second to each vehicle between two wall times."""
+    def rate_achieved(self, t_from: float, t_to: float) -> list[float | None]:
+        """Estimates sent per mission second to each vehicle between two clock times [s]."""
         out: list[float | None] = []
         with self._lock:
             for sent in self.sent_at:
-                t = np.asarray([s for s in sent if wall_from <= s <= wall_to])
-                span = (t[-1] - t[0]) * self.time_scale if len(t) > 1 else 0.0
+                t = np.asarray([s for s in sent if t_from <= s <= t_to])
+                span = t[-1] - t[0] if len(t) > 1 else 0.0
                 out.append(float((len(t) - 1) / span) if span > 0 else None)
         return out
 
     # ------------------------------------------------------------------ the thread
     def _run(self) -> None:
         period = 1e6 / self.rate  # [us] of the source's clock between estimates
-        wall_period = 1.0 / (self.rate * self.time_scale)
-        while not self._stop.wait(min(0.002, 0.1 * wall_period)):
+        while True:
+            self.clock.wait_for(self._fresh, INF)
+            if self._stop.is_set():
+                return
             for i in range(self.n):
                 frame = self.source.latest(i)
                 if frame is None or frame.stamp == self.stamps[i]:
@@ -183,6 +188,16 @@ class WsnNavigator:
                 )
                 self._fix(i, frame)
 
+    def _fresh(self) -> bool:
+        """Stopped, or a broadcast not yet looked at."""
+        if self._stop.is_set():
+            return True
+        for i in range(self.n):
+            frame = self.source.latest(i)
+            if frame is not None and frame.stamp != self.stamps[i]:
+                return True
+        return False
+
     def _fix(self, i: int, frame: RangeFrame) -> None:
         q = estimate_positions(self.method, self.layout, frame.ranges[None, :])[0]
         if not np.all(np.isfinite(q)):
@@ -200,4 +215,5 @@ class WsnNavigator:
             )
         )
         with self._lock:
-            self.sent_at[i].append(time.monotonic())
+            self.sent_at[i].append(self.clock.now())
+        self.clock.notify()
