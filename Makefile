@@ -27,11 +27,15 @@ demo: $(STAMP)
 test: $(STAMP)
 	$(VENV)/bin/ruff check src tests benchmarks
 	$(VENV)/bin/ruff format --check src tests benchmarks
-	$(PY) -m pytest -q -n auto
+	# in-process tests on every core (lockstep clocks: load-independent), then the few on the
+	# wall clock (other processes, MAVSDK, MAVProxy) alone; exit code 5 (none selected) is fine
+	$(PY) -m pytest -q -n auto -m 'not realtime' || [ $$? -eq 5 ]
+	$(PY) -m pytest -q -p no:xdist -m realtime || [ $$? -eq 5 ]
 
 # Local shortcut: skip the slow behaviour suites (CI runs everything).
 test-fast: $(STAMP)
-	$(PY) -m pytest -q -n auto -m 'not slow'
+	$(PY) -m pytest -q -n auto -m 'not slow and not realtime' || [ $$? -eq 5 ]
+	$(PY) -m pytest -q -p no:xdist -m 'realtime and not slow' || [ $$? -eq 5 ]
 
 lint: $(STAMP)
 	$(VENV)/bin/ruff check src tests benchmarks

@@ -6,16 +6,35 @@ import pytest
 
 
 @pytest.fixture
-def fleets():
-    """Start simulated fleets through ``fleets(...)``; every one is stopped afterwards."""
+def clock(request):
+    """A lockstep mission clock for the test's simulated vehicles and station (one process):
+    the test's own thread is one of its participants, so mission time stands still while the
+    test's code runs and moves only while it waits in the clock. Its nominal time scale (for
+    timeouts given in wall seconds) is the module's ``CLOCK_SCALE``, else mavtest's SCALE."""
+    from mavtest import SCALE
+
+    from flocking.base.clock import LockstepClock
+
+    c = LockstepClock(time_scale=getattr(request.module, "CLOCK_SCALE", SCALE))
+    with c.participant("test"):
+        yield c
+
+
+@pytest.fixture
+def fleets(request):
+    """Start simulated fleets through ``fleets(...)``; every one is stopped afterwards. In a
+    test that uses the ``clock`` fixture they run on it."""
     from mavtest import SCALE
 
     from flocking.gcs.sim_vehicle import SimFleet
 
     started = []
+    shared = request.getfixturevalue("clock") if "clock" in request.fixturenames else None
 
     def make(*args, **kwargs):
         kwargs.setdefault("time_scale", SCALE)
+        if shared is not None:
+            kwargs.setdefault("clock", shared)
         fleet = SimFleet(*args, **kwargs).start()
         started.append(fleet)
         return fleet

@@ -175,9 +175,14 @@ class UdpRelay:
     name = "udp relay"
     poll = 0.01  # [s] wall
 
-    def __init__(self, station_port: int):
+    def __init__(self, station_port: int, clock=None):
         import threading
 
+        from flocking.base.clock import WallClock
+
+        # on a lockstep clock the relay is one of its I/O loops (mission time waits for it)
+        self.clock = clock if clock is not None else WallClock()
+        self._io = None
         self.station = ("127.0.0.1", station_port)
         self.vside = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
         self.vside.bind(("127.0.0.1", 0))
@@ -189,42 +194,59 @@ class UdpRelay:
         self._thread = threading.Thread(target=self._run, name=self.name, daemon=True)
 
     def _start(self) -> None:
+        self._io = self.clock.io(self.name, self.poll)
         self._thread.start()
 
     def relay(self, data: bytes, to_station: bool, now: float) -> None:
         """One datagram from a vehicle (``to_station``) or from the station."""
         raise NotImplementedError
 
-    def tick(self, now: float) -> None:
-        """After every poll (``now``: wall time [s])."""
+    def tick(self, now: float) -> float | None:
+        """After every poll (``now``: the clock's time [s]); returns when it must run again
+        (None: on the next datagram)."""
 
     def send_to_station(self, data: bytes) -> None:
+        self.sent += 1
         with contextlib.suppress(OSError):
             self.sside.sendto(data, self.station)
 
     def send_to_vehicles(self, data: bytes) -> None:
         for a in list(self.vehicles):
+            self.sent += 1
             with contextlib.suppress(OSError):
                 self.vside.sendto(data, a)
 
     def _run(self) -> None:
         import select
 
-        while not self._stop.is_set():
-            r, _, _ = select.select([self.vside, self.sside], [], [], self.poll)
-            now = time.monotonic()
-            for s in r:
-                try:
-                    data, addr = s.recvfrom(65536)
-                except OSError:
-                    continue
-                if s is self.vside:
-                    self.vehicles.add(addr)
-                self.relay(data, s is self.vside, now)
-            self.tick(now)
+        io = self._io
+        try:
+            while not self._stop.is_set():
+                token = io.begin()
+                r, _, _ = select.select([self.vside, self.sside], [], [], io.read_timeout)
+                now = self.clock.now()
+                busy = bool(r)
+                for s in r:
+                    try:
+                        data, addr = s.recvfrom(65536)
+                    except OSError:
+                        continue
+                    if s is self.vside:
+                        self.vehicles.add(addr)
+                    self.relay(data, s is self.vside, now)
+                sent = self.sent
+                wake = self.tick(now)
+                busy = busy or self.sent != sent
+                io.end(token, busy, float("inf") if wake is None else wake)
+        finally:
+            io.close()
+
+    sent = 0  # datagrams written
 
     def close(self) -> None:
         self._stop.set()
+        if self._io is not None:
+            self._io.close()
         self._thread.join(2.0)
         self.vside.close()
         self.sside.close()
@@ -238,10 +260,12 @@ class LossyRelay(UdpRelay):
     name = "lossy relay"
     poll = 0.005
 
-    def __init__(self, station_port: int, drop: float = 0.2, delay: float = 0.1, seed: int = 0):
+    def __init__(
+        self, station_port: int, drop: float = 0.2, delay: float = 0.1, seed: int = 0, clock=None
+    ):
         import random
 
-        super().__init__(station_port)
+        super().__init__(station_port, clock)
         self.rng = random.Random(seed)
         self.drop, self.delay = drop, delay
         self.drop_to_vehicles: float | None = None  # station -> vehicles only, when set
@@ -265,8 +289,10 @@ class LossyRelay(UdpRelay):
             self._n += 1
             heapq.heappush(self.queue, (now + self.delay, self._n, sock, dest, data))
 
-    def tick(self, now: float) -> None:
+    def tick(self, now: float) -> float | None:
         while self.queue and self.queue[0][0] <= now:
             _, _, sock, dest, data = heapq.heappop(self.queue)
+            self.sent += 1
             with contextlib.suppress(OSError):
                 sock.sendto(data, dest)
+        return self.queue[0][0] if self.queue else None

@@ -4,7 +4,6 @@ and setpoint arrival times recorded on the simulated vehicles."""
 from __future__ import annotations
 
 import threading
-import time
 
 import numpy as np
 
@@ -45,11 +44,13 @@ def make_mission(urls, tmp_path=None, **station):
 
 
 class Background:
-    """``fn()`` in a thread; ``result()`` joins it and re-raises its exception."""
+    """``fn()`` in a thread (a participant of ``clock`` when given); ``result()`` joins it and
+    re-raises its exception. ``timeout`` [s] is wall time, or ``clock.from_wall`` of it."""
 
-    def __init__(self, fn):
+    def __init__(self, fn, clock=None):
         self._value = None
         self._error: BaseException | None = None
+        self._clock = clock
 
         def run():
             try:
@@ -57,12 +58,20 @@ class Background:
             except BaseException as exc:  # handed to the test thread
                 self._error = exc
 
-        self._thread = threading.Thread(target=run, name="station under test", daemon=True)
-        self._thread.start()
+        if clock is None:
+            self._thread = threading.Thread(target=run, name="station under test", daemon=True)
+            self._thread.start()
+        else:
+            self._thread = clock.start_thread(run, "station under test")
 
     def result(self, timeout: float = 60.0):
-        self._thread.join(timeout)
-        assert not self._thread.is_alive(), "the station did not finish"
+        if self._clock is None:
+            self._thread.join(timeout)
+            done = not self._thread.is_alive()
+        else:
+            c = self._clock
+            done = c.join(self._thread, c.now() + c.from_wall(timeout))
+        assert done, "the station did not finish"
         if self._error is not None:
             raise self._error
         return self._value
@@ -87,31 +96,37 @@ def record_setpoints(fleet) -> list[list[float]]:
     return times
 
 
+def wait_on(fleet, predicate, timeout: float) -> bool:
+    """Wait on the fleet's clock until ``predicate()`` (``timeout`` [s] wall, or its
+    ``from_wall`` in mission time)."""
+    c = fleet.clock
+    return c.wait_for(predicate, c.now() + c.from_wall(timeout))
+
+
 def wait_flying(fleet, altitude=1.45, timeout=30.0) -> None:
-    """Until every simulated vehicle is in GUIDED above ``altitude`` (wall ``timeout``)."""
-    end = time.monotonic() + timeout
-    while True:
+    """Until every simulated vehicle is in GUIDED above ``altitude``."""
+
+    def flying():
         snap = fleet.snapshot()
-        if all(m == "GUIDED" for m in snap.mode) and (snap.p[:, 2] > altitude).all():
-            return
-        assert time.monotonic() < end, f"vehicles not flying: {snap.mode} {snap.p[:, 2]}"
-        time.sleep(0.02)
+        return all(m == "GUIDED" for m in snap.mode) and (snap.p[:, 2] > altitude).all()
+
+    if not wait_on(fleet, flying, timeout):
+        snap = fleet.snapshot()
+        raise AssertionError(f"vehicles not flying: {snap.mode} {snap.p[:, 2]}")
 
 
 def wait_transit(fleet, moved=0.3, timeout=30.0) -> None:
     """Until some vehicle has moved ``moved`` [m] horizontally from where it took off."""
     start = fleet.snapshot().p[:, :2]
-    end = time.monotonic() + timeout
-    while np.linalg.norm(fleet.snapshot().p[:, :2] - start, axis=1).max() < moved:
-        assert time.monotonic() < end, "the transit did not start"
-        time.sleep(0.02)
+
+    def moving():
+        return np.linalg.norm(fleet.snapshot().p[:, :2] - start, axis=1).max() >= moved
+
+    assert wait_on(fleet, moving, timeout), "the transit did not start"
 
 
 def wait_all_disarmed(fleet, timeout=30.0) -> None:
-    end = time.monotonic() + timeout
-    while fleet.snapshot().armed.any():
-        assert time.monotonic() < end, "vehicles still armed"
-        time.sleep(0.05)
+    assert wait_on(fleet, lambda: not fleet.snapshot().armed.any(), timeout), "vehicles still armed"
 
 
 def rate_in(times, t0, t1) -> float:

@@ -19,6 +19,7 @@ from flocking.gcs.station import fly_mission
 
 matplotlib.use("Agg")
 
+CLOCK_SCALE = 5.0  # the missions' station.time_scale: wall-second timeouts alike
 N = 6
 
 
@@ -52,11 +53,11 @@ def test_attitude_quaternion_tilt_and_heading():
 
 
 @pytest.mark.parametrize("topology", ["shared port", "port each"])
-def test_six_vehicles_fly_the_formation_and_land(fleets, tmp_path, topology):
+def test_six_vehicles_fly_the_formation_and_land(clock, fleets, tmp_path, topology):
     fleet, urls = _fleet_for(fleets, topology)
     arrivals = record_setpoints(fleet)
     mission = make_mission(urls)
-    run = fly_mission(mission, tmp_path / "flight")
+    run = fly_mission(mission, tmp_path / "flight", clock=fleet.clock)
     result, st, mf = run.result, run.station, run.fleet
     # every vehicle took off to 1.5 m +- 5 cm, reached its slot and is down and disarmed
     first = np.searchsorted(mf.frames.arrays()["t"], result.log.t_start)
@@ -113,32 +114,32 @@ def _refused(fleets, tmp_path, match, fleet_kw=None, station=None, n=3):
     fleet, urls = _fleet_for(fleets, "shared port", n=n, **(fleet_kw or {}))
     mission = make_mission(urls, **(station or {}))
     with pytest.raises(PreflightError, match=match) as err:
-        fly_mission(mission, tmp_path / "refused")
+        fly_mission(mission, tmp_path / "refused", clock=fleet.clock)
     assert "\n" not in str(err.value)
     assert not fleet.snapshot().armed.any()
     return fleet
 
 
-def test_refuses_a_vehicle_without_gcs_failsafe(fleets, tmp_path):
+def test_refuses_a_vehicle_without_gcs_failsafe(clock, fleets, tmp_path):
     _refused(fleets, tmp_path, "FS_GCS_ENABLE is 0", station={"set_params": {}})
 
 
-def test_refuses_a_vehicle_listening_to_another_station(fleets, tmp_path):
+def test_refuses_a_vehicle_listening_to_another_station(clock, fleets, tmp_path):
     _refused(fleets, tmp_path, "SYSID_MYGCS is 254", fleet_kw={"params": {"SYSID_MYGCS": 254}})
 
 
-def test_refuses_two_vehicles_with_one_system_id(fleets, tmp_path):
+def test_refuses_two_vehicles_with_one_system_id(clock, fleets, tmp_path):
     port = free_udp_port()
     url = f"udpout:127.0.0.1:{port}"
     a = fleets(url, count=3, plant=PointMassPlant(), time_scale=5.0)
     b = fleets(url, count=1, plant=PointMassPlant(), time_scale=5.0)
     mission = make_mission([f"udpin:127.0.0.1:{port}"] * 3)
     with pytest.raises(PreflightError, match="duplicate system ids \\[1\\]"):
-        fly_mission(mission, tmp_path / "dup")
+        fly_mission(mission, tmp_path / "dup", clock=clock)
     assert not a.snapshot().armed.any() and not b.snapshot().armed.any()
 
 
-def test_refuses_two_links_with_one_system_id(fleets, tmp_path):
+def test_refuses_two_links_with_one_system_id(clock, fleets, tmp_path):
     ports = [free_udp_port(), free_udp_port()]
     for p, ids in zip(ports, ([1, 2], [1, 3]), strict=True):
         fleets(f"udpout:127.0.0.1:{p}", count=2, sysids=ids, plant=PointMassPlant(), time_scale=5.0)
@@ -146,7 +147,7 @@ def test_refuses_two_links_with_one_system_id(fleets, tmp_path):
     from flocking.gcs.mission_file import mission_from_dict
 
     with pytest.raises(PreflightError, match="heard on more than one link"):
-        fly_mission(mission_from_dict(d, "test"), tmp_path / "dup2")
+        fly_mission(mission_from_dict(d, "test"), tmp_path / "dup2", clock=clock)
 
 
 def test_refuses_duplicate_ids_in_the_mission_file(tmp_path):
@@ -177,7 +178,7 @@ class _PlanMade(Exception):
 
 
 def test_the_lost_coast_is_the_largest_guid_timeout_the_vehicles_report(
-    fleets, tmp_path, monkeypatch
+    clock, fleets, tmp_path, monkeypatch
 ):
     """A lost vehicle flies on for its own GUID_TIMEOUT: the plan's lost_coast (the sphere's
     cap) is read from the vehicles in preflight, the largest of them, not assumed."""
@@ -193,6 +194,6 @@ def test_the_lost_coast_is_the_largest_guid_timeout_the_vehicles_report(
 
     monkeypatch.setattr(station, "warm_up", capture)
     with pytest.raises(_PlanMade):
-        fly_mission(make_mission(urls), tmp_path / "flight")
+        fly_mission(make_mission(urls), tmp_path / "flight", clock=fleet.clock)
     assert plans[0].lost_coast == 10.0
     assert not fleet.snapshot().armed.any()

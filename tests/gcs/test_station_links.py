@@ -7,7 +7,6 @@ import os
 import signal
 import subprocess
 import sys
-import time
 from pathlib import Path
 
 import matplotlib
@@ -23,11 +22,13 @@ from stationtest import (
     wait_transit,
 )
 
+from flocking.base.clock import LockstepClock
 from flocking.gcs.plant import PointMassPlant
 from flocking.gcs.station import fly_mission
 
 matplotlib.use("Agg")
 
+CLOCK_SCALE = 5.0  # the missions' station.time_scale: wall-second timeouts alike
 N = 6
 SCALE = 5.0
 SRC = str(Path(__file__).resolve().parents[2] / "src")
@@ -51,11 +52,11 @@ def _failsafes(fleet):
 
 @pytest.mark.parametrize("policy", ["hold", "land"])
 def test_a_killed_vehicle_is_lost_within_the_timeout_and_the_others_follow_the_policy(
-    fleets, tmp_path, policy
+    clock, fleets, tmp_path, policy
 ):
     fleet, urls = _shared(fleets)
     mission = make_mission(urls, max_speed=0.5, on_loss=policy, loss_hold=2.0)
-    bg = Background(lambda: fly_mission(mission, tmp_path / "flight"))
+    bg = Background(lambda: fly_mission(mission, tmp_path / "flight", clock=clock), clock)
     wait_flying(fleet)
     wait_transit(fleet)  # (about 15 s)
     fleet.vehicles[2].endpoint.stop()  # vehicle 3's radio dies
@@ -79,11 +80,11 @@ def test_a_killed_vehicle_is_lost_within_the_timeout_and_the_others_follow_the_p
     assert fleet.snapshot().mode == ("LAND",) * N
 
 
-def test_a_link_that_comes_back_is_picked_up(fleets, tmp_path):
+def test_a_link_that_comes_back_is_picked_up(clock, fleets, tmp_path):
     """Vehicle 3's own link goes silent for 3 s (mission time): lost, then picked up again;
     the station lands it with the others (before its failsafe would)."""
     ports = [free_udp_port() for _ in range(N)]
-    relay = LossyRelay(ports[2], drop=0.0, delay=0.0)
+    relay = LossyRelay(ports[2], drop=0.0, delay=0.0, clock=clock)
     try:
         vehicle_urls = [f"udpout:127.0.0.1:{p}" for p in ports]
         vehicle_urls[2] = f"udpout:127.0.0.1:{relay.port}"
@@ -91,11 +92,11 @@ def test_a_link_that_comes_back_is_picked_up(fleets, tmp_path):
         mission = make_mission(
             [f"udpin:127.0.0.1:{p}" for p in ports], max_speed=0.5, loss_hold=3.0, lost_timeout=2.0
         )
-        bg = Background(lambda: fly_mission(mission, tmp_path / "flight"))
+        bg = Background(lambda: fly_mission(mission, tmp_path / "flight", clock=clock), clock)
         wait_flying(fleet)
         wait_transit(fleet)
         relay.drop = 1.0
-        time.sleep(3.0 / SCALE)  # lost after 2 s; its failsafe would need 5 s
+        clock.sleep_until(clock.now() + 3.0)  # lost after 2 s; its failsafe would need 5 s
         relay.drop = 0.0
         run = bg.result()
     finally:
@@ -108,11 +109,11 @@ def test_a_link_that_comes_back_is_picked_up(fleets, tmp_path):
     assert 3 in _land_events(run)
 
 
-def test_a_vehicle_that_stops_hearing_the_station_lands_by_its_failsafe(fleets, tmp_path):
+def test_a_vehicle_that_stops_hearing_the_station_lands_by_its_failsafe(clock, fleets, tmp_path):
     """Vehicle 3 still talks but no longer hears the station: after FS_GCS_TIMEOUT its own
     failsafe lands it; the station sees it leave GUIDED and the others hold, then land."""
     ports = [free_udp_port() for _ in range(N)]
-    relay = LossyRelay(ports[2], drop=0.0, delay=0.0)
+    relay = LossyRelay(ports[2], drop=0.0, delay=0.0, clock=clock)
     try:
         vehicle_urls = [f"udpout:127.0.0.1:{p}" for p in ports]
         vehicle_urls[2] = f"udpout:127.0.0.1:{relay.port}"
@@ -120,7 +121,7 @@ def test_a_vehicle_that_stops_hearing_the_station_lands_by_its_failsafe(fleets, 
         mission = make_mission(
             [f"udpin:127.0.0.1:{p}" for p in ports], max_speed=0.5, retries=1
         )  # its LAND is never confirmed: fewer retries keep the test short
-        bg = Background(lambda: fly_mission(mission, tmp_path / "flight"))
+        bg = Background(lambda: fly_mission(mission, tmp_path / "flight", clock=clock), clock)
         wait_flying(fleet)
         wait_transit(fleet)
         relay.drop_to_vehicles = 1.0
@@ -146,6 +147,9 @@ def _station_process(tmp_path, urls, **station):
     return subprocess.Popen(cmd, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
 
 
+# realtime: the station is another process (`flocking gcs`), on its own wall clock; the
+# vehicles run on the wall clock too (x{SCALE}), so the timeouts here are wall seconds
+@pytest.mark.realtime
 def test_a_killed_station_lands_every_vehicle_by_its_failsafe(fleets, tmp_path):
     fleet, urls = _shared(fleets)
     proc = _station_process(tmp_path, urls)
@@ -167,6 +171,9 @@ def test_a_killed_station_lands_every_vehicle_by_its_failsafe(fleets, tmp_path):
         assert ap.last_gcs_heartbeat > t_kill - 1.5
 
 
+# realtime: the station is another process (`flocking gcs`), on its own wall clock; the
+# vehicles run on the wall clock too (x{SCALE}), so the timeouts here are wall seconds
+@pytest.mark.realtime
 def test_ctrl_c_lands_every_vehicle(fleets, tmp_path):
     fleet, urls = _shared(fleets)
     proc = _station_process(tmp_path, urls)
@@ -191,18 +198,20 @@ def test_a_lossy_slow_relay_still_flies_the_mission(fleets, tmp_path):
     """20% of packets dropped each way, 100 ms delay (at x2, so delays stay physical): every
     command goes through by retries, the formation is reached, nobody is declared lost."""
     station_port = free_udp_port()
-    relay = LossyRelay(station_port, drop=0.2, delay=0.1, seed=3)
-    try:
-        fleet = fleets(
-            f"udpout:127.0.0.1:{relay.port}", count=N, plant=PointMassPlant(), time_scale=2.0
-        )
-        mission = make_mission(
-            [f"udpin:127.0.0.1:{station_port}"] * N, scale=2.0, retries=10, command_timeout=0.5
-        )
-        run = fly_mission(mission, tmp_path / "flight")
-        assert relay.dropped > 100
-    finally:
-        relay.close()
+    clock = LockstepClock(time_scale=2.0)  # the mission's: its 0.5 s command timeout is 1 s
+    with clock.participant("test"):
+        relay = LossyRelay(station_port, drop=0.2, delay=0.2, seed=3, clock=clock)  # [s] mission
+        try:
+            fleet = fleets(
+                f"udpout:127.0.0.1:{relay.port}", count=N, plant=PointMassPlant(), clock=clock
+            )
+            mission = make_mission(
+                [f"udpin:127.0.0.1:{station_port}"] * N, scale=2.0, retries=10, command_timeout=0.5
+            )
+            run = fly_mission(mission, tmp_path / "flight", clock=clock)
+            assert relay.dropped > 100
+        finally:
+            relay.close()
     assert run.station["lost"] == []
     assert not [e for e in run.station["events"] if e["what"] == "lost"]
     assert run.result.log.t_reached is not None
@@ -210,12 +219,12 @@ def test_a_lossy_slow_relay_still_flies_the_mission(fleets, tmp_path):
     wait_all_disarmed(fleet, timeout=10)
 
 
-def test_signed_station_flies_and_keeps_the_key_out_of_its_files(fleets, tmp_path):
+def test_signed_station_flies_and_keeps_the_key_out_of_its_files(clock, fleets, tmp_path):
     key_file = tmp_path / "fleet.key"
     key_file.write_text("correct horse battery staple")
     fleet, urls = _shared(fleets, n=3)
     mission = make_mission(urls, tmp_path, signing_key_file="fleet.key")
-    run = fly_mission(mission, tmp_path / "flight")
+    run = fly_mission(mission, tmp_path / "flight", clock=fleet.clock)
     assert all(v.signed for v in fleet.vehicles)
     assert run.result.log.t_reached is not None
     assert not fleet.snapshot().armed.any()

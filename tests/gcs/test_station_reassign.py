@@ -17,11 +17,14 @@ from flocking.gcs.station import fly_mission
 
 matplotlib.use("Agg")
 
+CLOCK_SCALE = 5.0  # the missions' station.time_scale: wall-second timeouts alike
 N = 6
 SCALE = 5.0
 
 
-def test_reassign_flies_the_remaining_five_into_formation_clear_of_the_lost_one(fleets, tmp_path):
+def test_reassign_flies_the_remaining_five_into_formation_clear_of_the_lost_one(
+    clock, fleets, tmp_path
+):
     port = free_udp_port()
     fleet = fleets(f"udpout:127.0.0.1:{port}", count=N, plant=PointMassPlant(), time_scale=SCALE)
     d = mission_dict([f"udpin:127.0.0.1:{port}"] * N, max_speed=0.5, on_loss="reassign")
@@ -32,7 +35,7 @@ def test_reassign_flies_the_remaining_five_into_formation_clear_of_the_lost_one(
     # mission ends early once the formation is held)
     d["simulation"]["duration"] = 50.0
     mission = mission_from_dict(d, "test mission")
-    bg = Background(lambda: fly_mission(mission, tmp_path / "flight"))
+    bg = Background(lambda: fly_mission(mission, tmp_path / "flight", clock=clock), clock)
     wait_flying(fleet)
     wait_transit(fleet)
     fleet.vehicles[2].endpoint.stop()  # vehicle 3's radio dies
@@ -40,14 +43,11 @@ def test_reassign_flies_the_remaining_five_into_formation_clear_of_the_lost_one(
     m, log = run.result.metrics, run.result.log
     assert run.station["lost"] == [3] and m["lost"] == [2]
     assert m["on_loss"] == "reassign" and len(m["reassigned_at"]) == 1
-    # declared lost after lost_timeout: its sphere had grown to its cap at once. The silence
-    # is mission time (wall x SCALE): it is at least lost_timeout, and more by however long
-    # the station's thread waited for the CPU before it looked, which on a loaded machine is
-    # wall time (a station thread held off 0.3 s at load 4-6, test_station_wsn.py): allowed
-    # 0.5 s of wall time, x SCALE (at x5 the former 3.5 allowed 0.1 s of wall time: flaky)
+    # declared lost after lost_timeout: its sphere had grown to its cap at once. On the
+    # lockstep clock the station looks at every setpoint period (10 Hz): at most 0.1 s late
     lost_timeout = mission.station.lost_timeout
     lost_event = next(e for e in run.station["events"] if e["what"] == "lost")
-    assert lost_timeout < lost_event["silence"] < lost_timeout + 0.5 * SCALE
+    assert lost_timeout < lost_event["silence"] <= lost_timeout + 0.1 + 1e-9
     ra = log.reassignments[0]
     assert list(ra.vehicles) == [0, 1, 3, 4, 5] and len(set(ra.slots)) == 5
     # the five held the new formation (stop_when_held) on what they reported
@@ -62,12 +62,10 @@ def test_reassign_flies_the_remaining_five_into_formation_clear_of_the_lost_one(
     c = lost_sphere_clearance(tr.t, tr.q, log.t, log.q, log.lost_radius)[:, :, 2]
     c = c[log.t >= ra.t][:, ra.vehicles]
     assert (c[-1] > 0).all()
-    # (the bound's edge grows as fast as the others may flee, max_speed: a guidance step the
-    # loaded station makes late lets it pass a vehicle by a little: measured up to 0.14 m at
-    # load 4, while the bound itself is the farthest the lost vehicle could have flown)
+    # and no vehicle is ever inside it once out (the safety property itself, no allowance)
     for series in c.T:
         outside = np.flatnonzero(series >= 0)
-        assert len(outside) and (series[outside[0] :] >= -0.25).all()
+        assert len(outside) and (series[outside[0] :] >= 0).all()
     assert m["collision_steps"] == 0
     # the station landed the five; the lost one landed by its own failsafe
     wait_all_disarmed(fleet, timeout=20)

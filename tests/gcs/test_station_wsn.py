@@ -7,7 +7,6 @@ from __future__ import annotations
 
 import json
 import threading
-import time
 
 import numpy as np
 import pytest
@@ -23,6 +22,7 @@ from flocking.gcs.station import fly_mission
 from flocking.gcs.wsn_ranges import WsnConfig
 from flocking.localization import builtin_layout, crlb_rmse
 
+CLOCK_SCALE = 5.0  # the missions' station.time_scale: wall-second timeouts alike
 N = 6
 SCALE = 5.0
 #: the flight test's time scale: the vehicles' fixes time out after 0.5 s of simulated time
@@ -66,17 +66,19 @@ class TruthRecorder:
     def __init__(self, fleet):
         self.fleet, self.samples = fleet, []
         self._stop = threading.Event()
-        self._thread = threading.Thread(target=self._run, name="truth recorder", daemon=True)
-        self._thread.start()
+        self._thread = fleet.clock.start_thread(self._run, "truth recorder")
 
     def _run(self):
+        c = self.fleet.clock
         while not self._stop.is_set():
             self.samples.append(self.fleet.snapshot())
-            time.sleep(0.01)
+            c.wait_for(self._stop.is_set, c.now() + c.from_wall(0.01))
 
     def stop(self):
         self._stop.set()
-        self._thread.join(2.0)
+        c = self.fleet.clock
+        c.notify()
+        c.join(self._thread, c.now() + c.from_wall(2.0))
 
 
 def record_calls(fleet, method: str, keep=lambda args, out: True) -> list[list[float]]:
@@ -120,7 +122,7 @@ def rate_between(times, t0: float, t1: float) -> float:
     return (len(t) - 1) / (t[-1] - t[0])
 
 
-def test_six_vehicles_fly_the_formation_on_wsn_estimates(fleets, tmp_path):
+def test_six_vehicles_fly_the_formation_on_wsn_estimates(clock, fleets, tmp_path):
     # ArduCopter defaults but VISO_TYPE 1 (booted for the fixes, as flocking sitl --wsn): the
     # station sets the EKF sources
     fleet, urls = wsn_fleet(fleets, time_scale=FLIGHT_SCALE)
@@ -132,7 +134,7 @@ def test_six_vehicles_fly_the_formation_on_wsn_estimates(fleets, tmp_path):
     )
     truth = TruthRecorder(fleet)
     try:
-        run = fly_mission(mission, tmp_path / "flight")
+        run = fly_mission(mission, tmp_path / "flight", clock=fleet.clock)
     finally:
         truth.stop()
     result, mf = run.result, run.fleet
@@ -202,13 +204,13 @@ def _refused(fleets, tmp_path, match, n=3, station=None, localization=None, **fl
     fleet, urls = wsn_fleet(fleets, n=n, **fleet_kw)
     mission = wsn_mission(urls, localization, **(station or {}))
     with pytest.raises(PreflightError, match=match) as err:
-        fly_mission(mission, tmp_path / "refused")
+        fly_mission(mission, tmp_path / "refused", clock=fleet.clock)
     assert "\n" not in str(err.value)
     assert not fleet.snapshot().armed.any()
     return fleet
 
 
-def test_refuses_a_vehicle_not_on_external_navigation(fleets, tmp_path):
+def test_refuses_a_vehicle_not_on_external_navigation(clock, fleets, tmp_path):
     """EK3_SRC1_POSXY 3 (GPS, ArduCopter's default): it would not fly on the estimates."""
     fleet = _refused(fleets, tmp_path, "EK3_SRC1_POSXY is 3, not 6")
     assert all(ap.params["EK3_SRC1_POSXY"] == 3 for ap in fleet.autopilots)  # left as it was
@@ -221,7 +223,7 @@ def test_refuses_a_vehicle_not_on_external_navigation(fleets, tmp_path):
       r"effect at boot\)$")],
     ids=["baro height", "no viso"],
 )  # fmt: skip
-def test_refuses_other_extnav_parameters(fleets, tmp_path, name, value, match):
+def test_refuses_other_extnav_parameters(clock, fleets, tmp_path, name, value, match):
     params = {**EXTNAV, name: value}
     _refused(fleets, tmp_path, match, params=params)
 
@@ -253,15 +255,15 @@ def test_the_builtin_mission_sets_only_what_takes_effect_live():
     assert st.set_params == {"FS_GCS_ENABLE": 5, **EKF_SOURCES}
 
 
-def test_refuses_vehicles_sharing_a_link(fleets, tmp_path):
+def test_refuses_vehicles_sharing_a_link(clock, fleets, tmp_path):
     _refused(fleets, tmp_path, "share udpin:.*no target system", shared=True, params=EXTNAV)
 
 
-def test_refuses_vehicles_without_ranges(fleets, tmp_path):
+def test_refuses_vehicles_without_ranges(clock, fleets, tmp_path):
     _refused(fleets, tmp_path, "sends no WSN ranges", wsn=False, params=EXTNAV)
 
 
-def test_refuses_ranges_for_another_layout(fleets, tmp_path):
+def test_refuses_ranges_for_another_layout(clock, fleets, tmp_path):
     _refused(fleets, tmp_path, "ranges to 8 WSN nodes.*paper-room has 23", layout="box",
              params=EXTNAV)  # fmt: skip
 

@@ -376,10 +376,10 @@ class MavlinkFleet:
         period = 1.0 / self.setpoint_hz
         nxt = self.clock()
         while not self._stop.is_set():
-            now = self.clock()
-            if now < nxt:
+            if self._clock.now() < self._t0 + nxt:  # (on the clock's own reading: no rounding)
                 self._clock.wait_for(self._stop.is_set, self._t0 + nxt)
                 continue
+            now = self.clock()
             with self._lock:
                 target = self.target
             _, _, _, _, ok = self._state(now)  # also watches the links between observations
