@@ -17,6 +17,10 @@ import numpy as np
 import pytest
 from mavtest import ORIGIN, free_udp_port
 
+# realtime: MAVSDK, dronekit and MAVProxy keep wall-clock timeouts of their own (MAVProxy is another
+# process): the vehicles run on the wall clock at a mild x3, and the margins are wall seconds
+pytestmark = pytest.mark.realtime
+
 SCALE = 3.0  # these clients keep wall-clock timeouts; a mild speed-up only
 # ArduCopter disarms a vehicle left armed on the ground for DISARM_DELAY (10 s: 3.3 s wall at
 # x3); give slow client start-ups the same 10 wall seconds between arming and takeoff

@@ -60,6 +60,10 @@ from flocking.gcs.vehicle_handle import (  # noqa: E402
 )
 from flocking.quad.setpoint import Setpoint  # noqa: E402
 
+# realtime: the vehicles are MAVSDK's C++ server, whose timers are wall-clock: the station runs
+# on the wall clock too, and the margins are wall seconds
+pytestmark = pytest.mark.realtime
+
 SCALE = 2.0  # MAVSDK's heartbeat and ACK timing are wall-clock: a mild speed-up only
 FLIGHT_SCALE = 4.0
 
