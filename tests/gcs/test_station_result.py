@@ -90,7 +90,7 @@ def test_the_cli_prints_strict_json_whatever_the_metrics_hold(monkeypatch, tmp_p
         result=SimpleNamespace(metrics=metrics),
         station={"setpoint_hz_achieved": 10.0, "lost": [], "wsn": {"estimate_hz_achieved": []}},
     )
-    monkeypatch.setattr(station, "fly_mission", lambda mission, out: done)
+    monkeypatch.setattr(station, "fly_mission", lambda mission, out, **kw: done)
     parser = argparse.ArgumentParser(prog="flocking")
     gcs_cli.add_parser(parser.add_subparsers(dest="command"))
     args = parser.parse_args(["gcs", "six-sitl-wsn", "--out", str(tmp_path / "out")])

@@ -10,6 +10,7 @@ import numpy as np
 import pytest
 from mavtest import M
 
+from flocking.base.clock import WallClock
 from flocking.formation.localizer import Localizer, estimate_positions
 from flocking.gcs.autopilot import CopterAutopilot
 from flocking.gcs.frames import RoomFrame
@@ -188,7 +189,7 @@ def test_the_navigator_estimates_at_most_at_its_rate(source_hz, used_ms):
     q = np.array([5.0, 4.0, 1.5])
     ranges = np.linalg.norm(layout.anchors - q, axis=1)
     h, src = _FakeHandle(), _PushedSource()
-    nav = WsnNavigator(layout, "lls", 10.0, room, time_scale=50.0).attach([h], src)
+    nav = WsnNavigator(layout, "lls", 10.0, room, WallClock(50.0)).attach([h], src)
     try:
         for k in range(12):
             stamp = int(k * 1e6 / source_hz)
