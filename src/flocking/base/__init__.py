@@ -19,6 +19,10 @@ _WHERE = {
     "folder_lock": "flocking.base.outdir",
     "writing_folder": "flocking.base.outdir",
     "__version__": "flocking.base.version",
+    "Clock": "flocking.base.clock",
+    "WallClock": "flocking.base.clock",
+    "LockstepClock": "flocking.base.clock",
+    "ClockDeadlock": "flocking.base.clock",
 }
 
 __all__ = sorted(_WHERE)
