@@ -23,8 +23,8 @@ from stationtest import (
 )
 
 from flocking.base.clock import LockstepClock
-from flocking.sitl.plant import PointMassPlant
 from flocking.gcs.station import fly_mission
+from flocking.sitl.plant import PointMassPlant
 
 matplotlib.use("Agg")
 

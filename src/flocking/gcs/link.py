@@ -11,11 +11,11 @@ from __future__ import annotations
 import threading
 
 from flocking.base.clock import Clock, WallClock
+from flocking.gcs.vehicle_handle import VehicleHandle
 from flocking.mavlink import signing
 from flocking.mavlink.endpoint import MavEndpoint
 from flocking.mavlink.mav import mavlink
 from flocking.mavlink.tlog import TlogWriter
-from flocking.gcs.vehicle_handle import VehicleHandle
 
 GCS_SYSID = 255
 GCS_COMPID = mavlink.MAV_COMP_ID_MISSIONPLANNER  # 190

@@ -23,19 +23,19 @@ from flocking.formation.metrics import flight_metrics, formation_rms_series
 from flocking.formation.mission import MissionLog, MissionPlan, fly_formation, make_guidance
 from flocking.formation.run import FormationResult, mission_plan
 from flocking.gcs import preflight
-from flocking.mavlink.frames import RoomFrame
 from flocking.gcs.link import Link, Station
 from flocking.gcs.mavlink_fleet import MavlinkFleet
 from flocking.gcs.mission_file import GcsMission
 from flocking.gcs.range_source import MavlinkRangeSource
-from flocking.mavlink.signing import SecretKey
 from flocking.gcs.status import StatusPrinter
-from flocking.mavlink.tlog import TlogWriter
 from flocking.gcs.wsn_nav import WsnNavigator
-from flocking.runs.io import begin_folder, write_marker
 from flocking.localization import builtin_layout
-from flocking.quad.params import preset
+from flocking.mavlink.frames import RoomFrame
+from flocking.mavlink.signing import SecretKey
+from flocking.mavlink.tlog import TlogWriter
 from flocking.model.trajectory import Trajectory
+from flocking.quad.params import preset
+from flocking.runs.io import begin_folder, write_marker
 
 TLOG = "flight.tlog"
 ID_LISTEN = 0.5  # [s] wall: listening for two senders with one system id

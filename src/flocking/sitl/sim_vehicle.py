@@ -19,13 +19,13 @@ import numpy as np
 
 from flocking.base.clock import Clock, ClockThread, WallClock
 from flocking.mavlink import signing
-from flocking.sitl.autopilot import CopterAutopilot
 from flocking.mavlink.endpoint import MavEndpoint
 from flocking.mavlink.frames import RoomFrame
 from flocking.mavlink.mav import COPTER_MODE_NAMES, mavlink
+from flocking.mavlink.wsn_ranges import WsnConfig
+from flocking.sitl.autopilot import CopterAutopilot
 from flocking.sitl.params import ParamStore
 from flocking.sitl.plant import Plant, PointMassPlant, Setpoint
-from flocking.mavlink.wsn_ranges import WsnConfig
 
 log = logging.getLogger(__name__)
 
