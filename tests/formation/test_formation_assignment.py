@@ -152,7 +152,6 @@ def test_result_fields_are_consistent():
         (lambda: assign(np.full((6, 3), np.nan), np.zeros((6, 3))), "starts"),
         (lambda: assign(np.zeros((6, 3)), np.zeros((6, 3)), "greedy"), "rule"),
         (lambda: optimal_assignment(np.zeros((6, 3)), np.zeros((6, 3)), "paper"), "objective"),
-        (lambda: paper_assignment(np.zeros((5, 3)), np.zeros((5, 3))), "count"),
         (lambda: paper_assignment(np.zeros((3, 3)), np.zeros((3, 3)), [0, 0, 1]), "layers"),
         (lambda: paper_assignment(np.zeros((3, 3)), np.zeros((3, 3)), [0, 2, 2]), "layers"),
     ],

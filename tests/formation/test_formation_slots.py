@@ -173,7 +173,6 @@ def test_row_tables_generalise_to_triangular_counts(count):
         ({"centre": (0.0, 1.0)}, "centre"),
         ({"centre": (0.0, 1.0, float("nan"))}, "centre"),
         ({"heading": float("inf")}, "heading"),
-        ({"count": 5}, "count"),
         ({"count": 0}, "count"),
         ({"count": 6.0}, "count"),
         ({"table": "paper-literal", "count": 10}, "count"),

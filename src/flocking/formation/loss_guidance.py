@@ -73,9 +73,12 @@ def spheres_of(
 
 
 def sphere_lead(plan: MissionPlan) -> float:
-    """How far ahead [s] the guidance sees a lost vehicle's sphere: ``max_speed / max_accel``,
-    the time another vehicle needs to reach full speed away from it."""
-    return plan.max_speed / plan.max_accel
+    """How far ahead [s] the guidance sees a lost vehicle's sphere:
+    ``max_speed / max_accel + leash / max_speed``, the time another vehicle needs to reach full
+    speed away from it plus the time to make up the lag of up to ``leash`` behind its
+    reference. Without the second term a holding vehicle's body was measured inside a sphere
+    growing over it (by up to 9 cm, formation-same-height, 3 m cap, seeds 0-2)."""
+    return plan.max_speed / plan.max_accel + plan.leash / plan.max_speed
 
 
 def widen_setpoint(sp: Setpoint, rows: NDArray[np.intp], q: FloatArray) -> Setpoint:

@@ -110,6 +110,8 @@ class MissionPlan:
     lost_coast : float, [s]
         How long a lost vehicle may fly on at its last velocity before it brakes (an
         ArduCopter: GUID_TIMEOUT; the simulated formation's vehicles: 0).
+    body_radius : float, [m]
+        The vehicles' body radius (``QuadParams.body_radius``), for the log's clearances.
     """
 
     slots: FloatArray
@@ -136,6 +138,7 @@ class MissionPlan:
     lost_radius: float = 0.25
     lost_travel_cap: float | None = None
     lost_coast: float = 0.0
+    body_radius: float = 0.0
 
     def __post_init__(self) -> None:
         check_on_loss(self.on_loss, "on_loss")
@@ -203,6 +206,15 @@ class MissionLog:
     lost_radius : (K, n) ndarray or None, [m]
         Radius of each lost vehicle's sphere at each guidance step (NaN: not lost); its
         centre is ``q`` (the last observed position). None: no loss.
+    q_assigned : (n, 3) ndarray or None, [m]
+        The observed positions the slots were assigned from (WSN estimates when
+        localization is on).
+    body_radius : float, [m]
+        The plan's ``body_radius``: the lost-sphere clearances are the other vehicles' bodies'.
+
+    The last row of ``t``, ``q`` (and ``labels``, ``lost_radius``) is the observation at the
+    end of the mission's last guidance period (``t_start + duration`` when the mission runs
+    its length), after which no command but the final hold is sent.
     """
 
     t: FloatArray
@@ -217,6 +229,8 @@ class MissionLog:
     reassignments: tuple[Reassignment, ...] = ()
     goal_changes: tuple[tuple[float, FloatArray], ...] = ()
     lost_radius: FloatArray | None = None
+    q_assigned: FloatArray | None = None
+    body_radius: float = 0.0
 
     def goals_at(self, t: FloatArray) -> FloatArray:
         """Each vehicle's goal at times ``t`` (T,) [s], (T, n, 3) [m]."""
@@ -255,8 +269,9 @@ class MissionLog:
             assignment], ``time_to_reformation`` [s from the last re-assignment until the
             RMS of the remaining vehicles stays below ``tolerance``; None: never or no
             re-assignment], ``lost_sphere_min_clearance`` [m, smallest distance of another
-            vehicle's centre from a lost vehicle's sphere; None: no loss] and
-            ``lost_sphere_inside_steps`` (guidance steps x vehicles inside one).
+            vehicle's body (``body_radius`` about its centre) from a lost vehicle's sphere;
+            None: no loss] and ``lost_sphere_inside_steps`` (guidance steps x vehicles whose
+            body is inside one).
         """
         out = {
             "lost": [int(i) for i in self.lost],
@@ -272,7 +287,7 @@ class MissionLog:
             rms = formation_rms_series(q[after], self.goals_at(t[after]))
             out["time_to_reformation"] = time_below(t[after] - t_re, rms, tolerance)
         if self.lost_radius is not None:
-            c = lost_sphere_clearance(t, q, self.t, self.q, self.lost_radius)
+            c = lost_sphere_clearance(t, q, self.t, self.q, self.lost_radius) - self.body_radius
             if np.isfinite(c).any():
                 out["lost_sphere_min_clearance"] = float(np.nanmin(c))
                 out["lost_sphere_inside_steps"] = int(
@@ -325,6 +340,7 @@ def fly_formation(fleet: Fleet, plan: MissionPlan) -> MissionLog:
         raise FleetError(f"no position for vehicles {np.flatnonzero(~obs.ok).tolist()}")
     n = fleet.n
     guidance, chosen = make_guidance(plan, obs.q, obs.t)
+    q_assigned = np.array(obs.q, dtype=float)
     goals = chosen.goals(plan.slots)
     changes = [(obs.t, goals.copy())]
     dt = 1.0 / plan.guidance_hz
@@ -340,11 +356,21 @@ def fly_formation(fleet: Fleet, plan: MissionPlan) -> MissionLog:
     cmd_v = np.zeros((n, 3))  # each vehicle's last commanded velocity [m/s]
     k = 0
     try:
-        while k < last_step:
+        while k <= last_step:
             fleet.wait_until(t_start + k * dt)
             obs = fleet.observe()
             ts.append(obs.t)
             qs.append(obs.q)
+            if k == last_step:
+                # the end of the last guidance period: observed, not commanded, so that a
+                # mission of `duration` s records its last frame at t_start + duration
+                labels.append(labels[-1] if labels else None)
+                radii.append(
+                    np.full(n, np.nan)
+                    if active.all()
+                    else spheres_of(plan, ~active, obs, cmd_v).radius_row(n)
+                )
+                break
             newly = active & ~obs.ok
             if newly.any():
                 active &= obs.ok
@@ -407,7 +433,7 @@ def fly_formation(fleet: Fleet, plan: MissionPlan) -> MissionLog:
     return MissionLog(
         np.array(ts), np.stack(qs), goals, _labels(labels), chosen, t_start, t_reached,
         tuple(lost), tuple(lost_at), tuple(reassigned), tuple(changes),
-        np.stack(radii) if lost else None,
+        np.stack(radii) if lost else None, q_assigned, plan.body_radius,
     )  # fmt: skip
 
 

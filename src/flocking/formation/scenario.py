@@ -308,19 +308,56 @@ def formation_from_dict(d: dict[str, Any], source: str) -> FormationScenario:
             formation_law(gt.law, nearest_spacing(slots), True, gt.params)
         except ParameterError as exc:
             raise rd.fail("guidance.params", str(exc)) from None
-    lo, hi = np.asarray(vt.region[0]), np.asarray(vt.region[1])
+    _check_bodies(rd, scenario, slots)
+    return scenario
+
+
+def _check_bodies(rd: TableReader, scenario: FormationScenario, slots: np.ndarray) -> None:
+    """Starts, slots and obstacles against the vehicles' bodies (the preset's body radius
+    ``R``) and the law's clearances (:func:`~flocking.formation.run.slot_clearance`,
+    :func:`~flocking.formation.run.slot_spacing`): a slot the law can never reach, or a start
+    where a body would overlap an obstacle or another body, is refused before the run."""
+    from flocking.formation.run import mission_plan, slot_clearance, slot_spacing
+
+    v = scenario.vehicles
+    plan = mission_plan(scenario)
+    body = f"a {v.preset} body (radius {plan.body_radius:.3g} m)"
+    if v.min_separation < 2.0 * plan.body_radius:
+        raise rd.fail(
+            "vehicles.min_separation",
+            f"must be >= the body diameter {2.0 * plan.body_radius:.3g} m of {v.preset}, "
+            f"got {v.min_separation:g}: bodies could start overlapping",
+        )
+    lo, hi = np.asarray(v.region[0]), np.asarray(v.region[1])
+    need, why = slot_clearance(plan)
     for k, (c, r) in enumerate(scenario.spheres):
-        if np.linalg.norm(np.clip(c, lo, hi) - np.asarray(c)) < r:
-            raise rd.fail(
-                f"obstacles.spheres[{k}]", "overlaps vehicles.region: a vehicle could start inside"
-            )
-        gap = np.linalg.norm(slots - np.asarray(c), axis=1) - r
-        if gap.min() < 0:
+        c = np.asarray(c)
+        if np.linalg.norm(np.clip(c, lo, hi) - c) < r + plan.body_radius:
             raise rd.fail(
                 f"obstacles.spheres[{k}]",
-                f"slot {int(gap.argmin())} is inside it: the formation could never be reached",
+                f"overlaps vehicles.region with {body}: a vehicle could start inside it",
             )
-    return scenario
+        gap = np.linalg.norm(slots - c, axis=1) - r
+        i = int(gap.argmin())
+        if gap[i] < need:
+            raise rd.fail(
+                f"obstacles.spheres[{k}]",
+                f"slot {i} at {np.round(slots[i], 3).tolist()} is {gap[i]:.3g} m from its "
+                f"surface; {scenario.guidance.law} can hold a vehicle no nearer than {need:.3g} "
+                f"m ({why}): the formation could never be reached",
+            )
+    if len(slots) > 1:
+        spacing, why = slot_spacing(plan)
+        d = np.linalg.norm(slots[:, None] - slots[None], axis=2) + np.diag(
+            np.full(len(slots), np.inf)
+        )
+        i, j = np.unravel_index(int(d.argmin()), d.shape)
+        if d[i, j] < spacing:
+            raise rd.fail(
+                "formation",
+                f"slots {min(i, j)} and {max(i, j)} are {d[i, j]:.3g} m apart; "
+                f"{scenario.guidance.law} needs {spacing:.3g} m ({why})",
+            )
 
 
 def _faults(rd: TableReader, d: Any, count: int) -> FaultsTable:

@@ -31,11 +31,19 @@ along the heading and ``L2`` the spacing between neighbours within a layer; laye
 (``k = 0, 1, 2``) flies at ``H0 - k H``. With ``L1 = L``, ``L2 = 2 L tan(beta)`` and ``H = 0`` it
 is the ``paper`` table.
 
-Other vehicle counts: ``paper`` and ``layers`` are rows of ``1, 2, ..., m`` vehicles and extend
-naturally to triangular counts ``n = m (m + 1) / 2`` (1, 3, 6, 10, 15, ...): row ``k`` has
-``k + 1`` slots at ``y = L (1 - k)`` (``L1`` for layers), ``x = s (j - k / 2)`` for
-``j = 0..k`` with ``s = 2 L tan(beta)`` (``L2``), height ``H0`` (``H0 - k H``). Any other count,
-and ``paper-literal`` with a count other than 6, is refused with a :class:`FormationError`.
+Other vehicle counts: ``paper`` and ``layers`` are rows of ``1, 2, ..., m`` vehicles: row ``k``
+(``k = 0..m-1``) has the lattice positions ``x = s (j - k / 2)``, ``j = 0..k``, with
+``s = 2 L tan(beta)`` (``L2``), at ``y = L (1 - k)`` (``L1`` for layers) and height ``H0``
+(``H0 - k H``). A triangular count ``n = m (m + 1) / 2`` (1, 3, 6, 10, 15, ...) fills every
+row. Any other count ``n`` takes the fewest rows that hold it, ``m = ceil((sqrt(8 n + 1) - 1)
+/ 2)``, fills rows ``0..m-2`` and puts the remaining ``r = n - (m - 1) m / 2`` slots
+(``1 <= r < m``) in the last row, on its ``r`` middle lattice positions
+``j = floor((m - r) / 2) .. floor((m - r) / 2) + r - 1`` (centred when ``m - r`` is even, half
+a spacing to the left, ``-x``, when it is odd). Every slot is then a point of the same
+triangular lattice, so the table stays an alpha-lattice at ``d = s`` for ``beta = 30 deg``,
+nearest neighbours ``s`` apart, and the paper's assignment rule sees layers of
+``1, 2, ..., m - 1, r``. ``paper-literal`` has six slots only; any other count is refused with a
+:class:`FormationError`.
 """
 
 from __future__ import annotations
@@ -55,21 +63,22 @@ TABLES = ("paper", "paper-literal", "layers")
 SLOT_LAYERS = (0, 1, 1, 2, 2, 2)
 
 
-def triangle_rows(count: int) -> int:
-    """Number of rows ``m`` with ``m (m + 1) / 2 == count``.
+def row_count(count: int) -> int:
+    """Number of rows ``m`` of a row table of ``count`` slots: the fewest with
+    ``m (m + 1) / 2 >= count`` (see the module docstring).
 
     Raises
     ------
     FormationError
-        If ``count`` is not a positive triangular number.
+        If ``count`` is not a positive integer.
     """
     if isinstance(count, bool) or not isinstance(count, (int, np.integer)) or count < 1:
         raise FormationError(f"count: must be a positive integer, got {count!r}")
-    m = int(round((math.sqrt(8 * count + 1) - 1) / 2))
-    if m * (m + 1) // 2 != count:
-        raise FormationError(
-            f"count: the row tables take triangular counts (1, 3, 6, 10, ...), got {count}"
-        )
+    m = int(math.ceil((math.sqrt(8 * count + 1) - 1) / 2))
+    while m * (m + 1) // 2 < count:  # guard the float root
+        m += 1
+    while m > 1 and (m - 1) * m // 2 >= count:
+        m -= 1
     return m
 
 
@@ -79,17 +88,22 @@ def row_layers(count: int = 6) -> np.ndarray:
     Returns
     -------
     (count,) ndarray of int
-        ``[0, 1, 1, 2, 2, 2]`` for six slots.
+        ``[0, 1, 1, 2, 2, 2]`` for six slots; ``[0, 1, 1, 2, 2]`` for five (the last row
+        holds what is left, module docstring).
     """
-    m = triangle_rows(count)
-    return np.repeat(np.arange(m), np.arange(1, m + 1))
+    m = row_count(count)
+    return np.repeat(np.arange(m), np.arange(1, m + 1))[:count]
 
 
 def _rows(count: int, along: float, across: float, h0: float, dh: float) -> np.ndarray:
-    # Row k, member j (0..k): x = across (j - k/2), y = along (1 - k), z = h0 - k dh.
+    # Row k, member j: x = across (j - k/2), y = along (1 - k), z = h0 - k dh; a partial last
+    # row of r slots takes j = floor((k + 1 - r) / 2) + 0..r-1 (the middle lattice positions).
     k = row_layers(count)
     first = k * (k + 1) // 2
     j = np.arange(count) - first
+    m = int(k[-1]) + 1
+    r = count - (m - 1) * m // 2
+    j = np.where(k == m - 1, j + (m - r) // 2, j)
     return np.column_stack([across * (j - k / 2.0), along * (1.0 - k), h0 - k * dh])
 
 
@@ -105,7 +119,7 @@ def paper_slots(L: float, beta: float, h0: float = 0.0, count: int = 6) -> np.nd
     h0 : float, [m]
         Height of every slot above the reference level.
     count : int
-        A triangular number; 6 gives the paper's table.
+        Any count >= 1 (module docstring); 6 gives the paper's table.
 
     Returns
     -------
@@ -150,7 +164,7 @@ def layer_slots(h0: float, h: float, l1: float, l2: float, count: int = 6) -> np
     l2 : float, [m]
         Spacing between neighbours within a layer.
     count : int
-        A triangular number; 6 gives layers of 1, 2, 3.
+        Any count >= 1 (module docstring); 6 gives layers of 1, 2, 3.
 
     Returns
     -------
@@ -338,7 +352,8 @@ class FormationSpec:
     heading : float, [rad]
         Formation yaw, ENU, counter-clockwise from east; ``pi / 2``: front vehicle north.
     count : int
-        Number of vehicles (6 in the paper; triangular counts for ``paper`` and ``layers``).
+        Number of vehicles (6 in the paper; any count for ``paper`` and ``layers``, by the
+        rule of the module docstring).
     """
 
     table: str = "paper"
@@ -369,7 +384,7 @@ class FormationSpec:
             raise FormationError(f"heading: must be a finite angle [rad], got {self.heading!r}")
         if self.table == "paper-literal" and self.count != 6:
             raise FormationError(f"count: the paper-literal table has 6 slots, got {self.count!r}")
-        rows = triangle_rows(self.count)
+        rows = row_count(self.count)
         if self.table == "layers" and self.H0 - (rows - 1) * self.H < 0:
             raise FormationError(
                 f"H: the lowest layer H0 - {rows - 1} H = {self.H0 - (rows - 1) * self.H:g} m "

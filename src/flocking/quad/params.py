@@ -134,10 +134,18 @@ class QuadParams:
         return 4.0 * self.rotor_thrust_max / self.weight
 
     @property
-    def diameter(self) -> float:
-        """Tip-to-tip size, ``2 (max_i |r_i,xy| + prop_radius)`` [m], for collision checks."""
+    def body_radius(self) -> float:
+        """Radius of the ball that holds the vehicle, ``max_i |r_i,xy| + prop_radius`` [m]: the
+        arm span (centre of mass to the farthest rotor hub, in the rotor plane) plus a
+        propeller. Every clearance, collision and inside count of a formation uses it (the
+        body a ball of this radius about the centre, in 3D)."""
         arm = float(np.max(np.hypot(self.rotor_positions[:, 0], self.rotor_positions[:, 1])))
-        return 2.0 * (arm + self.prop_radius)
+        return arm + self.prop_radius
+
+    @property
+    def diameter(self) -> float:
+        """Tip-to-tip size, ``2 body_radius`` [m]: two vehicles closer than it have collided."""
+        return 2.0 * self.body_radius
 
     @cached_property
     def inertia_inverse(self) -> np.ndarray:
