@@ -114,7 +114,8 @@ def start_positions(scenario: FormationScenario, rng: np.random.Generator) -> np
     try:
         q, _ = place_agents(spec, rng)
     except PlacementError as exc:
-        raise ScenarioError(f"{scenario.name}: vehicles: {exc}") from None
+        msg = str(exc).replace("agents.", "vehicles.")  # the formation file's key names
+        raise ScenarioError(f"{scenario.name}: vehicles: {msg}") from None
     return q
 
 

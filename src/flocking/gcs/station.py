@@ -20,7 +20,11 @@ import numpy as np
 
 from flocking.errors import warn
 from flocking.formation.fleet import FleetError
-from flocking.formation.metrics import flight_metrics, formation_rms_series
+from flocking.formation.metrics import (
+    flight_metrics,
+    formation_rms_series,
+    vehicle_obstacle_counts,
+)
 from flocking.formation.mission import MissionLog, MissionPlan, fly_formation, make_guidance
 from flocking.formation.run import FormationResult, mission_plan
 from flocking.gcs import preflight
@@ -312,10 +316,11 @@ def _result(mission: GcsMission, plan: MissionPlan, log: MissionLog, fleet: Mavl
         metrics["formation_rms_final_estimated"] = final_rms(q_est[-1], log.goals)
     step = np.linalg.norm(np.diff(q, axis=0), axis=2)
     path = np.concatenate([np.zeros((1, q.shape[1])), np.cumsum(step, axis=0)])
+    clearance, inside = vehicle_obstacle_counts(q, plan.obstacles, plan.body_radius)
     traj = Trajectory(
         t=t, q=q, p=p, path=path, labels=None, target_q=None, target_p=None,
         stop_reason="duration", dt=float(np.median(np.diff(t))) if len(t) > 1 else 0.0,
-        min_clearance_steps=np.full(q.shape[1], np.inf), inside_steps=np.zeros(q.shape[1], int),
+        min_clearance_steps=clearance, inside_steps=inside,
         channels={"goal_q": goals, "att": att, "ok": rec["ok"][keep], **channels},
     )  # fmt: skip
     return FormationResult(s, plan, log, traj, metrics)
