@@ -26,6 +26,8 @@ METRICS = (
     "max_tilt_deg",
     "collision_steps",
     "inside_steps",
+    "centre_inside_steps",
+    "min_clearance",
     "localization_rmse",
     "assignment_loss",
 )
@@ -59,8 +61,9 @@ def run_formation_task(payload: dict[str, Any]) -> dict[str, Any]:
 
 def formation_row(payload: dict[str, Any]) -> dict[str, Any]:
     """One formation flight -> one flat row: its metrics, ``formed`` (the RMS fell below the
-    tolerance and stayed), ``safe`` (no collision, no vehicle inside an obstacle) and
-    ``success`` (both)."""
+    tolerance and stayed), ``safe`` (no collision, no vehicle's body inside an obstacle:
+    ``inside_steps`` counts the body, a ball of the preset's ``body_radius``) and ``success``
+    (both)."""
     from flocking import __version__
     from flocking.formation.run import run_formation
     from flocking.formation.scenario import formation_from_dict
@@ -154,6 +157,8 @@ def formation_markdown(cmp: Comparison) -> str:
         ("min_separation", "min separation [m]"),
         ("path_length_total", "total path [m]"),
         ("max_tilt_deg", "max tilt [deg]"),
+        ("min_clearance", "min body clearance [m]"),
+        ("inside_steps", "body-inside frames"),
         ("success", "success rate"),
     ]
     base = cmp.algorithms[-1]

@@ -27,9 +27,11 @@ def save_formation_run(
     """Write ``result`` into ``out``; the written paths, figure last, then ``complete.json``
     (unless ``marker`` is False: a caller that writes more files marks the folder itself).
 
-    ``trajectory.npz`` holds ``t`` (T,), true ``q``, ``p`` (T, n, 3) at the monitor rate, and the
-    channels ``goal_q`` (T, n, 3), ``att`` (T, n, 4), ``rotor`` (T, n, 4) [rad/s] and, with
-    localization on, ``q_est`` (T, n, 3).
+    ``trajectory.npz`` holds ``t`` (T,), true ``q``, ``p`` (T, n, 3) at the monitor rate (the
+    last frame at the mission's duration), ``inside_steps`` (n,) (each vehicle's frames with its
+    body inside an obstacle), ``min_clearance_steps`` (n,) [m] (its body's least clearance,
+    ``inf`` without obstacles), and the channels ``goal_q`` (T, n, 3), ``att`` (T, n, 4),
+    ``rotor`` (T, n, 4) [rad/s], ``ok`` (T, n) and, with localization on, ``q_est`` (T, n, 3).
     """
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
