@@ -73,6 +73,8 @@ class MissionPlan:
     lost_coast : float, [s]
         How long a lost vehicle may fly on at its last velocity before it brakes (an
         ArduCopter: GUID_TIMEOUT; the simulated formation's vehicles: 0).
+    body_radius : float, [m]
+        The vehicles' body radius (``QuadParams.body_radius``), for the log's clearances.
     """
 
     slots: FloatArray
@@ -99,6 +101,7 @@ class MissionPlan:
     lost_radius: float = 0.25
     lost_travel_cap: float | None = None
     lost_coast: float = 0.0
+    body_radius: float = 0.0
 
     def __post_init__(self) -> None:
         check_on_loss(self.on_loss, "on_loss")
