@@ -15,7 +15,7 @@ station) and :mod:`flocking.sitl` (simulated vehicles).
 """
 
 from flocking.base.lazy import lazy_names
-from flocking.base.version import __version__
+from flocking.base.version import __version__ as __version__
 
 _WHERE = {
     # the engine
