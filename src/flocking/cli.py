@@ -47,12 +47,14 @@ class Parser(argparse.ArgumentParser):
     """An argparse parser whose usage errors are one line and exit code 2."""
 
     def error(self, message: str) -> None:  # type: ignore[override]
+        """Print ``message`` as one ``flocking: error:`` line with the subcommand, exit 2."""
         where = self.prog.split(" ", 1)[1] + ": " if " " in self.prog else ""
         sys.stderr.write(error_line(f"{where}{message} (see {self.prog} --help)") + "\n")
         sys.exit(EXIT_USAGE)
 
 
 def build_parser() -> argparse.ArgumentParser:
+    """The ``flocking`` parser, with the subcommands every module of :data:`COMMANDS` adds."""
     from flocking.base.version import __version__
 
     parser = Parser(
@@ -94,6 +96,18 @@ def _use_agg() -> None:
 
 
 def main(argv: list[str] | None = None) -> int:
+    """Run the command line ``argv`` (default: ``sys.argv[1:]``).
+
+    Parameters
+    ----------
+    argv : list of str, optional
+
+    Returns
+    -------
+    int
+        The exit code: 0, 1 (a run failed, or an unexpected error), 2 (bad input), 130
+        (interrupted).
+    """
     parser = build_parser()
     args = parser.parse_args(argv)
     try:

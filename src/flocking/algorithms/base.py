@@ -20,8 +20,7 @@ class FlockingLaw(Protocol):
     """A flocking law: accelerations for all agents at once, then an optional velocity redirect.
 
     The loop (:class:`flocking.engine.stepper.Stepper`) calls, each step, with ``nbrs`` listing the
-    pairs
-    within ``self.r`` at ``state.q``::
+    pairs within ``self.r`` at ``state.q``::
 
         u = law.control(state, world, nbrs)              # (n, dim) [m/s^2]
         p_next = state.p + u * dt                         # (the plant's velocity update)
@@ -57,7 +56,9 @@ class FlockingLaw(Protocol):
         ...
 
     @property
-    def backend(self) -> Backend: ...
+    def backend(self) -> Backend:
+        """The kernel set the law computes with, chosen once when the law is built."""
+        ...
 
     @property
     def label_names(self) -> dict[int, str]:
@@ -91,25 +92,59 @@ class LawDefaults:
 
     @property
     def obstacle_reach(self) -> float:
+        """No obstacle is looked at: 0.0 [m]."""
         return 0.0
 
     @property
     def backend(self) -> Backend:
+        """The numpy backend."""
         from flocking.algorithms.backend import NUMPY
 
         return NUMPY
 
     @property
     def label_names(self) -> dict[int, str]:
+        """No labels: an empty mapping."""
         return {}
 
     def damping(self, state: SwarmState, world: World, nbrs: Neighborhood) -> FloatArray:
+        """No implicit damping.
+
+        Parameters
+        ----------
+        state : SwarmState
+            Positions and velocities of the n agents.
+        world : World
+        nbrs : Neighborhood
+
+        Returns
+        -------
+        (n,) ndarray, [1/s]
+            Zeros.
+        """
         return np.zeros(state.n)
 
     def redirect(
         self, state: SwarmState, world: World, nbrs: Neighborhood, p_next: FloatArray
     ) -> tuple[FloatArray, IntArray | None]:
+        """No redirect: the velocities are returned unchanged.
+
+        Parameters
+        ----------
+        state : SwarmState
+        world : World
+        nbrs : Neighborhood
+        p_next : (n, dim) ndarray, [m/s]
+            Velocities after the plant's update.
+
+        Returns
+        -------
+        p_next : (n, dim) ndarray, [m/s]
+            The same array.
+        labels : None
+        """
         return p_next, None
 
     def after_rule(self, state: SwarmState, world: World, nbrs: Neighborhood) -> FloatArray | None:
+        """No acceleration after the rule: None."""
         return None

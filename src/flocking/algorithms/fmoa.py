@@ -176,6 +176,7 @@ class FMOA:
 
     @property
     def r(self) -> float:
+        """Interaction range ``params.r``, [m]."""
         return self.params.r
 
     @property
@@ -185,6 +186,7 @@ class FMOA:
 
     @property
     def label_names(self) -> dict[int, str]:
+        """FMOA's case codes -> names (:data:`flocking.algorithms.fmoa_cases.CASE_NAMES`)."""
         return CASE_NAMES
 
     def control(self, state: SwarmState, world: World, nbrs: Neighborhood) -> FloatArray:

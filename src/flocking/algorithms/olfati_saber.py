@@ -44,6 +44,7 @@ class OlfatiSaber:
 
     @property
     def r(self) -> float:
+        """Interaction range ``params.r``, [m]."""
         return self.params.r
 
     @property
@@ -53,6 +54,7 @@ class OlfatiSaber:
 
     @property
     def label_names(self) -> dict[int, str]:
+        """No labels: Olfati-Saber does not redirect."""
         return {}
 
     def control(self, state: SwarmState, world: World, nbrs: Neighborhood) -> FloatArray:

@@ -106,6 +106,27 @@ class DoubleIntegrator:
         dt: float,
         t_next: float,
     ) -> tuple[SwarmState, NDArray[np.int8] | None]:
+        """One semi-implicit Euler step under ``law`` (see the class docstring for the order).
+
+        Parameters
+        ----------
+        state : SwarmState
+            Time [s], positions ``q`` (n, dim) [m] and velocities ``p`` (n, dim) [m/s]; not changed.
+        law : FlockingLaw
+        world : World
+        nbrs : Neighborhood
+            Pairs within ``law.r`` at ``state.q`` (a superset is allowed).
+        dt : float, [s]
+        t_next : float, [s]
+            Time of the new state, ``state.t + dt``.
+
+        Returns
+        -------
+        state : SwarmState
+            At ``t_next``: ``q+ = q + p+ dt`` (n, dim) [m] and ``p+`` (n, dim) [m/s].
+        labels : (n,) int8 ndarray or None
+            The law's labels from ``redirect``.
+        """
         u = law.control(state, world, nbrs)
         implicit = self.integrator == "implicit-damping"
         if implicit:
@@ -139,7 +160,9 @@ class DoubleIntegrator:
         return SwarmState(t_next, state.q + p_next * dt, p_next), labels
 
     def view(self, state: SwarmState) -> SwarmState:
+        """The state itself: a double integrator's state is its kinematic view."""
         return state
 
     def channels(self, state: SwarmState) -> dict[str, np.ndarray]:
+        """No extra channels: an empty mapping."""
         return {}

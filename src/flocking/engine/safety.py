@@ -231,6 +231,25 @@ class SafetyFilter:
     def __call__(
         self, state: SwarmState, p_next: FloatArray, nbrs: Neighborhood, world: World, dt: float
     ) -> FloatArray:
+        """Filter the velocities ``p_next`` so that no pair and no obstacle row breaks its barrier.
+
+        Parameters
+        ----------
+        state : SwarmState
+            The state before the step: positions ``q`` (n, dim) [m].
+        p_next : (n, dim) ndarray, [m/s]
+            Velocities proposed by the plant, after its limits.
+        nbrs : Neighborhood
+            Pairs within the law's range at ``state.q``.
+        world : World
+            Its obstacles are kept ``d_safe / 2`` off.
+        dt : float, [s]
+
+        Returns
+        -------
+        (n, dim) ndarray, [m/s]
+            The filtered velocities; the counters in ``stats`` are updated.
+        """
         p, corrected, frozen = filter_velocities(
             state.q, p_next, nbrs, world.obstacles, dt, self.d_safe, self.rate, self.sweeps,
             self.max_speed,

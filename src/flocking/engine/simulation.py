@@ -210,6 +210,22 @@ class Recorder:
             self.channels.setdefault(name, []).append(st.user(values).copy())
 
     def trajectory(self, stop_reason: str, dt: float) -> Trajectory:
+        """The recorded frames as a :class:`~flocking.model.trajectory.Trajectory`.
+
+        Parameters
+        ----------
+        stop_reason : str
+            Why the run ended (e.g. ``"duration"``, ``"settled"``).
+        dt : float, [s]
+            The integration step, stored with the trajectory.
+
+        Returns
+        -------
+        Trajectory
+            ``t`` (T,) [s], ``q`` (T, n, dim) [m], ``p`` (T, n, dim) [m/s], ``path`` (T, n) [m],
+            in the caller's agent order, with the monitors' safety counts and the stepper's
+            statistics.
+        """
         st = self.stepper
         world = st.world
         n = st.path.shape[0]
@@ -276,7 +292,7 @@ class SettleStop:
         return settled_frame(s.q, s.p, q_r, p_r, self.rule, nbrs)
 
     def should_stop(self, t: float, settled: bool) -> bool:
-        """After a frame at ``t`` [s]: has the settled condition held for ``rule.hold``?"""
+        """Whether, after a frame at ``t`` [s], the settled condition has held for ``rule.hold``."""
         if not settled:
             self.run_start = None
             return False

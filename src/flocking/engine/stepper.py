@@ -1,9 +1,8 @@
 """One step at a time: a law, a plant and a neighbour cache, with the per-step bookkeeping.
 
-:class:`Stepper` is the public loop body. :func:`flocking.engine.simulation.simulate` drives it for
-a
-fixed duration with a recorder and a stop rule; a loop in wall-clock time (a ground station) or
-anything that must act between steps drives it itself::
+:class:`Stepper` is the public loop body. :func:`flocking.engine.simulation.simulate` drives it
+for a fixed duration with a recorder and a stop rule; a loop in wall-clock time (a ground
+station) or anything that must act between steps drives it itself::
 
     stepper = Stepper(law, DoubleIntegrator(), world, initial, dt=0.01)
     while flying:
@@ -78,7 +77,9 @@ def morton_order(q: FloatArray, cell: float) -> NDArray[np.intp]:
 class StepObserver(Protocol):
     """Sees the state before every step, with the pairs valid there (internal agent order)."""
 
-    def before_step(self, state: SwarmState, nbrs: Neighborhood) -> None: ...
+    def before_step(self, state: SwarmState, nbrs: Neighborhood) -> None:
+        """Look at ``state`` before it is stepped; ``nbrs`` lists its pairs within ``law.r``."""
+        ...
 
 
 class ObstacleMonitor:
@@ -98,6 +99,14 @@ class ObstacleMonitor:
         self.inside_steps = np.zeros(n, dtype=np.int64)
 
     def before_step(self, state: SwarmState, nbrs: Neighborhood) -> None:
+        """Fold the clearances at ``state.q`` (n, dim) [m] into ``clearance`` and ``inside_steps``.
+
+        Parameters
+        ----------
+        state : SwarmState
+        nbrs : Neighborhood
+            Supplies the agent-sphere candidates of the Verlet lists.
+        """
         if self.active:
             c = near_clearance(state.q, self.obstacles, SAFETY_REACH, nbrs=nbrs)
             np.minimum(self.clearance, c, out=self.clearance)
@@ -123,6 +132,14 @@ class CollisionMonitor:
         self.min_distance = np.inf
 
     def before_step(self, state: SwarmState, nbrs: Neighborhood) -> None:
+        """Count the pairs closer than ``d_safe`` at ``state.q`` (n, dim) [m].
+
+        Parameters
+        ----------
+        state : SwarmState
+        nbrs : Neighborhood
+            Pairs within ``nbrs.radius``; rebuilt at ``d_safe`` when that is shorter.
+        """
         q = state.q
         if nbrs.radius < self.d_safe:
             nbrs = Neighborhood.build(q, self.d_safe)
@@ -146,6 +163,14 @@ class MotionMonitor:
         self._p_prev: FloatArray | None = None
 
     def before_step(self, state: SwarmState, nbrs: Neighborhood) -> None:
+        """Fold the speeds ``state.p`` (n, dim) [m/s], and their change since the last step, in.
+
+        Parameters
+        ----------
+        state : SwarmState
+        nbrs : Neighborhood
+            Not used.
+        """
         p = state.p
         if len(p) == 0:
             return

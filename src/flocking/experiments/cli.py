@@ -19,6 +19,13 @@ MAX_TASKS = 200_000
 
 
 def check_workers(workers: int | None) -> None:
+    """Refuse a ``--workers`` count below 1 (None: the default, accepted).
+
+    Raises
+    ------
+    UsageError
+        Naming ``--workers`` and the allowed range.
+    """
     if workers is not None and (isinstance(workers, bool) or workers < 1):
         raise UsageError("--workers", f"must be >= 1, got {workers}")
 
@@ -49,6 +56,24 @@ def parse_algorithms(text: str) -> list[str]:
 
 
 def seeds_from_count(n: int, flag: str = "--seeds") -> list[int]:
+    """The seeds ``0 .. n - 1`` of a seed count given with ``flag``.
+
+    Parameters
+    ----------
+    n : int
+        Number of seeds, 1 to :data:`MAX_SEEDS`.
+    flag : str
+        The option named in the error.
+
+    Returns
+    -------
+    list of int
+
+    Raises
+    ------
+    UsageError
+        When ``n`` is not an integer in range.
+    """
     if isinstance(n, bool) or not isinstance(n, int) or n < 1:
         raise UsageError(flag, f"must be >= 1, got {n}")
     if n > MAX_SEEDS:

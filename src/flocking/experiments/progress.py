@@ -79,9 +79,9 @@ def format_duration(seconds: float) -> str:
 
 
 class ProgressBar:
-    """Callable progress reporter writing to a text stream (stderr by default).
+    r"""Callable progress reporter writing to a text stream (stderr by default).
 
-    On a terminal the line is redrawn in place with ``\\r``; otherwise (logs, CI)
+    On a terminal the line is redrawn in place with ``\r``; otherwise (logs, CI)
     one line is printed at most every ``interval_s`` seconds, plus the first and
     the last update.
 
@@ -125,7 +125,7 @@ class ProgressBar:
             return False
 
     def render(self, update: ProgressUpdate, *, bar: bool) -> str:
-        """Text of one progress line (without ``\\r`` or newline).
+        r"""Text of one progress line (without ``\r`` or newline).
 
         Parameters
         ----------

@@ -37,7 +37,7 @@ def _strict(obj: Any) -> Any:
 
 
 def encode_row(row: Mapping[str, Any]) -> bytes:
-    """Encode one row as a single JSON line.
+    r"""Encode one row as a single JSON line.
 
     Parameters
     ----------
@@ -49,7 +49,7 @@ def encode_row(row: Mapping[str, Any]) -> bytes:
     Returns
     -------
     bytes
-        ASCII-only JSON text terminated by ``\\n``.
+        ASCII-only JSON text terminated by ``\n``.
 
     Raises
     ------

@@ -30,6 +30,22 @@ MAX_GRID_POINTS = 10_000
 
 @dataclass(frozen=True)
 class SweepSpec:
+    """A checked sweep file: every scenario x algorithm x seed x grid point is one run.
+
+    Attributes
+    ----------
+    scenarios : list of str
+        Built-in names, or scenario files (relative paths taken from the sweep file's folder).
+    algorithms : list of str
+    seeds : list of int
+        Distinct, non-negative.
+    overrides : list of str
+        The ``set`` list: ``"KEY=VALUE"`` overrides applied to every run.
+    grid_points : list of dict
+        One override mapping (normalised key -> value) per point of the ``grid`` table's product;
+        ``[{}]`` when there is no grid.
+    """
+
     scenarios: list[str]
     algorithms: list[str]
     seeds: list[int]

@@ -89,6 +89,7 @@ class PreparedRanges:
 
     @property
     def dim(self) -> int:
+        """Space dimension of the anchors."""
         return int(self.anchors.shape[1])
 
 

@@ -89,6 +89,7 @@ class Layout:
 
     @property
     def dim(self) -> int:
+        """Space dimension of the room."""
         return len(self.room_min)
 
     @property

@@ -39,6 +39,18 @@ class Obstacles:
 
     @classmethod
     def none(cls, dim: int = 2) -> Obstacles:
+        """No obstacle in ``dim`` dimensions (empty arrays of the right shapes).
+
+        Parameters
+        ----------
+        dim : int
+            Space dimension.
+
+        Returns
+        -------
+        Obstacles
+            ``centers`` (0, dim), ``radii`` (0,), ``wall_points`` and ``wall_normals`` (0, dim).
+        """
         return cls(np.zeros((0, dim)), np.zeros(0), np.zeros((0, dim)), np.zeros((0, dim)))
 
     @classmethod
@@ -67,10 +79,12 @@ class Obstacles:
 
     @property
     def n_spheres(self) -> int:
+        """Number of spheres m."""
         return self.radii.shape[0]
 
     @property
     def n_walls(self) -> int:
+        """Number of walls w."""
         return self.wall_normals.shape[0]
 
     def clearance(self, q: FloatArray) -> FloatArray:

@@ -71,12 +71,15 @@ class Trajectory:
 
     @property
     def n_frames(self) -> int:
+        """Number of recorded frames T."""
         return self.t.shape[0]
 
     @property
     def n(self) -> int:
+        """Number of agents n."""
         return self.q.shape[1]
 
     @property
     def dim(self) -> int:
+        """Space dimension (2 or 3)."""
         return self.q.shape[2]

@@ -39,10 +39,12 @@ class SwarmState:
 
     @property
     def n(self) -> int:
+        """Number of agents n."""
         return self.q.shape[0]
 
     @property
     def dim(self) -> int:
+        """Space dimension (2 or 3)."""
         return self.q.shape[1]
 
 

@@ -106,30 +106,37 @@ class FleetState:
 
     @property
     def t(self) -> float:
+        """Time [s] of the vehicles' state."""
         return self.vehicles.t
 
     @property
     def q(self) -> np.ndarray:
+        """Positions (n, 3) [m], world ENU."""
         return self.vehicles.q
 
     @property
     def p(self) -> np.ndarray:
+        """Velocities (n, 3) [m/s], world ENU."""
         return self.vehicles.p
 
     @property
     def att(self) -> np.ndarray:
+        """Attitude quaternions (n, 4), scalar first, body FLU -> world ENU."""
         return self.vehicles.att
 
     @property
     def omega(self) -> np.ndarray:
+        """Body rates (n, 3) [rad/s], body frame."""
         return self.vehicles.omega
 
     @property
     def rotor(self) -> np.ndarray:
+        """Rotor speeds (n, 4) [rad/s], PX4 quad-x order."""
         return self.vehicles.rotor
 
     @property
     def n(self) -> int:
+        """Number of vehicles n."""
         return self.vehicles.n
 
 

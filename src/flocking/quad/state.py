@@ -78,7 +78,7 @@ def hover_state(
     yaw: np.ndarray | float = 0.0,
     t: float = 0.0,
 ) -> QuadState:
-    """n vehicles at rest, level, rotors at hover speed.
+    """The state of n vehicles at rest, level, rotors at hover speed.
 
     Parameters
     ----------
@@ -86,6 +86,11 @@ def hover_state(
     positions : (n, 3) array_like, [m]
     yaw : float or (n,) array_like, [rad]
     t : float, [s]
+
+    Returns
+    -------
+    QuadState
+        Zero velocities and body rates, the attitudes of ``yaw`` about the world z axis.
     """
     q = np.asarray(positions, dtype=float).reshape(-1, 3)
     n = q.shape[0]

@@ -53,6 +53,7 @@ class TimeProgress:
 
     @property
     def stream(self) -> TextIO:
+        """Where the lines go: the given stream, else ``sys.stderr`` at the time of writing."""
         return self._stream if self._stream is not None else sys.stderr
 
     def _tty(self) -> bool:
@@ -71,6 +72,15 @@ class TimeProgress:
         self.stream.flush()
 
     def __call__(self, t: float, duration: float) -> None:
+        """Report simulated time ``t`` of ``duration`` [s], if a line is due.
+
+        Parameters
+        ----------
+        t : float, [s]
+            Simulated time of the frame just recorded.
+        duration : float, [s]
+            Simulated duration of the run.
+        """
         self.t, self.duration = t, duration
         if not self.enabled:
             return
@@ -90,6 +100,7 @@ class TimeProgress:
             self._emit(now, "\n")
 
     def done(self) -> None:
+        """End the progress output: print the last time reached if not shown yet."""
         if not self.enabled:
             return
         tty = self._tty()

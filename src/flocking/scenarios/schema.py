@@ -55,18 +55,45 @@ class AgentsSpec:
 
 @dataclass(frozen=True)
 class SphereSpec:
+    """One ``[[obstacles.spheres]]`` entry: a sphere (circle in 2D).
+
+    Attributes
+    ----------
+    center : (dim,) tuple, [m]
+    radius : float, [m]
+    """
+
     center: tuple[float, ...]
     radius: float
 
 
 @dataclass(frozen=True)
 class WallSpec:
+    """One ``[[obstacles.walls]]`` entry: a hyperplane and its free side.
+
+    Attributes
+    ----------
+    point : (dim,) tuple, [m]
+        A point on the wall.
+    normal : (dim,) tuple
+        Normal pointing into the free half-space (normalised when the world is built).
+    """
+
     point: tuple[float, ...]
     normal: tuple[float, ...]
 
 
 @dataclass(frozen=True)
 class TargetSpec:
+    """The ``[target]`` table: the destination, a gamma-agent at constant velocity.
+
+    Attributes
+    ----------
+    position : (dim,) tuple, [m]
+        Position at ``t = 0``.
+    velocity : (dim,) tuple, [m/s]
+    """
+
     position: tuple[float, ...]
     velocity: tuple[float, ...]
 
@@ -165,9 +192,33 @@ class TableReader:
         self.source = source
 
     def fail(self, key: str, what: str) -> ScenarioError:
+        """The :class:`ScenarioError` for ``key``: ``"<source>: <key>: <what>"``.
+
+        Parameters
+        ----------
+        key : str
+            Dotted path of the offending key.
+        what : str
+            What is wrong, with the allowed range.
+        """
         return ScenarioError(f"{self.source}: {key}: {what}")
 
     def table(self, d: Any, key: str, allowed: set[str]) -> dict[str, Any]:
+        """Check that ``d`` is a table whose keys are all in ``allowed``; return it.
+
+        Parameters
+        ----------
+        d : Any
+            The value read at ``key``.
+        key : str
+            Its dotted path ("" for the top level).
+        allowed : set of str
+
+        Raises
+        ------
+        ScenarioError
+            When ``d`` is not a table, or has a key not in ``allowed``.
+        """
         if not isinstance(d, dict):
             raise self.fail(key, f"must be a table, got {type(d).__name__}")
         for k in d:
@@ -177,6 +228,7 @@ class TableReader:
         return d
 
     def default(self, path: str, default: Any) -> Any:
+        """The value of the absent key ``path``: ``default``, or an error when that is ``...``."""
         if default is ...:
             raise self.fail(path, "missing value")
         return default
@@ -184,6 +236,25 @@ class TableReader:
     def number(
         self, d: dict, key: str, path: str, default: Any = ..., *, positive=False, nonneg=False
     ) -> float:
+        """The number at ``d[key]`` as a float, or ``default`` when the key is absent.
+
+        Parameters
+        ----------
+        d : dict
+            The table.
+        key : str
+        path : str
+            Dotted path of the key, for the error message.
+        default : float or Ellipsis
+            ``...`` makes the key required.
+        positive, nonneg : bool
+            Require ``> 0``, ``>= 0``.
+
+        Raises
+        ------
+        ScenarioError
+            Not a number (booleans are refused), not finite, or out of range.
+        """
         if key not in d:
             return self.default(path, default)
         v = d[key]
@@ -199,6 +270,11 @@ class TableReader:
         return v
 
     def integer(self, d: dict, key: str, path: str, default: Any = ..., *, minimum=None) -> int:
+        """The integer at ``d[key]``, or ``default`` when the key is absent.
+
+        ``path`` names the key in errors; ``default = ...`` makes it required; ``minimum`` is the
+        smallest value allowed (booleans are refused).
+        """
         if key not in d:
             return self.default(path, default)
         v = d[key]
@@ -209,6 +285,11 @@ class TableReader:
         return v
 
     def string(self, d: dict, key: str, path: str, default: Any = ..., choices=None) -> str:
+        """The string at ``d[key]``, or ``default`` when the key is absent.
+
+        ``path`` names the key in errors; ``default = ...`` makes it required; ``choices``, when
+        given, lists the values allowed.
+        """
         if key not in d:
             return self.default(path, default)
         v = d[key]
@@ -219,6 +300,7 @@ class TableReader:
         return v
 
     def boolean(self, d: dict, key: str, path: str, default: Any = ...) -> bool:
+        """The boolean at ``d[key]``, or ``default`` when the key is absent (``...``: required)."""
         if key not in d:
             return self.default(path, default)
         v = d[key]
@@ -227,6 +309,11 @@ class TableReader:
         return v
 
     def vector(self, d: dict, key: str, path: str, dim: int, default: Any = ...) -> tuple:
+        """The list of ``dim`` finite numbers at ``d[key]`` as a tuple of floats, or ``default``.
+
+        ``path`` names the key in errors (``path[c]`` for a bad component); ``default = ...`` makes
+        the key required.
+        """
         if key not in d:
             return self.default(path, default)
         v = d[key]

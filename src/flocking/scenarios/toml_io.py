@@ -69,7 +69,7 @@ _ESCAPES = {"\\": "\\\\", '"': '\\"', "\n": "\\n", "\t": "\\t", "\r": "\\r"}
 
 
 def _char(c: str) -> str:
-    """One character of a TOML basic string (control characters as ``\\uXXXX``)."""
+    r"""One character of a TOML basic string (control characters as ``\uXXXX``)."""
     if c in _ESCAPES:
         return _ESCAPES[c]
     if ord(c) < 0x20 or ord(c) == 0x7F:
