@@ -27,14 +27,19 @@ demo: $(STAMP)
 test: $(STAMP)
 	$(VENV)/bin/ruff check src tests benchmarks
 	$(VENV)/bin/ruff format --check src tests benchmarks
+	$(VENV)/bin/mypy
 	$(PY) -m pytest -q -n auto
 
 # Local shortcut: skip the slow behaviour suites (CI runs everything).
 test-fast: $(STAMP)
 	$(PY) -m pytest -q -n auto -m 'not slow'
 
+# The static checks of `make test` alone: ruff (with pydocstyle on src/), the format, and mypy on
+# the folders [tool.mypy] lists in pyproject.toml.
 lint: $(STAMP)
 	$(VENV)/bin/ruff check src tests benchmarks
+	$(VENV)/bin/ruff format --check src tests benchmarks
+	$(VENV)/bin/mypy
 
 format: $(STAMP)
 	$(VENV)/bin/ruff format src tests benchmarks

@@ -30,7 +30,10 @@ FloatArray = NDArray[np.float64]
 class Backend(Protocol):
     """The kernels a law calls; every array is (n, dim) unless said otherwise."""
 
-    name: str
+    @property
+    def name(self) -> str:
+        """``"numpy"`` or ``"numba"``: what the outputs record."""
+        ...
 
     def alpha(self, q, p, nbrs: Neighborhood, prm) -> FloatArray:
         """``u_alpha`` [m/s^2]; see :func:`flocking.algorithms.terms.alpha_term`."""

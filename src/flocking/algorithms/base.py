@@ -43,7 +43,10 @@ class FlockingLaw(Protocol):
       the control that the implicit-damping integrator treats implicitly.
     """
 
-    name: str
+    @property
+    def name(self) -> str:
+        """The law's registry name (``"fmoa"``, ``"olfati-saber"``, ...)."""
+        ...
 
     @property
     def r(self) -> float:

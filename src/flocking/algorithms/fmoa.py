@@ -169,7 +169,8 @@ class FMOA:
 
     params: FMOAParams = field(default_factory=FMOAParams)
     name: str = "fmoa"
-    backend: Backend | str | None = None  # resolved once; same results to rounding
+    # resolved once, from a name or None, in __post_init__; same results to rounding
+    backend: Backend = None  # type: ignore[assignment]  # see get_backend
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "backend", get_backend(self.backend))

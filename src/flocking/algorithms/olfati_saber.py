@@ -37,7 +37,8 @@ class OlfatiSaber:
     obstacle_term: bool = True
     navigation_term: bool = True
     name: str = "olfati-saber"
-    backend: Backend | str | None = None
+    # a name or None is accepted and resolved to a Backend in __post_init__
+    backend: Backend = None  # type: ignore[assignment]  # see get_backend
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "backend", get_backend(self.backend))

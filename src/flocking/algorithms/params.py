@@ -53,14 +53,16 @@ class OlfatiSaberParams:
     b: float = 5.0
     h_alpha: float = 0.2
     h_beta: float = 0.9
-    d_prime: float | None = None
-    r_prime: float | None = None
+    # None: derived from the others in __post_init__, so every instance holds floats (the
+    # annotations say what the attributes are, the ignores that None is accepted as "derive it")
+    d_prime: float = None  # type: ignore[assignment]  # None -> 0.6 d
+    r_prime: float = None  # type: ignore[assignment]  # None -> 1.2 d_prime
     c1_alpha: float = 8.0
-    c2_alpha: float | None = None
+    c2_alpha: float = None  # type: ignore[assignment]  # None -> 2 sqrt(c1_alpha)
     c1_beta: float = 100.0
-    c2_beta: float | None = None
+    c2_beta: float = None  # type: ignore[assignment]  # None -> 2 sqrt(c1_beta)
     c1_gamma: float = 10.0
-    c2_gamma: float | None = None
+    c2_gamma: float = None  # type: ignore[assignment]  # None -> 2 sqrt(c1_gamma)
 
     def __post_init__(self) -> None:
         def fill(name: str, value: float) -> None:

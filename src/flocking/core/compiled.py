@@ -16,13 +16,14 @@ from __future__ import annotations
 import importlib.util
 import os
 from functools import cache
+from typing import Any
 
 from flocking.base.errors import FlockingError
 
 BACKENDS = ("numpy", "numba")
 #: numba's options for every kernel: the compiled code is cached on disk (``cache=True``), so the
 #: first run on a machine compiles it
-JIT = {"cache": True, "nogil": True, "fastmath": False, "error_model": "numpy"}
+JIT: dict[str, Any] = {"cache": True, "nogil": True, "fastmath": False, "error_model": "numpy"}
 ENV_VAR = "FLOCKING_BACKEND"
 
 

@@ -12,6 +12,7 @@ Two ways to get one:
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from typing import cast
 
 import numpy as np
 from numpy.typing import NDArray
@@ -136,7 +137,7 @@ class VerletCache:
     rebuilds: int = 0
     _q_ref: FloatArray | None = field(default=None, repr=False)
     _nbrs: Neighborhood | None = field(default=None, repr=False)
-    _spheres: tuple[FloatArray, FloatArray] | None = field(default=None, repr=False)
+    _spheres: tuple[FloatArray, FloatArray | None] | None = field(default=None, repr=False)
 
     def __post_init__(self) -> None:
         if not (np.isfinite(self.skin) and self.skin >= 0):
@@ -178,7 +179,10 @@ class VerletCache:
             pairs = np.empty((0, 2), dtype=np.intp)
         sa = sk = None
         if centers is not None:
-            sa, sk = candidate_spheres(tree, centers, radii, self.sphere_reach + self.skin)
+            # radii come with the centres (see the docstring)
+            sa, sk = candidate_spheres(
+                tree, centers, cast(FloatArray, radii), self.sphere_reach + self.skin
+            )
         self._nbrs = Neighborhood(
             None,
             np.ascontiguousarray(pairs[:, 0]),

@@ -20,6 +20,7 @@ from __future__ import annotations
 
 from collections.abc import Callable
 from dataclasses import dataclass, field
+from typing import cast
 
 import numpy as np
 from numpy.typing import NDArray
@@ -203,9 +204,12 @@ class Recorder:
         self.paths.append(st.user(path).copy())
         self.labels.append(None if labels is None else st.user(labels).copy())
         if self.track_goal:
-            goal = st.world.navigation(view)
+            # track_goal: the world has a guide or a target, so a navigation target
+            q_g, p_g = cast("tuple[FloatArray, FloatArray]", st.world.navigation(view))
             n, dim = view.q.shape
-            self.goals.append(tuple(np.broadcast_to(g, (n, dim)).copy() for g in goal))
+            self.goals.append(
+                (np.broadcast_to(q_g, (n, dim)).copy(), np.broadcast_to(p_g, (n, dim)).copy())
+            )
         for name, values in st.plant.channels(state).items():
             self.channels.setdefault(name, []).append(st.user(values).copy())
 
@@ -279,6 +283,8 @@ class SettleStop:
         if not self.enabled:
             return False
         world, cache = self.stepper.world, self.stepper.cache
+        q_r: FloatArray | None
+        p_r: FloatArray | None
         if world.target is not None:
             q_r, p_r = world.target.at(s.t)
             # the cheap tests first: most frames of a long run fail here

@@ -19,7 +19,7 @@ Definitions (n agents, neighbour graph with range ``r``, edges E):
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Any
+from typing import TYPE_CHECKING, Any, cast
 
 import numpy as np
 from numpy.typing import NDArray
@@ -34,6 +34,9 @@ from flocking.model.settle import (
     settled_frame,
 )
 from flocking.model.trajectory import Trajectory
+
+if TYPE_CHECKING:
+    from scipy.spatial import cKDTree
 
 FloatArray = NDArray[np.float64]
 
@@ -82,7 +85,8 @@ def frame_metrics(traj: Trajectory, obstacles: Obstacles, rule: SettleRule) -> F
         out["order"][k] = (
             np.mean(np.einsum("ij,ij->i", pi[ok], pj[ok]) / norms[ok]) if ok.any() else np.nan
         )
-        out["min_distance"][k] = nb.tree.query(q, k=2)[0][:, 1].min() if n > 1 else np.inf
+        tree = cast("cKDTree", nb.tree)  # Neighborhood.build builds one
+        out["min_distance"][k] = tree.query(q, k=2)[0][:, 1].min() if n > 1 else np.inf
         out["min_clearance"][k] = clearance[k]
         out["formed_share"][k] = formed_agents(q, p, nb, rule.d, rule.delta_d, rule.delta_v).mean()
         q_r = None if traj.target_q is None else traj.target_q[k]

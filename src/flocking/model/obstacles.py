@@ -7,6 +7,7 @@ point ``y_k`` with a unit normal ``a_k`` pointing into the free side.
 from __future__ import annotations
 
 from dataclasses import dataclass, fields
+from typing import cast
 
 import numpy as np
 from numpy.typing import NDArray
@@ -188,7 +189,8 @@ def sphere_pairs(
         e = np.empty(0, dtype=np.intp)
         return e, e, np.empty(0)
     if nbrs is not None and nbrs.has_sphere_candidates(reach):
-        i, k = nbrs.sphere_agent, nbrs.sphere_index
+        # has_sphere_candidates: both lists are there
+        i, k = cast(IntArray, nbrs.sphere_agent), cast(IntArray, nbrs.sphere_index)
         dist = np.linalg.norm(q[i] - obstacles.centers[k], axis=1)
         gap = dist - obstacles.radii[k]
         keep = gap <= reach if inclusive else gap < reach

@@ -11,6 +11,7 @@ least ``hold`` seconds; the flocking path length is the distance travelled up to
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import cast
 
 import numpy as np
 from numpy.typing import NDArray
@@ -146,7 +147,8 @@ def settled_frame(
     nbrs : Neighborhood, optional
         Pairs within ``max(r, d + delta_d)``; built when not given.
     """
-    if q_r is not None and not target_reached(q, p, q_r, p_r, rule):
+    # q_r and p_r are given together (see the docstring)
+    if q_r is not None and not target_reached(q, p, q_r, cast(FloatArray, p_r), rule):
         return False
     if nbrs is None:
         nbrs = Neighborhood.build(q, max(rule.r, rule.d + rule.delta_d))

@@ -92,7 +92,7 @@ def body_wrench(
     moment[:, 0] = fz @ ry
     moment[:, 1] = -(fz @ rx)
     moment[:, 2] = -params.k_m * (w2 @ params.rotor_spin)
-    if fx is not None:
+    if fx is not None and fy is not None:  # both set, or neither
         force[:, 0] = fx.sum(axis=1)
         force[:, 1] = fy.sum(axis=1)
         moment[:, 0] -= fy @ rz

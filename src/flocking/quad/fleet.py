@@ -17,6 +17,7 @@ The loops read the true state (no estimator, no sensor noise).
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
@@ -168,7 +169,7 @@ class QuadFleet:
         self.backend = resolve_backend(backend)
         self._torque_unit = torque_unit(params)
         self._rate_table = rate_gains(gains)
-        self._kernel_args = None
+        self._kernel_args: tuple[Any, ...] | None = None
 
     def _run_compiled(self, x, w_cmd, att_sp, collective, rate_sp, rate_arrays, k0, k1) -> None:
         """Ticks ``k0 .. k1 - 1`` (no position tick among them but ``k0``) in the numba kernel,

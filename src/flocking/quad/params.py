@@ -180,7 +180,7 @@ def _x_layout(dx_front: float, dy_front: float, dx_rear: float, dy_rear: float, 
     ]
 
 
-_QUAD_X_SPIN = [1.0, 1.0, -1.0, -1.0]  # FR and RL counter-clockwise, FL and RR clockwise
+_QUAD_X_SPIN = np.array([1.0, 1.0, -1.0, -1.0])  # FR and RL counter-clockwise, FL and RR clockwise
 
 IRIS = QuadParams(
     name="iris",
