@@ -72,6 +72,7 @@ class MavEndpoint:
         return self.conn.mav
 
     def start(self) -> MavEndpoint:
+        """Start the I/O thread; returns the endpoint, for chaining."""
         self._thread.start()
         return self
 
@@ -85,6 +86,7 @@ class MavEndpoint:
 
     @property
     def alive(self) -> bool:
+        """Whether the I/O thread is running."""
         return self._thread.is_alive()
 
     def post(self, msg) -> None:

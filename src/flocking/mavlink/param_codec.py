@@ -51,6 +51,7 @@ def encoding_of(heartbeat, autopilot_version=None) -> str:
 
 
 def is_integer(param_type: int) -> bool:
+    """Whether ``param_type`` (a ``MAV_PARAM_TYPE``) is one of the integer types."""
     return param_type in _INT_FORMATS
 
 

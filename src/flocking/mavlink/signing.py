@@ -48,6 +48,7 @@ class SecretKey:
 
     @classmethod
     def from_hex(cls, text: str) -> SecretKey:
+        """The key written as 64 hex digits (surrounding whitespace ignored)."""
         return cls(bytes.fromhex(text.strip()))
 
     @classmethod
@@ -114,6 +115,7 @@ def enable(conn, key: SecretKey, initial_timestamp: int | None = None, link_id: 
 
 
 def disable(conn) -> None:
+    """Stop signing on ``conn``: outgoing unsigned, and the strict signature check removed."""
     conn.disable_signing()
     conn.mav.__dict__.pop("check_signature", None)
 

@@ -57,6 +57,7 @@ class TlogWriter:
             self.count += 1
 
     def close(self) -> None:
+        """Close the file; later writes are dropped."""
         with self._lock:
             self._file.close()
 

@@ -210,6 +210,7 @@ class CopterAutopilot:
     # ------------------------------------------------------------------ state summaries
     @property
     def uses_extnav(self) -> bool:
+        """Whether the horizontal position source is external navigation (``EK3_SRC1_POSXY``)."""
         return int(self.params["EK3_SRC1_POSXY"]) == SOURCE_EXTNAV
 
     @property
@@ -558,6 +559,7 @@ class CopterAutopilot:
         return np.array([n, e, alt0 - alt])
 
     def heartbeat(self):
+        """The HEARTBEAT this vehicle sends: quadrotor, ArduPilot, its mode, armed, state."""
         base = M.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED | M.MAV_MODE_FLAG_STABILIZE_ENABLED
         if self.mode == GUIDED:
             base |= M.MAV_MODE_FLAG_GUIDED_ENABLED

@@ -13,6 +13,7 @@ import time
 
 
 def add_parser(subparsers) -> argparse.ArgumentParser:
+    """Add ``flocking sitl`` and its options to ``subparsers``; returns its parser."""
     p = subparsers.add_parser(
         "sitl",
         help="simulated ArduCopter-compatible vehicles behind MAVLink 2 endpoints",
@@ -145,6 +146,7 @@ def make_plant(choice: str):
 
 
 def status_lines(fleet) -> list[str]:
+    """One line per vehicle of the :class:`SimFleet`: sysid, mode, armed, room position [m]."""
     snap = fleet.snapshot()
     lines = []
     for i, ap in enumerate(fleet.autopilots):
@@ -184,6 +186,13 @@ def _wsn_words(wsn) -> str:
 
 
 def run(args) -> int:
+    """Run ``flocking sitl``: start the simulated fleet, print its status, stop on Ctrl-C.
+
+    Returns
+    -------
+    int
+        The exit code: 0, 1 (the physics stopped on an error), 2 (bad option or no pymavlink).
+    """
     try:
         from flocking.mavlink.frames import RoomFrame
         from flocking.mavlink.signing import SecretKey

@@ -45,6 +45,13 @@ class ParamStore:
 
     @classmethod
     def defaults(cls, **overrides: float) -> ParamStore:
+        """ArduCopter's defaults of :data:`DEFAULTS`, with ``overrides`` by name.
+
+        Raises
+        ------
+        KeyError
+            An override of a parameter not in :data:`DEFAULTS`.
+        """
         values = {name: float(d) for name, (d, _) in DEFAULTS.items()}
         for name, value in overrides.items():
             if name not in values:
@@ -56,12 +63,15 @@ class ParamStore:
         return self.values[name]
 
     def names(self) -> list[str]:
+        """Parameter names in ArduPilot's order (PARAM_VALUE's ``param_index``)."""
         return list(self.values)
 
     def index(self, name: str) -> int:
+        """The ``param_index`` of ``name``."""
         return self.names().index(name)
 
     def type_of(self, name: str) -> int:
+        """The ``MAV_PARAM_TYPE`` of ``name``."""
         return DEFAULTS[name][1]
 
     def set(self, name: str, value: float) -> bool:

@@ -72,6 +72,17 @@ class Plant(Protocol):
 
 @dataclass(frozen=True)
 class PointState:
+    """State of the point-mass stand-in, n vehicles.
+
+    Attributes
+    ----------
+    t : float, [s]
+    p : (n, 3) ndarray, room [m]
+    v : (n, 3) ndarray, room [m/s]
+    yaw : (n,) ndarray, [rad], room heading
+    tilt : (n, 2) ndarray, [rad], roll and pitch
+    """
+
     t: float
     p: np.ndarray
     v: np.ndarray
@@ -106,6 +117,7 @@ class PointMassPlant:
     dt: float = 0.005
 
     def initial(self, p, yaw):
+        """Vehicles at rest at room positions ``p`` (n, 3) [m], headings ``yaw`` (n,) [rad]."""
         p = np.asarray(p, dtype=float).copy()
         n = len(p)
         return PointState(
@@ -122,6 +134,19 @@ class PointMassPlant:
         return np.column_stack([a_h, a_z])
 
     def advance(self, state, setpoint, duration):
+        """The state ``duration`` [s] later under ``setpoint`` held (steps of at most ``dt``).
+
+        Parameters
+        ----------
+        state : PointState
+        setpoint : Setpoint
+            Room-frame targets, (n, 3) [m], [m/s], [m/s^2], and headings (n,) [rad].
+        duration : float, [s]
+
+        Returns
+        -------
+        PointState
+        """
         steps = max(1, int(round(duration / self.dt)))
         h = duration / steps
         p, v, yaw = state.p, state.v, state.yaw
@@ -140,6 +165,7 @@ class PointMassPlant:
         return PointState(state.t + duration, p, v, yaw, tilt)
 
     def rest(self, state, mask):
+        """Set the vehicles where ``mask`` (n,) is true on the ground below them, still, level."""
         mask = np.asarray(mask, dtype=bool)
         if not mask.any():
             return state
@@ -152,6 +178,7 @@ class PointMassPlant:
         return replace(state, p=p, v=v, tilt=tilt)
 
     def observe(self, state) -> PlantState:
+        """The autopilot's view of ``state``: Euler angles of the tilt and heading, zero rates."""
         n = len(state.p)
         euler = np.column_stack([state.tilt, state.yaw])
         return PlantState(state.t, state.p, state.v, euler, np.zeros((n, 3)))

@@ -71,15 +71,32 @@ class QuadPlant:
         self.fleet = QuadFleet(params, **fleet_kwargs)
 
     def initial(self, p, yaw) -> FleetState:
+        """Vehicles hovering level at room positions ``p`` (n, 3) [m], yaw ``yaw`` (n,) [rad]."""
         return self.fleet.hover(np.asarray(p, dtype=float), np.asarray(yaw, dtype=float))
 
     def advance(self, state: FleetState, setpoint: Setpoint, duration: float) -> FleetState:
+        """The fleet ``duration`` [s] later under ``setpoint`` held (rounded to physics ticks).
+
+        Parameters
+        ----------
+        state : FleetState
+        setpoint : Setpoint
+            Room-frame targets, (n, 3) [m], [m/s], [m/s^2], and headings (n,) [rad].
+        duration : float, [s]
+
+        Returns
+        -------
+        FleetState
+        """
         sp = QuadSetpoint(
             position=setpoint.p, velocity=setpoint.v, acceleration=setpoint.a, yaw=setpoint.yaw
         )
         return self.fleet.advance(state, sp, duration)
 
     def rest(self, state: FleetState, mask) -> FleetState:
+        """Vehicles where ``mask`` (n,) is true set level on the ground below them, rotors at hover
+        speed, their controller memory reset; the others unchanged.
+        """
         mask = np.asarray(mask, dtype=bool)
         if not mask.any():
             return state
@@ -93,6 +110,7 @@ class QuadPlant:
         return FleetState(vehicles, control, state.tick)
 
     def observe(self, state: FleetState) -> PlantState:
+        """The autopilot's view: room position and velocity, FRD Euler angles and body rates."""
         v = state.vehicles
         w = np.asarray(v.omega)
         rates = np.column_stack([w[:, 0], -w[:, 1], -w[:, 2]])

@@ -246,12 +246,14 @@ class SimFleet:
         return self.t
 
     def start(self) -> SimFleet:
+        """Start every vehicle's MAVLink endpoint and the physics thread; returns the fleet."""
         for v in self.vehicles:
             v.endpoint.start()
         self._thread.start()
         return self
 
     def stop(self) -> None:
+        """Stop the physics thread, then every endpoint."""
         self._stop.set()
         if self._thread.is_alive():
             self._thread.join(5.0)
@@ -315,6 +317,7 @@ class SimFleet:
             ap.observe(self.t, p[i], v[i], euler, obs.rates[i])
 
     def snapshot(self) -> FleetSnapshot:
+        """The fleet's room-frame state now (taken under the physics lock)."""
         with self._lock:
             obs = self.plant.observe(self.state)
             return FleetSnapshot(
