@@ -22,6 +22,7 @@ SHOWN = (
 
 
 def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParser:
+    """Add ``flocking formation`` and its options to ``subparsers``; returns its parser."""
     p = subparsers.add_parser(
         "formation",
         help="fly a quadrotor formation (the paper's Sec. 5.3) in simulation",
@@ -46,6 +47,13 @@ def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParse
 
 
 def run_command(args: argparse.Namespace) -> int:
+    """Run ``flocking formation``: fly the scenario, write the run folder, print its metrics.
+
+    Returns
+    -------
+    int
+        The exit code (0; bad input raises a user error, which the CLI turns into exit 2).
+    """
     from flocking.scenarios.schema import ScenarioError
 
     if args.list or args.scenario is None:

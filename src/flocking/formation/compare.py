@@ -82,6 +82,25 @@ def formation_row(payload: dict[str, Any]) -> dict[str, Any]:
 def formation_task(
     resolved: dict[str, Any], source: str, label: str, labels: dict[str, Any] | None = None
 ) -> Task:
+    """The comparison task of one resolved formation scenario.
+
+    Parameters
+    ----------
+    resolved : dict
+        The scenario as :meth:`FormationScenario.to_dict` gives it (law and seed included).
+    source : str
+        Where the scenario came from (a built-in name or a file).
+    label : str
+        Its name in the tables.
+    labels : dict, optional
+        Extra columns (a grid point's keys and values).
+
+    Returns
+    -------
+    Task
+        Its id ``<name>-<law>-s<seed>-<digest>``: the digest (sha256 of the scenario, labels and
+        version) makes a re-run of the same inputs find its stored row.
+    """
     from flocking.base.version import __version__
 
     labels = dict(labels or {})
@@ -131,6 +150,21 @@ def plan_formation_comparison(
 def summarise_formations(
     rows: list[dict[str, Any]], laws: list[str], group_keys: list[str] = ()
 ) -> Comparison:
+    """Per-group summary (mean and 95% CI) and paired ratios of formation rows.
+
+    Parameters
+    ----------
+    rows : list of dict
+        One row per run (``runs.jsonl``).
+    laws : list of str
+        The guidance laws compared; the last one is the base of the ratios.
+    group_keys : list of str
+        Grid columns to group by, besides the scenario.
+
+    Returns
+    -------
+    Comparison
+    """
     from flocking.experiments.stats import compare_paired, summarize
 
     by = ["scenario", *group_keys]

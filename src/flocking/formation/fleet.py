@@ -53,7 +53,9 @@ class Fleet(Protocol):
     """n vehicles the mission can observe, command and wait for."""
 
     @property
-    def n(self) -> int: ...
+    def n(self) -> int:
+        """Number of vehicles n."""
+        ...
 
     def clock(self) -> float:
         """Mission time now, [s]."""

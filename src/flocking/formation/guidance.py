@@ -128,6 +128,25 @@ class LawGuidance:
             self.stepper.replace_world(self.world)
 
     def setpoints(self, t: float, q: FloatArray, p: FloatArray) -> tuple[Setpoint, NDArray | None]:
+        """Step the reference to one guidance period past ``t``; its state is the setpoint.
+
+        Parameters
+        ----------
+        t : float, [s]
+            Mission time.
+        q : (n, 3) ndarray, [m]
+            Observed positions; a reference agent farther than ``leash`` is pulled back.
+        p : (n, 3) ndarray, [m/s]
+            Observed velocities (used when the reference starts).
+
+        Returns
+        -------
+        setpoint : Setpoint
+            The reference's position (n, 3) [m], velocity (n, 3) [m/s] and mean acceleration over
+            the steps (n, 3) [m/s^2].
+        labels : (n,) int8 ndarray or None
+            The law's labels at the last step.
+        """
         if self.stepper is None:
             start = SwarmState(t, np.array(q, dtype=float), np.array(p, dtype=float))
             self.stepper = Stepper(self.law, self.plant, self.world, start, self.dt)
@@ -164,6 +183,10 @@ class CaptGuidance:
     plan: CaptPlan
 
     def setpoints(self, t: float, q: FloatArray, p: FloatArray) -> tuple[Setpoint, None]:
+        """The plan's positions (n, 3) [m], velocities [m/s], accelerations [m/s^2] at ``t``.
+
+        Open loop: the observed ``q``, ``p`` are not used. No labels (None).
+        """
         pos, vel, acc = self.plan.state(t)
         return Setpoint(position=pos, velocity=vel, acceleration=acc), None
 

@@ -49,6 +49,25 @@ def reassign_guidance(
 def spheres_of(
     plan: MissionPlan, gone: NDArray[np.bool_], obs, cmd_v: FloatArray, lead: float = 0.0
 ) -> LostSpheres:
+    """The lost vehicles' spheres, each bounding where it can be by now plus ``lead`` [s].
+
+    Parameters
+    ----------
+    plan : MissionPlan
+    gone : (n,) bool ndarray
+        The lost vehicles.
+    obs : Observation
+        Their last positions (n, 3) [m], velocities (n, 3) [m/s] and ages (n,) [s].
+    cmd_v : (n, 3) ndarray, [m/s]
+        The velocities last commanded: a lost vehicle flies on at the faster of it and its reported
+        velocity.
+    lead : float, [s]
+        How far ahead the spheres are grown (see :func:`sphere_lead`).
+
+    Returns
+    -------
+    LostSpheres
+    """
     # a lost vehicle flies on at its last commanded velocity (GUID_TIMEOUT), which exceeds its
     # reported one while it accelerates: the bound takes the faster of the two
     faster = np.linalg.norm(cmd_v, axis=1) > np.nan_to_num(np.linalg.norm(obs.p, axis=1))

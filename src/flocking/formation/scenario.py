@@ -46,6 +46,7 @@ class FormationTable:
     heading_deg: float = 90.0
 
     def spec(self, count: int) -> FormationSpec:
+        """The :class:`FormationSpec` of this table for ``count`` vehicles (angles in radians)."""
         return FormationSpec(
             table=self.table, L=self.L, beta=math.radians(self.beta_deg), H0=self.H0, H=self.H,
             L1=self.L1, L2=self.L2, centre=self.centre, heading=math.radians(self.heading_deg),

@@ -49,6 +49,9 @@ class FlightRecord:
     ok: list[NDArray[np.bool_]] = field(default_factory=list)
 
     def append(self, state: FleetState, q_est: FloatArray, ok: NDArray[np.bool_]) -> None:
+        """Record one frame: ``state`` (positions, velocities, attitudes, rotor speeds), the
+        position estimates ``q_est`` (n, 3) [m] and which vehicles are ``ok`` (n,).
+        """
         self.t.append(state.t)
         self.q.append(np.array(state.q))
         self.p.append(np.array(state.p))
@@ -119,9 +122,11 @@ class SimFleet:
 
     @property
     def n(self) -> int:
+        """Number of vehicles n."""
         return self.state.n
 
     def clock(self) -> float:
+        """Mission time now [s]: the simulated time of the physics."""
         return self.state.t
 
     def _estimate(self) -> FloatArray:
@@ -130,6 +135,9 @@ class SimFleet:
         return self.localizer.observe(self.state.t, self.state.q)
 
     def observe(self) -> Observation:
+        """The vehicles now: estimated positions (n, 3) [m], velocities (n, 3) [m/s] with their
+        noise, ages (n,) [s]; a lost vehicle's last report, ``ok`` False.
+        """
         q = self._estimate()
         p = np.array(self.state.p)
         if self.velocity_noise:
@@ -208,9 +216,11 @@ class SimFleet:
             self.wait_until(self.state.t + 0.5)
 
     def show_goals(self, goals: FloatArray) -> None:
+        """Keep the goals (n, 3) [m] for displays; nothing is flown from them."""
         self.goals = np.array(goals, dtype=float)
 
     def hold(self) -> None:
+        """Hold every vehicle at its estimated position (position-only target)."""
         self.command(Setpoint(position=self._estimate()))
 
     def land(self, timeout: float = 20.0) -> None:
