@@ -74,6 +74,7 @@ class RadioBudget:
 
     @property
     def bits_per_second(self) -> float:
+        """[bit/s] both directions: ``8 total``."""
         return 8.0 * self.total
 
     def fits(self, link_bytes_per_s: float, headroom: float = 0.5) -> bool:

@@ -14,6 +14,7 @@ SHOWN = ("time_to_formation", "formation_rms_final", "min_separation", "max_tilt
 
 
 def add_parser(subparsers) -> argparse.ArgumentParser:
+    """Add ``flocking gcs`` and its options to ``subparsers``; returns its parser."""
     p = subparsers.add_parser(
         "gcs",
         help="ground station: fly a formation mission on ArduCopters over MAVLink",
@@ -38,6 +39,14 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
 
 
 def run(args) -> int:
+    """Run ``flocking gcs``: load the mission, fly it, write the run folder, print the metrics.
+
+    Returns
+    -------
+    int
+        The exit code: 0, 1 (the flight failed or a vehicle was lost); bad input raises a user
+        error, which the CLI turns into exit 2.
+    """
     from flocking.base.errors import UsageError, error_line
 
     try:

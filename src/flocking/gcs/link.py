@@ -78,10 +78,12 @@ class Link:
         return self.endpoint.mav
 
     def start(self) -> Link:
+        """Start the link's I/O thread; returns the link, for chaining."""
         self.endpoint.start()
         return self
 
     def stop(self) -> None:
+        """Stop the I/O thread and close the connection."""
         self.endpoint.stop()
 
     def send(self, msg) -> None:
@@ -94,10 +96,12 @@ class Link:
         self.signed = True
 
     def handle(self, sysid: int) -> VehicleHandle | None:
+        """The handle of vehicle ``sysid``, or None while it has not been heard."""
         with self._lock:
             return self._handles.get(sysid)
 
     def handles(self) -> dict[int, VehicleHandle]:
+        """Every vehicle heard so far: system id -> handle (a copy)."""
         with self._lock:
             return dict(self._handles)
 
@@ -159,11 +163,13 @@ class Station:
         self.links = list(links)
 
     def start(self) -> Station:
+        """Start every link; returns the station, for chaining."""
         for link in self.links:
             link.start()
         return self
 
     def stop(self) -> None:
+        """Stop every link."""
         for link in self.links:
             link.stop()
 

@@ -94,6 +94,11 @@ class FlightFrames:
     q_est: list[FloatArray] = field(default_factory=list)  # WSN estimates, when used
 
     def arrays(self) -> dict[str, np.ndarray]:
+        """Each list stacked into an array, frame axis first.
+
+        ``t`` (T,) [s], ``q`` (T, n, 3) [m], ``p`` (T, n, 3) [m/s], ``att`` (T, n, 4)
+        quaternions, ``ok`` (T, n) bool, ``q_est`` (T, n, 3) [m] (empty without WSN estimates).
+        """
         return {k: np.array(v) for k, v in vars(self).items()}
 
 
@@ -166,15 +171,23 @@ class MavlinkFleet:
     # ------------------------------------------------------------------ Fleet protocol
     @property
     def n(self) -> int:
+        """Number of vehicles n."""
         return len(self.handles)
 
     def clock(self) -> float:
+        """Mission time now [s]: wall seconds since the fleet was made, times ``time_scale``."""
         return (time.monotonic() - self._wall0) * self.time_scale
 
     def wall_of(self, t: float) -> float:
+        """The ``time.monotonic()`` wall time [s] of mission time ``t`` [s]."""
         return self._wall0 + t / self.time_scale
 
     def observe(self) -> Observation:
+        """The vehicles now, room frame: positions (n, 3) [m] (the WSN estimates when ``positions``
+        is given), velocities (n, 3) [m/s], ages (n,) [s] and ``ok`` (heard, armed in GUIDED, not
+        lost). Recorded in :attr:`frames`; the first observation with every vehicle ok after takeoff
+        calls ``on_assign``.
+        """
         t = self.clock()
         q, p, att, age, ok = self._state(t)
         seen = q
@@ -195,10 +208,12 @@ class MavlinkFleet:
         return Observation(t, seen, p, age, ok)
 
     def command(self, setpoint: Setpoint) -> None:
+        """The targets the setpoint thread streams from now on (room frame, mission order)."""
         with self._lock:
             self.target = setpoint
 
     def wait_until(self, t: float) -> None:
+        """Sleep until mission time ``t`` [s] (in steps of at most 0.05 s wall)."""
         while True:
             left = t - self.clock()
             if left <= 0:
@@ -206,6 +221,17 @@ class MavlinkFleet:
             time.sleep(min(left / self.time_scale, 0.05))
 
     def takeoff(self, altitude: FloatArray, timeout: float) -> None:
+        """Set GUIDED, arm and take off every vehicle at once, to its ``altitude`` (n,) [m].
+
+        A vehicle already flying in GUIDED is sent to its altitude instead. Returns when all are
+        within ``takeoff_tolerance`` of it, armed in GUIDED.
+
+        Raises
+        ------
+        FleetError
+            A command refused or unanswered, a vehicle lost, or not all ready after ``timeout``
+            [s, mission time].
+        """
         alt = np.broadcast_to(np.asarray(altitude, dtype=float), (self.n,))
         with self._lock:
             self.target = None
@@ -251,10 +277,12 @@ class MavlinkFleet:
             self._await_assignment = True
 
     def show_goals(self, goals: FloatArray) -> None:
+        """Keep the goals (n, 3) [m] for the status display; nothing is flown from them."""
         with self._lock:
             self.goals = np.array(goals, dtype=float)
 
     def hold(self) -> None:
+        """Hold every ok vehicle where it is: a position-only target, sent now, then streamed."""
         q, _, _, _, ok = self._state(self.clock())
         hold = Setpoint(position=q)
         with self._lock:
@@ -263,6 +291,16 @@ class MavlinkFleet:
             self._send_target(int(i), hold, int(i))
 
     def land(self, timeout: float) -> None:
+        """Stop the stream and land every vehicle (LAND mode), then wait until all are disarmed.
+
+        Lost vehicles are sent LAND once without waiting for an answer; the others are commanded all
+        at once, so one silent vehicle's retries do not hold back the rest.
+
+        Raises
+        ------
+        FleetError
+            Vehicles still armed after ``timeout`` [s, mission time].
+        """
         with self._lock:
             self.target = None
         lost = [i in self.lost for i in range(self.n)]

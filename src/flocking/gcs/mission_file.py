@@ -149,6 +149,7 @@ class GcsMission:
     folder: Path
 
     def key_path(self) -> Path | None:
+        """The signing key file (relative paths from the mission's folder), or None when ``off``."""
         if self.station.signing_key_file == "off":
             return None
         p = Path(self.station.signing_key_file)

@@ -47,12 +47,25 @@ class PreflightError(UsageError):
 
 @dataclass(frozen=True)
 class LinkBudget:
+    """The radio budget of one link.
+
+    Attributes
+    ----------
+    url : str
+        The link, as pymavlink spells it.
+    vehicles : int
+        The vehicles sharing it.
+    budget : RadioBudget
+        Its bytes per second at the mission's rates.
+    """
+
     url: str
     vehicles: int
     budget: RadioBudget
 
 
 def mission_duplicates(sysids: list[int]) -> list[int]:
+    """The system ids given more than once in ``sysids``, sorted."""
     seen: dict[int, int] = defaultdict(int)
     for s in sysids:
         seen[s] += 1
@@ -83,6 +96,13 @@ def budgets(mission, signed: bool) -> list[LinkBudget]:
 
 
 def check_budget(mission, signed: bool) -> list[LinkBudget]:
+    """The radio budget of every link; refuse one above ``station.link_rate``.
+
+    Raises
+    ------
+    PreflightError
+        Naming the link, its budget and what to lower.
+    """
     out = budgets(mission, signed)
     for b in out:
         if b.budget.total > mission.station.link_rate:
@@ -194,6 +214,7 @@ def set_origin_and_check_position(h: VehicleHandle, mission, timeout: float) -> 
 
 
 def set_rates(h: VehicleHandle, hz: float) -> None:
+    """Ask vehicle ``h`` for LOCAL_POSITION_NED and ATTITUDE at ``hz`` [Hz]; warn if refused."""
     for mid in (M.MAVLINK_MSG_ID_LOCAL_POSITION_NED, M.MAVLINK_MSG_ID_ATTITUDE):
         try:
             h.set_message_interval(mid, hz)

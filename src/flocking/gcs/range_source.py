@@ -69,9 +69,11 @@ class MavlinkRangeSource:
         self.handles = list(handles)
 
     def start(self, i: int, rate: float) -> None:
+        """Ask vehicle ``i`` for its DEBUG_FLOAT_ARRAY ranges at ``rate`` [Hz]."""
         self.handles[i].set_message_interval(mavlink.MAVLINK_MSG_ID_DEBUG_FLOAT_ARRAY, rate)
 
     def latest(self, i: int) -> RangeFrame | None:
+        """Vehicle ``i``'s newest WSN ranges with their source stamp and arrival time, or None."""
         h = self.handles[i]
         msg = h.latest.get("DEBUG_FLOAT_ARRAY")
         ranges = ranges_of(msg)

@@ -42,17 +42,20 @@ class StatusPrinter:
         self._thread = threading.Thread(target=self._run, name="station status", daemon=True)
 
     def start(self) -> StatusPrinter:
+        """Start the printing thread (not when ``every`` <= 0); returns the printer."""
         if self.every > 0:
             self._thread.start()
         return self
 
     def stop(self) -> None:
+        """Stop the thread and print the events not shown yet."""
         self._stop.set()
         if self._thread.is_alive():
             self._thread.join(2.0)
         self.events()
 
     def events(self) -> None:
+        """Print the fleet's link events not shown yet, one line each."""
         for e in self.fleet.events[self._shown :]:
             extra = f" (silent {e.silence:.2f} s)" if e.silence else ""
             print(f"t = {e.t:7.2f} s  vehicle {e.sysid}: {e.what}{extra}", file=self.stream)

@@ -42,6 +42,22 @@ class CommandRefused(RuntimeError):
 
 @dataclass(frozen=True)
 class CommandResult:
+    """The answer to a COMMAND_LONG.
+
+    Attributes
+    ----------
+    command : int
+        The MAV_CMD.
+    result : int
+        The MAV_RESULT of the last ACK.
+    attempts : int
+        Sends until the ACK.
+    seconds : float, [s]
+        Wall time from the first send to the ACK.
+    effect_seen : bool
+        A retry was refused, but the first attempt's effect is seen.
+    """
+
     command: int
     result: int
     attempts: int
@@ -50,6 +66,7 @@ class CommandResult:
 
     @property
     def accepted(self) -> bool:
+        """Whether the command was accepted, or its effect seen."""
         return self.result == M.MAV_RESULT_ACCEPTED or self.effect_seen
 
 
@@ -123,6 +140,7 @@ class VehicleHandle:
     # --- state --------------------------------------------------------------------------
     @property
     def heartbeat(self):
+        """The latest HEARTBEAT, or None before the first."""
         return self.latest.get("HEARTBEAT")
 
     @property
@@ -133,11 +151,13 @@ class VehicleHandle:
 
     @property
     def armed(self) -> bool:
+        """Whether the latest heartbeat says armed."""
         hb = self.heartbeat
         return bool(hb is not None and hb.base_mode & M.MAV_MODE_FLAG_SAFETY_ARMED)
 
     @property
     def mode(self) -> str | None:
+        """The flight mode's name from the latest heartbeat, or None before the first."""
         hb = self.heartbeat
         return None if hb is None else COPTER_MODE_NAMES.get(hb.custom_mode, str(hb.custom_mode))
 
@@ -168,6 +188,7 @@ class VehicleHandle:
 
     # --- sending ------------------------------------------------------------------------
     def send(self, msg) -> None:
+        """Queue ``msg`` on the vehicle's link."""
         self.link.send(msg)
 
     def command(
@@ -257,16 +278,19 @@ class VehicleHandle:
         raise CommandTimeout(f"vehicle {self.sysid}: no {what} after {retries + 1} attempts")
 
     def set_mode(self, name: str, **kw) -> CommandResult:
+        """Switch to the flight mode ``name`` (GUIDED, LAND, ...); see :meth:`command`."""
         kw.setdefault("effect", lambda h: h.mode == name)
         return self.command(
             M.MAV_CMD_DO_SET_MODE, M.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, COPTER_MODES[name], **kw
         )
 
     def arm(self, force: bool = False, **kw) -> CommandResult:
+        """Arm (``force``: skip the pre-arm checks); see :meth:`command`."""
         kw.setdefault("effect", lambda h: h.armed)
         return self.command(M.MAV_CMD_COMPONENT_ARM_DISARM, 1, FORCE_MAGIC if force else 0, **kw)
 
     def disarm(self, force: bool = False, **kw) -> CommandResult:
+        """Disarm (``force``: also in flight); see :meth:`command`."""
         kw.setdefault("effect", lambda h: not h.armed)
         return self.command(M.MAV_CMD_COMPONENT_ARM_DISARM, 0, FORCE_MAGIC if force else 0, **kw)
 
@@ -276,6 +300,7 @@ class VehicleHandle:
         return self.command(M.MAV_CMD_NAV_TAKEOFF, 0, 0, 0, 0, 0, 0, altitude, **kw)
 
     def land(self, **kw) -> CommandResult:
+        """Switch to LAND; see :meth:`command`."""
         return self.set_mode("LAND", **kw)
 
     def set_message_interval(self, message_id: int, hz: float, **kw) -> CommandResult:

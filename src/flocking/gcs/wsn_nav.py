@@ -120,12 +120,14 @@ class WsnNavigator:
         return self
 
     def stop(self) -> None:
+        """Stop the estimator thread."""
         self._stop.set()
         if self._thread is not None and self._thread.is_alive():
             self._thread.join(2.0)
 
     @property
     def n(self) -> int:
+        """Number of vehicles n."""
         return len(self.handles)
 
     # ------------------------------------------------------------------ what the mission reads
@@ -137,6 +139,7 @@ class WsnNavigator:
         return q, (time.monotonic() - fixed) * self.time_scale
 
     def has_estimate(self, i: int) -> bool:
+        """Whether vehicle ``i`` has a position estimate yet."""
         with self._lock:
             return bool(np.all(np.isfinite(self.q[i])))
 
