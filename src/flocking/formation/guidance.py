@@ -183,9 +183,19 @@ class CaptGuidance:
     plan: CaptPlan
 
     def setpoints(self, t: float, q: FloatArray, p: FloatArray) -> tuple[Setpoint, None]:
-        """The plan's positions (n, 3) [m], velocities [m/s], accelerations [m/s^2] at ``t``.
+        """The plan's state at mission time ``t``, open loop.
 
-        Open loop: the observed ``q``, ``p`` are not used. No labels (None).
+        Parameters
+        ----------
+        t : float, [s]
+        q, p : (n, 3) ndarray, [m], [m/s]
+            Observed state; not used.
+
+        Returns
+        -------
+        setpoint : Setpoint
+            Positions (n, 3) [m], velocities (n, 3) [m/s], accelerations (n, 3) [m/s^2].
+        labels : None
         """
         pos, vel, acc = self.plan.state(t)
         return Setpoint(position=pos, velocity=vel, acceleration=acc), None

@@ -49,8 +49,16 @@ class FlightRecord:
     ok: list[NDArray[np.bool_]] = field(default_factory=list)
 
     def append(self, state: FleetState, q_est: FloatArray, ok: NDArray[np.bool_]) -> None:
-        """Record one frame: ``state`` (positions, velocities, attitudes, rotor speeds), the
-        position estimates ``q_est`` (n, 3) [m] and which vehicles are ``ok`` (n,).
+        """Record one frame.
+
+        Parameters
+        ----------
+        state : FleetState
+            Time [s], positions (n, 3) [m], velocities (n, 3) [m/s], attitudes (n, 4), rotor speeds
+            (n, 4) [rad/s]: copied.
+        q_est : (n, 3) ndarray, [m]
+            The positions the mission sees (estimates, or the truth).
+        ok : (n,) bool ndarray
         """
         self.t.append(state.t)
         self.q.append(np.array(state.q))
@@ -216,7 +224,13 @@ class SimFleet:
             self.wait_until(self.state.t + 0.5)
 
     def show_goals(self, goals: FloatArray) -> None:
-        """Keep the goals (n, 3) [m] for displays; nothing is flown from them."""
+        """Keep each vehicle's goal for displays; nothing is flown from it.
+
+        Parameters
+        ----------
+        goals : (n, 3) array_like, room [m]
+            NaN rows: in no formation.
+        """
         self.goals = np.array(goals, dtype=float)
 
     def hold(self) -> None:

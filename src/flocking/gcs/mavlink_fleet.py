@@ -208,7 +208,15 @@ class MavlinkFleet:
         return Observation(t, seen, p, age, ok)
 
     def command(self, setpoint: Setpoint) -> None:
-        """The targets the setpoint thread streams from now on (room frame, mission order)."""
+        """Stream ``setpoint`` from now on (held until the next command).
+
+        Parameters
+        ----------
+        setpoint : Setpoint
+            Room-frame targets, rows in the mission's vehicle order: positions (n, 3) [m],
+            velocities [m/s], accelerations [m/s^2], yaw (n,) [rad]; only the ``ok`` vehicles
+            are sent theirs.
+        """
         with self._lock:
             self.target = setpoint
 
@@ -221,16 +229,21 @@ class MavlinkFleet:
             time.sleep(min(left / self.time_scale, 0.05))
 
     def takeoff(self, altitude: FloatArray, timeout: float) -> None:
-        """Set GUIDED, arm and take off every vehicle at once, to its ``altitude`` (n,) [m].
+        """Set GUIDED, arm and take off every vehicle at once.
 
         A vehicle already flying in GUIDED is sent to its altitude instead. Returns when all are
         within ``takeoff_tolerance`` of it, armed in GUIDED.
 
+        Parameters
+        ----------
+        altitude : float or (n,) ndarray, room [m]
+        timeout : float, [s]
+            Mission time.
+
         Raises
         ------
         FleetError
-            A command refused or unanswered, a vehicle lost, or not all ready after ``timeout``
-            [s, mission time].
+            A command refused or unanswered, a vehicle lost, or not all ready after ``timeout``.
         """
         alt = np.broadcast_to(np.asarray(altitude, dtype=float), (self.n,))
         with self._lock:
@@ -277,7 +290,13 @@ class MavlinkFleet:
             self._await_assignment = True
 
     def show_goals(self, goals: FloatArray) -> None:
-        """Keep the goals (n, 3) [m] for the status display; nothing is flown from them."""
+        """Keep each vehicle's goal for the status display; nothing is flown from it.
+
+        Parameters
+        ----------
+        goals : (n, 3) array_like, room [m]
+            NaN rows: in no formation.
+        """
         with self._lock:
             self.goals = np.array(goals, dtype=float)
 

@@ -117,7 +117,18 @@ class PointMassPlant:
     dt: float = 0.005
 
     def initial(self, p, yaw):
-        """Vehicles at rest at room positions ``p`` (n, 3) [m], headings ``yaw`` (n,) [rad]."""
+        """Vehicles at rest at ``t = 0``.
+
+        Parameters
+        ----------
+        p : (n, 3) array_like, room [m]
+        yaw : (n,) array_like, [rad]
+            Room headings.
+
+        Returns
+        -------
+        PointState
+        """
         p = np.asarray(p, dtype=float).copy()
         n = len(p)
         return PointState(
@@ -165,7 +176,18 @@ class PointMassPlant:
         return PointState(state.t + duration, p, v, yaw, tilt)
 
     def rest(self, state, mask):
-        """Set the vehicles where ``mask`` (n,) is true on the ground below them, still, level."""
+        """Set the vehicles of ``mask`` on the ground below them, still and level.
+
+        Parameters
+        ----------
+        state : PointState
+        mask : (n,) array_like of bool
+
+        Returns
+        -------
+        PointState
+            ``z = 0``, zero velocity and tilt where ``mask``; the others unchanged.
+        """
         mask = np.asarray(mask, dtype=bool)
         if not mask.any():
             return state
@@ -178,7 +200,18 @@ class PointMassPlant:
         return replace(state, p=p, v=v, tilt=tilt)
 
     def observe(self, state) -> PlantState:
-        """The autopilot's view of ``state``: Euler angles of the tilt and heading, zero rates."""
+        """The autopilot's view of ``state``.
+
+        Parameters
+        ----------
+        state : PointState
+
+        Returns
+        -------
+        PlantState
+            Room positions (n, 3) [m] and velocities (n, 3) [m/s], Euler angles (n, 3) [rad]
+            from the tilt and heading, zero body rates.
+        """
         n = len(state.p)
         euler = np.column_stack([state.tilt, state.yaw])
         return PlantState(state.t, state.p, state.v, euler, np.zeros((n, 3)))

@@ -71,7 +71,18 @@ class QuadPlant:
         self.fleet = QuadFleet(params, **fleet_kwargs)
 
     def initial(self, p, yaw) -> FleetState:
-        """Vehicles hovering level at room positions ``p`` (n, 3) [m], yaw ``yaw`` (n,) [rad]."""
+        """Vehicles hovering level, rotors at hover speed.
+
+        Parameters
+        ----------
+        p : (n, 3) array_like, room [m]
+        yaw : (n,) array_like, [rad]
+            Room headings.
+
+        Returns
+        -------
+        FleetState
+        """
         return self.fleet.hover(np.asarray(p, dtype=float), np.asarray(yaw, dtype=float))
 
     def advance(self, state: FleetState, setpoint: Setpoint, duration: float) -> FleetState:
@@ -94,8 +105,18 @@ class QuadPlant:
         return self.fleet.advance(state, sp, duration)
 
     def rest(self, state: FleetState, mask) -> FleetState:
-        """Vehicles where ``mask`` (n,) is true set level on the ground below them, rotors at hover
-        speed, their controller memory reset; the others unchanged.
+        """Set the vehicles of ``mask`` level on the ground below them, their controllers reset.
+
+        Parameters
+        ----------
+        state : FleetState
+        mask : (n,) array_like of bool
+
+        Returns
+        -------
+        FleetState
+            Where ``mask``: at ``z = 0``, at rest, rotors at hover speed, fresh controller
+            memory; the others unchanged.
         """
         mask = np.asarray(mask, dtype=bool)
         if not mask.any():
@@ -110,7 +131,18 @@ class QuadPlant:
         return FleetState(vehicles, control, state.tick)
 
     def observe(self, state: FleetState) -> PlantState:
-        """The autopilot's view: room position and velocity, FRD Euler angles and body rates."""
+        """The autopilot's view of ``state`` (see the module docstring for the frames).
+
+        Parameters
+        ----------
+        state : FleetState
+
+        Returns
+        -------
+        PlantState
+            Room positions (n, 3) [m] and velocities (n, 3) [m/s], roll, pitch (FRD) and room
+            heading (n, 3) [rad], body rates (p, q, r) FRD (n, 3) [rad/s].
+        """
         v = state.vehicles
         w = np.asarray(v.omega)
         rates = np.column_stack([w[:, 0], -w[:, 1], -w[:, 2]])
