@@ -27,6 +27,7 @@ demo: $(STAMP)
 test: $(STAMP)
 	$(VENV)/bin/ruff check src tests benchmarks
 	$(VENV)/bin/ruff format --check src tests benchmarks
+	$(VENV)/bin/mypy
 	# in-process tests on every core (lockstep clocks: load-independent), then the few on the
 	# wall clock (other processes, MAVSDK, MAVProxy) alone; exit code 5 (none selected) is fine
 	$(PY) -m pytest -q -n auto -m 'not realtime' || [ $$? -eq 5 ]
@@ -37,8 +38,12 @@ test-fast: $(STAMP)
 	$(PY) -m pytest -q -n auto -m 'not slow and not realtime' || [ $$? -eq 5 ]
 	$(PY) -m pytest -q -p no:xdist -m 'realtime and not slow' || [ $$? -eq 5 ]
 
+# The static checks of `make test` alone: ruff (with pydocstyle on src/), the format, and mypy on
+# the folders [tool.mypy] lists in pyproject.toml.
 lint: $(STAMP)
 	$(VENV)/bin/ruff check src tests benchmarks
+	$(VENV)/bin/ruff format --check src tests benchmarks
+	$(VENV)/bin/mypy
 
 format: $(STAMP)
 	$(VENV)/bin/ruff format src tests benchmarks

@@ -169,13 +169,15 @@ class FMOA:
 
     params: FMOAParams = field(default_factory=FMOAParams)
     name: str = "fmoa"
-    backend: Backend | str | None = None  # resolved once; same results to rounding
+    # resolved once, from a name or None, in __post_init__; same results to rounding
+    backend: Backend = None  # type: ignore[assignment]  # see get_backend
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "backend", get_backend(self.backend))
 
     @property
     def r(self) -> float:
+        """Interaction range ``params.r``, [m]."""
         return self.params.r
 
     @property
@@ -185,6 +187,7 @@ class FMOA:
 
     @property
     def label_names(self) -> dict[int, str]:
+        """FMOA's case codes -> names (:data:`flocking.algorithms.fmoa_cases.CASE_NAMES`)."""
         return CASE_NAMES
 
     def control(self, state: SwarmState, world: World, nbrs: Neighborhood) -> FloatArray:

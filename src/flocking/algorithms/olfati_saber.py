@@ -37,13 +37,15 @@ class OlfatiSaber:
     obstacle_term: bool = True
     navigation_term: bool = True
     name: str = "olfati-saber"
-    backend: Backend | str | None = None
+    # a name or None is accepted and resolved to a Backend in __post_init__
+    backend: Backend = None  # type: ignore[assignment]  # see get_backend
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "backend", get_backend(self.backend))
 
     @property
     def r(self) -> float:
+        """Interaction range ``params.r``, [m]."""
         return self.params.r
 
     @property
@@ -53,6 +55,7 @@ class OlfatiSaber:
 
     @property
     def label_names(self) -> dict[int, str]:
+        """No labels: Olfati-Saber does not redirect."""
         return {}
 
     def control(self, state: SwarmState, world: World, nbrs: Neighborhood) -> FloatArray:

@@ -55,13 +55,22 @@ class IoPacer(Protocol):
 
     read_timeout: float
 
-    def begin(self) -> int: ...
+    def begin(self) -> int:
+        """Start a round; returns the token that :meth:`end` takes."""
+        ...
 
-    def end(self, token: int, busy: bool, wake: float = INF) -> None: ...
+    def end(self, token: int, busy: bool, wake: float = INF) -> None:
+        """End the round of ``token``: ``busy`` when it read or wrote, ``wake`` [s mission] the
+        next time the loop has work of its own."""
+        ...
 
-    def kick(self) -> None: ...
+    def kick(self) -> None:
+        """Something was queued for the loop to write (safe from any thread)."""
+        ...
 
-    def close(self) -> None: ...
+    def close(self) -> None:
+        """The loop has ended; it no longer holds mission time back."""
+        ...
 
 
 class Clock(Protocol):
@@ -215,12 +224,15 @@ class WallClock:
         return f"WallClock(time_scale={self.time_scale:g})"
 
     def now(self) -> float:
+        """Mission time now [s]; see :meth:`Clock.now`."""
         return (self._source() - self._wall0) * self.time_scale
 
     def from_wall(self, seconds: float) -> float:
+        """Mission seconds for ``seconds`` of wall time; see :meth:`Clock.from_wall`."""
         return seconds * self.time_scale
 
     def sleep_until(self, t: float) -> None:
+        """Return at mission time ``t`` [s]; see :meth:`Clock.sleep_until`."""
         while True:
             left = t - self.now()
             if left <= 0:
@@ -228,6 +240,7 @@ class WallClock:
             time.sleep(left / self.time_scale)
 
     def wait_for(self, predicate: Callable[[], bool], deadline: float) -> bool:
+        """Wait for ``predicate`` or ``deadline`` [s]; see :meth:`Clock.wait_for`."""
         while True:
             with self._cond:
                 gen = self._gen
@@ -241,25 +254,31 @@ class WallClock:
                     self._cond.wait(min(left, self.poll))
 
     def notify(self) -> None:
+        """Say that waited-on state changed; see :meth:`Clock.notify`."""
         with self._cond:
             self._gen += 1
             self._cond.notify_all()
 
     def start_thread(self, target: Callable[[], Any], name: str) -> ClockThread:
+        """Start ``target`` as a participant thread; see :meth:`Clock.start_thread`."""
         thread = _make_thread(self, target, name, contextlib.nullcontext)
         thread.start()
         return thread
 
     def join(self, thread: ClockThread, deadline: float = INF) -> bool:
+        """Wait until ``thread`` has finished; see :meth:`Clock.join`."""
         return self.wait_for(thread.finished.is_set, deadline)
 
     def participant(self, name: str) -> contextlib.AbstractContextManager:
+        """The calling thread as a participant; see :meth:`Clock.participant`."""
         return contextlib.nullcontext()
 
     def detached(self) -> contextlib.AbstractContextManager:
+        """The calling participant holds no time back; see :meth:`Clock.detached`."""
         return contextlib.nullcontext()
 
     def io(self, name: str, poll: float) -> IoPacer:
+        """The pacer of one I/O loop; see :meth:`Clock.io`."""
         return _WallIo(poll)
 
 
@@ -370,22 +389,28 @@ class LockstepClock:
 
     # ------------------------------------------------------------------ the protocol
     def now(self) -> float:
+        """Mission time now [s]; see :meth:`Clock.now`."""
         return self._t
 
     def from_wall(self, seconds: float) -> float:
+        """Mission seconds for ``seconds`` of wall time; see :meth:`Clock.from_wall`."""
         return seconds * self.time_scale
 
     def sleep_until(self, t: float) -> None:
+        """Return at mission time ``t`` [s]; see :meth:`Clock.sleep_until`."""
         self._block(None, t, f"sleep until {t:g}")
 
     def wait_for(self, predicate: Callable[[], bool], deadline: float) -> bool:
+        """Wait for ``predicate`` or ``deadline`` [s]; see :meth:`Clock.wait_for`."""
         return self._block(predicate, deadline, f"a condition, deadline {deadline:g}")
 
     def notify(self) -> None:
+        """Say that waited-on state changed; see :meth:`Clock.notify`."""
         with self._lock:
             self._changed()
 
     def start_thread(self, target: Callable[[], Any], name: str) -> ClockThread:
+        """Start ``target`` as a participant thread; see :meth:`Clock.start_thread`."""
         party = _Party(name, False, self._lock)
         with self._lock:
             self._parties.append(party)  # registered before it starts: no time moves
@@ -411,10 +436,12 @@ class LockstepClock:
         return thread
 
     def join(self, thread: ClockThread, deadline: float = INF) -> bool:
+        """Wait until ``thread`` has finished; see :meth:`Clock.join`."""
         return self.wait_for(thread.finished.is_set, deadline)
 
     @contextlib.contextmanager
     def participant(self, name: str) -> Iterator[None]:
+        """The calling thread as a participant; see :meth:`Clock.participant`."""
         ident = threading.get_ident()
         with self._lock:
             party = self._threads.get(ident)
@@ -435,6 +462,7 @@ class LockstepClock:
 
     @contextlib.contextmanager
     def detached(self) -> Iterator[None]:
+        """The calling participant holds no time back; see :meth:`Clock.detached`."""
         with self._lock:
             party = self._threads.get(threading.get_ident())
             if party is not None:
@@ -449,6 +477,7 @@ class LockstepClock:
                     party.blocked, party.what = False, "running"
 
     def io(self, name: str, poll: float) -> IoPacer:
+        """The pacer of one I/O loop; see :meth:`Clock.io`."""
         party = _Party(name, True, self._lock)
         with self._lock:
             self._parties.append(party)

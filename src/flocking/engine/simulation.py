@@ -20,6 +20,7 @@ from __future__ import annotations
 
 from collections.abc import Callable
 from dataclasses import dataclass, field
+from typing import cast
 
 import numpy as np
 from numpy.typing import NDArray
@@ -203,13 +204,32 @@ class Recorder:
         self.paths.append(st.user(path).copy())
         self.labels.append(None if labels is None else st.user(labels).copy())
         if self.track_goal:
-            goal = st.world.navigation(view)
+            # track_goal: the world has a guide or a target, so a navigation target
+            q_g, p_g = cast("tuple[FloatArray, FloatArray]", st.world.navigation(view))
             n, dim = view.q.shape
-            self.goals.append(tuple(np.broadcast_to(g, (n, dim)).copy() for g in goal))
+            self.goals.append(
+                (np.broadcast_to(q_g, (n, dim)).copy(), np.broadcast_to(p_g, (n, dim)).copy())
+            )
         for name, values in st.plant.channels(state).items():
             self.channels.setdefault(name, []).append(st.user(values).copy())
 
     def trajectory(self, stop_reason: str, dt: float) -> Trajectory:
+        """The recorded frames as a :class:`~flocking.model.trajectory.Trajectory`.
+
+        Parameters
+        ----------
+        stop_reason : str
+            Why the run ended (e.g. ``"duration"``, ``"settled"``).
+        dt : float, [s]
+            The integration step, stored with the trajectory.
+
+        Returns
+        -------
+        Trajectory
+            ``t`` (T,) [s], ``q`` (T, n, dim) [m], ``p`` (T, n, dim) [m/s], ``path`` (T, n) [m],
+            in the caller's agent order, with the monitors' safety counts and the stepper's
+            statistics.
+        """
         st = self.stepper
         world = st.world
         n = st.path.shape[0]
@@ -263,6 +283,8 @@ class SettleStop:
         if not self.enabled:
             return False
         world, cache = self.stepper.world, self.stepper.cache
+        q_r: FloatArray | None
+        p_r: FloatArray | None
         if world.target is not None:
             q_r, p_r = world.target.at(s.t)
             # the cheap tests first: most frames of a long run fail here
@@ -276,7 +298,7 @@ class SettleStop:
         return settled_frame(s.q, s.p, q_r, p_r, self.rule, nbrs)
 
     def should_stop(self, t: float, settled: bool) -> bool:
-        """After a frame at ``t`` [s]: has the settled condition held for ``rule.hold``?"""
+        """Whether, after a frame at ``t`` [s], the settled condition has held for ``rule.hold``."""
         if not settled:
             self.run_start = None
             return False

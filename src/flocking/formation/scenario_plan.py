@@ -25,8 +25,10 @@ def law_defaults(body_radius: float) -> dict[str, float]:
 
 
 def slot_clearance(plan: MissionPlan) -> tuple[float, str]:
-    """The least distance [m] from a slot (a vehicle's centre at rest) to an obstacle surface
-    at which the plan's guidance can hold a vehicle, and what sets it (the largest of):
+    """The least distance [m] from a slot to an obstacle surface that the guidance can hold.
+
+    The slot is a vehicle's centre at rest; returns the distance and what sets it (the largest
+    of):
 
     - the body, ``R = plan.body_radius`` (every law): the ball of radius ``R`` about the slot
       must be free;

@@ -94,6 +94,11 @@ class FlightFrames:
     q_est: list[FloatArray] = field(default_factory=list)  # WSN estimates, when used
 
     def arrays(self) -> dict[str, np.ndarray]:
+        """Each list stacked into an array, frame axis first.
+
+        ``t`` (T,) [s], ``q`` (T, n, 3) [m], ``p`` (T, n, 3) [m/s], ``att`` (T, n, 4)
+        quaternions, ``ok`` (T, n) bool, ``q_est`` (T, n, 3) [m] (empty without WSN estimates).
+        """
         return {k: np.array(v) for k, v in vars(self).items()}
 
 
@@ -169,9 +174,11 @@ class MavlinkFleet:
     # ------------------------------------------------------------------ Fleet protocol
     @property
     def n(self) -> int:
+        """Number of vehicles n."""
         return len(self.handles)
 
     def clock(self) -> float:
+        """Mission time now [s]: the clock's time since the fleet was made."""
         return self._clock.now() - self._t0
 
     def clock_time_of(self, t: float) -> float:
@@ -179,6 +186,11 @@ class MavlinkFleet:
         return self._t0 + t
 
     def observe(self) -> Observation:
+        """The vehicles now, room frame: positions (n, 3) [m] (the WSN estimates when ``positions``
+        is given), velocities (n, 3) [m/s], ages (n,) [s] and ``ok`` (heard, armed in GUIDED, not
+        lost). Recorded in :attr:`frames`; the first observation with every vehicle ok after takeoff
+        calls ``on_assign``.
+        """
         t = self.clock()
         q, p, att, age, ok = self._state(t)
         seen = q
@@ -199,13 +211,39 @@ class MavlinkFleet:
         return Observation(t, seen, p, age, ok)
 
     def command(self, setpoint: Setpoint) -> None:
+        """Stream ``setpoint`` from now on (held until the next command).
+
+        Parameters
+        ----------
+        setpoint : Setpoint
+            Room-frame targets, rows in the mission's vehicle order: positions (n, 3) [m],
+            velocities [m/s], accelerations [m/s^2], yaw (n,) [rad]; only the ``ok`` vehicles
+            are sent theirs.
+        """
         with self._lock:
             self.target = setpoint
 
     def wait_until(self, t: float) -> None:
+        """Sleep until mission time ``t`` [s], on the fleet's clock."""
         self._clock.sleep_until(self._t0 + t)
 
     def takeoff(self, altitude: FloatArray, timeout: float) -> None:
+        """Set GUIDED, arm and take off every vehicle at once.
+
+        A vehicle already flying in GUIDED is sent to its altitude instead. Returns when all are
+        within ``takeoff_tolerance`` of it, armed in GUIDED.
+
+        Parameters
+        ----------
+        altitude : float or (n,) ndarray, room [m]
+        timeout : float, [s]
+            Mission time.
+
+        Raises
+        ------
+        FleetError
+            A command refused or unanswered, a vehicle lost, or not all ready after ``timeout``.
+        """
         alt = np.broadcast_to(np.asarray(altitude, dtype=float), (self.n,))
         with self._lock:
             self.target = None
@@ -249,10 +287,18 @@ class MavlinkFleet:
             self._await_assignment = True
 
     def show_goals(self, goals: FloatArray) -> None:
+        """Keep each vehicle's goal for the status display; nothing is flown from it.
+
+        Parameters
+        ----------
+        goals : (n, 3) array_like, room [m]
+            NaN rows: in no formation.
+        """
         with self._lock:
             self.goals = np.array(goals, dtype=float)
 
     def hold(self) -> None:
+        """Hold every ok vehicle where it is: a position-only target, sent now, then streamed."""
         q, _, _, _, ok = self._state(self.clock())
         hold = Setpoint(position=q)
         with self._lock:
@@ -261,6 +307,16 @@ class MavlinkFleet:
             self._send_target(int(i), hold, int(i))
 
     def land(self, timeout: float) -> None:
+        """Stop the stream and land every vehicle (LAND mode), then wait until all are disarmed.
+
+        Lost vehicles are sent LAND once without waiting for an answer; the others are commanded all
+        at once, so one silent vehicle's retries do not hold back the rest.
+
+        Raises
+        ------
+        FleetError
+            Vehicles still armed after ``timeout`` [s, mission time].
+        """
         with self._lock:
             self.target = None
         lost = [i in self.lost for i in range(self.n)]

@@ -55,11 +55,13 @@ class StatusPrinter:
         self._thread: ClockThread | None = None
 
     def start(self) -> StatusPrinter:
+        """Start the printing thread (not when ``every`` <= 0); returns the printer."""
         if self.every > 0:
             self._thread = self.clock.start_thread(self._run, "station status")
         return self
 
     def stop(self) -> None:
+        """Stop the thread and print the events not shown yet."""
         self._stop.set()
         self.clock.notify()
         if self._thread is not None:
@@ -67,6 +69,7 @@ class StatusPrinter:
         self.events()
 
     def events(self) -> None:
+        """Print the fleet's link events not shown yet, one line each."""
         for e in self.fleet.events[self._shown :]:
             extra = f" (silent {e.silence:.2f} s)" if e.silence else ""
             print(f"t = {e.t:7.2f} s  vehicle {e.sysid}: {e.what}{extra}", file=self.stream)

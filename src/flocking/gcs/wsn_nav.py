@@ -122,6 +122,7 @@ class WsnNavigator:
         return self
 
     def stop(self) -> None:
+        """Stop the estimator thread."""
         self._stop.set()
         self.clock.notify()
         if self._thread is not None:
@@ -129,6 +130,7 @@ class WsnNavigator:
 
     @property
     def n(self) -> int:
+        """Number of vehicles n."""
         return len(self.handles)
 
     # ------------------------------------------------------------------ what the mission reads
@@ -140,6 +142,7 @@ class WsnNavigator:
         return q, self.clock.now() - fixed
 
     def has_estimate(self, i: int) -> bool:
+        """Whether vehicle ``i`` has a position estimate yet."""
         with self._lock:
             return bool(np.all(np.isfinite(self.q[i])))
 

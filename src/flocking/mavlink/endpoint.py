@@ -85,6 +85,7 @@ class MavEndpoint:
         return self.conn.mav
 
     def start(self) -> MavEndpoint:
+        """Start the I/O thread; returns the endpoint, for chaining."""
         self._io = self.clock.io(f"{self.name} I/O", self.poll)
         self._thread.start()
         return self
@@ -101,6 +102,7 @@ class MavEndpoint:
 
     @property
     def alive(self) -> bool:
+        """Whether the I/O thread is running."""
         return self._thread.is_alive()
 
     def post(self, msg) -> None:

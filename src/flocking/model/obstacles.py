@@ -7,6 +7,7 @@ point ``y_k`` with a unit normal ``a_k`` pointing into the free side.
 from __future__ import annotations
 
 from dataclasses import dataclass, fields
+from typing import cast
 
 import numpy as np
 from numpy.typing import NDArray
@@ -39,6 +40,18 @@ class Obstacles:
 
     @classmethod
     def none(cls, dim: int = 2) -> Obstacles:
+        """No obstacle in ``dim`` dimensions (empty arrays of the right shapes).
+
+        Parameters
+        ----------
+        dim : int
+            Space dimension.
+
+        Returns
+        -------
+        Obstacles
+            ``centers`` (0, dim), ``radii`` (0,), ``wall_points`` and ``wall_normals`` (0, dim).
+        """
         return cls(np.zeros((0, dim)), np.zeros(0), np.zeros((0, dim)), np.zeros((0, dim)))
 
     @classmethod
@@ -67,10 +80,12 @@ class Obstacles:
 
     @property
     def n_spheres(self) -> int:
+        """Number of spheres m."""
         return self.radii.shape[0]
 
     @property
     def n_walls(self) -> int:
+        """Number of walls w."""
         return self.wall_normals.shape[0]
 
     def clearance(self, q: FloatArray) -> FloatArray:
@@ -174,7 +189,8 @@ def sphere_pairs(
         e = np.empty(0, dtype=np.intp)
         return e, e, np.empty(0)
     if nbrs is not None and nbrs.has_sphere_candidates(reach):
-        i, k = nbrs.sphere_agent, nbrs.sphere_index
+        # has_sphere_candidates: both lists are there
+        i, k = cast(IntArray, nbrs.sphere_agent), cast(IntArray, nbrs.sphere_index)
         dist = np.linalg.norm(q[i] - obstacles.centers[k], axis=1)
         gap = dist - obstacles.radii[k]
         keep = gap <= reach if inclusive else gap < reach

@@ -17,6 +17,7 @@ The loops read the true state (no estimator, no sensor noise).
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
@@ -106,30 +107,37 @@ class FleetState:
 
     @property
     def t(self) -> float:
+        """Time [s] of the vehicles' state."""
         return self.vehicles.t
 
     @property
     def q(self) -> np.ndarray:
+        """Positions (n, 3) [m], world ENU."""
         return self.vehicles.q
 
     @property
     def p(self) -> np.ndarray:
+        """Velocities (n, 3) [m/s], world ENU."""
         return self.vehicles.p
 
     @property
     def att(self) -> np.ndarray:
+        """Attitude quaternions (n, 4), scalar first, body FLU -> world ENU."""
         return self.vehicles.att
 
     @property
     def omega(self) -> np.ndarray:
+        """Body rates (n, 3) [rad/s], body frame."""
         return self.vehicles.omega
 
     @property
     def rotor(self) -> np.ndarray:
+        """Rotor speeds (n, 4) [rad/s], PX4 quad-x order."""
         return self.vehicles.rotor
 
     @property
     def n(self) -> int:
+        """Number of vehicles n."""
         return self.vehicles.n
 
 
@@ -161,7 +169,7 @@ class QuadFleet:
         self.backend = resolve_backend(backend)
         self._torque_unit = torque_unit(params)
         self._rate_table = rate_gains(gains)
-        self._kernel_args = None
+        self._kernel_args: tuple[Any, ...] | None = None
 
     def _run_compiled(self, x, w_cmd, att_sp, collective, rate_sp, rate_arrays, k0, k1) -> None:
         """Ticks ``k0 .. k1 - 1`` (no position tick among them but ``k0``) in the numba kernel,

@@ -71,15 +71,53 @@ class QuadPlant:
         self.fleet = QuadFleet(params, **fleet_kwargs)
 
     def initial(self, p, yaw) -> FleetState:
+        """Vehicles hovering level, rotors at hover speed.
+
+        Parameters
+        ----------
+        p : (n, 3) array_like, room [m]
+        yaw : (n,) array_like, [rad]
+            Room headings.
+
+        Returns
+        -------
+        FleetState
+        """
         return self.fleet.hover(np.asarray(p, dtype=float), np.asarray(yaw, dtype=float))
 
     def advance(self, state: FleetState, setpoint: Setpoint, duration: float) -> FleetState:
+        """The fleet ``duration`` [s] later under ``setpoint`` held (rounded to physics ticks).
+
+        Parameters
+        ----------
+        state : FleetState
+        setpoint : Setpoint
+            Room-frame targets, (n, 3) [m], [m/s], [m/s^2], and headings (n,) [rad].
+        duration : float, [s]
+
+        Returns
+        -------
+        FleetState
+        """
         sp = QuadSetpoint(
             position=setpoint.p, velocity=setpoint.v, acceleration=setpoint.a, yaw=setpoint.yaw
         )
         return self.fleet.advance(state, sp, duration)
 
     def rest(self, state: FleetState, mask) -> FleetState:
+        """Set the vehicles of ``mask`` level on the ground below them, their controllers reset.
+
+        Parameters
+        ----------
+        state : FleetState
+        mask : (n,) array_like of bool
+
+        Returns
+        -------
+        FleetState
+            Where ``mask``: at ``z = 0``, at rest, rotors at hover speed, fresh controller
+            memory; the others unchanged.
+        """
         mask = np.asarray(mask, dtype=bool)
         if not mask.any():
             return state
@@ -93,6 +131,18 @@ class QuadPlant:
         return FleetState(vehicles, control, state.tick)
 
     def observe(self, state: FleetState) -> PlantState:
+        """The autopilot's view of ``state`` (see the module docstring for the frames).
+
+        Parameters
+        ----------
+        state : FleetState
+
+        Returns
+        -------
+        PlantState
+            Room positions (n, 3) [m] and velocities (n, 3) [m/s], roll, pitch (FRD) and room
+            heading (n, 3) [rad], body rates (p, q, r) FRD (n, 3) [rad/s].
+        """
         v = state.vehicles
         w = np.asarray(v.omega)
         rates = np.column_stack([w[:, 0], -w[:, 1], -w[:, 2]])

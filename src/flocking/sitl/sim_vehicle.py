@@ -254,12 +254,14 @@ class SimFleet:
         return self.t
 
     def start(self) -> SimFleet:
+        """Start every vehicle's MAVLink endpoint and the physics thread; returns the fleet."""
         for v in self.vehicles:
             v.endpoint.start()
         self._thread = self.clock.start_thread(self._run, "sim physics")
         return self
 
     def stop(self) -> None:
+        """Stop the physics thread, then every endpoint."""
         self._stop.set()
         self.clock.notify()
         if self._thread is not None:
@@ -325,6 +327,7 @@ class SimFleet:
             ap.observe(self.t, p[i], v[i], euler, obs.rates[i])
 
     def snapshot(self) -> FleetSnapshot:
+        """The fleet's room-frame state now (taken under the physics lock)."""
         with self._lock:
             obs = self.plant.observe(self.state)
             return FleetSnapshot(
