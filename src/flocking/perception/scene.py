@@ -9,7 +9,7 @@ centre), so a surface point keeps its gray level wherever the camera is (brightn
 constancy). The albedo is two octaves of value noise: pseudo-random values on an integer
 lattice of cell ``s`` [m], interpolated with smoothstep weights,
 
-    a(X) = a0 + a1 (0.6 n(X / s1) + 0.4 n(X / s2)),
+    a(X) = a0 + a1 clip(0.5 + k (0.6 n(X / s1) + 0.4 n(X / s2) - 0.5), 0, 1),
 
 with a lattice hash seeded by the object id, so each object has its own pattern.
 """
@@ -24,8 +24,11 @@ import numpy as np
 LIGHT_DIR = np.array([0.5, 0.3, 0.8]) / np.linalg.norm([0.5, 0.3, 0.8])
 AMBIENT = 0.5
 #: Texture: lattice cells [m] of the two octaves, and the albedo's offset and span.
-CELLS = (0.06, 0.25)
-ALBEDO0, ALBEDO_SPAN = 0.15, 0.75
+CELLS = (0.1, 0.4)
+ALBEDO0, ALBEDO_SPAN = 0.1, 0.85
+#: Gain of the noise about its mean 0.5 (then clipped to [0, 1]): the sum of two interpolated
+#: octaves has a standard deviation of only about 0.13.
+CONTRAST = 2.5
 
 
 @dataclass(frozen=True)
@@ -140,7 +143,8 @@ def albedo(points: np.ndarray, ids: np.ndarray) -> np.ndarray:
     """
     n1 = value_noise(points / CELLS[0], ids)
     n2 = value_noise(points / CELLS[1], ids + 7919)
-    return ALBEDO0 + ALBEDO_SPAN * (0.6 * n1 + 0.4 * n2)
+    mix = np.clip(0.5 + CONTRAST * (0.6 * n1 + 0.4 * n2 - 0.5), 0.0, 1.0)
+    return ALBEDO0 + ALBEDO_SPAN * mix
 
 
 def plane_basis(normals: np.ndarray) -> np.ndarray:
