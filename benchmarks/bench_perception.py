@@ -212,6 +212,17 @@ def table(results: list[dict], size) -> str:
     return "\n".join(lines)
 
 
+def _commit() -> str:
+    try:
+        head = subprocess.run(["git", "rev-parse", "--short", "HEAD"], capture_output=True,
+                              text=True, check=True).stdout.strip()  # fmt: skip
+        status = ["git", "status", "--porcelain", "src", "benchmarks"]
+        dirty = subprocess.run(status, capture_output=True, text=True, check=True).stdout.strip()
+    except (OSError, subprocess.CalledProcessError):
+        return "unknown"
+    return head + (" (uncommitted changes)" if dirty else "")
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--runs", type=int, default=8, help="runs per kind and speed")
@@ -219,6 +230,7 @@ def main() -> None:
     parser.add_argument("--out", default="docs/results/perception.md")
     args = parser.parse_args()
     size = tuple(int(x) for x in args.size.split("x"))
+    commit = _commit()  # read before the runs: the code measured is the code at this commit
     results = []
     seed = 0
     for kind in KINDS:
@@ -226,11 +238,6 @@ def main() -> None:
             for _ in range(args.runs):
                 results.append(run_one(seed, kind, speed, size))
                 seed += 1
-    try:
-        commit = subprocess.run(["git", "rev-parse", "--short", "HEAD"], capture_output=True,
-                                text=True, check=True).stdout.strip()  # fmt: skip
-    except (OSError, subprocess.CalledProcessError):
-        commit = "unknown"
     cmd = "python " + " ".join(["benchmarks/bench_perception.py", *sys.argv[1:]])
     text = "\n".join([
         "# One-camera sphere detector: measured against the renderer's ground truth", "",
@@ -239,8 +246,6 @@ def main() -> None:
     ])  # fmt: skip
     out = Path(args.out)
     out.parent.mkdir(parents=True, exist_ok=True)
-    if out.exists() and "--append" in sys.argv:
-        text = out.read_text() + "\n" + text
     out.write_text(text)
     print(text)
 
