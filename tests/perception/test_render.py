@@ -108,54 +108,44 @@ def test_the_renderer_agrees_with_project():
             assert f.ids[v, u] == scene.sphere_id(0)
 
 
+def _look_at(pos, point):
+    """Attitude whose body x axis (the optical axis) points from ``pos`` at ``point``."""
+    d = np.asarray(point, float) - pos
+    return rotation.between(np.array([1.0, 0.0, 0.0]), d / np.linalg.norm(d))
+
+
 @settings(max_examples=25, deadline=None)
 @given(
-    shift=st.tuples(*[st.floats(-0.3, 0.3)] * 3),
-    tilt=st.tuples(*[st.floats(-0.2, 0.2)] * 3),
+    shift=st.tuples(st.floats(-1.0, 1.0), st.floats(-1.0, 1.0), st.floats(-0.5, 0.5)),
+    pick=st.integers(0, 10_000),
 )
-def test_a_textured_point_keeps_its_gray_level_when_the_camera_moves(shift, tilt):
+def test_a_textured_point_keeps_its_gray_level_when_the_camera_moves(shift, pick):
+    # a 1 x 1 camera sees exactly along its optical axis: aimed at the same surface point from
+    # two places, it must see the same gray level (planes and a sphere, noise off)
     scene = Scene.room(spheres=[((6.0, 4.0, 2.0), 0.6)])
-    spec = CameraSpec()
-    r = Renderer(spec, scene)
+    wide = Renderer(CameraSpec(), scene)
     pos0 = np.array([3.0, 4.0, 2.0])
-    f0 = r.render(0.0, pos0, LEVEL, None)
+    f0 = wide.render(0.0, pos0, LEVEL, None)
+    d0 = CameraSpec().pixel_rays() @ camera_to_world(LEVEL).T
+    flat = pick % f0.depth.size
+    point = pos0 + f0.depth.reshape(-1)[flat] * d0.reshape(-1, 3)[flat]
+    one = Renderer(CameraSpec(width=1, height=1), scene)
     pos1 = pos0 + np.array(shift)
-    att1 = rotation.normalize(LEVEL + np.array([0.0, *tilt]))
-    f1 = r.render(0.0, pos1, att1, None)
-    # points seen at pixels of frame 0, projected into frame 1: same gray where the same
-    # surface is visible there (the Lambert shade is the same for a fixed world light)
-    d0 = spec.pixel_rays() @ camera_to_world(LEVEL).T
-    pts = pos0 + f0.depth[..., None] * d0
-    sub = (slice(10, None, 7), slice(10, None, 7))
-    pts, g0, id0 = pts[sub].reshape(-1, 3), f0.image[sub].reshape(-1), f0.ids[sub].reshape(-1)
-    uv, z = project(spec, pos1, att1, pts)
-    u, v = np.rint(uv[:, 0]).astype(int), np.rint(uv[:, 1]).astype(int)
-    inside = (u >= 0) & (u < spec.width) & (v >= 0) & (v < spec.height) & (z > 0)
-    u, v = u[inside], v[inside]
-    # the pixel centre of frame 1 sees the same object at nearly the same point
-    same = (f1.ids[v, u] == id0[inside]) & (np.abs(f1.depth[v, u] - z[inside]) < 0.02)
-    assert same.sum() > 50
-    # exact constancy at the projected subpixel point is checked by re-rendering the point:
-    # the gray of frame 1 at the rounded pixel differs only by the texture over half a pixel
-    diff = np.abs(f1.image[v, u][same].astype(int) - g0[inside][same].astype(int))
-    assert np.median(diff) <= 8
+    g = []
+    for pos in (pos0, pos1):
+        f = one.render(0.0, pos, _look_at(pos, point), None)
+        if abs(f.depth[0, 0] - np.linalg.norm(point - pos)) > 1e-6:
+            return  # hidden from pos1 (or grazing): nothing to compare
+        g.append(int(f.image[0, 0]))
+    assert g[0] == g[1]
+    assert int(f0.image.reshape(-1)[flat]) == g[0]
 
 
-def test_constancy_is_exact_for_the_same_ray():
-    # a camera moved along its own pixel ray sees the same surface point at that pixel
+def test_the_texture_differs_between_points_and_objects():
     scene = Scene.room(spheres=[((6.0, 4.0, 2.0), 0.6)])
-    spec = CameraSpec()
-    r = Renderer(spec, scene)
-    f0 = r.render(0.0, [3.0, 4.0, 2.0], LEVEL, None)
-    f1 = r.render(0.0, [4.0, 4.0, 2.0], LEVEL, None)
-    c = (spec.height // 2, spec.width // 2)
-    # the centre pixel's ray is not exactly the axis for even sizes; use the exact axis point
-    odd = CameraSpec(width=161, height=121)
-    r2 = Renderer(odd, scene)
-    g0 = r2.render(0.0, [3.0, 4.0, 2.0], LEVEL, None).image[60, 80]
-    g1 = r2.render(0.0, [4.0, 4.0, 2.0], LEVEL, None).image[60, 80]
-    assert g0 == g1
-    assert f0.ids[c] == f1.ids[c] == scene.sphere_id(0)
+    f = Renderer(CameraSpec(), scene).render(0.0, [3.0, 4.0, 2.0], LEVEL, None)
+    for oid in np.unique(f.ids):
+        assert f.image[f.ids == oid].std() > 10  # textured: flow is measurable
 
 
 def test_noise_is_seeded_and_has_its_sigma():
