@@ -3,7 +3,7 @@ entropy): a simulated pinhole camera with a numpy ray caster, and a detector of 
 the images and the vehicle's own pose and velocity.
 
 A room below :mod:`flocking.formation`, beside :mod:`flocking.quad`: it imports from
-``flocking.quad``, ``flocking.core``, ``flocking.obstacles`` and ``flocking.scenarios`` only.
+``flocking.quad``, ``flocking.core``, ``flocking.model.obstacles`` and ``flocking.scenarios`` only.
 The detector needs the ``vision`` extra (OpenCV); the camera and renderer need numpy only.
 """
 

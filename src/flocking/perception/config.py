@@ -36,6 +36,7 @@ class PerceptionTable:
     spec: CameraSpec = field(default_factory=CameraSpec)
 
     def to_dict(self) -> dict[str, Any]:
+        """The table as it would be written back to a scenario file."""
         s = self.spec
         return {"camera": self.camera, "width": s.width, "height": s.height,
                 "hfov_deg": s.hfov_deg, "fps": s.fps, "noise_sigma": s.noise_sigma}  # fmt: skip

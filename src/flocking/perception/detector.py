@@ -158,6 +158,7 @@ class SphereDetector:
         self.last_mask: np.ndarray | None = None
 
     def reset(self) -> None:
+        """Forget every past frame (a new flight, or a gap in the video)."""
         self.past.clear()
 
     def update(

@@ -72,16 +72,20 @@ class Scene:
 
     @property
     def n_planes(self) -> int:
+        """Number of planes (the room's floor, ceiling and walls)."""
         return self.plane_normals.shape[0]
 
     @property
     def n_spheres(self) -> int:
+        """Number of obstacle spheres."""
         return self.radii.shape[0]
 
     def plane_id(self, k: int) -> int:
+        """Object id of plane ``k`` in the id map (0 is nothing hit)."""
         return 1 + k
 
     def sphere_id(self, k: int) -> int:
+        """Object id of sphere ``k`` in the id map."""
         return 1 + self.n_planes + k
 
     def planes_only(self) -> Scene:

@@ -22,7 +22,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from flocking.obstacles import Obstacles
+from flocking.model.obstacles import Obstacles
 from flocking.perception.camera import CameraSpec, project
 from flocking.perception.detector import SphereEstimate
 
@@ -107,6 +107,7 @@ class SphereTracker:
         return self.confirmed()
 
     def confirmed(self) -> list[Track]:
+        """The tracks confirmed now."""
         return [tr for tr in self.tracks if tr.confirmed]
 
     def obstacles(self) -> Obstacles:
