@@ -4,14 +4,14 @@ VENV := .venv
 PY := $(VENV)/bin/python
 STAMP := $(VENV)/.installed
 
-.PHONY: demo test test-fast lint format bench clean
+.PHONY: demo test test-fast lint format bench clean docs
 
 $(PY):
 	$(PYTHON) -m venv $(VENV)
 
 $(STAMP): $(PY) pyproject.toml
 	$(PY) -m pip install --quiet --upgrade pip
-	$(PY) -m pip install --quiet -e '.[dev,distributed,fast,mavlink]'
+	$(PY) -m pip install --quiet -e '.[dev,distributed,fast,mavlink,docs]'
 	# test oracle of flocking.quad's dynamics (needs only numpy/scipy, so no deps pulled)
 	$(PY) -m pip install --quiet --no-deps rotorpy==3.0.0
 	# Independent MAVLink clients the simulated vehicles are tested against (tests/gcs), and
@@ -25,16 +25,22 @@ demo: $(STAMP)
 	$(VENV)/bin/flocking demo --out out
 
 test: $(STAMP)
-	$(VENV)/bin/ruff check src tests benchmarks
-	$(VENV)/bin/ruff format --check src tests benchmarks
+	$(VENV)/bin/ruff check src tests benchmarks docs
+	$(VENV)/bin/ruff format --check src tests benchmarks docs
 	$(PY) -m pytest -q -n auto
+	$(MAKE) docs SPHINXOPTS='-W --keep-going -q'
+
+# The documentation site -> docs/_build/html (the reference pages are generated from the code).
+SPHINXOPTS ?=
+docs: $(STAMP)
+	$(PY) -m sphinx -b html $(SPHINXOPTS) docs docs/_build/html
 
 # Local shortcut: skip the slow behaviour suites (CI runs everything).
 test-fast: $(STAMP)
 	$(PY) -m pytest -q -n auto -m 'not slow'
 
 lint: $(STAMP)
-	$(VENV)/bin/ruff check src tests benchmarks
+	$(VENV)/bin/ruff check src tests benchmarks docs
 
 format: $(STAMP)
 	$(VENV)/bin/ruff format src tests benchmarks
@@ -46,4 +52,4 @@ bench: $(STAMP)
 	$(PY) benchmarks/bench_formation.py
 
 clean:
-	rm -rf $(VENV) out build src/*.egg-info
+	rm -rf $(VENV) out build src/*.egg-info docs/_build docs/generated

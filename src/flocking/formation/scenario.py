@@ -33,7 +33,30 @@ TOP_KEYS = {
 
 @dataclass(frozen=True)
 class FormationTable:
-    """``[formation]``: the slot table and where it is placed (see :class:`FormationSpec`)."""
+    """``[formation]``: the slot table and where it is placed (see :class:`FormationSpec`).
+
+    Attributes
+    ----------
+    table : {"paper", "paper-literal", "layers"}
+        The paper's table corrected (slots 4 and 6 at y = -L), as printed, or layers at
+        three heights.
+    L : float, [m]
+        Row spacing of the paper tables.
+    beta_deg : float, [deg]
+        The paper's angle (its input "c"); 30 deg makes an exact triangular lattice.
+    H0 : float, [m]
+        Height of the (front) layer.
+    H : float, [m]
+        Layer step of "layers".
+    L1 : float, [m]
+        Between layers, along the heading ("layers").
+    L2 : float, [m]
+        Within a layer ("layers").
+    centre : (3,) list, [m]
+        The formation frame's origin in the room (ENU).
+    heading_deg : float, [deg]
+        The formation's forward axis, counter-clockwise from east.
+    """
 
     table: str = "paper"
     L: float = 2.0
@@ -55,7 +78,21 @@ class FormationTable:
 
 @dataclass(frozen=True)
 class VehiclesTable:
-    """``[vehicles]``: how many, which airframe, where they hover at the start."""
+    """``[vehicles]``: how many, which airframe, where they hover at the start.
+
+    Attributes
+    ----------
+    count : int
+        Triangular counts (1, 3, 6, 10, ...) for the paper and layers tables.
+    preset : str
+        Airframe: "iris" (ArduCopter class) or "cf2x" (Crazyflie).
+    region : (lower corner, upper corner), each (3,) list, [m]
+        Hovering starts, uniform at random (lower z > 0).
+    min_separation : float, [m]
+        Smallest distance between two starts.
+    velocity_noise : float, [m/s]
+        Noise of the velocities the vehicles report.
+    """
 
     count: int = 6
     preset: str = "iris"
@@ -66,7 +103,30 @@ class VehiclesTable:
 
 @dataclass(frozen=True)
 class GuidanceTable:
-    """``[guidance]``: the law that flies the vehicles to their slots."""
+    """``[guidance]``: the law that flies the vehicles to their slots.
+
+    Attributes
+    ----------
+    law : str
+        "fmoa", "olfati-saber", "direct" (the gamma term alone) or "capt" (CAPT's
+        synchronised straight lines).
+    rate : float, [Hz]
+        Guidance rate; divides ``simulation.physics_hz``.
+    max_speed : float, [m/s]
+        The reference's speed limit (WPNAV_SPEED).
+    max_accel : float, [m/s^2]
+        Its acceleration limit (WPNAV_ACCEL); CAPT's too.
+    leash : float, [m]
+        How far the reference may run from its vehicle.
+    safety : {"on", "off"}
+        The barrier filter of :mod:`flocking.engine.safety` on the references.
+    d_safe : float, [m]
+        Its separation; 0: the preset's diameter + 0.3 m.
+    lost_travel_cap : float, [m]
+        Largest growth of a lost vehicle's sphere; 0: last speed^2 / (2 max_accel) + leash.
+    params : table name -> number
+        Any parameter of the law (``d`` and ``r`` are set from the slots).
+    """
 
     law: str = "fmoa"
     rate: float = 50.0
@@ -81,7 +141,21 @@ class GuidanceTable:
 
 @dataclass(frozen=True)
 class LocalizationTable:
-    """``[localization]``: WSN positions in the loop."""
+    """``[localization]``: WSN positions in the loop.
+
+    Attributes
+    ----------
+    enabled : bool
+        Fly on WSN position estimates instead of the true positions.
+    layout : {"paper-room", "box"}
+        The 23-node room of the paper's Sec. 5.2, or a box.
+    estimator : str
+        Any of ``flocking localize``'s methods ("paper", "lls", "nls", ...).
+    sigma : float, [m]
+        Ranging noise.
+    rate : float, [Hz]
+        Position fixes per second.
+    """
 
     enabled: bool = False
     layout: str = "paper-room"
@@ -92,7 +166,19 @@ class LocalizationTable:
 
 @dataclass(frozen=True)
 class SimulationTable:
-    """``[simulation]``: rates and the mission's length."""
+    """``[simulation]``: rates and the mission's length.
+
+    Attributes
+    ----------
+    duration : float, [s]
+        From the slot assignment on.
+    physics_hz : int, [Hz]
+        Rigid-body integration rate.
+    monitor_hz : int, [Hz]
+        The record and the safety counts; divides ``physics_hz``.
+    tolerance : float, [m]
+        Formation RMS that counts as formed.
+    """
 
     duration: float = 30.0
     physics_hz: int = 1000
@@ -122,7 +208,20 @@ class FaultsTable:
 
 @dataclass(frozen=True)
 class FormationScenario:
-    """A complete, resolved formation scenario."""
+    """A complete, resolved formation scenario.
+
+    Attributes
+    ----------
+    name : str
+    description : str
+    seed : int
+        Starts and ranging noise: the same for every guidance law.
+    assignment : {"paper", "sum", "sumsq", "bottleneck"}
+        ``[assignment] objective``: the paper's rule, or the optimal assignment of least total,
+        squared total or longest distance.
+    formation, vehicles, guidance, localization, spheres, simulation, faults
+        The tables of the file.
+    """
 
     name: str
     description: str

@@ -55,18 +55,45 @@ class AgentsSpec:
 
 @dataclass(frozen=True)
 class SphereSpec:
+    """One ``[[obstacles.spheres]]``: a circle in 2D, a sphere in 3D.
+
+    Attributes
+    ----------
+    center : (dim,) list, [m]
+    radius : float, [m]
+    """
+
     center: tuple[float, ...]
     radius: float
 
 
 @dataclass(frozen=True)
 class WallSpec:
+    """One ``[[obstacles.walls]]``: a hyperplane.
+
+    Attributes
+    ----------
+    point : (dim,) list, [m]
+        A point of the wall.
+    normal : (dim,) list
+        Points into the free side (any non-zero length).
+    """
+
     point: tuple[float, ...]
     normal: tuple[float, ...]
 
 
 @dataclass(frozen=True)
 class TargetSpec:
+    """``[target]``: the gamma-agent (the destination), ``q_r(t) = position + velocity t``.
+
+    Attributes
+    ----------
+    position : (dim,) list, [m]
+    velocity : (dim,) list, [m/s]
+        Non-zero for a moving destination.
+    """
+
     position: tuple[float, ...]
     velocity: tuple[float, ...]
 
@@ -74,7 +101,28 @@ class TargetSpec:
 @dataclass(frozen=True)
 class SimulationSpec:
     """The ``[simulation]`` table: the loop's settings, with :class:`SimConfig`'s defaults (one
-    source, so a scenario file and an API call with the same inputs give the same run)."""
+    source, so a scenario file and an API call with the same inputs give the same run).
+
+    Attributes
+    ----------
+    dt : float, [s]
+        Integration step.
+    duration : float, [s]
+        Longest simulated time.
+    record_every : int
+        One recorded frame every this many steps.
+    max_speed : float, [m/s]
+        Speed cap; 0: none.
+    max_accel : float, [m/s^2]
+        Actuator limit on ``||p+ - p|| / dt``; 0: none (the safety layer may exceed it to brake).
+    integrator : {"implicit-damping", "explicit"}
+        The velocity stiffness of the law taken implicitly (stable at any neighbour count), or
+        explicit Euler (the loop before 0.2).
+    safety : {"on", "off"}
+        The barrier filter keeping every pair ``d_safe`` apart; "off": the literal laws.
+    d_safe : float, [m]
+        Smallest distance between two agents (``d_safe / 2`` to an obstacle's surface).
+    """
 
     dt: float = SimConfig.dt
     duration: float = SimConfig.duration
@@ -95,6 +143,11 @@ class StopSpec(SettleRule):
     ``delta_d`` and ``delta_v`` default to ``params.delta_d`` / ``params.delta_v`` when the
     scenario sets those (FMOA's formed tolerances), so ``--set delta_d=2`` moves FMOA's formed
     test and the settle test together; an explicit ``stop.delta_d`` wins.
+
+    Attributes
+    ----------
+    when_settled : bool
+        End the run once it has settled.
     """
 
     when_settled: bool = True
@@ -112,7 +165,22 @@ STOP_KEYS = ("when_settled",) + tuple(
 
 @dataclass(frozen=True)
 class Scenario:
-    """A complete, resolved scenario. See the README, "Scenario files", for the TOML form."""
+    """A complete, resolved scenario (docs: reference, scenario keys, for the TOML form).
+
+    Attributes
+    ----------
+    name : str
+    description : str
+        What the layout tests.
+    seed : int
+        Seeds the initial placement (a ``numpy.random.Generator``).
+    dim : {2, 3}
+        Dimension of space (3D: spheres, and FMOA in the plane of ``d_q`` and ``p``).
+    algorithm : str
+        A name of :data:`flocking.algorithms.ALGORITHMS`.
+    agents, spheres, walls, target, params, simulation, stop
+        The tables of the file.
+    """
 
     name: str
     description: str
