@@ -25,8 +25,8 @@ demo: $(STAMP)
 	$(VENV)/bin/flocking demo --out out
 
 test: $(STAMP)
-	$(VENV)/bin/ruff check src tests benchmarks docs
-	$(VENV)/bin/ruff format --check src tests benchmarks docs
+	$(VENV)/bin/ruff check src tests benchmarks docs/conf.py docs/_ext
+	$(VENV)/bin/ruff format --check src tests benchmarks docs/conf.py docs/_ext
 	$(PY) -m pytest -q -n auto
 	$(MAKE) docs SPHINXOPTS='-W --keep-going -q'
 
@@ -40,7 +40,7 @@ test-fast: $(STAMP)
 	$(PY) -m pytest -q -n auto -m 'not slow'
 
 lint: $(STAMP)
-	$(VENV)/bin/ruff check src tests benchmarks docs
+	$(VENV)/bin/ruff check src tests benchmarks docs/conf.py docs/_ext
 
 format: $(STAMP)
 	$(VENV)/bin/ruff format src tests benchmarks
