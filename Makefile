@@ -4,14 +4,14 @@ VENV := .venv
 PY := $(VENV)/bin/python
 STAMP := $(VENV)/.installed
 
-.PHONY: demo test test-fast lint format bench clean
+.PHONY: demo test test-fast lint format bench clean docs
 
 $(PY):
 	$(PYTHON) -m venv $(VENV)
 
 $(STAMP): $(PY) pyproject.toml
 	$(PY) -m pip install --quiet --upgrade pip
-	$(PY) -m pip install --quiet -e '.[dev,distributed,fast,mavlink,vision]'
+	$(PY) -m pip install --quiet -e '.[dev,distributed,fast,mavlink,vision,docs]'
 	# test oracle of flocking.quad's dynamics (needs only numpy/scipy, so no deps pulled)
 	$(PY) -m pip install --quiet --no-deps rotorpy==3.0.0
 	# Independent MAVLink clients the simulated vehicles are tested against (tests/gcs), and
@@ -25,13 +25,19 @@ demo: $(STAMP)
 	$(VENV)/bin/flocking demo --out out
 
 test: $(STAMP)
-	$(VENV)/bin/ruff check src tests benchmarks
-	$(VENV)/bin/ruff format --check src tests benchmarks
+	$(VENV)/bin/ruff check src tests benchmarks docs/conf.py docs/_ext
+	$(VENV)/bin/ruff format --check src tests benchmarks docs/conf.py docs/_ext
 	$(VENV)/bin/mypy
 	# in-process tests on every core (lockstep clocks: load-independent), then the few on the
 	# wall clock (other processes, MAVSDK, MAVProxy) alone; exit code 5 (none selected) is fine
 	$(PY) -m pytest -q -n auto -m 'not realtime' || [ $$? -eq 5 ]
 	$(PY) -m pytest -q -p no:xdist -m realtime || [ $$? -eq 5 ]
+	$(MAKE) docs SPHINXOPTS='-W --keep-going -q'
+
+# The documentation site -> docs/_build/html (the reference pages are generated from the code).
+SPHINXOPTS ?=
+docs: $(STAMP)
+	$(PY) -m sphinx -b html $(SPHINXOPTS) docs docs/_build/html
 
 # Local shortcut: skip the slow behaviour suites (CI runs everything).
 test-fast: $(STAMP)
@@ -41,8 +47,8 @@ test-fast: $(STAMP)
 # The static checks of `make test` alone: ruff (with pydocstyle on src/), the format, and mypy on
 # the folders [tool.mypy] lists in pyproject.toml.
 lint: $(STAMP)
-	$(VENV)/bin/ruff check src tests benchmarks
-	$(VENV)/bin/ruff format --check src tests benchmarks
+	$(VENV)/bin/ruff check src tests benchmarks docs/conf.py docs/_ext
+	$(VENV)/bin/ruff format --check src tests benchmarks docs/conf.py docs/_ext
 	$(VENV)/bin/mypy
 
 format: $(STAMP)
@@ -55,4 +61,4 @@ bench: $(STAMP)
 	$(PY) benchmarks/bench_formation.py
 
 clean:
-	rm -rf $(VENV) out build src/*.egg-info
+	rm -rf $(VENV) out build src/*.egg-info docs/_build docs/generated
