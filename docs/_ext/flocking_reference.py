@@ -47,6 +47,7 @@ PUBLIC_MODULES = (
     "flocking.experiments",
     "flocking.localization",
     "flocking.quad",
+    "flocking.perception",
     "flocking.formation",
     "flocking.mavlink",
     "flocking.gcs",
