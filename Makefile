@@ -11,7 +11,7 @@ $(PY):
 
 $(STAMP): $(PY) pyproject.toml
 	$(PY) -m pip install --quiet --upgrade pip
-	$(PY) -m pip install --quiet -e '.[dev,distributed,fast,mavlink,vision,docs]'
+	$(PY) -m pip install --quiet -e '.[dev,distributed,fast,mavlink,vision,docs,ui]'
 	# test oracle of flocking.quad's dynamics (needs only numpy/scipy, so no deps pulled)
 	$(PY) -m pip install --quiet --no-deps rotorpy==3.0.0
 	# Independent MAVLink clients the simulated vehicles are tested against (tests/gcs), and

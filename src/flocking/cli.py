@@ -38,6 +38,7 @@ COMMANDS = (
     "flocking.formation.cli",  # formation
     "flocking.sitl.cli",  # sitl
     "flocking.gcs.cli",  # gcs
+    "flocking.ui.cli",  # view (and gcs --ui)
 )
 
 TRACEBACK_ENV = "FLOCKING_TRACEBACK"

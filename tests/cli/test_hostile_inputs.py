@@ -31,6 +31,7 @@ VALID = {
     "demo": ["--out", "o", "--quiet"],
     "localize": ["--trials", "5", "--no-map", "--out", "o", "--quiet"],
     "formation": ["formation-same-height", "--out", "o", "--no-plot"],
+    "view": ["run0"],  # (only with a bad argument added: a good one serves until Ctrl-C)
 }
 #: Positional arguments that name an input path, per subcommand (index in VALID).
 PATH_ARG = {"run": 0, "scenarios": 0, "animate": 0, "compare": 0, "sweep": 0, "formation": 0}
@@ -57,6 +58,8 @@ def workspace(tmp_path_factory):
     shutil.copytree(root / "run0", root / "run_trunc")
     npz = root / "run_trunc" / "trajectory.npz"
     npz.write_bytes(npz.read_bytes()[: npz.stat().st_size // 2])
+    shutil.copytree(root / "run0", root / "run_partial")
+    (root / "run_partial" / "complete.json").unlink()
     return root
 
 
@@ -148,12 +151,31 @@ SPECIFIC = [
     (["demo", "--seeds", "0", "--out", "o"], ["--seeds"]),
     (["localize", "--drop-prob", "1", "--out", "o"], ["--drop-prob"]),
     (["scenarios", "no-such"], ["neither a file nor a built-in"]),
+    # issue 22: the page
+    (["view", "adir"], ["RUN_DIR", "no scenario.toml"]),
+    (["view", "missing"], ["RUN_DIR", "no such folder"]),
+    (["view", "run0", "run_partial"], ["run_partial", "incomplete (no complete.json)"]),
+    (["view", "run0", "--token", "short"], ["--token", "at least 16"]),
+    (["view", "run0", "--host", "0.0.0.0"], ["--host", "not loopback"]),
+    (["view", "run0", "--port", "70000"], ["--port", "0 to 65535"]),
+    (["gcs", "six-sitl", "--out", "o", "--ui", "--ui-host", "0.0.0.0"], ["--ui-host"]),
+    (["gcs", "six-sitl", "--out", "o", "--ui", "--ui-token", "x" * 15], ["--ui-token"]),
 ]  # fmt: skip
 
 
 @pytest.mark.parametrize("args, needles", SPECIFIC, ids=[" ".join(a) for a, _ in SPECIFIC])
 def test_specific_refusals(warm, workspace, args, needles):
     _refused(warm, workspace, args, *needles)
+
+
+def test_view_on_a_port_in_use(warm, workspace):
+    import socket
+
+    with socket.socket() as busy:
+        busy.bind(("127.0.0.1", 0))
+        busy.listen(1)
+        port = str(busy.getsockname()[1])
+        _refused(warm, workspace, ["view", "run0", "--port", port], "--port", "in use")
 
 
 SWEEPS = [

@@ -69,7 +69,12 @@ def run(args) -> int:
 
     try:
         # real vehicles (or flocking sitl in another process): the wall clock, scaled
-        run_ = fly_mission(mission, args.out, clock=WallClock(mission.station.time_scale))
+        run_ = fly_mission(
+            mission,
+            args.out,
+            clock=WallClock(mission.station.time_scale),
+            observer=getattr(args, "station_observer", None),  # the live page (--ui)
+        )
     except FleetError as exc:
         print(error_line(f"flight: {exc}"), file=sys.stderr)
         return 1

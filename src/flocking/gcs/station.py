@@ -193,7 +193,11 @@ def connect_and_check(
 
 
 def fly_mission(
-    mission: GcsMission, out: Path, status_stream=None, clock: Clock | None = None
+    mission: GcsMission,
+    out: Path,
+    status_stream=None,
+    clock: Clock | None = None,
+    observer=None,
 ) -> StationRun:
     """Fly ``mission`` and write the run folder ``out``.
 
@@ -212,10 +216,10 @@ def fly_mission(
     """
     clock = clock if clock is not None else WallClock(mission.station.time_scale)
     with clock.participant("station"):
-        return _fly(mission, Path(out), status_stream, clock)
+        return _fly(mission, Path(out), status_stream, clock, observer)
 
 
-def _fly(mission: GcsMission, out: Path, status_stream, clock: Clock) -> StationRun:
+def _fly(mission: GcsMission, out: Path, status_stream, clock: Clock, observer) -> StationRun:
     out.mkdir(parents=True, exist_ok=True)
     st = mission.station
     key_path = mission.key_path()
@@ -240,15 +244,16 @@ def _fly(mission: GcsMission, out: Path, status_stream, clock: Clock) -> Station
         if nav is not None:  # the reported height jitters with the fixes: allow 3 sd more
             fleet.takeoff_tolerance += 3.0 * max(nav.height_sd(i) for i in range(nav.n))
         printer = StatusPrinter(fleet, st.status_every, status_stream, clock).start()
+        flown = fleet if observer is None else observer.flying(fleet, plan, mission)
         t_takeoff = fleet.clock()
         try:
-            log = fly_formation(fleet, plan)
+            log = fly_formation(flown, plan)
             landed = bool(log.lost) and plan.on_loss == "land"
             t_end_mission = fleet.clock()
             if st.land and not landed:
-                fleet.land(plan.land_timeout)
+                flown.land(plan.land_timeout)
         except (KeyboardInterrupt, FleetError):
-            _land_on_the_way_out(fleet, plan.land_timeout)
+            _land_on_the_way_out(flown, plan.land_timeout)
             raise
         t_down = fleet.clock()
         result = _result(mission, plan, log, fleet)
@@ -261,6 +266,8 @@ def _fly(mission: GcsMission, out: Path, status_stream, clock: Clock) -> Station
         written = save_formation_run(out, result, marker=False)
         run = StationRun(result, station_metrics, fleet, out / TLOG)
     finally:
+        if observer is not None:
+            observer.stopped()
         if printer is not None:
             printer.stop()
         if fleet is not None:

@@ -1,0 +1,2 @@
+// placeholder, replaced below
+export function startLive() {}
