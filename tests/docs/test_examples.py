@@ -78,12 +78,17 @@ def _command_lines() -> list[tuple[str, list[str]]]:
     out = []
     for where, body in SHELL:
         body = body.replace("\\\n", " ")
-        for line in body.splitlines():
-            line = line.strip()
+        lines = [line.strip() for line in body.splitlines()]
+        # a console block with prompts: the lines without one are the commands' output
+        prompted = any(line.startswith("$ ") for line in lines)
+        for line in lines:
             if line.startswith("$ "):
                 line = line[2:]
+            elif prompted:
+                continue
             if not line.startswith("flocking ") or "[-" in line:
                 continue  # not a command, or a synopsis ("[--sigma S]") rather than an example
+            line = line.removesuffix("&").rstrip()  # started in the background
             words = shlex.split(line, comments=True)
             out.append((where, words[1:]))
     return out
