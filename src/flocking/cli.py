@@ -11,12 +11,17 @@ skips the check).
 
 Every refusal is one line on stderr, ``flocking: error: SOURCE: PROBLEM``, and exit code 2:
 argparse's usage errors too. Interrupted: exit 130. Every run of a comparison raised: exit 1.
+A resource outside the program that fails (:class:`~flocking.base.errors.Unavailable`: a port
+taken, a connection refused, nothing heard): one line, exit 1. Threads never print a
+traceback: what the library logs is one ``flocking: ...`` line (the traceback with
+``FLOCKING_TRACEBACK=1``).
 """
 
 from __future__ import annotations
 
 import argparse
 import importlib
+import logging
 import os
 import sys
 
@@ -24,6 +29,7 @@ from flocking.base.errors import (
     EXIT_FAILED,
     EXIT_INTERRUPTED,
     EXIT_USAGE,
+    Unavailable,
     error_line,
     one_line,
     user_errors,
@@ -89,6 +95,51 @@ def _check_out(args: argparse.Namespace) -> None:
         check_out_dir(out)
 
 
+class _OneLine(logging.Formatter):
+    """Log records as one ``flocking: LEVEL: ...`` line, the exception's type and message
+    instead of its traceback (unless ``FLOCKING_TRACEBACK`` is set)."""
+
+    def format(self, record: logging.LogRecord) -> str:
+        text = record.getMessage()
+        if record.exc_info and record.exc_info[1] is not None:
+            exc = record.exc_info[1]
+            if os.environ.get(TRACEBACK_ENV):
+                return f"flocking: {record.levelname.lower()}: {text}\n" + self.formatException(
+                    record.exc_info
+                )
+            text = f"{text}: {type(exc).__name__}: {exc}"
+        return f"flocking: {record.levelname.lower()}: {one_line(text)}"
+
+
+def _quiet_threads() -> None:
+    """Make what the library logs (warnings and errors, e.g. a thread that stopped on an
+    exception) one line each, and a thread's uncaught exception one line too."""
+    import threading
+
+    handler = logging.StreamHandler(sys.stderr)
+    handler.setFormatter(_OneLine())
+    handler.setLevel(logging.WARNING)
+    logger = logging.getLogger("flocking")
+    if not any(isinstance(h.formatter, _OneLine) for h in logger.handlers):
+        logger.addHandler(handler)
+    logger.propagate = False
+
+    def hook(args: threading.ExceptHookArgs) -> None:
+        if args.exc_type is SystemExit:
+            return
+        name = args.thread.name if args.thread is not None else "a thread"
+        if os.environ.get(TRACEBACK_ENV):
+            threading.__excepthook__(args)
+            return
+        print(
+            error_line(f"{name} stopped: {args.exc_type.__name__}: {args.exc_value}"),
+            file=sys.stderr,
+            flush=True,
+        )
+
+    threading.excepthook = hook
+
+
 def _use_agg() -> None:
     import matplotlib
 
@@ -114,6 +165,7 @@ def main(argv: list[str] | None = None) -> int:
         print("flocking: interrupted", file=sys.stderr)
         return EXIT_INTERRUPTED
     args = parser.parse_args(argv)
+    _quiet_threads()
     try:
         _check_out(args)
         if getattr(args, "plots", False):
@@ -124,6 +176,9 @@ def main(argv: list[str] | None = None) -> int:
         return EXIT_INTERRUPTED
     except BrokenPipeError:
         os._exit(0)
+    except Unavailable as exc:
+        print(error_line(exc), file=sys.stderr)
+        return EXIT_FAILED
     except MemoryError:
         print(error_line("out of memory; lower agents.count or --workers"), file=sys.stderr)
         return EXIT_FAILED

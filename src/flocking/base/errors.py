@@ -3,6 +3,10 @@
 Every refusal a user can cause is an exception whose message is one line,
 ``SOURCE: KEY: PROBLEM``, where ``SOURCE`` is what is wrong: a file, a ``--set KEY=VALUE`` or a
 flag. The command line prints it as ``flocking: error: <message>`` and exits with code 2.
+
+A failure that is not the user's input but the world's (nothing listening on a port, a port
+taken by another program, an unknown host) is a :class:`Unavailable`: one line too, naming
+the URL or port and what to check, and exit code 1.
 """
 
 from __future__ import annotations
@@ -27,6 +31,12 @@ class UsageError(FlockingError):
         super().__init__(f"{source}: {problem}" if source else problem)
         self.source = source
         self.problem = problem
+
+
+class Unavailable(Exception):
+    """A resource outside this program failed (a port taken, a connection refused, an unknown
+    host, nothing heard); the command line prints its message as one line,
+    ``flocking: error: ...``, and exits with code 1."""
 
 
 def one_line(message: object) -> str:

@@ -33,6 +33,9 @@ SUMMARY_COLUMNS = (
 )
 
 
+MAX_LAYOUT_BYTES = 4 * 2**20  # [bytes] a layout file is a few kB
+
+
 def read_layout(path: str | Path) -> Layout:
     """Read a layout TOML file (format: :mod:`flocking.localization.layouts`).
 
@@ -49,13 +52,14 @@ def read_layout(path: str | Path) -> Layout:
     LayoutError
         Missing file, TOML syntax error or invalid content; one line naming the file.
     """
+    from flocking.base.errors import UsageError
+    from flocking.base.files import read_small_text
+
     p = Path(path)
-    try:
-        text = p.read_text(encoding="utf-8")
-    except FileNotFoundError:
-        raise LayoutError(f"{p}: no such layout file") from None
-    except (OSError, UnicodeDecodeError) as exc:
-        raise LayoutError(f"{p}: cannot read layout file ({exc})") from None
+    try:  # never blocks on a FIFO or reads a device; a layout is a few kB
+        text = read_small_text(p, MAX_LAYOUT_BYTES)
+    except UsageError as exc:
+        raise LayoutError(f"{p}: layout file: {exc.problem}") from None
     try:
         data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:

@@ -8,6 +8,8 @@ and checks that the loaded dialect really is MAVLink 2.
 from __future__ import annotations
 
 import os
+import socket
+import threading
 
 os.environ.setdefault("MAVLINK20", "1")
 
@@ -19,6 +21,8 @@ if mavlink.WIRE_PROTOCOL_VERSION != "2.0":
         "pymavlink was imported with MAVLink 1 before flocking.gcs; set MAVLINK20=1 "
         "in the environment (or import flocking.mavlink.mav first)"
     )
+
+_CONNECTING = threading.Lock()  # connect() changes the default socket timeout meanwhile
 
 #: ArduCopter custom mode number -> name (pymavlink's table) and its inverse.
 COPTER_MODE_NAMES: dict[int, str] = dict(mavutil.mode_mapping_acm)
@@ -54,15 +58,42 @@ def connect(url: str, source_system: int, source_component: int, baud: int = 576
     -------
     pymavlink ``mavfile``; robust parsing on, so bad bytes become ``BAD_DATA`` messages
     instead of exceptions.
+
+    Raises
+    ------
+    UsageError
+        A malformed URL (:func:`flocking.mavlink.urls.parse_url`).
+    Unavailable
+        Opening it failed: an unknown host, a port in use, a connection refused, no answer
+        within :data:`flocking.mavlink.urls.CONNECT_TIMEOUT` (one try, no retries), a serial
+        device that cannot be opened.
     """
-    conn = mavutil.mavlink_connection(
-        url,
-        baud=baud,
-        source_system=source_system,
-        source_component=source_component,
-        robust_parsing=True,
-        autoreconnect=url.startswith("tcp:"),
-    )
+    from flocking.mavlink import urls
+
+    parsed = urls.parse_url(url, url)
+    if parsed is not None and not parsed.listens:
+        urls.resolve(parsed)
+    tcp = url.startswith("tcp:")
+    try:
+        with _CONNECTING:  # the default timeout applies to the socket pymavlink makes now
+            old = socket.getdefaulttimeout()
+            socket.setdefaulttimeout(urls.CONNECT_TIMEOUT if tcp else old)
+            try:
+                conn = mavutil.mavlink_connection(
+                    url,
+                    baud=baud,
+                    source_system=source_system,
+                    source_component=source_component,
+                    robust_parsing=True,
+                    autoreconnect=tcp,
+                    retries=0,  # one try at first: a refusal is reported at once
+                )
+            finally:
+                socket.setdefaulttimeout(old)
+    except (OSError, ValueError) as exc:
+        raise urls.open_failure(url, exc) from None
+    if tcp:
+        conn.retries = 3  # reconnecting after a drop: pymavlink's default attempts
     conn.mav.robust_parsing = True
     return conn
 

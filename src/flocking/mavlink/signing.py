@@ -23,6 +23,7 @@ from flocking.mavlink.mav import mavlink
 EPOCH_2015 = 1420070400  # [s] Unix time of 2015-01-01
 #: messages ArduPilot accepts unsigned on a signed link (radio modems inject them)
 UNSIGNED_OK = frozenset({mavlink.MAVLINK_MSG_ID_RADIO_STATUS})
+MAX_KEY_FILE_BYTES = 4096  # [bytes] a key is 64 hex digits; a passphrase a line
 NEW_STREAM_WINDOW = 6_000_000  # [10 us] a new stream may be at most one minute behind us
 
 
@@ -52,9 +53,26 @@ class SecretKey:
         return cls(bytes.fromhex(text.strip()))
 
     @classmethod
-    def from_file(cls, path: str | Path) -> SecretKey:
-        """Read 64 hex digits (a key) or any other text (a passphrase) from ``path``."""
-        text = Path(path).read_text().strip()
+    def from_file(cls, path: str | Path, source: str | None = None) -> SecretKey:
+        """Read 64 hex digits (a key) or any other text (a passphrase) from ``path``.
+
+        Read safely (:func:`flocking.base.files.read_small_text`): a regular file of at most
+        :data:`MAX_KEY_FILE_BYTES`, UTF-8, not empty. ``source`` names the file in errors.
+
+        Raises
+        ------
+        UsageError
+            Missing, a folder, a FIFO or device, too large, not UTF-8, or empty.
+        """
+        from flocking.base.errors import UsageError
+        from flocking.base.files import read_small_text
+
+        source = str(path) if source is None else source
+        text = read_small_text(path, MAX_KEY_FILE_BYTES, source).strip()
+        if not text:
+            raise UsageError(
+                source, "empty; give 64 hex digits (a key) or a passphrase (MAVProxy's hash)"
+            )
         try:
             if len(text) == 64:
                 return cls.from_hex(text)

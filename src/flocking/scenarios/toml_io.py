@@ -15,27 +15,18 @@ MAX_FILE_BYTES = 16 * 1024 * 1024  # a scenario or sweep file is a few kB; refus
 def read_toml(path: Path) -> dict[str, Any]:
     """Parse a TOML file; every failure is a one-line :class:`ScenarioError` naming the file.
 
-    Refused: a missing path, a directory, an unreadable file, a file over 16 MB, bytes that are
-    not UTF-8, and text that is not TOML.
+    Refused: a missing path, a directory, a FIFO or a device (never opened for reading), a
+    symlink loop, an unreadable file, a file over 16 MB, bytes that are not UTF-8, and text
+    that is not TOML.
     """
+    from flocking.base.errors import UsageError
+    from flocking.base.files import read_small_text
+
     path = Path(path)
-    try:
-        with open(path, "rb") as fh:
-            data = fh.read(MAX_FILE_BYTES + 1)
-    except FileNotFoundError:
-        raise ScenarioError(f"{path}: no such file") from None
-    except IsADirectoryError:
-        raise ScenarioError(f"{path}: is a directory, not a TOML file") from None
-    except OSError as exc:
-        raise ScenarioError(f"{path}: cannot read: {exc.strerror or exc}") from None
-    if len(data) > MAX_FILE_BYTES:
-        raise ScenarioError(f"{path}: larger than {MAX_FILE_BYTES // 2**20} MB; not a TOML file")
-    try:
-        text = data.decode("utf-8")
-    except UnicodeDecodeError as exc:
-        raise ScenarioError(
-            f"{path}: not UTF-8 text (byte {exc.start}: {data[exc.start : exc.start + 1]!r})"
-        ) from None
+    try:  # never blocks on a FIFO or reads a device: regular files only
+        text = read_small_text(path, MAX_FILE_BYTES)
+    except UsageError as exc:
+        raise ScenarioError(str(exc)) from None
     try:
         return tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:

@@ -8,10 +8,24 @@ from __future__ import annotations
 
 import argparse
 import math
-import sys
 import time
 
+from flocking.base.cli_args import integer, number, numbers
 from flocking.base.clock import WallClock
+from flocking.mavlink.urls import CONNECT_TIMEOUT
+
+#: bounds of the options (the help states them; a value outside is refused, exit 2)
+MAX_SYSID = 255  # MAVLink system ids are one byte; 0 is broadcast
+MAX_TIME_SCALE = 100.0  # simulated seconds per wall second: beyond it the physics slips
+MAX_LENGTH = 1e6  # [m] spacing, grid position
+MAX_WALL = 1e9  # [s] wall: --duration, --status-every
+MAX_WSN_RATE = 1000.0  # [Hz]
+MAX_WSN_SIGMA = 100.0  # [m]
+PARAM_RANGE = {  # MAV_PARAM_TYPE -> the values a parameter of that type can hold
+    "INT8": (-128, 127),
+    "INT16": (-32768, 32767),
+    "REAL32": (-3.4e38, 3.4e38),
+}
 
 
 def add_parser(subparsers) -> argparse.ArgumentParser:
@@ -22,39 +36,63 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
         description=(
             "Run N simulated ArduCopters in this process. Each connects to the ground station "
             "as a vehicle does: all to one shared port (default) or one port each "
-            "(--port-each). Ctrl-C stops them."
+            "(--port-each). Ctrl-C stops them. A bad option is refused before anything "
+            "starts (exit 2); a URL that cannot be opened (a port in use, an unknown host, a "
+            f"TCP connection refused or unanswered within {CONNECT_TIMEOUT:g} s) exits 1."
         ),
     )
-    p.add_argument("--count", type=int, default=1, help="number of vehicles (default 1)")
+    p.add_argument(
+        "--count",
+        type=integer(1, MAX_SYSID),
+        default=1,
+        help=f"number of vehicles, 1..{MAX_SYSID}; with --sysid the ids must stay <= "
+        f"{MAX_SYSID} (default 1)",
+    )
     p.add_argument(
         "--connect",
         default="udpout:127.0.0.1:14550",
         metavar="URL",
         help="where the vehicles connect, as pymavlink spells it: udpout:HOST:PORT (send to a "
-        "station listening there), udpin:HOST:PORT (listen), tcpin:HOST:PORT "
-        "(default udpout:127.0.0.1:14550, shared by all vehicles)",
+        "station listening there), udpin:HOST:PORT (listen), tcpin:HOST:PORT; PORT in "
+        "1..65535 (default udpout:127.0.0.1:14550, shared by all vehicles)",
     )
-    p.add_argument("--port-each", action="store_true", help="vehicle i uses the URL's port + i")
-    p.add_argument("--sysid", type=int, default=1, help="first system id (default 1)")
+    p.add_argument(
+        "--port-each",
+        action="store_true",
+        help="vehicle i uses the URL's port + i (the last port must be <= 65535)",
+    )
+    p.add_argument(
+        "--sysid",
+        type=integer(1, MAX_SYSID),
+        default=1,
+        help=f"first system id, 1..{MAX_SYSID} (default 1)",
+    )
     p.add_argument(
         "--time-scale",
-        type=float,
+        type=number(0.0, MAX_TIME_SCALE, lo_open=True),
         default=1.0,
-        help="simulated seconds per wall second (default 1; rates and timeouts are simulated)",
+        help=f"simulated seconds per wall second, in (0, {MAX_TIME_SCALE:g}] (default 1; rates "
+        "and timeouts are simulated)",
     )
     p.add_argument(
-        "--spacing", type=float, default=1.5, help="[m] between vehicles on the ground grid"
+        "--spacing",
+        type=number(0.0, MAX_LENGTH, lo_open=True),
+        default=1.5,
+        help=f"[m] between vehicles on the ground grid, in (0, {MAX_LENGTH:g}] (default 1.5)",
     )
     p.add_argument(
         "--grid-at",
-        default="0,0",
+        type=numbers(2, "X,Y", -MAX_LENGTH, MAX_LENGTH),
+        default=(0.0, 0.0),
         metavar="X,Y",
-        help="[m] room position of the first vehicle of the ground grid (default 0,0)",
+        help="[m] room position of the first vehicle of the ground grid, each in "
+        f"[-{MAX_LENGTH:g}, {MAX_LENGTH:g}] (default 0,0)",
     )
     p.add_argument(
         "--wsn",
         metavar="LAYOUT",
-        help="a room WSN (a built-in 3D layout: paper-room, box; or a layout .toml): every "
+        help="a room WSN (a built-in 3D layout: paper-room, box; or a layout .toml, a regular "
+        "file of at most 4 MB): every "
         "vehicle sends the ranges its reference nodes measure, as DEBUG_FLOAT_ARRAY "
         '"WSN" (id 350), for a station that estimates positions (localization.enabled); the '
         "vehicles boot with VISO_TYPE=1 (configured for the station's fixes: ArduPilot reads "
@@ -62,45 +100,57 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
     )
     p.add_argument(
         "--wsn-sigma",
-        type=float,
+        type=number(0.0, MAX_WSN_SIGMA, lo_open=True),
         default=None,
         metavar="M",
-        help="[m] range noise of every node (default: the layout's, 0.1 for the built-ins)",
+        help=f"[m] range noise of every node, in (0, {MAX_WSN_SIGMA:g}] (default: the "
+        "layout's, 0.1 for the built-ins)",
     )
     p.add_argument(
         "--wsn-rate",
-        type=float,
+        type=number(0.0, MAX_WSN_RATE, lo_open=True),
         default=10.0,
         metavar="HZ",
-        help="broadcasts per simulated second until the station sets its own rate (default 10)",
+        help=f"broadcasts per simulated second, in (0, {MAX_WSN_RATE:g}], until the station "
+        "sets its own rate (default 10)",
     )
-    p.add_argument("--wsn-seed", type=int, default=0, help="seed of the ranging noise (default 0)")
+    p.add_argument(
+        "--wsn-seed",
+        type=integer(0, 2**63 - 1),
+        default=0,
+        help="seed of the ranging noise, >= 0 (default 0)",
+    )
     p.add_argument(
         "--origin",
+        type=_origin,
         metavar="LAT,LON,ALT",
-        help="a configured EKF origin (as with GPS). Default: none, as indoors: the station "
+        help="a configured EKF origin (as with GPS): LAT in [-90, 90], LON in [-180, 180] "
+        "[deg], ALT in [-1000, 100000] [m]. Default: none, as indoors: the station "
         "must send SET_GPS_GLOBAL_ORIGIN before GUIDED",
     )
     p.add_argument(
         "--room-yaw",
-        type=float,
+        type=number(-360.0, 360.0),
         default=0.0,
         metavar="DEG",
-        help="angle from East to the room's x-axis, counter-clockwise (default 0)",
+        help="angle from East to the room's x-axis, counter-clockwise, in [-360, 360] (default 0)",
     )
     p.add_argument(
         "--param",
         action="append",
+        type=_param,
         default=[],
         metavar="NAME=VALUE",
-        help="set a parameter on every vehicle at boot, e.g. FS_GCS_ENABLE=5 (repeatable; "
-        "VISO_TYPE takes effect at boot only, as in ArduPilot)",
+        help="set a parameter on every vehicle at boot, e.g. FS_GCS_ENABLE=5 (repeatable; a "
+        "parameter the simulated vehicles keep, a value its type holds; VISO_TYPE takes "
+        "effect at boot only, as in ArduPilot)",
     )
     p.add_argument(
         "--signing-key-file",
         metavar="PATH",
-        help="start with this fleet signing key (64 hex digits, or a passphrase as MAVProxy "
-        "hashes it); otherwise vehicles accept SETUP_SIGNING while disarmed",
+        help="start with this fleet signing key (a regular file of at most 4 kB, UTF-8: 64 "
+        "hex digits, or a passphrase as MAVProxy hashes it; not empty); otherwise vehicles "
+        "accept SETUP_SIGNING while disarmed",
     )
     p.add_argument(
         "--plant",
@@ -109,26 +159,111 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
         help="vehicle model: the quadrotor cascade (quad), the point-mass stand-in (point), "
         "or quad when flocking.quad is available (auto)",
     )
-    p.add_argument("--duration", type=float, default=None, help="stop after this many wall seconds")
+    p.add_argument(
+        "--duration",
+        type=number(0.0, MAX_WALL, lo_open=True),
+        default=None,
+        help=f"stop after this many wall seconds, in (0, {MAX_WALL:g}] (default: until Ctrl-C)",
+    )
     p.add_argument(
         "--status-every",
-        type=float,
+        type=number(0.0, MAX_WALL),
         default=2.0,
         metavar="S",
-        help="wall seconds between status lines (0: none)",
+        help=f"wall seconds between status lines, in [0, {MAX_WALL:g}] (0: none; default 2)",
     )
     p.set_defaults(func=run)
     return p
 
 
-def _params(items: list[str]) -> dict[str, float]:
-    out = {}
-    for item in items:
-        name, sep, value = item.partition("=")
-        if not sep:
-            raise SystemExit(f"flocking sitl: --param wants NAME=VALUE, got {item!r}")
-        out[name.strip().upper()] = float(value)
-    return out
+def _origin(text: str) -> tuple[float, float, float]:
+    lat, lon, alt = numbers(3, "LAT,LON,ALT")(text)
+    if not (-90 <= lat <= 90 and -180 <= lon <= 180 and -1000 <= alt <= 1e5):
+        raise argparse.ArgumentTypeError(
+            f"LAT in [-90, 90], LON in [-180, 180] [deg], ALT in [-1000, 100000] [m], got {text!r}"
+        )
+    return (lat, lon, alt)
+
+
+def _param(item: str) -> tuple[str, float]:
+    """One ``--param NAME=VALUE``: a parameter the vehicles keep, a value its type holds."""
+    from flocking.sitl.params import DEFAULTS, INT8, INT16
+
+    name, sep, value = item.partition("=")
+    name = name.strip().upper()
+    if not sep or not name:
+        raise argparse.ArgumentTypeError(f"NAME=VALUE, got {item!r}")
+    if name not in DEFAULTS:
+        raise argparse.ArgumentTypeError(
+            f"{name!r} is not a parameter of the simulated vehicles ({', '.join(DEFAULTS)})"
+        )
+    kind = {INT8: "INT8", INT16: "INT16"}.get(DEFAULTS[name][1], "REAL32")
+    lo, hi = PARAM_RANGE[kind]
+    try:
+        v = float(value)
+    except ValueError:
+        v = math.nan
+    if not (math.isfinite(v) and lo <= v <= hi) or (kind != "REAL32" and v != round(v)):
+        what = "an integer" if kind != "REAL32" else "a number"
+        raise argparse.ArgumentTypeError(
+            f"{name} is {kind}: {what} in [{lo:g}, {hi:g}], got {value.strip()!r}"
+        )
+    return name, v
+
+
+def check_options(args) -> tuple[list[str] | str, object, object]:
+    """The cross-option checks of ``flocking sitl`` and the files it reads, before anything
+    starts: the URLs (one per vehicle or one shared), the signing key, the WSN.
+
+    Raises
+    ------
+    UsageError
+    """
+    from flocking.base.errors import UsageError
+    from flocking.mavlink.urls import PORT_MAX, parse_url
+
+    last = args.sysid + args.count - 1
+    if last > MAX_SYSID:
+        raise UsageError(
+            "--sysid/--count",
+            f"system ids {args.sysid}..{last} pass {MAX_SYSID}; a MAVLink system id is "
+            f"1..{MAX_SYSID} (lower --sysid or --count)",
+        )
+    url = parse_url(args.connect, "--connect")
+    if args.port_each:
+        if url is None:
+            raise UsageError("--port-each", "needs a network URL (HOST:PORT), not a device")
+        if url.port + args.count - 1 > PORT_MAX:
+            raise UsageError(
+                "--port-each",
+                f"ports {url.port}..{url.port + args.count - 1} pass {PORT_MAX} (lower the "
+                "port of --connect or --count)",
+            )
+        urls = [f"{url.kind}:{url.host}:{url.port + i}" for i in range(args.count)]
+    else:
+        if url is not None and url.listens and args.count > 1:
+            raise UsageError(
+                "--connect",
+                f"{args.connect!r}: vehicles cannot share a listening port (udpin:/tcpin:); "
+                "give --port-each, or let them connect out to the station (udpout:)",
+            )
+        urls = args.connect
+    key = None
+    if args.signing_key_file is not None:
+        from flocking.mavlink.signing import SecretKey
+
+        key = SecretKey.from_file(
+            args.signing_key_file, f"--signing-key-file {args.signing_key_file}"
+        )
+    wsn = None
+    if args.wsn is not None:
+        try:
+            wsn = wsn_config(args.wsn, args.wsn_sigma, args.wsn_rate, args.wsn_seed)
+        except ValueError as exc:
+            raise UsageError(f"--wsn {args.wsn}", str(exc)) from None
+    elif args.wsn_sigma is not None:
+        raise UsageError("--wsn-sigma", "needs --wsn")
+    return urls, key, wsn
 
 
 def make_plant(choice: str):
@@ -190,61 +325,41 @@ def _wsn_words(wsn) -> str:
 def run(args) -> int:
     """Run ``flocking sitl``: start the simulated fleet, print its status, stop on Ctrl-C.
 
+    Every option is checked before anything starts (a bad one raises a user error: exit 2;
+    a URL that cannot be opened raises :class:`~flocking.base.errors.Unavailable`: exit 1).
+    A fault in a vehicle's thread (physics or I/O) stops the fleet; the thread's one line is
+    the report.
+
     Returns
     -------
     int
-        The exit code: 0, 1 (the physics stopped on an error), 2 (bad option or no pymavlink).
+        The exit code: 0, or 1 (a vehicle's thread stopped on an error).
     """
+    from flocking.base.errors import UsageError
+
     try:
         from flocking.mavlink.frames import RoomFrame
-        from flocking.mavlink.signing import SecretKey
-        from flocking.sitl.sim_vehicle import SimFleet, grid_positions, port_each
+        from flocking.sitl.sim_vehicle import SimFleet, grid_positions
     except ImportError as exc:
-        print(
-            f"flocking sitl: needs pymavlink (pip install 'flocking[mavlink]'): {exc}",
-            file=sys.stderr,
-        )
-        return 2
-    origin = None
-    if args.origin:
-        try:
-            lat, lon, alt = (float(v) for v in args.origin.split(","))
-        except ValueError:
-            print("flocking sitl: --origin wants LAT,LON,ALT", file=sys.stderr)
-            return 2
-        origin = (lat, lon, alt)
-    try:
-        gx, gy = (float(v) for v in args.grid_at.split(","))
-    except ValueError:
-        print("flocking sitl: --grid-at wants X,Y", file=sys.stderr)
-        return 2
-    wsn = None
-    if args.wsn:
-        try:
-            wsn = wsn_config(args.wsn, args.wsn_sigma, args.wsn_rate, args.wsn_seed)
-        except ValueError as exc:
-            print(f"flocking sitl: --wsn: {exc}", file=sys.stderr)
-            return 2
-    urls = port_each(args.connect, args.count) if args.port_each else args.connect
-    key = SecretKey.from_file(args.signing_key_file) if args.signing_key_file else None
+        raise UsageError(
+            "flocking sitl", f"needs pymavlink (pip install 'flocking[mavlink]'): {exc}"
+        ) from None
+    urls, key, wsn = check_options(args)
     plant, plant_name = make_plant(args.plant)
-    try:
-        fleet = SimFleet(
-            urls,
-            count=args.count,
-            sysids=range(args.sysid, args.sysid + args.count),
-            positions=grid_positions(args.count, args.spacing) + [gx, gy, 0.0],
-            plant=plant,
-            clock=WallClock(args.time_scale),  # a station in another process: the wall clock
-            room=RoomFrame(yaw=math.radians(args.room_yaw)),
-            origin=origin,
-            params=_params(args.param),
-            key=key,
-            wsn=wsn,
-        )
-    except (ValueError, KeyError, OSError) as exc:
-        print(f"flocking sitl: {exc}", file=sys.stderr)
-        return 2
+    gx, gy = args.grid_at
+    fleet = SimFleet(
+        urls,
+        count=args.count,
+        sysids=range(args.sysid, args.sysid + args.count),
+        positions=grid_positions(args.count, args.spacing) + [gx, gy, 0.0],
+        plant=plant,
+        clock=WallClock(args.time_scale),  # a station in another process: the wall clock
+        room=RoomFrame(yaw=math.radians(args.room_yaw)),
+        origin=args.origin,
+        params=dict(args.param),
+        key=key,
+        wsn=wsn,
+    )
     where = ", ".join(urls) if isinstance(urls, list) else f"{urls} (shared)"
     print(
         f"flocking sitl: {args.count} simulated ArduCopter(s), sysid {args.sysid}.."
@@ -257,11 +372,12 @@ def run(args) -> int:
     fleet.start()
     t0 = time.monotonic()
     next_status = t0
+    code = 0
     try:
         while args.duration is None or time.monotonic() - t0 < args.duration:
-            if fleet.error is not None:
-                print(f"flocking sitl: physics stopped: {fleet.error}", file=sys.stderr)
-                return 1
+            if _fault(fleet) is not None:
+                code = 1  # the thread logged its one line; the fleet stops below
+                break
             if args.status_every and time.monotonic() >= next_status:
                 print(f"t = {fleet.now():7.1f} s (simulated)", flush=True)
                 print("\n".join(status_lines(fleet)), flush=True)
@@ -277,4 +393,14 @@ def run(args) -> int:
             f"wall (x{fleet.now() / max(wall, 1e-9):.1f} achieved)",
             flush=True,
         )
-    return 0
+    return code
+
+
+def _fault(fleet) -> BaseException | None:
+    """The error a vehicle's physics or I/O thread stopped on, or None."""
+    if fleet.error is not None:
+        return fleet.error
+    for v in fleet.vehicles:
+        if v.endpoint.error is not None:
+            return v.endpoint.error
+    return None
