@@ -117,6 +117,16 @@ def folder_lock(folder: Path, flag: str = "--out") -> Iterator[None]:
         os.close(fd)
 
 
+def check_not_busy(folder: Path, flag: str = "--out") -> None:
+    """Refuse at once when another process holds ``folder``'s lock (nothing is created; a
+    folder that does not exist yet is not busy). For a command that takes the lock only
+    later, after checks that need time (a ground station's preflight)."""
+    if fcntl is None or not Path(folder).is_dir():
+        return
+    with folder_lock(Path(folder), flag):
+        pass
+
+
 def _is_empty(folder: Path) -> bool:
     try:
         return not any(os.scandir(folder))

@@ -29,14 +29,15 @@ Example::
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass, field
 from importlib import resources
 from pathlib import Path
 from typing import Any
 
+from flocking.base.errors import UsageError
 from flocking.formation.link_loss import ON_LOSS
 from flocking.formation.scenario import FormationScenario, formation_from_dict
+from flocking.mavlink.urls import parse_url
 from flocking.scenarios.overrides import apply_overrides
 from flocking.scenarios.schema import ScenarioError, TableReader
 from flocking.scenarios.toml_io import read_toml
@@ -46,6 +47,23 @@ BUILTIN_DIR = "builtin"
 #: in its parameter docs; VISO_TYPE: AP_VisualOdom picks its backend at start-up)
 REBOOT_REQUIRED = frozenset({"VISO_TYPE"})
 URL_KINDS = ("udpin:", "udpout:", "udp:", "tcp:", "tcpin:", "/dev/", "com")
+MAX_BAUD = 12_000_000
+#: the largest value of each ``[station]`` number (the smallest is in StationConfig's doc)
+STATION_MAX = {
+    "component": 255,
+    "time_scale": 100.0,
+    "setpoint_hz": 1000.0,
+    "telemetry_hz": 1000.0,
+    "link_rate": 1e9,
+    "lost_timeout": 3600.0,
+    "loss_hold": 3600.0,
+    "takeoff_altitude": 1000.0,
+    "hold": 1e6,
+    "retries": 100,
+    "command_timeout": 60.0,
+    "discover_timeout": 3600.0,
+    "status_every": 3600.0,
+}
 
 
 @dataclass(frozen=True)
@@ -55,10 +73,12 @@ class VehicleEntry:
     Attributes
     ----------
     sysid : int
+        1..255.
     url : str
         pymavlink spelling: ``udpin:HOST:PORT``, ``udpout:HOST:PORT``, ``tcp:HOST:PORT``, or a
-        serial device (``/dev/ttyUSB0``) with ``baud``.
+        serial device (``/dev/ttyUSB0``) with ``baud``; PORT in 1..65535.
     baud : int
+        1..12000000.
     """
 
     sysid: int
@@ -73,47 +93,53 @@ class StationConfig:
     Attributes
     ----------
     sysid, component : int
-        The station's MAVLink ids (vehicles' SYSID_MYGCS must equal ``sysid``).
+        The station's MAVLink ids, 1..255 and 0..255 (vehicles' SYSID_MYGCS must equal
+        ``sysid``).
     time_scale : float
-        Simulated seconds per wall second of the vehicles (1 for real vehicles); the
-        mission clock, heartbeats and the link-loss timeout run on it.
+        Simulated seconds per wall second of the vehicles (1 for real vehicles), in
+        (0, 100]; the mission clock, heartbeats and the link-loss timeout run on it.
     setpoint_hz : float, [Hz]
-        SET_POSITION_TARGET_LOCAL_NED per vehicle (mission time).
+        SET_POSITION_TARGET_LOCAL_NED per vehicle (mission time), in (0, 1000].
     telemetry_hz : float, [Hz]
-        LOCAL_POSITION_NED and ATTITUDE asked of each vehicle (SET_MESSAGE_INTERVAL).
+        LOCAL_POSITION_NED and ATTITUDE asked of each vehicle (SET_MESSAGE_INTERVAL), in
+        (0, 1000].
     link_rate : float, [B/s]
-        What one link carries; preflight refuses a radio budget above it.
+        What one link carries, in (0, 1e9]; preflight refuses a radio budget above it.
     lost_timeout : float, [s]
-        A vehicle silent this long (mission time) is lost.
+        A vehicle silent this long (mission time) is lost; in (0, 3600].
     on_loss : {"hold", "land", "reassign"}
         What the other vehicles do when one is lost: hold (``loss_hold``, then land), land,
         or take new slots and fly on (``MissionPlan.on_loss``); with hold and reassign the
         lost vehicle is an obstacle for them (:mod:`flocking.formation.link_loss`).
     loss_hold : float, [s]
-        With ``on_loss = "hold"``: how long they hold before landing.
+        With ``on_loss = "hold"``: how long they hold before landing; in [0, 3600].
     takeoff_altitude : float, [m]
+        In (0, 1000].
     hold : float, [s]
         The mission ends once the formation has been held (RMS below the tolerance) this
-        long; 0: fly the whole ``simulation.duration``.
+        long, in [0, 1e6]; 0: fly the whole ``simulation.duration``.
     land : bool
         Land every vehicle at the end of the mission.
     room_yaw_deg : float, [deg]
-        Angle from East to the room's x-axis, counter-clockwise.
+        Angle from East to the room's x-axis, counter-clockwise, in [-360, 360].
     origin : (lat, lon, alt) [deg, deg, m]
         EKF origin sent to every vehicle (SET_GPS_GLOBAL_ORIGIN): the room's origin.
     signing_key_file : str
-        Path of the fleet key (64 hex digits or a passphrase), or ``"off"``; relative paths
-        are from the mission file's folder.
+        Path of the fleet key (64 hex digits or a passphrase; a regular UTF-8 file of at
+        most 4 kB, not empty), or ``"off"``; relative paths are from the mission file's
+        folder. Read before anything is opened or written.
     set_params : dict name -> value
         Parameters the station writes on every vehicle before its checks (e.g. FS_GCS_ENABLE
         = 5); the checks read them back. None of :data:`REBOOT_REQUIRED` (a value written
         now would take effect only at the next boot).
     retries : int
-        Extra attempts of a command or request that got no answer.
+        Extra attempts of a command or request that got no answer, 0..100.
     command_timeout : float, [s] wall
-        Wait for an answer per attempt.
+        Wait for an answer per attempt, in (0, 60].
     discover_timeout : float, [s] wall
-    status_every : float, [s] wall between status blocks (0: none)
+        How long the station listens for every vehicle's heartbeat, in (0, 3600]; a vehicle
+        not heard by then ends the command with exit code 1, nothing written.
+    status_every : float, [s] wall between status blocks (0: none), in [0, 3600]
     """
 
     sysid: int = 255
@@ -195,13 +221,13 @@ def mission_from_dict(d: dict[str, Any], source: str, folder: Path | None = None
         if sysid > 255:
             raise rd.fail(f"{path}.sysid", f"must be <= 255, got {sysid}")
         url = rd.string(v, "url", f"{path}.url")
-        if not url.lower().startswith(URL_KINDS):
-            raise rd.fail(
-                f"{path}.url",
-                f"{url!r} is not a pymavlink URL (udpin:HOST:PORT, udpout:HOST:PORT, "
-                "tcp:HOST:PORT, or a serial device)",
-            )
+        try:  # the kind, HOST:PORT, a port in 1..65535
+            parse_url(url, f"{path}.url")
+        except UsageError as exc:
+            raise rd.fail(f"{path}.url", exc.problem) from None
         baud = rd.integer(v, "baud", f"{path}.baud", 57600, minimum=1)
+        if baud > MAX_BAUD:
+            raise rd.fail(f"{path}.baud", f"must be <= {MAX_BAUD}, got {baud}")
         vehicles.append(VehicleEntry(sysid, url, baud))
     station = _station(rd, raw_station)
     if "faults" in d:
@@ -279,6 +305,10 @@ def _station(rd: TableReader, s: Any) -> StationConfig:
             s, "status_every", "station.status_every", d.status_every, nonneg=True
         ),
     )
-    if not math.isfinite(cfg.time_scale):
-        raise rd.fail("station.time_scale", "must be finite")
+    for name, top in STATION_MAX.items():
+        value = getattr(cfg, name)
+        if value > top:
+            raise rd.fail(f"station.{name}", f"must be <= {top:g}, got {value:g}")
+    if abs(cfg.room_yaw_deg) > 360:
+        raise rd.fail("station.room_yaw_deg", f"must lie in [-360, 360], got {cfg.room_yaw_deg:g}")
     return cfg

@@ -17,7 +17,8 @@ from typing import Any
 import numpy as np
 
 from flocking.base.clock import Clock, WallClock, run_parallel
-from flocking.base.errors import warn
+from flocking.base.errors import Unavailable, warn
+from flocking.base.outdir import check_not_busy, check_out_dir, writing_folder
 from flocking.formation.fleet import FleetError
 from flocking.formation.metrics import (
     flight_metrics,
@@ -40,7 +41,7 @@ from flocking.mavlink.signing import SecretKey
 from flocking.mavlink.tlog import TlogWriter
 from flocking.model.trajectory import Trajectory
 from flocking.quad.params import preset
-from flocking.runs.io import begin_folder, write_marker
+from flocking.runs.io import write_marker
 
 TLOG = "flight.tlog"
 ID_LISTEN = 0.5  # [s] wall: listening for two senders with one system id
@@ -102,15 +103,21 @@ def open_links(
     links: dict[str, Link] = {}
     for v in mission.vehicles:
         if v.url not in links:
-            links[v.url] = Link(
-                v.url,
-                source_system=st.sysid,
-                source_component=st.component,
-                tlog=tlog,
-                heartbeat_period=1.0,  # [s] mission time
-                baud=v.baud,
-                clock=clock,
-            )
+            try:
+                link = Link(
+                    v.url,
+                    source_system=st.sysid,
+                    source_component=st.component,
+                    tlog=tlog,
+                    heartbeat_period=1.0,  # [s] mission time
+                    baud=v.baud,
+                    clock=clock,
+                )
+            except BaseException:  # one URL cannot be opened: close the others
+                for made in links.values():
+                    made.stop()
+                raise
+            links[v.url] = link
     del key  # signing is switched on after discovery (see _signing)
     return list(links.values())
 
@@ -166,8 +173,12 @@ def connect_and_check(
     clock = station.clock
     try:
         found = station.wait_for(sysids, clock.from_wall(st.discover_timeout))
-    except TimeoutError as exc:
-        raise preflight.PreflightError(f"{exc} after {st.discover_timeout:g} s") from None
+    except TimeoutError as exc:  # not the user's input: the world's (exit 1)
+        urls = ", ".join(dict.fromkeys(v.url for v in mission.vehicles))
+        raise Unavailable(
+            f"{exc} on {urls} within station.discover_timeout = {st.discover_timeout:g} s; "
+            "check that they are on, that they send to this URL, and their SYSID_THISMAV"
+        ) from None
     for h in found.values():
         h.timeout, h.retries = st.command_timeout, st.retries
     preflight.check_ids(station, found, clock.from_wall(ID_LISTEN))
@@ -211,17 +222,29 @@ def fly_mission(
         After landing every vehicle.
     """
     clock = clock if clock is not None else WallClock(mission.station.time_scale)
-    with clock.participant("station"):
-        return _fly(mission, Path(out), status_stream, clock)
+    with clock.participant("station"), contextlib.ExitStack() as folder:
+        return _fly(mission, Path(out), status_stream, clock, folder)
 
 
-def _fly(mission: GcsMission, out: Path, status_stream, clock: Clock) -> StationRun:
-    out.mkdir(parents=True, exist_ok=True)
-    st = mission.station
+def read_key(mission: GcsMission) -> SecretKey | None:
+    """The fleet key of ``station.signing_key_file`` (None when ``off``); a file that is not
+    a key (missing, a folder, a FIFO or device, over 4 kB, not UTF-8, empty) is refused."""
     key_path = mission.key_path()
-    key = SecretKey.from_file(key_path) if key_path is not None else None
-    begin_folder(out)  # complete.json goes, to be written again last
-    tlog = TlogWriter(out / TLOG)
+    if key_path is None:
+        return None
+    return SecretKey.from_file(key_path, f"{mission.source}: station.signing_key_file {key_path}")
+
+
+def _fly(
+    mission: GcsMission, out: Path, status_stream, clock: Clock, folder: contextlib.ExitStack
+) -> StationRun:
+    # nothing is written before the checks pass: the .tlog is held in memory until then, and
+    # the folder is created and locked (writing_folder) only once the fleet is ready to fly
+    st = mission.station
+    key = read_key(mission)
+    check_out_dir(out)
+    check_not_busy(out)
+    tlog = TlogWriter(None)
     station = Station(open_links(mission, tlog, key, clock), clock).start()
     fleet = printer = None
     nav = wsn_navigator(mission, clock)
@@ -231,6 +254,8 @@ def _fly(mission: GcsMission, out: Path, status_stream, clock: Clock) -> Station
         if nav is not None:
             preflight.warn_tolerance(mission, plan.slots, nav.layout)
         warm_up(plan)
+        folder.enter_context(writing_folder(out))  # lock, stale temporaries, no complete.json
+        tlog.open(out / TLOG)
         room = RoomFrame(yaw=math.radians(st.room_yaw_deg))
 
         def goals_of(q0, t0):

@@ -33,33 +33,64 @@ class TlogWriter:
 
     Parameters
     ----------
-    path : str or Path
+    path : str or Path or None
+        The file; None keeps the messages in memory (at most :data:`MEMORY_LIMIT` bytes, the
+        rest counted in ``dropped``) until :meth:`open` names the file, so that nothing is
+        written before a station's checks pass.
     clock : callable -> float, [s]
         Wall-clock seconds for the timestamps (``time.time``).
     """
 
-    def __init__(self, path: str | Path, clock=time.time):
-        self.path = Path(path)
-        self.path.parent.mkdir(parents=True, exist_ok=True)
-        self._file = open(self.path, "wb")  # noqa: SIM115 (closed by close())
+    MEMORY_LIMIT = 64 * 2**20  # [bytes] held before the file is opened
+
+    def __init__(self, path: str | Path | None, clock=time.time):
+        self.path = None if path is None else Path(path)
+        self._file = None
+        self._held: list[bytes] = []
+        self._held_bytes = 0
+        self._closed = False
         self._lock = threading.Lock()
         self._clock = clock
         self.count = 0
+        self.dropped = 0
+        if self.path is not None:
+            self.open(self.path)
+
+    def open(self, path: str | Path) -> None:
+        """Write what was held in memory to ``path`` and append to it from now on."""
+        path = Path(path)
+        path.parent.mkdir(parents=True, exist_ok=True)
+        with self._lock:
+            self.path = path
+            self._file = open(path, "wb")  # noqa: SIM115 (closed by close())
+            self._file.write(b"".join(self._held))
+            self._held.clear()
 
     def write(self, msg) -> None:
         """Log one message (in or out) with the current time."""
         buf = _redacted(msg)
         with self._lock:  # stamp inside the lock: links in several threads stay in order
-            if self._file.closed:
+            if self._closed:
                 return
-            stamp = struct.pack(">Q", int(self._clock() * 1e6))
-            self._file.write(stamp + buf)
+            record = struct.pack(">Q", int(self._clock() * 1e6)) + buf
+            if self._file is not None:
+                self._file.write(record)
+            elif self._held_bytes + len(record) <= self.MEMORY_LIMIT:
+                self._held.append(record)
+                self._held_bytes += len(record)
+            else:
+                self.dropped += 1
+                return
             self.count += 1
 
     def close(self) -> None:
-        """Close the file; later writes are dropped."""
+        """Close the file (what was held in memory and never written is dropped); later
+        writes are dropped."""
         with self._lock:
-            self._file.close()
+            self._closed = True
+            self._held.clear()
+            if self._file is not None:
+                self._file.close()
 
     def __enter__(self) -> TlogWriter:
         return self
