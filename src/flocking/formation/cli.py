@@ -64,15 +64,19 @@ def run_command(args: argparse.Namespace) -> int:
         raise ScenarioError("--out: an output folder is required")
     scenario = load_formation(args.scenario, args.set, args.seed)
     out = Path(args.out)
+    from flocking.base.outdir import writing_folder
     from flocking.formation.io import save_formation_run
     from flocking.formation.run import run_formation
 
-    result = run_formation(scenario)
-    if not args.no_plot:
-        import matplotlib
+    # the folder is locked for the whole run (a second writer is refused at once) and the
+    # temporary files of a killed run are removed; a run that fails leaves no new folder
+    with writing_folder(out):
+        result = run_formation(scenario)
+        if not args.no_plot:
+            import matplotlib
 
-        matplotlib.use("Agg")
-    save_formation_run(out, result, figures=not args.no_plot)
+            matplotlib.use("Agg")
+        save_formation_run(out, result, figures=not args.no_plot)
     shown = {k: result.metrics.get(k) for k in SHOWN if k in result.metrics}
     print(json.dumps(shown, indent=1), file=sys.stdout)
     print(f"wrote {out}", file=sys.stderr)

@@ -380,6 +380,7 @@ def formation_from_dict(d: dict[str, Any], source: str) -> FormationScenario:
         monitor_hz=rd.integer(s, "monitor_hz", "simulation.monitor_hz", sd.monitor_hz, minimum=1),
         tolerance=rd.number(s, "tolerance", "simulation.tolerance", sd.tolerance, positive=True),
     )
+    _check_work(rd, vt, st)
     try:
         LoopRates(st.physics_hz, LoopRates.rate_hz, LoopRates.attitude_hz, LoopRates.position_hz)
     except ValueError as exc:
@@ -395,6 +396,7 @@ def formation_from_dict(d: dict[str, Any], source: str) -> FormationScenario:
     scenario = FormationScenario(
         name, description, seed, ft, vt, gt, objective, lt, tuple(spheres), st, faults
     )
+    _check_magnitudes(rd, scenario)
     try:
         slots = scenario.formation.spec(vt.count).slots()
     except FormationError as exc:
@@ -410,6 +412,74 @@ def formation_from_dict(d: dict[str, Any], source: str) -> FormationScenario:
             raise rd.fail("guidance.params", str(exc)) from None
     _check_bodies(rd, scenario, slots)
     return scenario
+
+
+#: bounds on the work of one run, checked before it starts (as ``flocking run`` does)
+MAX_VEHICLES = 1000  # the assignment grows as n^3, the pair terms of the laws as n^2
+MAX_PHYSICS_HZ = 100_000  # [Hz] the cascade's inner loop runs at 400 Hz: more is only work
+MAX_STEPS = 10**10  # physics steps of one run (flocking run's limit)
+MAX_LENGTH = 1e9  # [m] any length, coordinate or speed (flocking run's MAX_COORDINATE)
+#: [bytes] per vehicle and recorded frame (positions, velocities, goals, estimates, attitude,
+#: rotor speeds: 21 float64 and a flag), held twice while the frames are stacked
+FRAME_BYTES = 2 * (21 * 8 + 1)
+#: [bytes] per vehicle pair and guidance step (the laws' (n, n, 3) difference, distance and
+#: weight arrays, a few of each)
+PAIR_BYTES = 200
+
+
+def run_memory_bytes(count: int, simulation: SimulationTable) -> float:
+    """Estimated peak memory [bytes] of one formation run: the recorded frames
+    (``duration * monitor_hz + 2`` of ``count * FRAME_BYTES``) and the pair terms
+    (``count^2 * PAIR_BYTES``)."""
+    frames = simulation.duration * simulation.monitor_hz + 2
+    return frames * count * FRAME_BYTES + float(count) ** 2 * PAIR_BYTES
+
+
+def _check_work(rd: TableReader, v: VehiclesTable, s: SimulationTable) -> None:
+    """Refuse a run too large to finish or to fit: vehicles, physics rate, steps, memory."""
+    from flocking.scenarios.validate import physical_memory_bytes
+
+    if v.count > MAX_VEHICLES:
+        raise rd.fail("vehicles.count", f"must be <= {MAX_VEHICLES}, got {v.count}")
+    if s.physics_hz > MAX_PHYSICS_HZ:
+        raise rd.fail("simulation.physics_hz", f"must be <= {MAX_PHYSICS_HZ}, got {s.physics_hz}")
+    if s.monitor_hz > s.physics_hz:
+        raise rd.fail("simulation.monitor_hz", f"must be <= physics_hz = {s.physics_hz}")
+    if s.duration > MAX_LENGTH:
+        raise rd.fail("simulation.duration", f"must be <= {MAX_LENGTH:.0e} s, got {s.duration:g}")
+    steps = s.duration * s.physics_hz
+    if steps > MAX_STEPS:
+        raise rd.fail(
+            "simulation.duration",
+            f"{steps:.3g} physics steps at physics_hz = {s.physics_hz}; at most {MAX_STEPS:.0e}",
+        )
+    budget = physical_memory_bytes()
+    need = run_memory_bytes(v.count, s)
+    if budget is not None and need > budget:
+        raise rd.fail(
+            "vehicles.count",
+            f"{v.count} vehicles over {s.duration:g} s recorded at monitor_hz = {s.monitor_hz} "
+            f"need about {need / 1e9:.3g} GB; this machine has {budget / 1e9:.3g} GB (lower "
+            "vehicles.count, simulation.duration or simulation.monitor_hz)",
+        )
+
+
+def _check_magnitudes(rd: TableReader, scenario: FormationScenario) -> None:
+    """Refuse a length, coordinate or speed beyond :data:`MAX_LENGTH` (float64 steps of a
+    centimetre are meaningless out there), naming its own key."""
+    f, v, g = scenario.formation, scenario.vehicles, scenario.guidance
+    values = [(f"formation.{k}", (getattr(f, k),)) for k in ("L", "H0", "H", "L1", "L2")]
+    values += [("formation.centre", f.centre)]
+    values += [("vehicles.region[0]", v.region[0]), ("vehicles.region[1]", v.region[1])]
+    values += [("vehicles.min_separation", (v.min_separation,))]
+    values += [("vehicles.velocity_noise", (v.velocity_noise,))]
+    values += [(f"guidance.{k}", (getattr(g, k),)) for k in ("max_speed", "max_accel", "leash")]
+    values += [("guidance.d_safe", (g.d_safe,)), ("guidance.lost_travel_cap", (g.lost_travel_cap,))]
+    for k, (c, r) in enumerate(scenario.spheres):
+        values += [(f"obstacles.spheres[{k}].center", c), (f"obstacles.spheres[{k}].radius", (r,))]
+    for key, vec in values:
+        if max(abs(float(x)) for x in vec) > MAX_LENGTH:
+            raise rd.fail(key, f"beyond {MAX_LENGTH:.0e} (m or m/s), got {list(vec)}")
 
 
 def _check_bodies(rd: TableReader, scenario: FormationScenario, slots: np.ndarray) -> None:
