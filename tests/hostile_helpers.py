@@ -88,6 +88,15 @@ import flocking.cli
 from flocking.base.errors import user_errors
 user_errors()  # import what a refusal needs once, before forking
 import flocking.scenarios.resolve, flocking.scenarios.validate, flocking.experiments.compare  # noqa
+try:  # the vehicle side's imports too (pymavlink), when the extra is installed
+    import flocking.sitl.cli, flocking.sitl.sim_vehicle, flocking.gcs.mission_file  # noqa
+    import flocking.gcs.station, flocking.sitl.params  # noqa
+except ImportError:
+    pass
+import signal
+import matplotlib  # noqa: E402 (the commands that draw select Agg: pay the import once)
+matplotlib.use("Agg")
+import flocking.runs.cli, flocking.localization.cli, flocking.formation.builtin_scenarios  # noqa
 for line in sys.stdin:
     req = json.loads(line)
     out_path, err_path = req["stdout"], req["stderr"]
@@ -103,6 +112,7 @@ for line in sys.stdin:
             sys.stdin = open(os.devnull)
             sys.stdout = io.TextIOWrapper(io.FileIO(1, "w", closefd=False), write_through=True)
             sys.stderr = io.TextIOWrapper(io.FileIO(2, "w", closefd=False), write_through=True)
+            signal.alarm(int(req.get("timeout", 60)))  # no command may hang a test
             sys.argv = ["flocking", *req["argv"]]
             code = flocking.cli.main(req["argv"])
         except SystemExit as exc:
@@ -133,12 +143,14 @@ class WarmCLI:
                                      stdout=subprocess.PIPE, text=True, env=env())  # fmt: skip
         self.n = 0
 
-    def __call__(self, *args: str, cwd: Path) -> subprocess.CompletedProcess:
+    def __call__(self, *args: str, cwd: Path, timeout: int = 60) -> subprocess.CompletedProcess:
+        """Run ``flocking ARGS`` in ``cwd``; killed (SIGALRM) after ``timeout`` [s]."""
         import json
 
         self.n += 1
         out, err = self.scratch / f"{self.n}.out", self.scratch / f"{self.n}.err"
-        req = {"argv": list(args), "cwd": str(cwd), "stdout": str(out), "stderr": str(err)}
+        req = {"argv": list(args), "cwd": str(cwd), "stdout": str(out), "stderr": str(err),
+               "timeout": timeout}  # fmt: skip
         self.proc.stdin.write(json.dumps(req) + "\n")
         self.proc.stdin.flush()
         reply = json.loads(self.proc.stdout.readline())

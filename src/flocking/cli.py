@@ -111,12 +111,28 @@ class _OneLine(logging.Formatter):
         return f"flocking: {record.levelname.lower()}: {one_line(text)}"
 
 
+class _Stderr(logging.StreamHandler):
+    """A handler writing to whatever ``sys.stderr`` is at the time of the record."""
+
+    def __init__(self) -> None:
+        super().__init__(sys.stderr)
+
+    @property
+    def stream(self):  # type: ignore[override]
+        """``sys.stderr`` now."""
+        return sys.stderr
+
+    @stream.setter
+    def stream(self, value) -> None:
+        pass
+
+
 def _quiet_threads() -> None:
     """Make what the library logs (warnings and errors, e.g. a thread that stopped on an
     exception) one line each, and a thread's uncaught exception one line too."""
     import threading
 
-    handler = logging.StreamHandler(sys.stderr)
+    handler = _Stderr()
     handler.setFormatter(_OneLine())
     handler.setLevel(logging.WARNING)
     logger = logging.getLogger("flocking")

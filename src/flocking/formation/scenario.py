@@ -84,7 +84,7 @@ class VehiclesTable:
     Attributes
     ----------
     count : int
-        Triangular counts (1, 3, 6, 10, ...) for the paper and layers tables.
+        Triangular counts (1, 3, 6, 10, ...) for the paper and layers tables; 2..1000.
     preset : str
         Airframe: "iris" (ArduCopter class) or "cf2x" (Crazyflie).
     region : (lower corner, upper corner), each (3,) list, [m]
@@ -172,9 +172,10 @@ class SimulationTable:
     Attributes
     ----------
     duration : float, [s]
-        From the slot assignment on.
+        From the slot assignment on; ``duration * physics_hz`` at most 1e10 steps, and the
+        recorded frames within this machine's memory.
     physics_hz : int, [Hz]
-        Rigid-body integration rate.
+        Rigid-body integration rate, at most 100000.
     monitor_hz : int, [Hz]
         The record and the safety counts; divides ``physics_hz``.
     tolerance : float, [m]
