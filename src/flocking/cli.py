@@ -137,8 +137,9 @@ def _quiet_threads() -> None:
     handler.setLevel(logging.WARNING)
     logger = logging.getLogger("flocking")
     if not any(isinstance(h.formatter, _OneLine) for h in logger.handlers):
+        # a handler found: logging's last resort (which prints tracebacks) is not used; the
+        # records still propagate to handlers an application or a test put on the root
         logger.addHandler(handler)
-    logger.propagate = False
 
     def hook(args: threading.ExceptHookArgs) -> None:
         if args.exc_type is SystemExit:
