@@ -199,6 +199,20 @@ CASES: dict[str, dict[str, list]] = {
              for n in KEYS],
         "--list": _flag("--list"),
         "--help": _flag("--help"),
+        "--ui": _flag("--ui"),
+        "--ui-port": [(["--ui", "--ui-port", v], ["--ui-port"]) for v in ("99999", "-1", "x")],
+        "--ui-host": [(["--ui", "--ui-host", "0.0.0.0"], ["--ui-host", "--ui-token"]),
+                      (["--ui", "--ui-host", ""], ["--ui-host"])],
+        "--ui-token": [(["--ui", "--ui-token", "short"], ["--ui-token", "16"])],
+    },
+    "view": {
+        "run_dirs": [(["missing"], ["missing", "no such folder"]),
+                     (["adir"], ["adir", "not a run folder"])]
+                    + [([n], [n]) for n in SPECIAL[:3]],
+        "--port": [(["--port", v], ["--port"]) for v in ("99999", "-1", "x")],
+        "--host": [(["--host", "0.0.0.0"], ["--host", "--token"]), (["--host", ""], ["--host"])],
+        "--token": [(["--token", "short"], ["--token", "16"])],
+        "--help": _flag("--help"),
     },
 }  # fmt: skip
 
@@ -215,6 +229,7 @@ BASE = {
     "formation": ["formation-same-height", "--out", "o", "--no-plot"],
     "sitl": SITL_BASE,
     "gcs": ["mission.toml", "--out", "o"],
+    "view": ["adir"],
 }
 
 

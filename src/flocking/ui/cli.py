@@ -58,6 +58,14 @@ def add_gcs_ui(p: argparse.ArgumentParser) -> None:
     p.set_defaults(func=lambda args: gcs_with_ui(args, fly))
 
 
+def check_port(port: int, flag: str) -> None:
+    """Refuse a page port outside 0..65535 (0: a free one)."""
+    if not 0 <= port <= 65535:
+        from flocking.base.errors import UsageError
+
+        raise UsageError(flag, f"must be from 0 to 65535, got {port}")
+
+
 def serve(
     host: str,
     port: int,
@@ -89,7 +97,11 @@ def serve(
 def view_command(args) -> int:
     """Run ``flocking view``: open every folder (a bad one: exit 2), serve until Ctrl-C."""
     from flocking.ui.runs import open_runs
+    from flocking.ui.security import check_access
 
+    # the flags first (cheap, and a refusal names them), then the folders
+    check_port(args.port, "--port")
+    check_access(args.host, args.token, "--host", "--token")
     runs = open_runs(args.run_dirs)
     server = serve(args.host, args.port, args.token, "--host", "--port", "--token", runs=runs)
     print(f"flocking view: {server.url}", file=sys.stderr, flush=True)
