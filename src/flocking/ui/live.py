@@ -109,6 +109,7 @@ class LiveFeed:
         self._stop = threading.Event()
         self._thread = None
         self._lock = threading.Lock()
+        self._publishing = threading.Lock()  # the feed's thread; the station's once joined
 
     # ---------------------------------------------------------------- the station's hooks
     def attach_server(self, server) -> None:
@@ -152,14 +153,18 @@ class LiveFeed:
             return
         from flocking.ui.server import dumps
 
-        self.server.publish(dumps({"type": "frame", **self.frame()}))
-        self.frames += 1
+        with self._publishing:  # (the last frame comes from the station's thread)
+            self.server.publish(dumps({"type": "frame", **self.frame()}))
+            self.frames += 1
 
     def frame(self) -> dict[str, Any]:
-        """The flight now: phase, vehicles, slots, obstacles, lost spheres, the event log."""
+        """The flight now: phase, vehicles, slots, obstacles, lost spheres, the event log.
+
+        Read only: what the station's handles last heard (the station's own link watch and
+        its log are left to the station), numbered ``seq`` in the order handed out."""
         fleet = self.fleet
         t = fleet.clock()
-        q, p, _, age, ok = fleet._state(t)
+        q, p, ok, silence, lost = reported(fleet)
         goals = fleet.goals
         vehicles = []
         for i, h in enumerate(fleet.handles):
@@ -171,8 +176,8 @@ class LiveFeed:
                 err = float(np.linalg.norm(q[i] - slot))
             vehicles.append({
                 "sysid": h.sysid, "q": q[i].tolist(), "p": p[i].tolist(), "yaw": yaw,
-                "mode": h.mode, "armed": bool(h.armed), "silence": float(h.silence),
-                "link": "lost" if i in fleet.lost else "ok", "ok": bool(ok[i]),
+                "mode": h.mode, "armed": bool(h.armed), "silence": float(silence[i]),
+                "link": "lost" if lost[i] else "ok", "ok": bool(ok[i]),
                 "slot": None if slot is None else slot.tolist(), "slot_err": err,
             })  # fmt: skip
         events = [
@@ -181,6 +186,7 @@ class LiveFeed:
         ]
         obstacles = self.plan.obstacles
         return {
+            "seq": self.frames,
             "t": t,
             "phase": self.phase,
             "held": self.held,
@@ -191,24 +197,21 @@ class LiveFeed:
                 [c.tolist(), float(r)]
                 for c, r in zip(obstacles.centers, obstacles.radii, strict=True)
             ],
-            "lost_spheres": self._lost_spheres(q, p, fleet),
+            "lost_spheres": self._lost_spheres(q, p, lost, silence),
             "events": events,
         }
 
-    def _lost_spheres(self, q, p, fleet) -> list:
+    def _lost_spheres(self, q, p, lost, silence) -> list:
         """Where each lost vehicle may be by now (the mission's bound, with the reported
         velocity for the last commanded one)."""
-        if not fleet.lost:
+        if not lost.any():
             return []
         from flocking.formation.loss_guidance import spheres_of
 
-        gone = np.zeros(fleet.n, dtype=bool)
-        gone[list(fleet.lost)] = True
-        age = np.array([h.silence for h in fleet.handles])
-        obs = SimpleNamespace(q=q, p=p, age=age)
-        s = spheres_of(self.plan, gone, obs, np.zeros_like(q))
+        obs = SimpleNamespace(q=q, p=p, age=silence)
+        s = spheres_of(self.plan, lost, obs, np.zeros_like(q))
         return [
-            {"sysid": fleet.handles[int(k)].sysid, "c": c.tolist(), "r": float(r)}
+            {"sysid": self.fleet.handles[int(k)].sysid, "c": c.tolist(), "r": float(r)}
             for k, c, r in zip(s.vehicles, s.centers, s.radii, strict=True)
         ]
 
@@ -258,6 +261,41 @@ class LiveFeed:
             fleet._clock.start_thread(lambda: _land_one(fleet, handle), f"page land {sysid}")
             return f"Land vehicle {sysid}"
         raise ValueError(f"unknown command {name!r} (land_all, hold, land)")
+
+
+def reported(fleet):
+    """What the station's handles last heard, without touching the station's state.
+
+    Returns
+    -------
+    q, p : (n, 3) ndarray, room [m], [m/s]
+        LOCAL_POSITION_NED in the room frame (NaN rows: none yet).
+    ok : (n,) bool
+        Heard within ``lost_timeout``, armed in GUIDED, not declared lost (the station's
+        own test, :meth:`MavlinkFleet.observe`).
+    silence : (n,) ndarray, [s]
+        Mission time since each was last heard.
+    lost : (n,) bool
+        Declared lost by the station, or silent for more than ``lost_timeout`` (the station
+        declares it at its next look).
+    """
+    n = fleet.n
+    q = np.full((n, 3), np.nan)
+    p = np.full((n, 3), np.nan)
+    ok = np.zeros(n, dtype=bool)
+    silence = np.array([float(h.silence) for h in fleet.handles])
+    declared = set(fleet.lost)
+    lost = np.array([i in declared for i in range(n)]) | (silence > fleet.lost_timeout)
+    now = fleet._clock.now()
+    for i, h in enumerate(fleet.handles):
+        lp = h.latest.get("LOCAL_POSITION_NED")
+        if lp is None:
+            continue
+        q[i] = fleet.room.pos_to_room((lp.x, lp.y, lp.z))
+        p[i] = fleet.room.vec_to_room((lp.vx, lp.vy, lp.vz))
+        age = now - h.heard_at.get("LOCAL_POSITION_NED", now)
+        ok[i] = not lost[i] and age < fleet.lost_timeout and h.armed and h.mode == "GUIDED"
+    return q, p, ok, silence, lost
 
 
 def _land_one(fleet, handle) -> None:

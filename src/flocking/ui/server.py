@@ -120,6 +120,11 @@ class UiServer:
         for r in self.runs:
             r.close()
 
+    @property
+    def clients(self) -> int:
+        """Live pages connected now (their WebSockets)."""
+        return len(self._clients)
+
     def publish(self, message: str) -> None:
         """Hand a live frame (JSON text) to every client; never waits (called from the
         station's side: a closed or slow page drops frames, the caller goes on)."""

@@ -7,6 +7,10 @@ const SIZE = 560, STRIP = 150;
 export function startLive(session, api) {
   const S = window.__flocking_state;
   S.live = { frames: 0, vehicles: [], phase: session.phase };
+  // ?log=1: every frame received is kept in window.__flocking_log (for tests: what the page
+  // got, checked after the fact); without it nothing is kept
+  const keep = new URLSearchParams(location.search).get("log") === "1";
+  if (keep) window.__flocking_log = [];
   const top = el("canvas", { width: SIZE, height: SIZE, class: "top" });
   const strip = el("canvas", { width: SIZE, height: STRIP, class: "strip" });
   const table = el("table", { id: "vehicles" });
@@ -106,7 +110,8 @@ export function startLive(session, api) {
     ws.onmessage = (m) => {
       const f = JSON.parse(m.data);
       if (f.type !== "frame") return;
-      S.live = { frames: S.live.frames + 1, t: f.t, phase: f.phase, held: f.held,
+      if (keep) window.__flocking_log.push(f);
+      S.live = { frames: S.live.frames + 1, seq: f.seq, t: f.t, phase: f.phase, held: f.held,
         vehicles: f.vehicles, events: f.events, lost_spheres: f.lost_spheres };
       draw(f);
     };
