@@ -67,7 +67,7 @@ def run_command(args: argparse.Namespace) -> int:
     from flocking.formation.io import save_formation_run
     from flocking.formation.run import run_formation
 
-    result = run_formation(scenario)
+    result = run_formation(scenario, observer=getattr(args, "formation_observer", None))
     if not args.no_plot:
         import matplotlib
 

@@ -47,12 +47,16 @@ def start_positions(scenario: FormationScenario, rng: np.random.Generator) -> np
     return q
 
 
-def run_formation(scenario: FormationScenario) -> FormationResult:
+def run_formation(scenario: FormationScenario, observer=None) -> FormationResult:
     """Fly ``scenario`` with simulated quadrotors.
 
     The starts, the ranging noise and the velocity noise come from one
     ``numpy.random.Generator`` seeded with ``scenario.seed``: the same seed gives the same flight
     for every guidance law.
+
+    ``observer`` (a live page, :class:`flocking.ui.sim_live.SimFeed`): ``flying(fleet, plan)``
+    once the fleet exists returns the fleet to fly (it must only watch: the flight is the same
+    with or without it), ``stopped()`` at the end.
     """
     rng = np.random.default_rng(scenario.seed)
     starts = start_positions(scenario, rng)
@@ -69,7 +73,12 @@ def run_formation(scenario: FormationScenario) -> FormationResult:
         sim.monitor_hz, scenario.faults.lose,
     )  # fmt: skip
     plan = mission_plan(scenario)
-    log = fly_formation(fleet, plan)
+    flown = fleet if observer is None else observer.flying(fleet, plan)
+    try:
+        log = fly_formation(flown, plan)
+    finally:
+        if observer is not None:
+            observer.stopped()
     rec = fleet.record.arrays()
     keep = rec["t"] >= log.t_start - 1e-9  # the mission, from the assignment on
     rec = {k: v[keep] for k, v in rec.items()}

@@ -45,6 +45,9 @@ def add_parser(subparsers) -> None:
     gcs = subparsers.choices.get("gcs")
     if gcs is not None:
         add_gcs_ui(gcs)
+    formation = subparsers.choices.get("formation")
+    if formation is not None:
+        add_formation_ui(formation)
 
 
 def add_gcs_ui(p: argparse.ArgumentParser) -> None:
@@ -56,6 +59,50 @@ def add_gcs_ui(p: argparse.ArgumentParser) -> None:
     add_server_args(p, "ui-")
     fly = p.get_default("func")
     p.set_defaults(func=lambda args: gcs_with_ui(args, fly))
+
+
+def add_formation_ui(p: argparse.ArgumentParser) -> None:
+    """``--ui``, ``--ui-speed`` and the server options on ``flocking formation``; wraps its
+    command."""
+    p.add_argument(
+        "--ui", action="store_true",
+        help="serve a live page of the simulated formation (the flight's page, no commands)",
+    )  # fmt: skip
+    p.add_argument(
+        "--ui-speed", type=float, default=1.0, metavar="X",
+        help="with --ui: simulated seconds per wall second (default 1; 0: as fast as it runs)",
+    )  # fmt: skip
+    add_server_args(p, "ui-")
+    fly = p.get_default("func")
+    p.set_defaults(func=lambda args: formation_with_ui(args, fly))
+
+
+def formation_with_ui(args, fly) -> int:
+    """``flocking formation ... --ui``: the simulation streamed to the live page (see
+    :mod:`flocking.ui.sim_live`)."""
+    if not args.ui:
+        return fly(args)
+    import math
+
+    from flocking.base.errors import UsageError
+    from flocking.ui.sim_live import SimFeed
+
+    speed = args.ui_speed
+    if not (math.isfinite(speed) and speed >= 0):
+        raise UsageError("--ui-speed", f"must be a finite number >= 0, got {speed}")
+    feed = SimFeed(speed=speed if speed > 0 else None)
+    server = serve(
+        args.ui_host, args.ui_port, args.ui_token, "--ui-host", "--ui-port", "--ui-token",
+        live=feed,
+    )  # fmt: skip
+    feed.attach_server(server)
+    print(f"flocking formation: live page {server.url}", file=sys.stderr, flush=True)
+    args.formation_observer = feed
+    try:
+        return fly(args)
+    finally:
+        feed.close()
+        server.stop()
 
 
 def serve(

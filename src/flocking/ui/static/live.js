@@ -21,6 +21,9 @@ export function startLive(session, api) {
     el("section", { class: "pane" }, el("h2", { text: "vehicles" }), table,
       el("h2", { text: "event log" }), log));
   document.getElementById("commands").hidden = false;
+  const commands = session.commands !== false;  // a simulation takes none
+  document.getElementById("land-all").hidden = !commands;
+  document.getElementById("hold").hidden = !commands;
   const phase = document.getElementById("phase");
   let box = null;
 
@@ -89,6 +92,7 @@ export function startLive(session, api) {
     for (const v of vs) {
       const land = el("button", { type: "button", class: "land-one", "data-sysid": String(v.sysid), text: "Land" });
       land.onclick = () => send("land", v.sysid, `Land vehicle ${v.sysid}?`);
+      land.hidden = !commands;
       table.append(el("tr", { "data-sysid": String(v.sysid) },
         el("td", { text: String(v.sysid) }), el("td", { text: v.mode || "?" }),
         el("td", { text: v.armed ? "ARMED" : "disarmed" }),
@@ -100,7 +104,8 @@ export function startLive(session, api) {
     log.replaceChildren(...f.events.slice().reverse().map((e) => el("li", {
       text: `t = ${e.t.toFixed(2)} s  ${e.sysid ? "vehicle " + e.sysid : "station"}: ${e.what}` +
         (e.silence ? ` (silent ${e.silence.toFixed(2)} s)` : "") })));
-    phase.textContent = `phase: ${f.phase}${f.held ? " (held from the page)" : ""}  t = ${f.t.toFixed(1)} s`;
+    phase.textContent = `${f.simulated ? "simulated formation, " : ""}phase: ${f.phase}` +
+      `${f.held ? " (held from the page)" : ""}  t = ${f.t.toFixed(1)} s`;
   }
 
   function connect() {
