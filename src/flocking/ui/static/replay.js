@@ -128,7 +128,7 @@ export async function startReplay(session, api) {
   scrub.min = tStart; scrub.max = tEnd; scrub.value = tStart;
   let t = tStart, playing = false, last = null;
   const S = window.__flocking_state;
-  S.panes = []; S.playing = false; S.tEnd = tEnd;
+  S.panes = []; S.playing = false; S.tEnd = tEnd; S.draws = { count: 0, ms: 0, maxMs: 0 };
   window.__flocking_positions = (k) => Array.from(panes[k].positions || []);
   window.__flocking_cases = (k) => Array.from(panes[k].cases || []);
 
@@ -139,7 +139,13 @@ export async function startReplay(session, api) {
   function tick(now) {
     const frames = panes.map((p) => p.frameAt(t));
     if (panes.every((p, i) => p.ready(frames[i]))) {
-      panes.forEach((p, i) => { if (p.drawnFrame !== frames[i]) p.draw(frames[i]); });
+      panes.forEach((p, i) => {
+        if (p.drawnFrame === frames[i]) return;
+        const t0 = performance.now();
+        p.draw(frames[i]);
+        const ms = performance.now() - t0;  // the draw's cost, for benchmarks/bench_view.py
+        S.draws.count += 1; S.draws.ms += ms; S.draws.maxMs = Math.max(S.draws.maxMs, ms);
+      });
       if (playing) {
         if (last !== null) t = Math.min(tEnd, t + ((now - last) / 1000) * Number(speed.value));
         last = now;
