@@ -78,7 +78,8 @@ def measure(run_dir: Path, speed: str, chromium: str) -> dict:
             page.goto(server.url)
             page.wait_for_function("window.__flocking_state.ready", timeout=120_000)
             page.wait_for_function(  # the first frame drawn, then from the start
-                "window.__flocking_state.panes[0].frame === 0 && window.__flocking_state.draws.count > 0",
+                "window.__flocking_state.panes[0].frame === 0"
+                " && window.__flocking_state.draws.count > 0",
                 timeout=120_000,
             )
             browser_version = browser.version
