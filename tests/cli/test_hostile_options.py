@@ -141,6 +141,11 @@ CASES: dict[str, dict[str, list]] = {
         "--no-plot": _flag("--no-plot"),
         "--list": _flag("--list"),
         "--help": _flag("--help"),
+        "--ui": _flag("--ui"),
+        "--ui-speed": [(["--ui", "--ui-speed", v], ["--ui-speed"]) for v in ("nan", "-1", "x")],
+        "--ui-port": [(["--ui", "--ui-port", v], ["--ui-port"]) for v in ("99999", "-1")],
+        "--ui-host": [(["--ui", "--ui-host", "0.0.0.0"], ["--ui-host", "--ui-token"])],
+        "--ui-token": [(["--ui", "--ui-token", "short"], ["--ui-token", "16"])],
     },
     "sitl": {
         "--count": [(["--count", n], ["--count", "1..255"])

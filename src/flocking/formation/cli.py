@@ -71,7 +71,7 @@ def run_command(args: argparse.Namespace) -> int:
     # the folder is locked for the whole run (a second writer is refused at once) and the
     # temporary files of a killed run are removed; a run that fails leaves no new folder
     with writing_folder(out):
-        result = run_formation(scenario)
+        result = run_formation(scenario, observer=getattr(args, "formation_observer", None))
         if not args.no_plot:
             import matplotlib
 

@@ -7,6 +7,10 @@ const SIZE = 560, STRIP = 150;
 export function startLive(session, api) {
   const S = window.__flocking_state;
   S.live = { frames: 0, vehicles: [], phase: session.phase };
+  // ?log=1: every frame received is kept in window.__flocking_log (for tests: what the page
+  // got, checked after the fact); without it nothing is kept
+  const keep = new URLSearchParams(location.search).get("log") === "1";
+  if (keep) window.__flocking_log = [];
   const top = el("canvas", { width: SIZE, height: SIZE, class: "top" });
   const strip = el("canvas", { width: SIZE, height: STRIP, class: "strip" });
   const table = el("table", { id: "vehicles" });
@@ -17,6 +21,9 @@ export function startLive(session, api) {
     el("section", { class: "pane" }, el("h2", { text: "vehicles" }), table,
       el("h2", { text: "event log" }), log));
   document.getElementById("commands").hidden = false;
+  const commands = session.commands !== false;  // a simulation takes none
+  document.getElementById("land-all").hidden = !commands;
+  document.getElementById("hold").hidden = !commands;
   const phase = document.getElementById("phase");
   let box = null;
 
@@ -85,6 +92,7 @@ export function startLive(session, api) {
     for (const v of vs) {
       const land = el("button", { type: "button", class: "land-one", "data-sysid": String(v.sysid), text: "Land" });
       land.onclick = () => send("land", v.sysid, `Land vehicle ${v.sysid}?`);
+      land.hidden = !commands;
       table.append(el("tr", { "data-sysid": String(v.sysid) },
         el("td", { text: String(v.sysid) }), el("td", { text: v.mode || "?" }),
         el("td", { text: v.armed ? "ARMED" : "disarmed" }),
@@ -96,7 +104,8 @@ export function startLive(session, api) {
     log.replaceChildren(...f.events.slice().reverse().map((e) => el("li", {
       text: `t = ${e.t.toFixed(2)} s  ${e.sysid ? "vehicle " + e.sysid : "station"}: ${e.what}` +
         (e.silence ? ` (silent ${e.silence.toFixed(2)} s)` : "") })));
-    phase.textContent = `phase: ${f.phase}${f.held ? " (held from the page)" : ""}  t = ${f.t.toFixed(1)} s`;
+    phase.textContent = `${f.simulated ? "simulated formation, " : ""}phase: ${f.phase}` +
+      `${f.held ? " (held from the page)" : ""}  t = ${f.t.toFixed(1)} s`;
   }
 
   function connect() {
@@ -106,7 +115,8 @@ export function startLive(session, api) {
     ws.onmessage = (m) => {
       const f = JSON.parse(m.data);
       if (f.type !== "frame") return;
-      S.live = { frames: S.live.frames + 1, t: f.t, phase: f.phase, held: f.held,
+      if (keep) window.__flocking_log.push(f);
+      S.live = { frames: S.live.frames + 1, seq: f.seq, t: f.t, phase: f.phase, held: f.held,
         vehicles: f.vehicles, events: f.events, lost_spheres: f.lost_spheres };
       draw(f);
     };
