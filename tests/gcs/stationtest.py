@@ -8,6 +8,7 @@ import time
 
 import numpy as np
 
+ORIGIN = (47.3977, 8.5456, 488.0)  # [deg, deg, m]
 STATION_SCALE = 5.0  # simulated seconds per wall second in the station tests
 
 
@@ -26,6 +27,7 @@ def mission_dict(urls, scale=STATION_SCALE, max_speed=1.5, **station) -> dict:
         "status_every": 0.0,
         "discover_timeout": 10.0,
         "set_params": {"FS_GCS_ENABLE": 5},
+        "origin": list(ORIGIN),  # indoors: the simulated vehicles have no EKF origin of their own
     }
     st.update(station)
     return {

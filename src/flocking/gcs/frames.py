@@ -138,3 +138,56 @@ class RoomFrame:
         float or (n,) ndarray, [rad] in [-pi, pi)
         """
         return wrap_angle(np.pi / 2.0 - np.asarray(yaw_ned, dtype=float) - self.yaw)
+
+
+#: [m] per degree of latitude (ArduPilot's LOCATION_SCALING_FACTOR x 1e7: the WGS-84
+#: equatorial radius, a sphere)
+METRES_PER_DEGREE = 6378137.0 * np.pi / 180.0
+
+
+def ne_offset(frm, to) -> np.ndarray:
+    """North and East [m] from geodetic point ``frm`` to ``to`` (ArduPilot's
+    ``Location::get_distance_NE``: a sphere, the longitude scaled at the mean latitude).
+
+    ``n = (lat_to - lat_frm) k``, ``e = (lon_to - lon_frm) k cos((lat_frm + lat_to) / 2)``,
+    ``k`` = :data:`METRES_PER_DEGREE`.
+
+    Parameters
+    ----------
+    frm, to : (..., 2+) array_like, (lat, lon[, alt]) [deg, deg, m]; altitudes are not used
+
+    Returns
+    -------
+    (..., 2) ndarray, [m]
+    """
+    a = np.asarray(frm, dtype=float)
+    b = np.asarray(to, dtype=float)
+    lat_mid = np.radians(0.5 * (a[..., 0] + b[..., 0]))
+    n = (b[..., 0] - a[..., 0]) * METRES_PER_DEGREE
+    e = (b[..., 1] - a[..., 1]) * METRES_PER_DEGREE * np.cos(lat_mid)
+    return np.stack([n, e], axis=-1)
+
+
+def room_frames(yaw: float, room_origin, vehicle_origins) -> list[RoomFrame]:
+    """One :class:`RoomFrame` per vehicle whose EKF origin is ``vehicle_origins[i]``, for a
+    room whose origin is the geodetic point ``room_origin`` (outdoors every GPS-equipped
+    ArduCopter sets its own EKF origin: six local NED frames, one room).
+
+    The room origin in vehicle ``i``'s NED frame is ``(n, e) = ne_offset(origin_i, room)``;
+    its down offset is 0: heights stay each vehicle's own above its EKF origin (the
+    barometer's, ArduCopter's default height source, zero where it booted), as for vehicles
+    on one flat floor; the origins' GPS altitudes (metres apart on real receivers) are not
+    used.
+
+    Parameters
+    ----------
+    yaw : float, [rad]
+    room_origin : (lat, lon, alt) [deg, deg, m]
+    vehicle_origins : (n, 3) array_like, [deg, deg, m]
+
+    Returns
+    -------
+    list of RoomFrame, length n
+    """
+    ne = ne_offset(np.asarray(vehicle_origins, dtype=float), np.asarray(room_origin, float))
+    return [RoomFrame(yaw=yaw, origin_ned=(float(n), float(e), 0.0)) for n, e in ne]

@@ -62,6 +62,27 @@ def type_mask(position: bool, velocity: bool, acceleration: bool, yaw: bool) -> 
     return mask
 
 
+#: how long [s wall] the reason for a refused arming may trail its COMMAND_ACK
+REFUSAL_TEXT_WAIT = 1.0
+#: ArduPilot's STATUSTEXT prefixes for why it will not arm
+REFUSAL_PREFIXES = ("PreArm:", "Arm:")
+
+
+def arming_refusal(h: VehicleHandle, since: float) -> str | None:
+    """The vehicle's own reason for refusing to arm (its newest "PreArm: ..." or "Arm: ..."
+    STATUSTEXT after wall time ``since``), or None when it gave none."""
+    found: list[str] = []
+
+    def got(h):
+        text = h.text_since(since, REFUSAL_PREFIXES)
+        if text is not None:
+            found.append(text)
+        return text is not None
+
+    h.wait(got, 0.0) or h.wait(got, REFUSAL_TEXT_WAIT)
+    return found[-1] if found else None
+
+
 def _row(a: np.ndarray | None, i: int) -> np.ndarray | None:
     if a is None:
         return None
@@ -115,7 +136,10 @@ class MavlinkFleet:
     ----------
     handles : list of VehicleHandle
         In the mission's vehicle order.
-    room : RoomFrame
+    room : RoomFrame, or a list of them (one per vehicle)
+        Each vehicle's local NED frame relative to the room: one for all when they share an
+        EKF origin (indoors, the station's), one each when every vehicle set its own (GPS,
+        :func:`~flocking.gcs.frames.room_frames`).
     time_scale : float
         Mission seconds per wall second.
     setpoint_hz : float, [Hz]
@@ -143,7 +167,10 @@ class MavlinkFleet:
         self.handles = list(handles)
         self.positions = positions
         self.takeoff_tolerance = TAKEOFF_TOLERANCE  # [m]
-        self.room = room
+        self.rooms = list(room) if isinstance(room, list | tuple) else [room] * len(handles)
+        if len(self.rooms) != len(handles):
+            raise ValueError(f"{len(self.rooms)} room frames for {len(handles)} vehicles")
+        self.room = self.rooms[0]
         self.time_scale = float(time_scale)
         self.setpoint_hz = float(setpoint_hz)
         self.lost_timeout = float(lost_timeout)
@@ -218,7 +245,14 @@ class MavlinkFleet:
                     self._send_target(i, Setpoint(position=[[q[0], q[1], alt[i]]]), 0)
                     return
                 h.set_mode("GUIDED")
-                h.arm()
+                asked = time.monotonic()
+                try:
+                    h.arm()
+                except CommandRefused as exc:
+                    why = arming_refusal(h, asked)
+                    raise FleetError(
+                        f"takeoff: vehicle {h.sysid} refused to arm: {why or exc}"
+                    ) from None
                 h.takeoff(float(alt[i]))
             except (CommandRefused, CommandTimeout) as exc:
                 raise FleetError(f"takeoff: vehicle {h.sysid}: {exc}") from None
@@ -325,12 +359,12 @@ class MavlinkFleet:
             self._track_link(i, h, t, silence)
             lp = h.latest.get("LOCAL_POSITION_NED")
             if lp is not None:
-                q[i] = self.room.pos_to_room((lp.x, lp.y, lp.z))
-                p[i] = self.room.vec_to_room((lp.vx, lp.vy, lp.vz))
+                q[i] = self.rooms[i].pos_to_room((lp.x, lp.y, lp.z))
+                p[i] = self.rooms[i].vec_to_room((lp.vx, lp.vy, lp.vz))
                 age[i] = (now - h.heard_at.get("LOCAL_POSITION_NED", now)) * self.time_scale
             a = h.latest.get("ATTITUDE")
             if a is not None:
-                att[i] = attitude_quaternion(a.roll, a.pitch, self.room.yaw_to_room(a.yaw))[0]
+                att[i] = attitude_quaternion(a.roll, a.pitch, self.rooms[i].yaw_to_room(a.yaw))[0]
             ok[i] = (
                 lp is not None
                 and i not in self.lost
@@ -361,10 +395,11 @@ class MavlinkFleet:
             return False
         mask = type_mask(pos is not None, vel is not None, acc is not None, yaw is not None)
         zero = np.zeros(3)
-        p_ned = self.room.pos_to_ned(pos) if pos is not None else zero
-        v_ned = self.room.vec_to_ned(vel) if vel is not None else zero
-        a_ned = self.room.vec_to_ned(acc) if acc is not None else zero
-        yaw_ned = float(self.room.yaw_to_ned(yaw)) if yaw is not None else 0.0
+        room = self.rooms[i]
+        p_ned = room.pos_to_ned(pos) if pos is not None else zero
+        v_ned = room.vec_to_ned(vel) if vel is not None else zero
+        a_ned = room.vec_to_ned(acc) if acc is not None else zero
+        yaw_ned = float(room.yaw_to_ned(yaw)) if yaw is not None else 0.0
         h = self.handles[i]
         h.send(
             M.MAVLink_set_position_target_local_ned_message(

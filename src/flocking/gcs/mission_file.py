@@ -99,8 +99,14 @@ class StationConfig:
         Land every vehicle at the end of the mission.
     room_yaw_deg : float, [deg]
         Angle from East to the room's x-axis, counter-clockwise.
-    origin : (lat, lon, alt) [deg, deg, m]
-        EKF origin sent to every vehicle (SET_GPS_GLOBAL_ORIGIN): the room's origin.
+    origin : (lat, lon, alt) [deg, deg, m], or None
+        The room's origin, sent to every vehicle as its EKF origin (SET_GPS_GLOBAL_ORIGIN:
+        indoors, without GPS). A vehicle that set its own (GPS) keeps it, and the station
+        places it in the room through its origin. None (the key left out, outdoors): every
+        vehicle's own origin is read and the first vehicle's is the room's.
+    origin_wait : float, [s] wall
+        How long preflight waits for a vehicle's EKF origin and first position (a
+        GPS-equipped ArduCopter sets its origin about 20 s after boot).
     signing_key_file : str
         Path of the fleet key (64 hex digits or a passphrase), or ``"off"``; relative paths
         are from the mission file's folder.
@@ -129,7 +135,8 @@ class StationConfig:
     hold: float = 5.0
     land: bool = True
     room_yaw_deg: float = 0.0
-    origin: tuple[float, float, float] = (47.3977, 8.5456, 488.0)
+    origin: tuple[float, float, float] | None = None
+    origin_wait: float = 30.0
     signing_key_file: str = "off"
     set_params: dict[str, float] = field(default_factory=dict)
     retries: int = 5
@@ -237,9 +244,11 @@ def _station(rd: TableReader, s: Any) -> StationConfig:
     sysid = rd.integer(s, "sysid", "station.sysid", d.sysid, minimum=1)
     if sysid > 255:
         raise rd.fail("station.sysid", f"must be <= 255, got {sysid}")
-    origin = rd.vector(s, "origin", "station.origin", 3, d.origin)
-    if not (-90 <= origin[0] <= 90 and -180 <= origin[1] <= 180):
-        raise rd.fail("station.origin", f"latitude/longitude out of range: {list(origin)}")
+    origin = None
+    if "origin" in s:
+        origin = rd.vector(s, "origin", "station.origin", 3, None)
+        if not (-90 <= origin[0] <= 90 and -180 <= origin[1] <= 180):
+            raise rd.fail("station.origin", f"latitude/longitude out of range: {list(origin)}")
     cfg = StationConfig(
         sysid=sysid,
         component=rd.integer(s, "component", "station.component", d.component, minimum=0),
@@ -263,6 +272,9 @@ def _station(rd: TableReader, s: Any) -> StationConfig:
         land=rd.boolean(s, "land", "station.land", d.land),
         room_yaw_deg=rd.number(s, "room_yaw_deg", "station.room_yaw_deg", d.room_yaw_deg),
         origin=origin,
+        origin_wait=rd.number(
+            s, "origin_wait", "station.origin_wait", d.origin_wait, positive=True
+        ),
         signing_key_file=rd.string(
             s, "signing_key_file", "station.signing_key_file", d.signing_key_file
         ),

@@ -179,18 +179,60 @@ def guided_timeout(h: VehicleHandle) -> float:
     return float(value)
 
 
-def set_origin_and_check_position(h: VehicleHandle, mission, timeout: float) -> None:
-    """Send the EKF origin (indoors there is no GPS), then wait for a fresh position."""
-    lat, lon, alt = mission.station.origin
+def establish_origin(h: VehicleHandle, mission, timeout: float) -> tuple[float, float, float]:
+    """The vehicle's EKF origin [deg, deg, m]: the mission's ``station.origin`` when the
+    vehicle takes it (indoors: no GPS), else the one it set itself (a GPS-equipped ArduCopter
+    sets its own about 20 s after boot and refuses another), waited for up to ``timeout``
+    wall seconds."""
+    origin = mission.station.origin
     try:
-        h.set_origin(lat, lon, alt)
+        return h.request_origin(origin, timeout)
     except CommandTimeout:
-        raise PreflightError(f"vehicle {h.sysid}: the EKF origin was not accepted") from None
+        if origin is None:
+            raise PreflightError(
+                f"vehicle {h.sysid}: no EKF origin after {timeout:g} s (no GPS fix yet? "
+                "indoors, without GPS, give station.origin)"
+            ) from None
+        raise PreflightError(
+            f"vehicle {h.sysid}: the EKF origin was not accepted, and it reports none of its own"
+        ) from None
+
+
+def check_shared_origin(mission, origins) -> None:
+    """Localization on: every vehicle must fly in the station's frame (its EKF origin the
+    mission's ``station.origin``), as the WSN fixes are sent in that one frame."""
+    if not mission.scenario.localization.enabled:
+        return
+    want = mission.station.origin
+    if want is None:
+        raise PreflightError(
+            "localization.enabled needs station.origin (the WSN fixes are sent in its frame)"
+        )
+    for v, o in zip(mission.vehicles, origins, strict=True):
+        if abs(o[0] - want[0]) > 2e-7 or abs(o[1] - want[1]) > 2e-7:
+            raise PreflightError(
+                f"vehicle {v.sysid}: its EKF origin ({o[0]:.7f}, {o[1]:.7f}) is its own, not "
+                "station.origin (a GPS set it?): with localization.enabled turn the GPS off "
+                "(GPS1_TYPE 0) so that it takes the station's"
+            )
+
+
+def check_position(h: VehicleHandle, timeout: float) -> None:
+    """Wait for a fresh LOCAL_POSITION_NED (ArduCopter sends it once its EKF has a position,
+    at the rate :func:`set_rates` asked)."""
     since = time.monotonic()
     if not h.wait(lambda h: h.heard_at.get("LOCAL_POSITION_NED", 0.0) > since, timeout):
         raise PreflightError(
             f"vehicle {h.sysid}: no position (no LOCAL_POSITION_NED after the EKF origin)"
         )
+
+
+def set_origin_and_check_position(h: VehicleHandle, mission, timeout: float) -> None:
+    """:func:`establish_origin`, :func:`set_rates` (ArduCopter streams nothing it was not
+    asked for), then :func:`check_position`."""
+    establish_origin(h, mission, timeout)
+    set_rates(h, mission.station.telemetry_hz)
+    check_position(h, timeout)
 
 
 def set_rates(h: VehicleHandle, hz: float) -> None:

@@ -24,7 +24,7 @@ from flocking.formation.metrics import flight_metrics, formation_rms_series
 from flocking.formation.mission import MissionLog, MissionPlan, fly_formation, make_guidance
 from flocking.formation.run import FormationResult, mission_plan
 from flocking.gcs import preflight
-from flocking.gcs.frames import RoomFrame
+from flocking.gcs.frames import RoomFrame, room_frames
 from flocking.gcs.link import Link, Station
 from flocking.gcs.mavlink_fleet import MavlinkFleet
 from flocking.gcs.mission_file import GcsMission
@@ -140,8 +140,9 @@ def connect_and_check(
     mission: GcsMission, station: Station, key: SecretKey | None, nav: WsnNavigator | None = None
 ):
     """Discovery and every preflight check: the handles in the mission's vehicle order, the
-    links' radio budgets, and the largest GUID_TIMEOUT [s] the vehicles reported. With
-    ``nav``, the WSN estimates start flowing to the vehicles before their position is checked."""
+    links' radio budgets, the largest GUID_TIMEOUT [s] the vehicles reported, and each
+    vehicle's EKF origin (lat, lon, alt) in that order. With ``nav``, the WSN estimates start
+    flowing to the vehicles before their position is checked."""
     st = mission.station
     sysids = [v.sysid for v in mission.vehicles]
     dup = preflight.mission_duplicates(sysids)
@@ -162,14 +163,16 @@ def connect_and_check(
         ordered = [found[s] for s in sysids]
         nav.attach(ordered, MavlinkRangeSource(ordered))
     guid_timeout: dict[int, float] = {}
+    origins: dict[int, tuple[float, float, float]] = {}
 
     def check(h):
         preflight.check_vehicle(h, mission)
         guid_timeout[h.sysid] = preflight.guided_timeout(h)
         if nav is not None:
             preflight.check_external_navigation(h, sysids.index(h.sysid), nav, position_wait)
-        preflight.set_origin_and_check_position(h, mission, position_wait)
-        preflight.set_rates(h, st.telemetry_hz)
+        origins[h.sysid] = preflight.establish_origin(h, mission, st.origin_wait)
+        preflight.set_rates(h, st.telemetry_hz)  # ArduCopter streams nothing unasked
+        preflight.check_position(h, max(position_wait, st.origin_wait))
 
     # every vehicle at once (a lossy link's retries would add up); the first refusal in the
     # mission's order is reported
@@ -177,7 +180,22 @@ def connect_and_check(
         checks = [pool.submit(check, found[s]) for s in sysids]
         for c in checks:
             c.result()
-    return [found[s] for s in sysids], budgets, max(guid_timeout.values())
+    preflight.check_shared_origin(mission, [origins[s] for s in sysids])
+    return (
+        [found[s] for s in sysids],
+        budgets,
+        max(guid_timeout.values()),
+        [origins[s] for s in sysids],
+    )
+
+
+def vehicle_frames(mission: GcsMission, origins) -> list[RoomFrame]:
+    """Each vehicle's local NED frame in the room: the room's origin is ``station.origin``,
+    or the first vehicle's EKF origin without one (outdoors, every GPS-equipped vehicle set
+    its own; :func:`~flocking.gcs.frames.room_frames`)."""
+    st = mission.station
+    room_origin = st.origin if st.origin is not None else origins[0]
+    return room_frames(math.radians(st.room_yaw_deg), room_origin, origins)
 
 
 def fly_mission(mission: GcsMission, out: Path, status_stream=None) -> StationRun:
@@ -203,12 +221,12 @@ def fly_mission(mission: GcsMission, out: Path, status_stream=None) -> StationRu
     fleet = printer = None
     nav = wsn_navigator(mission)
     try:
-        handles, budgets, guid_timeout = connect_and_check(mission, station, key, nav)
+        handles, budgets, guid_timeout, origins = connect_and_check(mission, station, key, nav)
         plan = station_plan(mission, lost_coast=guid_timeout)
         if nav is not None:
             preflight.warn_tolerance(mission, plan.slots, nav.layout)
         warm_up(plan)
-        room = RoomFrame(yaw=math.radians(st.room_yaw_deg))
+        room = vehicle_frames(mission, origins)
 
         def goals_of(q0, t0):
             return make_guidance(plan, q0, t0)[1].goals(plan.slots)

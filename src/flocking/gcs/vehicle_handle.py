@@ -78,7 +78,9 @@ class VehicleHandle:
         self.param_errors: dict[str, int] = {}  # PARAM_ERROR codes, by parameter name
         self.other_components: dict[int, int] = {}  # messages from components not ``compid``
         self._acks: deque = deque(maxlen=64)
+        self.texts: deque = deque(maxlen=32)  # (wall time, severity, STATUSTEXT text)
         self._seq = 0  # counts deliveries, so waits see only what came after them
+        self._origin_seq = 0  # self._seq of the last GPS_GLOBAL_ORIGIN
         self.last_heard = time.monotonic()
         self.received = 0
         self._last_seq: int | None = None
@@ -118,6 +120,10 @@ class VehicleHandle:
                 )
             elif kind == "PARAM_ERROR":
                 self.param_errors[msg.param_id] = msg.error
+            elif kind == "GPS_GLOBAL_ORIGIN":
+                self._origin_seq = self._seq
+            elif kind == "STATUSTEXT":
+                self.texts.append((self.last_heard, msg.severity, msg.text))
             self._cond.notify_all()
 
     # --- state --------------------------------------------------------------------------
@@ -306,6 +312,61 @@ class VehicleHandle:
             )
 
         self._request(msg, same, timeout, retries, "GPS_GLOBAL_ORIGIN")
+
+    def text_since(self, since: float, prefixes: tuple[str, ...]) -> str | None:
+        """The newest STATUSTEXT heard after wall time ``since`` that starts with one of
+        ``prefixes`` (ArduPilot's "PreArm: ..." and "Arm: ..." say why arming was refused)."""
+        with self._cond:
+            for t, _, text in reversed(self.texts):
+                if t >= since and text.startswith(prefixes):
+                    return text
+        return None
+
+    def origin(self) -> tuple[float, float, float] | None:
+        """The EKF origin the vehicle last reported (GPS_GLOBAL_ORIGIN), [deg, deg, m]."""
+        o = self.latest.get("GPS_GLOBAL_ORIGIN")
+        return None if o is None else (o.latitude * 1e-7, o.longitude * 1e-7, o.altitude * 1e-3)
+
+    def request_origin(self, set_to=None, timeout: float = 30.0, every: float | None = None):
+        """The vehicle's EKF origin [deg, deg, m], asked every ``every`` wall seconds
+        (MAV_CMD_REQUEST_MESSAGE for GPS_GLOBAL_ORIGIN) until one comes or ``timeout``.
+
+        With ``set_to`` (lat, lon, alt), each attempt first sends SET_GPS_GLOBAL_ORIGIN: a
+        vehicle without GPS takes it (and echoes it); a GPS-equipped ArduCopter refuses it in
+        silence (EKF3 keeps the origin its GPS set) and answers the request with its own.
+        Raises CommandTimeout when none came."""
+        every = self.timeout if every is None else every
+        msgs = []
+        if set_to is not None:
+            lat, lon, alt = set_to
+            msgs.append(
+                M.MAVLink_set_gps_global_origin_message(
+                    self.sysid, int(round(lat * 1e7)), int(round(lon * 1e7)), int(round(alt * 1e3))
+                )
+            )
+        msgs.append(
+            M.MAVLink_command_long_message(
+                self.sysid, self.compid, M.MAV_CMD_REQUEST_MESSAGE, 0,
+                M.MAVLINK_MSG_ID_GPS_GLOBAL_ORIGIN, 0, 0, 0, 0, 0, 0,
+            )
+        )  # fmt: skip
+        end = time.monotonic() + timeout
+        while True:
+            with self._cond:
+                mark = self._seq
+            for m in msgs:
+                self.send(m)
+            left = min(every, end - time.monotonic())
+            if self.wait(
+                lambda h, mark=mark: h._seq > mark and h._origin_since(mark), max(left, 0.0)
+            ):
+                return self.origin()
+            if time.monotonic() >= end:
+                raise CommandTimeout(f"vehicle {self.sysid}: no GPS_GLOBAL_ORIGIN")
+
+    def _origin_since(self, mark: int) -> bool:
+        # GPS_GLOBAL_ORIGIN delivered after ``mark`` (deliveries count up in self._seq)
+        return self._origin_seq > mark
 
     def _param_answer(self, name: str, done) -> bool:
         if name in self.param_errors:

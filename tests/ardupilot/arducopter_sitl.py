@@ -1,0 +1,289 @@
+"""Real ArduCopter SITL instances for the tests: start N, each in its own folder with its own
+SYSID_THISMAV, instance number (TCP/UDP ports), home and station port; stop and clean them.
+
+The binary is ArduPilot's copter firmware built for the ``sitl`` board (docs/ardupilot.md):
+``$FLOCKING_ARDUCOPTER``, else ``../shared/ardupilot/arducopter`` beside the repository (for a
+git worktree, beside its main checkout too). Its ``copter.parm`` (ArduPilot's default
+parameters for the quad) is read from ``$FLOCKING_ARDUCOPTER_PARM`` or beside the binary.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import shutil
+import signal
+import socket
+import subprocess
+import tempfile
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from flocking.gcs.mav import connect, mavlink
+
+REPO = Path(__file__).resolve().parents[2]
+ENV_BINARY = "FLOCKING_ARDUCOPTER"
+ENV_PARM = "FLOCKING_ARDUCOPTER_PARM"
+HOME = (47.3977, 8.5456, 488.0)  # [deg, deg, m]
+EARTH_RADIUS = 6378137.0  # [m] (the WGS-84 equatorial radius ArduPilot's Location uses)
+SPACING = 2.0  # [m] between homes, along East
+#: SIM_SPEEDUP the 2-core machine holds with six instances beside the station and other work
+#: (measured by benchmarks/bench_ardupilot.py --speedups)
+SPEEDUP = 2.0
+STAGGER = 1.0  # [s] wall between starts (instances started together were seen to die)
+
+
+def _roots() -> list[Path]:
+    """The repository root and, for a git worktree, its main checkout's root."""
+    roots = [REPO]
+    dot_git = REPO / ".git"
+    if dot_git.is_file():  # "gitdir: MAIN/.git/worktrees/NAME"
+        text = dot_git.read_text().strip()
+        if text.startswith("gitdir:"):
+            gitdir = Path(text.split(":", 1)[1].strip())
+            if gitdir.parent.name == "worktrees":
+                roots.append(gitdir.parent.parent.parent)
+    return roots
+
+
+def find_binary() -> Path | None:
+    """The ArduCopter SITL binary, or None."""
+    env = os.environ.get(ENV_BINARY)
+    if env:
+        p = Path(env)
+        return p if p.is_file() and os.access(p, os.X_OK) else None
+    for root in _roots():
+        p = root.parent / "shared" / "ardupilot" / "arducopter"
+        if p.is_file() and os.access(p, os.X_OK):
+            return p
+    return None
+
+
+def find_defaults(binary: Path) -> Path | None:
+    env = os.environ.get(ENV_PARM)
+    p = Path(env) if env else binary.parent / "copter.parm"
+    return p if p.is_file() else None
+
+
+def skip_reason() -> str | None:
+    """Why the ArduPilot tests cannot run here (None: they can)."""
+    b = find_binary()
+    if b is None:
+        where = os.environ.get(ENV_BINARY) or str(REPO.parent / "shared/ardupilot/arducopter")
+        return (
+            f"no ArduCopter SITL binary ({where}); build one (docs/ardupilot.md) and set "
+            f"{ENV_BINARY}"
+        )
+    if find_defaults(b) is None:
+        return f"no copter.parm beside {b} (set {ENV_PARM})"
+    return None
+
+
+def home_of(k: int, base=HOME, spacing: float = SPACING) -> tuple[float, float, float]:
+    """Home of instance ``k``: ``k * spacing`` [m] East of ``base`` (lat, lon [deg], alt [m])."""
+    lat, lon, alt = base
+    dlon = math.degrees(k * spacing / (EARTH_RADIUS * math.cos(math.radians(lat))))
+    return lat, lon + dlon, alt
+
+
+def free_udp_port() -> int:
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def _port_free(kind: int, port: int) -> bool:
+    with socket.socket(socket.AF_INET, kind) as s:
+        try:
+            s.bind(("0.0.0.0", port))
+        except OSError:
+            return False
+    return True
+
+
+def _instance_free(i: int) -> bool:
+    """Ports instance ``i`` binds: TCP 5760+10i (SERIAL0 unless redirected), 5762+10i,
+    5763+10i (SERIAL1, SERIAL2), UDP 5501+10i (RC input)."""
+    return all(_port_free(socket.SOCK_STREAM, 5760 + 10 * i + d) for d in (0, 2, 3)) and (
+        _port_free(socket.SOCK_DGRAM, 5501 + 10 * i)
+    )
+
+
+@dataclass
+class Instance:
+    """One running ArduCopter SITL.
+
+    Attributes
+    ----------
+    sysid : int
+    instance : int, its ``-I`` number
+    folder : Path, its current folder (eeprom.bin, logs/)
+    port : int, the station's UDP port it sends to (``udpin:127.0.0.1:PORT``)
+    home : (lat, lon, alt)
+    proc : subprocess.Popen
+    """
+
+    sysid: int
+    instance: int
+    folder: Path
+    port: int
+    home: tuple[float, float, float]
+    proc: subprocess.Popen
+    log: Path = field(default=None)
+
+    @property
+    def url(self) -> str:
+        return f"udpin:127.0.0.1:{self.port}"
+
+    def alive(self) -> bool:
+        return self.proc.poll() is None
+
+    def stop(self, timeout: float = 10.0) -> int | None:
+        """SIGTERM to its own process id (it exits with 0), SIGKILL if it does not."""
+        if self.proc.poll() is None:
+            self.proc.send_signal(signal.SIGTERM)
+            try:
+                self.proc.wait(timeout)
+            except subprocess.TimeoutExpired:
+                self.proc.kill()
+                self.proc.wait(timeout)
+        return self.proc.returncode
+
+
+def wait_heartbeat(port: int, sysid: int, timeout: float) -> bool:
+    """Listen on UDP ``port`` until ``sysid``'s autopilot sends a heartbeat (then let go of
+    the port, for the station)."""
+    conn = connect(f"udpin:127.0.0.1:{port}", 254, 191)
+    try:
+        end = time.monotonic() + timeout
+        while time.monotonic() < end:
+            msg = conn.recv_match(type="HEARTBEAT", blocking=True, timeout=0.5)
+            if (
+                msg is not None
+                and msg.get_srcSystem() == sysid
+                and msg.get_srcComponent() == mavlink.MAV_COMP_ID_AUTOPILOT1
+            ):
+                return True
+        return False
+    finally:
+        conn.close()
+
+
+class ArduCopterFleet:
+    """N ArduCopter SITL instances (system ids 1..N unless given), started one after another.
+
+    Parameters
+    ----------
+    n : int
+    speedup : float
+        ``--speedup`` (ArduPilot's own clock, K times the wall clock when the CPU allows).
+    shared_port : bool
+        Every instance sends to one station port (one link); else one port each.
+    params : dict name -> value
+        Written into each instance's second defaults file (with SYSID_THISMAV).
+    per_vehicle_params : dict sysid -> dict, more for single instances
+    sysids : list of int, or None (1..n)
+    """
+
+    def __init__(
+        self,
+        n: int,
+        speedup: float = SPEEDUP,
+        shared_port: bool = False,
+        params: dict[str, float] | None = None,
+        per_vehicle_params: dict[int, dict[str, float]] | None = None,
+        sysids: list[int] | None = None,
+        base_home=HOME,
+        spacing: float = SPACING,
+        boot_timeout: float = 60.0,
+    ):
+        reason = skip_reason()
+        if reason is not None:
+            raise FileNotFoundError(reason)
+        self.binary = find_binary()
+        self.defaults = find_defaults(self.binary)
+        self.n = n
+        self.speedup = float(speedup)
+        self.shared_port = shared_port
+        self.params = dict(params or {})
+        self.per_vehicle_params = dict(per_vehicle_params or {})
+        self.sysids = list(sysids) if sysids is not None else list(range(1, n + 1))
+        self.base_home = base_home
+        self.spacing = spacing
+        self.boot_timeout = boot_timeout
+        self.root = Path(tempfile.mkdtemp(prefix="flocking-arducopter-"))
+        self.instances: list[Instance] = []
+
+    # ------------------------------------------------------------------ lifecycle
+    def start(self) -> ArduCopterFleet:
+        try:
+            shared = free_udp_port() if self.shared_port else None
+            used: set[int] = set()
+            for k, sysid in enumerate(self.sysids):
+                port = shared if shared is not None else free_udp_port()
+                self.instances.append(self._start_one(k, sysid, port, used))
+                if k + 1 < self.n:
+                    time.sleep(STAGGER)
+        except BaseException:
+            self.stop()
+            raise
+        return self
+
+    def _start_one(self, k: int, sysid: int, port: int, used: set[int]) -> Instance:
+        for _ in range(5):  # another process may take the ports between probe and bind
+            i = next(i for i in range(1, 200) if i not in used and _instance_free(i))
+            used.add(i)
+            inst = self._spawn(k, sysid, port, i)
+            if wait_heartbeat(port, sysid, self.boot_timeout):
+                return inst
+            out = inst.log.read_text(errors="replace")[-400:] if inst.log.exists() else ""
+            inst.stop()
+            if "bind" not in out.lower():
+                raise RuntimeError(
+                    f"ArduCopter SITL sysid {sysid} (-I{i}): no heartbeat on UDP {port} after "
+                    f"{self.boot_timeout:g} s; its output ends: {out!r}"
+                )
+        raise RuntimeError(f"ArduCopter SITL sysid {sysid}: no free instance number")
+
+    def _spawn(self, k: int, sysid: int, port: int, i: int) -> Instance:
+        folder = self.root / f"v{sysid}"
+        folder.mkdir(parents=True, exist_ok=True)
+        values = {"SYSID_THISMAV": sysid, **self.params, **self.per_vehicle_params.get(sysid, {})}
+        (folder / "vehicle.parm").write_text(
+            "".join(f"{name} {value:g}\n" for name, value in values.items())
+        )
+        home = home_of(k, self.base_home, self.spacing)
+        cmd = [
+            str(self.binary),
+            "--model", "+",
+            "--speedup", f"{self.speedup:g}",
+            "--defaults", f"{self.defaults},vehicle.parm",
+            "-I", str(i),
+            "--home", f"{home[0]:.8f},{home[1]:.8f},{home[2]:g},0",
+            "--serial0", f"udpclient:127.0.0.1:{port}",
+        ]  # fmt: skip
+        log = folder / "sitl.out"
+        with open(log, "wb") as out:
+            proc = subprocess.Popen(
+                cmd, cwd=folder, stdin=subprocess.DEVNULL, stdout=out, stderr=subprocess.STDOUT
+            )
+        return Instance(sysid, i, folder, port, home, proc, log)
+
+    def stop(self) -> list[int | None]:
+        codes = [inst.stop() for inst in self.instances]
+        shutil.rmtree(self.root, ignore_errors=True)
+        return codes
+
+    def __enter__(self) -> ArduCopterFleet:
+        return self.start()
+
+    def __exit__(self, *exc) -> None:
+        self.stop()
+
+    # ------------------------------------------------------------------ queries
+    def urls(self) -> list[str]:
+        return [inst.url for inst in self.instances]
+
+    def by_sysid(self, sysid: int) -> Instance:
+        return next(inst for inst in self.instances if inst.sysid == sysid)
