@@ -281,9 +281,115 @@ class ArduCopterFleet:
     def __exit__(self, *exc) -> None:
         self.stop()
 
+    def wait_ready(self, timeout: float = 120.0) -> float:
+        """Wait (wall seconds) until every instance reports its pre-arm checks passed
+        (SYS_STATUS, MAV_SYS_STATUS_PREARM_CHECK healthy: GPS lock, EKF using it, origin
+        set); returns the wall time it took. The listeners let go of the ports after."""
+        t0 = time.monotonic()
+        ports = sorted({inst.port for inst in self.instances})
+        conns = {port: connect(f"udpin:127.0.0.1:{port}", 254, 191) for port in ports}
+        waiting = {inst.sysid for inst in self.instances}
+        asked: set[int] = set()
+        bit = mavlink.MAV_SYS_STATUS_PREARM_CHECK
+        try:
+            while waiting:
+                if time.monotonic() - t0 > timeout:
+                    raise RuntimeError(f"ArduCopter SITL {sorted(waiting)} not ready to arm")
+                for conn in conns.values():
+                    msg = conn.recv_match(type=["HEARTBEAT", "SYS_STATUS"], timeout=0.05)
+                    if msg is None or msg.get_srcComponent() != mavlink.MAV_COMP_ID_AUTOPILOT1:
+                        continue
+                    sysid = msg.get_srcSystem()
+                    if msg.get_type() == "HEARTBEAT" and sysid in waiting and sysid not in asked:
+                        conn.mav.command_long_send(
+                            sysid, 1, mavlink.MAV_CMD_SET_MESSAGE_INTERVAL, 0,
+                            mavlink.MAVLINK_MSG_ID_SYS_STATUS, 5e5, 0, 0, 0, 0, 0,
+                        )  # fmt: skip
+                        asked.add(sysid)
+                    elif (
+                        msg.get_type() == "SYS_STATUS"
+                        and msg.onboard_control_sensors_health & bit
+                        and sysid in waiting
+                    ):
+                        waiting.discard(sysid)
+                        conn.mav.command_long_send(
+                            sysid, 1, mavlink.MAV_CMD_SET_MESSAGE_INTERVAL, 0,
+                            mavlink.MAVLINK_MSG_ID_SYS_STATUS, -1, 0, 0, 0, 0, 0,
+                        )  # fmt: skip
+        finally:
+            for conn in conns.values():
+                conn.close()
+        return time.monotonic() - t0
+
     # ------------------------------------------------------------------ queries
     def urls(self) -> list[str]:
         return [inst.url for inst in self.instances]
 
     def by_sysid(self, sysid: int) -> Instance:
         return next(inst for inst in self.instances if inst.sysid == sysid)
+
+
+class TrueTrack:
+    """SITL's true positions (SIM_STATE: the physics model's, not the EKF's) of every
+    instance, read on each one's SERIAL1 (TCP 5762 + 10 I: a second link, so the station's
+    own link carries only the station's traffic), at ``hz`` of ArduPilot's clock.
+
+    ``samples[sysid]``: list of (wall time [s], lat [deg], lon [deg], alt [m]).
+    """
+
+    def __init__(self, fleet: ArduCopterFleet, hz: float = 10.0):
+        import threading
+
+        self.fleet = fleet
+        self.hz = hz
+        self.samples: dict[int, list[tuple[float, float, float, float]]] = {
+            inst.sysid: [] for inst in fleet.instances
+        }
+        self._stop = threading.Event()
+        self._threads = [
+            threading.Thread(target=self._read, args=(inst,), daemon=True, name="simstate")
+            for inst in fleet.instances
+        ]
+
+    def start(self) -> TrueTrack:
+        for t in self._threads:
+            t.start()
+        return self
+
+    def stop(self) -> None:
+        self._stop.set()
+        for t in self._threads:
+            t.join(5.0)
+
+    def _read(self, inst: Instance) -> None:
+        conn = connect(f"tcp:127.0.0.1:{5762 + 10 * inst.instance}", 253, 191)
+        try:
+            asked = 0.0
+            got = self.samples[inst.sysid]
+            while not self._stop.is_set():
+                now = time.monotonic()
+                if not got and now - asked > 1.0:  # until the stream starts
+                    conn.mav.command_long_send(
+                        inst.sysid, 1, mavlink.MAV_CMD_SET_MESSAGE_INTERVAL, 0,
+                        mavlink.MAVLINK_MSG_ID_SIM_STATE, 1e6 / self.hz, 0, 0, 0, 0, 0,
+                    )  # fmt: skip
+                    asked = now
+                msg = conn.recv_match(type="SIM_STATE", blocking=True, timeout=0.2)
+                if msg is not None and msg.get_srcSystem() == inst.sysid:
+                    got.append((time.monotonic(), msg.lat_int * 1e-7, msg.lon_int * 1e-7, msg.alt))
+        finally:
+            conn.close()
+
+    def room_positions(self, sysid: int, room_origin, ground_alt: float | None = None):
+        """(wall times (k,), room positions (k, 3) [m]) of ``sysid``: East/North of
+        ``room_origin`` (room yaw 0), height above ``ground_alt`` [m] (default: its first
+        sample's, on the ground)."""
+        import numpy as np
+
+        from flocking.gcs.frames import ne_offset
+
+        a = np.array(self.samples[sysid], dtype=float).reshape(-1, 4)
+        ne = ne_offset(np.asarray(room_origin, float)[None, :2], a[:, 1:3])
+        ground = a[0, 3] if ground_alt is None else ground_alt
+        q = np.column_stack([ne[:, 1], ne[:, 0], a[:, 3] - ground])
+        return a[:, 0], q

@@ -1,0 +1,41 @@
+"""Fixtures that start real ArduCopter SITL instances (tests/ardupilot/arducopter_sitl.py).
+
+Every test module here marks its tests ``ardupilot`` and ``realtime`` (ArduPilot runs on its
+own wall clock, ``--speedup`` times faster: it cannot share the cores with other tests and
+keep its rate); tests marked ``ardupilot`` are skipped, with the reason, when no binary is
+found.
+"""
+
+from __future__ import annotations
+
+import pytest
+from arducopter_sitl import ArduCopterFleet, skip_reason
+
+
+def pytest_collection_modifyitems(config, items):
+    reason = skip_reason()
+    if reason is None:
+        return
+    for item in items:
+        if item.get_closest_marker("ardupilot") is not None:
+            item.add_marker(pytest.mark.skip(reason=reason))
+
+
+@pytest.fixture
+def arducopters():
+    """A factory: ``arducopters(n, **options)`` starts ``n`` instances (ArduCopterFleet's
+    options) and waits for each one's heartbeat; all are stopped (SIGTERM) and their folders
+    removed at the end of the test."""
+    started: list[ArduCopterFleet] = []
+
+    def start(n: int, ready: bool = True, **options) -> ArduCopterFleet:
+        fleet = ArduCopterFleet(n, **options)
+        started.append(fleet)
+        fleet.start()
+        if ready:
+            fleet.wait_ready()
+        return fleet
+
+    yield start
+    for fleet in started:
+        fleet.stop()
