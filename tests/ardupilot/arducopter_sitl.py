@@ -82,9 +82,15 @@ def skip_reason() -> str | None:
 
 def home_of(k: int, base=HOME, spacing: float = SPACING) -> tuple[float, float, float]:
     """Home of instance ``k``: ``k * spacing`` [m] East of ``base`` (lat, lon [deg], alt [m])."""
+    return home_at((k * spacing, 0.0), base)
+
+
+def home_at(xy, base=HOME) -> tuple[float, float, float]:
+    """The point ``xy = (east, north)`` [m] from ``base`` (lat, lon [deg], alt [m])."""
     lat, lon, alt = base
-    dlon = math.degrees(k * spacing / (EARTH_RADIUS * math.cos(math.radians(lat))))
-    return lat, lon + dlon, alt
+    dlat = math.degrees(xy[1] / EARTH_RADIUS)
+    dlon = math.degrees(xy[0] / (EARTH_RADIUS * math.cos(math.radians(lat + 0.5 * dlat))))
+    return lat + dlat, lon + dlon, alt
 
 
 def free_udp_port() -> int:
@@ -184,6 +190,8 @@ class ArduCopterFleet:
         Written into each instance's second defaults file (with SYSID_THISMAV).
     per_vehicle_params : dict sysid -> dict, more for single instances
     sysids : list of int, or None (1..n)
+    homes : (n, 2) array_like or None
+        Each home as (east, north) [m] from ``base_home``; None: ``spacing`` apart along East.
     """
 
     def __init__(
@@ -197,6 +205,7 @@ class ArduCopterFleet:
         base_home=HOME,
         spacing: float = SPACING,
         boot_timeout: float = 60.0,
+        homes=None,
     ):
         reason = skip_reason()
         if reason is not None:
@@ -212,6 +221,7 @@ class ArduCopterFleet:
         self.base_home = base_home
         self.spacing = spacing
         self.boot_timeout = boot_timeout
+        self.homes = None if homes is None else [tuple(map(float, h)) for h in homes]
         self.root = Path(tempfile.mkdtemp(prefix="flocking-arducopter-"))
         self.instances: list[Instance] = []
 
@@ -253,7 +263,11 @@ class ArduCopterFleet:
         (folder / "vehicle.parm").write_text(
             "".join(f"{name} {value:g}\n" for name, value in values.items())
         )
-        home = home_of(k, self.base_home, self.spacing)
+        home = (
+            home_of(k, self.base_home, self.spacing)
+            if self.homes is None
+            else home_at(self.homes[k], self.base_home)
+        )
         cmd = [
             str(self.binary),
             "--model", "+",
@@ -393,3 +407,20 @@ class TrueTrack:
         ground = a[0, 3] if ground_alt is None else ground_alt
         q = np.column_stack([ne[:, 1], ne[:, 0], a[:, 3] - ground])
         return a[:, 0], q
+
+
+def read_param(inst: Instance, name: str, timeout: float = 10.0) -> float | None:
+    """Parameter ``name`` of a running instance, read on its SERIAL1 (TCP 5762 + 10 I; one
+    client at a time: not while a TrueTrack reads it), or None when it has no such parameter
+    (no PARAM_VALUE)."""
+    conn = connect(f"tcp:127.0.0.1:{5762 + 10 * inst.instance}", 253, 192)
+    try:
+        end = time.monotonic() + timeout
+        while time.monotonic() < end:
+            conn.mav.param_request_read_send(inst.sysid, 1, name.encode(), -1)
+            msg = conn.recv_match(type="PARAM_VALUE", blocking=True, timeout=1.0)
+            if msg is not None and msg.param_id == name:
+                return float(msg.param_value)
+        return None
+    finally:
+        conn.close()

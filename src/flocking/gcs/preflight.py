@@ -235,6 +235,40 @@ def set_origin_and_check_position(h: VehicleHandle, mission, timeout: float) -> 
     check_position(h, timeout)
 
 
+#: ArduPilot's STATUSTEXT prefix for a failed pre-arm check
+PREARM_PREFIX = ("PreArm:",)
+PREARM_ASK_WAIT = 2.0  # [s] wall: the texts MAV_CMD_RUN_PREARM_CHECKS makes
+
+
+def check_ready_to_arm(h: VehicleHandle, hz: float, timeout: float) -> None:
+    """Wait up to ``timeout`` wall seconds for the vehicle's pre-arm checks to pass (SYS_STATUS
+    health bit MAV_SYS_STATUS_PREARM_CHECK, which ArduPilot reports); refuse it with its own
+    reason otherwise (MAV_CMD_RUN_PREARM_CHECKS makes ArduPilot say why, as "PreArm: ...").
+    A vehicle that does not report the bit is not checked here (arming will tell)."""
+    bit = M.MAV_SYS_STATUS_PREARM_CHECK
+    try:
+        h.set_message_interval(M.MAVLINK_MSG_ID_SYS_STATUS, hz, retries=0)
+    except (CommandRefused, CommandTimeout):
+        return
+    if not h.wait(lambda h: "SYS_STATUS" in h.latest, 2.0 * h.timeout):
+        return
+    if not h.latest["SYS_STATUS"].onboard_control_sensors_present & bit:
+        return
+    if h.wait(lambda h: h.latest["SYS_STATUS"].onboard_control_sensors_health & bit, timeout):
+        return
+    asked = time.monotonic()
+    try:
+        h.command(M.MAV_CMD_RUN_PREARM_CHECKS, retries=0, check=False)
+    except CommandTimeout:
+        pass
+    h.wait(lambda h: h.text_since(asked, PREARM_PREFIX) is not None, PREARM_ASK_WAIT)
+    why = h.text_since(asked, PREARM_PREFIX) or h.text_since(0.0, PREARM_PREFIX)
+    raise PreflightError(
+        f"vehicle {h.sysid} is not ready to arm after {timeout:g} s: "
+        + (why or "its pre-arm checks fail (SYS_STATUS) and it gave no reason")
+    )
+
+
 def set_rates(h: VehicleHandle, hz: float) -> None:
     for mid in (M.MAVLINK_MSG_ID_LOCAL_POSITION_NED, M.MAVLINK_MSG_ID_ATTITUDE):
         try:

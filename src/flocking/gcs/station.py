@@ -137,12 +137,18 @@ def wsn_navigator(mission: GcsMission) -> WsnNavigator | None:
 
 
 def connect_and_check(
-    mission: GcsMission, station: Station, key: SecretKey | None, nav: WsnNavigator | None = None
+    mission: GcsMission,
+    station: Station,
+    key: SecretKey | None,
+    nav: WsnNavigator | None = None,
+    range_source=None,
 ):
     """Discovery and every preflight check: the handles in the mission's vehicle order, the
     links' radio budgets, the largest GUID_TIMEOUT [s] the vehicles reported, and each
     vehicle's EKF origin (lat, lon, alt) in that order. With ``nav``, the WSN estimates start
-    flowing to the vehicles before their position is checked."""
+    flowing to the vehicles before their position is checked; their ranges come from
+    ``range_source`` (a :class:`~flocking.gcs.range_source.RangeSource` given the handles in
+    mission order: ``range_source(handles)``), by default what the vehicles relay."""
     st = mission.station
     sysids = [v.sysid for v in mission.vehicles]
     dup = preflight.mission_duplicates(sysids)
@@ -161,7 +167,7 @@ def connect_and_check(
     position_wait = 3.0 / st.time_scale + 2.0
     if nav is not None:
         ordered = [found[s] for s in sysids]
-        nav.attach(ordered, MavlinkRangeSource(ordered))
+        nav.attach(ordered, (range_source or MavlinkRangeSource)(ordered))
     guid_timeout: dict[int, float] = {}
     origins: dict[int, tuple[float, float, float]] = {}
 
@@ -173,6 +179,7 @@ def connect_and_check(
         origins[h.sysid] = preflight.establish_origin(h, mission, st.origin_wait)
         preflight.set_rates(h, st.telemetry_hz)  # ArduCopter streams nothing unasked
         preflight.check_position(h, max(position_wait, st.origin_wait))
+        preflight.check_ready_to_arm(h, st.time_scale, st.origin_wait)
 
     # every vehicle at once (a lossy link's retries would add up); the first refusal in the
     # mission's order is reported
@@ -198,8 +205,11 @@ def vehicle_frames(mission: GcsMission, origins) -> list[RoomFrame]:
     return room_frames(math.radians(st.room_yaw_deg), room_origin, origins)
 
 
-def fly_mission(mission: GcsMission, out: Path, status_stream=None) -> StationRun:
-    """Fly ``mission`` and write the run folder ``out``.
+def fly_mission(
+    mission: GcsMission, out: Path, status_stream=None, range_source=None
+) -> StationRun:
+    """Fly ``mission`` and write the run folder ``out``. With ``localization.enabled``, the
+    WSN ranges come from ``range_source(handles)`` (default: the vehicles relay them).
 
     Raises
     ------
@@ -221,7 +231,9 @@ def fly_mission(mission: GcsMission, out: Path, status_stream=None) -> StationRu
     fleet = printer = None
     nav = wsn_navigator(mission)
     try:
-        handles, budgets, guid_timeout, origins = connect_and_check(mission, station, key, nav)
+        handles, budgets, guid_timeout, origins = connect_and_check(
+            mission, station, key, nav, range_source
+        )
         plan = station_plan(mission, lost_coast=guid_timeout)
         if nav is not None:
             preflight.warn_tolerance(mission, plan.slots, nav.layout)
