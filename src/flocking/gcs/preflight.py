@@ -14,6 +14,7 @@ layout, and one without a WSN estimate. Read, not refused: every vehicle's GUID_
 
 from __future__ import annotations
 
+import contextlib
 import time
 from collections import defaultdict
 from dataclasses import dataclass
@@ -257,10 +258,8 @@ def check_ready_to_arm(h: VehicleHandle, hz: float, timeout: float) -> None:
     if h.wait(lambda h: h.latest["SYS_STATUS"].onboard_control_sensors_health & bit, timeout):
         return
     asked = time.monotonic()
-    try:
+    with contextlib.suppress(CommandTimeout):
         h.command(M.MAV_CMD_RUN_PREARM_CHECKS, retries=0, check=False)
-    except CommandTimeout:
-        pass
     h.wait(lambda h: h.text_since(asked, PREARM_PREFIX) is not None, PREARM_ASK_WAIT)
     why = h.text_since(asked, PREARM_PREFIX) or h.text_since(0.0, PREARM_PREFIX)
     raise PreflightError(
