@@ -348,7 +348,10 @@ class TrueTrack:
     instance, read on each one's SERIAL1 (TCP 5762 + 10 I: a second link, so the station's
     own link carries only the station's traffic), at ``hz`` of ArduPilot's clock.
 
-    ``samples[sysid]``: list of (wall time [s], lat [deg], lon [deg], alt [m]).
+    ``samples[sysid]``: list of (wall time [s], lat [deg], lon [deg], alt [m]);
+    ``states[sysid]``: list of (wall time [s], its boot clock [s] (SYSTEM_TIME), mode
+    number, armed) at each of its heartbeats on that link; ``heard[sysid]``: (wall, boot)
+    of each station heartbeat it routed on to that link.
     """
 
     def __init__(self, fleet: ArduCopterFleet, hz: float = 10.0):
@@ -357,6 +360,15 @@ class TrueTrack:
         self.fleet = fleet
         self.hz = hz
         self.samples: dict[int, list[tuple[float, float, float, float]]] = {
+            inst.sysid: [] for inst in fleet.instances
+        }
+        self.states: dict[int, list[tuple[float, float, int, bool]]] = {
+            inst.sysid: [] for inst in fleet.instances
+        }
+        self.boot: dict[int, tuple[float, float]] = {}  # sysid -> (wall, boot [s]) newest
+        #: sysid -> (wall, its boot clock [s]) of every heartbeat of another system (the
+        #: station's) it routed on to this link: what it heard of the station
+        self.heard: dict[int, list[tuple[float, float]]] = {
             inst.sysid: [] for inst in fleet.instances
         }
         self._stop = threading.Event()
@@ -382,17 +394,57 @@ class TrueTrack:
             got = self.samples[inst.sysid]
             while not self._stop.is_set():
                 now = time.monotonic()
-                if not got and now - asked > 1.0:  # until the stream starts
-                    conn.mav.command_long_send(
-                        inst.sysid, 1, mavlink.MAV_CMD_SET_MESSAGE_INTERVAL, 0,
-                        mavlink.MAVLINK_MSG_ID_SIM_STATE, 1e6 / self.hz, 0, 0, 0, 0, 0,
-                    )  # fmt: skip
+                if (not got or inst.sysid not in self.boot) and now - asked > 1.0:
+                    for mid in (
+                        mavlink.MAVLINK_MSG_ID_SIM_STATE,
+                        mavlink.MAVLINK_MSG_ID_SYSTEM_TIME,
+                    ):
+                        conn.mav.command_long_send(
+                            inst.sysid, 1, mavlink.MAV_CMD_SET_MESSAGE_INTERVAL, 0,
+                            mid, 1e6 / self.hz, 0, 0, 0, 0, 0,
+                        )  # fmt: skip
                     asked = now
-                msg = conn.recv_match(type="SIM_STATE", blocking=True, timeout=0.2)
-                if msg is not None and msg.get_srcSystem() == inst.sysid:
-                    got.append((time.monotonic(), msg.lat_int * 1e-7, msg.lon_int * 1e-7, msg.alt))
+                msg = conn.recv_match(
+                    type=["SIM_STATE", "SYSTEM_TIME", "HEARTBEAT"], blocking=True, timeout=0.2
+                )
+                if msg is None:
+                    continue
+                wall = time.monotonic()
+                if msg.get_type() == "HEARTBEAT" and msg.get_srcSystem() != inst.sysid:
+                    if inst.sysid in self.boot:  # the station's, routed on by ArduPilot
+                        self.heard[inst.sysid].append((wall, self._boot(inst.sysid, wall)))
+                    continue
+                if msg.get_srcSystem() != inst.sysid or msg.get_srcComponent() != 1:
+                    continue
+                kind = msg.get_type()
+                if kind == "SIM_STATE":
+                    got.append((wall, msg.lat_int * 1e-7, msg.lon_int * 1e-7, msg.alt))
+                elif kind == "SYSTEM_TIME":
+                    self.boot[inst.sysid] = (wall, msg.time_boot_ms * 1e-3)
+                elif inst.sysid in self.boot:
+                    armed = bool(msg.base_mode & mavlink.MAV_MODE_FLAG_SAFETY_ARMED)
+                    boot = self._boot(inst.sysid, wall)
+                    self.states[inst.sysid].append((wall, boot, msg.custom_mode, armed))
         finally:
             conn.close()
+
+    def _boot(self, sysid: int, wall: float) -> float:
+        w0, b0 = self.boot[sysid]
+        return b0 + (wall - w0) * self.fleet.speedup
+
+    def boot_at(self, sysid: int, wall: float) -> float:
+        """Vehicle ``sysid``'s boot clock [s] at wall time ``wall`` (from its newest
+        SYSTEM_TIME before ``wall``, carried on at the speedup)."""
+        w, b, _, _ = max((x for x in self.states[sysid] if x[0] <= wall), key=lambda x: x[0])
+        return b + (wall - w) * self.fleet.speedup
+
+    def first_state(self, sysid: int, after_wall: float, test):
+        """The first (wall, boot, mode, armed) after ``after_wall`` for which
+        ``test(mode, armed)`` holds, or None."""
+        for x in self.states[sysid]:
+            if x[0] > after_wall and test(x[2], x[3]):
+                return x
+        return None
 
     def room_positions(self, sysid: int, room_origin, ground_alt: float | None = None):
         """(wall times (k,), room positions (k, 3) [m]) of ``sysid``: East/North of
@@ -424,3 +476,59 @@ def read_param(inst: Instance, name: str, timeout: float = 10.0) -> float | None
         return None
     finally:
         conn.close()
+
+
+class CutRelay:
+    """A UDP relay the test can cut: the vehicle sends to ``vehicle_port`` (the port it was
+    started with), the station listens on :attr:`station_port`; ``cut = True`` drops every
+    datagram both ways (a radio out of range)."""
+
+    def __init__(self, vehicle_port: int):
+        import threading
+
+        self.vside = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        self.vside.bind(("127.0.0.1", vehicle_port))
+        self.sside = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        self.sside.bind(("127.0.0.1", 0))
+        self.station_port = free_udp_port()
+        self.cut = False
+        self.cut_at: float | None = None  # wall time of the cut
+        self._vehicle = None
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._run, name="cut relay", daemon=True)
+        self._thread.start()
+
+    @property
+    def url(self) -> str:
+        return f"udpin:127.0.0.1:{self.station_port}"
+
+    def cut_now(self) -> None:
+        self.cut_at = time.monotonic()
+        self.cut = True
+
+    def _run(self) -> None:
+        import select
+
+        while not self._stop.is_set():
+            ready, _, _ = select.select([self.vside, self.sside], [], [], 0.05)
+            for s in ready:
+                try:
+                    data, addr = s.recvfrom(65536)
+                except OSError:
+                    continue
+                if self.cut:
+                    continue
+                try:
+                    if s is self.vside:
+                        self._vehicle = addr
+                        self.sside.sendto(data, ("127.0.0.1", self.station_port))
+                    elif self._vehicle is not None:
+                        self.vside.sendto(data, self._vehicle)
+                except OSError:
+                    pass
+
+    def close(self) -> None:
+        self._stop.set()
+        self._thread.join(2.0)
+        self.vside.close()
+        self.sside.close()

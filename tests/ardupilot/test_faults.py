@@ -1,0 +1,161 @@
+"""Faults on real ArduCopter firmware: a link cut mid-transit, the station killed, a vehicle
+that refuses to arm. ArduPilot decides: its GCS failsafe (FS_GCS_ENABLE 5: land, after
+FS_GCS_TIMEOUT of its own clock without the station's heartbeat), its pre-arm checks and
+their STATUSTEXT. Watched on each vehicle's second link (SERIAL1: heartbeats, its boot
+clock, SIM_STATE), which the faults do not touch."""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+import threading
+import time
+
+import pytest
+from arducopter_sitl import REPO, CutRelay, TrueTrack
+from missions import fleet_mission
+
+from flocking.gcs.mav import COPTER_MODES
+from flocking.gcs.mission_file import mission_from_dict
+from flocking.gcs.station import fly_mission
+from flocking.scenarios.toml_io import dumps
+
+pytestmark = [pytest.mark.ardupilot, pytest.mark.realtime]
+LAND = COPTER_MODES["LAND"]
+FS_GCS_TIMEOUT = 5.0  # [s] ArduCopter's default (the instances keep it)
+#: [s] of its clock: ArduCopter's failsafe check runs in its 10 Hz loop, and the boot clock
+#: of a heartbeat is read from the newest SYSTEM_TIME (10 Hz) carried on at the speedup
+FS_SLACK = 0.5
+
+
+def last_heard(track, sysid, before_wall):
+    """(wall, boot) of the last station heartbeat ``sysid`` routed on before ``before_wall``."""
+    heard = [x for x in track.heard[sysid] if x[0] < before_wall]
+    assert heard, f"vehicle {sysid} routed no station heartbeat to its SERIAL1"
+    return heard[-1]
+
+
+def wait_airborne(track, sysids, height=1.3, timeout=120.0) -> None:
+    """Until SITL has every vehicle above ``height`` [m] (its true altitude)."""
+    end = time.monotonic() + timeout
+    while time.monotonic() < end:
+        if all(
+            track.samples[s] and track.samples[s][-1][3] - track.samples[s][0][3] > height
+            for s in sysids
+        ):
+            return
+        time.sleep(0.05)
+    raise AssertionError(f"not all of {sysids} airborne after {timeout:g} s")
+
+
+def mission_dict(fleet, urls=None, **station) -> dict:
+    m = fleet_mission(fleet)  # validated, then as a dict again for the file / the overrides
+    from missions import builtin_dict
+
+    d = builtin_dict("six-arducopter")
+    d["vehicle"] = [
+        {"sysid": i.sysid, "url": (urls or {}).get(i.sysid, i.url)} for i in fleet.instances
+    ]
+    d["station"] = {**d["station"], "time_scale": fleet.speedup, "status_every": 0.0, **station}
+    assert m.station.time_scale == fleet.speedup
+    return d
+
+
+def test_link_cut_mid_transit_vehicle_lands_by_its_failsafe_others_hold_then_land(
+    arducopters, tmp_path
+):
+    fleet = arducopters(3)
+    cut = fleet.instances[1]  # sysid 2
+    relay = CutRelay(cut.port)
+    track = TrueTrack(fleet).start()
+    d = mission_dict(fleet, {cut.sysid: relay.url}, on_loss="hold", loss_hold=3.0, retries=1)
+    mission = mission_from_dict(d, "cut test")
+    out: dict = {}
+    station = threading.Thread(
+        target=lambda: out.update(run=fly_mission(mission, tmp_path / "flight")), daemon=True
+    )
+    try:
+        station.start()
+        wait_airborne(track, [i.sysid for i in fleet.instances])
+        time.sleep(2.0 / fleet.speedup)  # 2 s of the mission: in transit
+        relay.cut_now()
+        station.join(180.0)
+        assert not station.is_alive()
+        time.sleep(15.0 / fleet.speedup)  # its failsafe's landing, watched on SERIAL1
+    finally:
+        relay.close()
+        track.stop()
+    run = out["run"]
+    assert run.station["lost"] == [cut.sysid]
+    lost = [e for e in run.station["events"] if e["what"] == "lost"]
+    assert [e["sysid"] for e in lost] == [cut.sysid]
+    assert 3.0 <= lost[0]["silence"] < 3.5  # lost_timeout 3 s of the mission clock
+    # ArduPilot's own failsafe landed it: LAND within FS_GCS_TIMEOUT of the last heartbeat
+    # that got through, then disarmed on the ground
+    landing = track.first_state(cut.sysid, relay.cut_at, lambda mode, armed: mode == LAND)
+    assert landing is not None, "its GCS failsafe never switched it to LAND"
+    last = last_heard(track, cut.sysid, landing[0])
+    assert last[0] <= relay.cut_at + 0.05
+    assert FS_GCS_TIMEOUT <= landing[1] - last[1] <= FS_GCS_TIMEOUT + FS_SLACK
+    down = track.first_state(cut.sysid, landing[0], lambda mode, armed: not armed)
+    assert down is not None, "it never disarmed"
+    # the others held (station events: no loss, landed by the station after loss_hold)
+    for h in run.fleet.handles:
+        if h.sysid != cut.sysid:
+            assert not h.armed and h.mode == "LAND"
+
+
+def test_killed_station_every_arducopter_lands_by_its_gcs_failsafe(arducopters, tmp_path):
+    fleet = arducopters(3)
+    track = TrueTrack(fleet).start()
+    path = tmp_path / "mission.toml"
+    path.write_text(dumps(mission_dict(fleet, hold=60.0)))
+    env = {
+        **os.environ,
+        "PYTHONPATH": str(REPO / "src") + os.pathsep + os.environ.get("PYTHONPATH", ""),
+    }
+    cmd = [sys.executable, "-m", "flocking.cli", "gcs", str(path), "--out", str(tmp_path / "o")]
+    proc = subprocess.Popen(cmd, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+    try:
+        wait_airborne(track, [i.sysid for i in fleet.instances])
+        time.sleep(2.0 / fleet.speedup)
+        t_kill = time.monotonic()
+        proc.kill()
+        proc.wait(10)
+        time.sleep(20.0 / fleet.speedup)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait(10)
+        track.stop()
+    for inst in fleet.instances:
+        s = inst.sysid
+        landing = track.first_state(s, t_kill, lambda mode, armed: mode == LAND)
+        assert landing is not None, f"vehicle {s}: its GCS failsafe never switched it to LAND"
+        last = last_heard(track, s, landing[0])
+        assert last[0] <= t_kill + 0.05  # nothing of the station after its death
+        assert FS_GCS_TIMEOUT <= landing[1] - last[1] <= FS_GCS_TIMEOUT + FS_SLACK
+        down = track.first_state(s, landing[0], lambda mode, armed: not armed)
+        assert down is not None, f"vehicle {s} never disarmed"
+        assert track.samples[s][-1][3] - track.samples[s][0][3] < 0.1  # on the ground
+
+
+def test_a_vehicle_that_refuses_to_arm_is_named_with_its_reason_in_one_line(
+    arducopters, tmp_path, capsys
+):
+    from flocking.cli import main
+
+    # vehicle 2's pre-arm check fails: its battery (12.6 V) is below BATT_ARM_VOLT
+    fleet = arducopters(3, ready=False, per_vehicle_params={2: {"BATT_ARM_VOLT": 20.0}})
+    path = tmp_path / "mission.toml"
+    path.write_text(dumps(mission_dict(fleet, origin_wait=30.0)))
+    code = main(["gcs", str(path), "--out", str(tmp_path / "o")])
+    err = capsys.readouterr().err.strip().splitlines()
+    err = [e for e in err if not e.startswith("flocking: warning:")]
+    assert code == 2
+    print(err)
+    assert len(err) == 1, err
+    assert err[0].startswith("flocking: error: preflight: vehicle 2 is not ready to arm")
+    assert "PreArm:" in err[0] and "Battery" in err[0]
+    assert not (tmp_path / "o" / "trajectory.npz").exists()
