@@ -296,40 +296,52 @@ class ArduCopterFleet:
         self.stop()
 
     def wait_ready(self, timeout: float = 120.0) -> float:
-        """Wait (wall seconds) until every instance reports its pre-arm checks passed
-        (SYS_STATUS, MAV_SYS_STATUS_PREARM_CHECK healthy: GPS lock, EKF using it, origin
-        set); returns the wall time it took. The listeners let go of the ports after."""
+        """Wait (wall seconds) until every instance has a position (it sends
+        LOCAL_POSITION_NED only then: GPS lock, EKF using it, origin set) and reports its
+        pre-arm checks passed (SYS_STATUS, MAV_SYS_STATUS_PREARM_CHECK healthy); returns the
+        wall time it took. The listeners let go of the ports after, and the two streams asked
+        for are stopped again."""
         t0 = time.monotonic()
         ports = sorted({inst.port for inst in self.instances})
         conns = {port: connect(f"udpin:127.0.0.1:{port}", 254, 191) for port in ports}
-        waiting = {inst.sysid for inst in self.instances}
+        streams = (mavlink.MAVLINK_MSG_ID_SYS_STATUS, mavlink.MAVLINK_MSG_ID_LOCAL_POSITION_NED)
+        prearm: set[int] = set()
+        located: set[int] = set()
         asked: set[int] = set()
+        everyone = {inst.sysid for inst in self.instances}
         bit = mavlink.MAV_SYS_STATUS_PREARM_CHECK
+
+        def ask(conn, sysid, interval_us):
+            for mid in streams:
+                conn.mav.command_long_send(
+                    sysid, 1, mavlink.MAV_CMD_SET_MESSAGE_INTERVAL, 0, mid, interval_us,
+                    0, 0, 0, 0, 0,
+                )  # fmt: skip
+
         try:
-            while waiting:
+            while not (prearm >= everyone and located >= everyone):
                 if time.monotonic() - t0 > timeout:
-                    raise RuntimeError(f"ArduCopter SITL {sorted(waiting)} not ready to arm")
+                    raise RuntimeError(
+                        "ArduCopter SITL not ready to arm: no position "
+                        f"{sorted(everyone - located)}, pre-arm failing {sorted(everyone - prearm)}"
+                    )
                 for conn in conns.values():
-                    msg = conn.recv_match(type=["HEARTBEAT", "SYS_STATUS"], timeout=0.05)
+                    msg = conn.recv_match(
+                        type=["HEARTBEAT", "SYS_STATUS", "LOCAL_POSITION_NED"], timeout=0.05
+                    )
                     if msg is None or msg.get_srcComponent() != mavlink.MAV_COMP_ID_AUTOPILOT1:
                         continue
-                    sysid = msg.get_srcSystem()
-                    if msg.get_type() == "HEARTBEAT" and sysid in waiting and sysid not in asked:
-                        conn.mav.command_long_send(
-                            sysid, 1, mavlink.MAV_CMD_SET_MESSAGE_INTERVAL, 0,
-                            mavlink.MAVLINK_MSG_ID_SYS_STATUS, 5e5, 0, 0, 0, 0, 0,
-                        )  # fmt: skip
+                    sysid, kind = msg.get_srcSystem(), msg.get_type()
+                    if kind == "HEARTBEAT" and sysid not in asked:
+                        ask(conn, sysid, 5e5)
                         asked.add(sysid)
-                    elif (
-                        msg.get_type() == "SYS_STATUS"
-                        and msg.onboard_control_sensors_health & bit
-                        and sysid in waiting
-                    ):
-                        waiting.discard(sysid)
-                        conn.mav.command_long_send(
-                            sysid, 1, mavlink.MAV_CMD_SET_MESSAGE_INTERVAL, 0,
-                            mavlink.MAVLINK_MSG_ID_SYS_STATUS, -1, 0, 0, 0, 0, 0,
-                        )  # fmt: skip
+                    elif kind == "SYS_STATUS" and msg.onboard_control_sensors_health & bit:
+                        prearm.add(sysid)
+                    elif kind == "LOCAL_POSITION_NED":
+                        located.add(sysid)
+            for conn in conns.values():  # back to nothing streamed, as after boot
+                for sysid in everyone:
+                    ask(conn, sysid, -1)
         finally:
             for conn in conns.values():
                 conn.close()

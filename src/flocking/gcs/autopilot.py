@@ -6,7 +6,9 @@ turns its current target into a local-NED setpoint for the plant. Everything is 
 time (``now``, [s]). The facts it reproduces are ArduCopter 4.x's:
 
 - modes STABILIZE, LOITER (idle: hold), GUIDED, LAND, RTL, BRAKE; GUIDED, LOITER, RTL and
-  BRAKE need a position estimate, which indoors means an EKF origin (SET_GPS_GLOBAL_ORIGIN);
+  BRAKE need a position estimate, which indoors means an EKF origin (SET_GPS_GLOBAL_ORIGIN;
+  a vehicle with GPS keeps its own and ignores it, as EKF3 does); a mode number ArduCopter
+  does not have is refused with FAILED, one it has but not modelled here with UNSUPPORTED;
 - arming only in GUIDED, LOITER or STABILIZE (unless forced with 21196), disarming in flight
   only when forced; MAV_CMD_NAV_TAKEOFF only in GUIDED and armed on the ground;
 - SET_POSITION_TARGET_LOCAL_NED only for this system (or broadcast), only in GUIDED and
@@ -17,7 +19,8 @@ time (``now``, [s]). The facts it reproduces are ArduCopter 4.x's:
 - the GCS failsafe: once a heartbeat from SYSID_MYGCS has been seen, FS_GCS_TIMEOUT without one
   while armed triggers FS_GCS_ENABLE's action (land for 4/5/7, RTL otherwise); FS_GCS_ENABLE 0
   (ArduCopter's default) keeps flying;
-- LAND disarms on touchdown; a vehicle armed on the ground disarms after DISARM_DELAY;
+- LAND disarms once its land detector has felt the ground for 1 s (LAND_DETECT_TIME); a
+  vehicle armed on the ground disarms after DISARM_DELAY;
 - position source EK3_SRC1_POSXY: 3 (GPS, or here any configured/sent origin) or 6 (external
   navigation): then a position estimate also needs VISION_POSITION_ESTIMATE or ODOMETRY within
   EXTNAV_TIMEOUT; the vehicle reports and flies its estimate (the last fix, dead-reckoned with
@@ -56,6 +59,7 @@ ARMABLE_MODES = {STABILIZE, GUIDED, LOITER}
 EARTH_RADIUS = 6378137.0  # [m]
 LANDED_ALT = 0.05  # [m] above ground: touchdown
 LANDED_VZ = 0.25  # [m/s]
+LAND_DETECT_TIME = 1.0  # [s] ArduCopter's LAND_DETECTOR_TRIGGER_SEC: on the ground this long
 SOURCE_EXTNAV = 6  # EK3_SRC1_POSXY value for external navigation
 EXTNAV_TIMEOUT = 0.5  # [s] an external fix older than this is no position estimate
 EKF_FAILSAFE_TIME = 1.0  # [s] without a position estimate in flight: EKF failsafe
@@ -207,6 +211,7 @@ class CopterAutopilot:
         self.last_gcs_heartbeat: float | None = None
         self.gcs_failsafe = False
         self.ground_since: float | None = None
+        self.touch_since: float | None = None  # [s] the land detector has felt the ground
         self.rates_hz = dict(DEFAULT_RATES)
         self.next_due: dict[int, float] = {}
         self.pending: list = []  # messages to send at the next telemetry call
@@ -259,8 +264,10 @@ class CopterAutopilot:
 
     # ------------------------------------------------------------------ modes and arming
     def _set_mode(self, mode: int, now: float) -> int:
+        if mode not in mav.COPTER_MODE_NAMES:
+            return M.MAV_RESULT_FAILED  # no such mode: ArduCopter's set_mode fails
         if mode not in SUPPORTED_MODES:
-            return M.MAV_RESULT_UNSUPPORTED
+            return M.MAV_RESULT_UNSUPPORTED  # an ArduCopter mode not modelled here
         if mode in NEEDS_POSITION and not self.has_position:
             self._event(now, "Mode change failed: requires position", M.MAV_SEVERITY_WARNING)
             return M.MAV_RESULT_FAILED
@@ -463,6 +470,8 @@ class CopterAutopilot:
     def _on_set_gps_global_origin(self, msg, now):
         if msg.target_system not in (0, self.sysid):
             return []
+        if self.gps and int(self.params["EK3_SRC1_POSXY"]) != SOURCE_EXTNAV:
+            return []  # EKF3 keeps the origin its GPS set, and says nothing
         self.origin = (msg.latitude * 1e-7, msg.longitude * 1e-7, msg.altitude * 1e-3)
         return [self._gps_origin()]
 
@@ -743,11 +752,20 @@ class CopterAutopilot:
             self._failsafe_ekf(now)
             if not self.armed:
                 return
-            if self.airborne and self.kind in ("land", "rtl") and self._touched_down():
-                self.airborne = False
-                self.ground_since = now
-                self._disarm(now, "Land complete, disarming")
-                return
+            landing = self.airborne and self.kind in ("land", "rtl")
+            if landing and self._touched_down():
+                # ArduCopter's land detector: the ground felt for LAND_DETECT_TIME, then
+                # land complete (LAND and RTL disarm at once)
+                if self.touch_since is None:
+                    self.touch_since = now
+                if now - self.touch_since >= LAND_DETECT_TIME:
+                    self.airborne = False
+                    self.ground_since = now
+                    self.touch_since = None
+                    self._disarm(now, "Land complete, disarming")
+                    return
+            else:
+                self.touch_since = None
             if not self.airborne:
                 delay = self.params["DISARM_DELAY"]
                 if delay > 0 and self.ground_since is not None and now - self.ground_since > delay:

@@ -9,9 +9,11 @@ from flocking.gcs.mav import mavlink
 
 INT8 = mavlink.MAV_PARAM_TYPE_INT8
 INT16 = mavlink.MAV_PARAM_TYPE_INT16
+INT32 = mavlink.MAV_PARAM_TYPE_INT32
 REAL32 = mavlink.MAV_PARAM_TYPE_REAL32
 
-#: name -> (default, MAV_PARAM_TYPE)
+#: name -> (default, MAV_PARAM_TYPE), both as ArduCopter 4.6 reports them (checked against
+#: ArduCopter SITL by tests/ardupilot/test_vehicle_behaviour.py)
 DEFAULTS: dict[str, tuple[float, int]] = {
     "SYSID_THISMAV": (1, INT16),
     "SYSID_MYGCS": (255, INT16),
@@ -23,12 +25,12 @@ DEFAULTS: dict[str, tuple[float, int]] = {
     "WPNAV_SPEED_DN": (150.0, REAL32),  # [cm/s]
     "WPNAV_ACCEL": (250.0, REAL32),  # [cm/s^2] horizontal
     "WPNAV_ACCEL_Z": (100.0, REAL32),  # [cm/s^2] vertical
-    "LAND_SPEED": (50.0, REAL32),  # [cm/s] final descent
-    "RTL_ALT": (1500.0, REAL32),  # [cm]
-    "RTL_LOIT_TIME": (5000.0, REAL32),  # [ms] over home before the final descent
+    "LAND_SPEED": (50, INT16),  # [cm/s] final descent
+    "RTL_ALT": (1500, INT32),  # [cm]
+    "RTL_LOIT_TIME": (5000, INT32),  # [ms] over home before the final descent
     "DISARM_DELAY": (10, INT8),  # [s] auto-disarm on the ground, 0 = never
     "PILOT_TKOFF_ALT": (0.0, REAL32),  # [cm]
-    "ARMING_CHECK": (1, INT16),
+    "ARMING_CHECK": (1, INT32),
     "EK3_SRC1_POSXY": (3, INT8),  # 3 GPS, 6 external navigation (VISION_POSITION_ESTIMATE)
     "EK3_SRC1_POSZ": (1, INT8),  # 1 baro, 6 external navigation
     "VISO_TYPE": (0, INT8),  # 0 none: VISION_POSITION_ESTIMATE/ODOMETRY dropped; 1 MAVLink
