@@ -125,10 +125,16 @@ class PlainStation:
         return self.command(sysid, M.MAV_CMD_DO_SET_MODE, M.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, num)
 
     def set_origin(self, sysid, origin=ORIGIN):
+        """Send the EKF origin, then ask for the vehicle's (one with GPS keeps its own and
+        does not answer the first, as ArduCopter's EKF3)."""
         lat, lon, alt = origin
         self.mav(sysid).set_gps_global_origin_send(
             sysid, int(lat * 1e7), int(lon * 1e7), int(alt * 1e3)
         )
+        self.mav(sysid).command_long_send(
+            sysid, 1, M.MAV_CMD_REQUEST_MESSAGE, 0, M.MAVLINK_MSG_ID_GPS_GLOBAL_ORIGIN,
+            0, 0, 0, 0, 0, 0,
+        )  # fmt: skip
         self.pump(5.0, lambda: (sysid, "GPS_GLOBAL_ORIGIN") in self.latest, "GPS_GLOBAL_ORIGIN")
 
     def position_target(self, sysid, ned, mask=3576, vel=(0, 0, 0), target=None):
