@@ -138,10 +138,7 @@ def fly(kind: str, speedup: float, folder: Path) -> dict:
     end_wall = fl.wall_of(log.t[-1])
     if kind == "arducopter":
         room_origin = fleet.instances[0].home
-        tracks = [track.room_positions(i.sysid, room_origin) for i in fleet.instances]
-        k = min(len(t) for t, _ in tracks)
-        walls = tracks[0][0][:k]
-        q_all = np.stack([q[:k] for _, q in tracks], axis=1)
+        walls, q_all = track.fleet_positions(room_origin)
         boots = [b for _, b, _, _ in track.states[1]]
         held = (boots[-1] - boots[0]) / (track.states[1][-1][0] - track.states[1][0][0])
     else:

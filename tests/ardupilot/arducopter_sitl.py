@@ -295,17 +295,17 @@ class ArduCopterFleet:
     def __exit__(self, *exc) -> None:
         self.stop()
 
-    def wait_ready(self, timeout: float = 120.0) -> float:
+    def wait_ready(self, timeout: float = 120.0, prearm: bool = True) -> float:
         """Wait (wall seconds) until every instance has a position (it sends
         LOCAL_POSITION_NED only then: GPS lock, EKF using it, origin set) and reports its
         pre-arm checks passed (SYS_STATUS, MAV_SYS_STATUS_PREARM_CHECK healthy); returns the
-        wall time it took. The listeners let go of the ports after, and the two streams asked
-        for are stopped again."""
+        wall time it took (``prearm=False``: the position only). The listeners let go of the
+        ports after, and the two streams asked for are stopped again."""
         t0 = time.monotonic()
         ports = sorted({inst.port for inst in self.instances})
         conns = {port: connect(f"udpin:127.0.0.1:{port}", 254, 191) for port in ports}
         streams = (mavlink.MAVLINK_MSG_ID_SYS_STATUS, mavlink.MAVLINK_MSG_ID_LOCAL_POSITION_NED)
-        prearm: set[int] = set()
+        passed: set[int] = set() if prearm else {i.sysid for i in self.instances}
         located: set[int] = set()
         asked: set[int] = set()
         everyone = {inst.sysid for inst in self.instances}
@@ -319,11 +319,11 @@ class ArduCopterFleet:
                 )  # fmt: skip
 
         try:
-            while not (prearm >= everyone and located >= everyone):
+            while not (passed >= everyone and located >= everyone):
                 if time.monotonic() - t0 > timeout:
                     raise RuntimeError(
                         "ArduCopter SITL not ready to arm: no position "
-                        f"{sorted(everyone - located)}, pre-arm failing {sorted(everyone - prearm)}"
+                        f"{sorted(everyone - located)}, pre-arm failing {sorted(everyone - passed)}"
                     )
                 for conn in conns.values():
                     msg = conn.recv_match(
@@ -336,7 +336,7 @@ class ArduCopterFleet:
                         ask(conn, sysid, 5e5)
                         asked.add(sysid)
                     elif kind == "SYS_STATUS" and msg.onboard_control_sensors_health & bit:
-                        prearm.add(sysid)
+                        passed.add(sysid)
                     elif kind == "LOCAL_POSITION_NED":
                         located.add(sysid)
             for conn in conns.values():  # back to nothing streamed, as after boot
@@ -458,6 +458,22 @@ class TrueTrack:
                 return x
         return None
 
+    def fleet_positions(self, room_origin, step: float = 0.05):
+        """(wall times (k,), true room positions (k, n, 3) [m]) of every vehicle (fleet order)
+        on one wall-time grid every ``step`` s, where all were sampled (linear
+        interpolation of each one's SIM_STATE: their samples come at different instants)."""
+        import numpy as np
+
+        tracks = [self.room_positions(i.sysid, room_origin) for i in self.fleet.instances]
+        lo = max(t[0] for t, _ in tracks)
+        hi = min(t[-1] for t, _ in tracks)
+        grid = np.arange(lo, hi, step)
+        q = np.stack(
+            [np.column_stack([np.interp(grid, t, x[:, c]) for c in range(3)]) for t, x in tracks],
+            axis=1,
+        )
+        return grid, q
+
     def room_positions(self, sysid: int, room_origin, ground_alt: float | None = None):
         """(wall times (k,), room positions (k, 3) [m]) of ``sysid``: East/North of
         ``room_origin`` (room yaw 0), height above ``ground_alt`` [m] (default: its first
@@ -471,6 +487,49 @@ class TrueTrack:
         ground = a[0, 3] if ground_alt is None else ground_alt
         q = np.column_stack([ne[:, 1], ne[:, 0], a[:, 3] - ground])
         return a[:, 0], q
+
+
+def write_param(inst: Instance, name: str, value: float, timeout: float = 10.0) -> float:
+    """Set REAL32-typed or integer parameter ``name`` of a running instance on its SERIAL1
+    (ArduPilot's C-cast encoding: the value as a float), until it echoes ``value``."""
+    conn = connect(f"tcp:127.0.0.1:{5762 + 10 * inst.instance}", 253, 192)
+    try:
+        end = time.monotonic() + timeout
+        while time.monotonic() < end:
+            conn.mav.param_set_send(
+                inst.sysid, 1, name.encode(), float(value), mavlink.MAV_PARAM_TYPE_REAL32
+            )
+            msg = conn.recv_match(type="PARAM_VALUE", blocking=True, timeout=1.0)
+            if msg is not None and msg.param_id == name and msg.param_value == float(value):
+                return float(msg.param_value)
+        raise RuntimeError(f"vehicle {inst.sysid}: {name} not set to {value:g}")
+    finally:
+        conn.close()
+
+
+def wait_prearm(inst: Instance, healthy: bool, timeout: float = 20.0) -> None:
+    """Until the instance's SYS_STATUS (on SERIAL1) says its pre-arm checks pass
+    (``healthy``) or fail."""
+    conn = connect(f"tcp:127.0.0.1:{5762 + 10 * inst.instance}", 253, 192)
+    bit = mavlink.MAV_SYS_STATUS_PREARM_CHECK
+    try:
+        end = time.monotonic() + timeout
+        asked = 0.0
+        while time.monotonic() < end:
+            if time.monotonic() - asked > 1.0:
+                conn.mav.command_long_send(
+                    inst.sysid, 1, mavlink.MAV_CMD_SET_MESSAGE_INTERVAL, 0,
+                    mavlink.MAVLINK_MSG_ID_SYS_STATUS, 2e5, 0, 0, 0, 0, 0,
+                )  # fmt: skip
+                asked = time.monotonic()
+            msg = conn.recv_match(type="SYS_STATUS", blocking=True, timeout=0.5)
+            if msg is not None and bool(msg.onboard_control_sensors_health & bit) == healthy:
+                return
+        raise RuntimeError(
+            f"vehicle {inst.sysid}: pre-arm checks not {'passing' if healthy else 'failing'}"
+        )
+    finally:
+        conn.close()
 
 
 def read_param(inst: Instance, name: str, timeout: float = 10.0) -> float | None:

@@ -39,3 +39,28 @@ def arducopters():
     yield start
     for fleet in started:
         fleet.stop()
+
+
+@pytest.fixture(scope="session")
+def outdoor_six():
+    """Six ArduCopter instances outdoors (GPS), ready to arm, shared by the tests that fly the
+    built-in mission on them (each leaves them landed, disarmed and unsigned)."""
+    fleet = ArduCopterFleet(6)
+    try:
+        fleet.start()
+        fleet.wait_ready()
+        yield fleet
+    finally:
+        fleet.stop()
+
+
+@pytest.fixture(scope="module")
+def three_arducopters():
+    """Three ArduCopter instances outdoors, ready to arm, for one module's tests in turn."""
+    fleet = ArduCopterFleet(3)
+    try:
+        fleet.start()
+        fleet.wait_ready()
+        yield fleet
+    finally:
+        fleet.stop()

@@ -13,7 +13,7 @@ import threading
 import time
 
 import pytest
-from arducopter_sitl import REPO, CutRelay, TrueTrack
+from arducopter_sitl import REPO, CutRelay, TrueTrack, wait_prearm, write_param
 from missions import fleet_mission
 
 from flocking.gcs.mav import COPTER_MODES
@@ -63,9 +63,9 @@ def mission_dict(fleet, urls=None, **station) -> dict:
 
 
 def test_link_cut_mid_transit_vehicle_lands_by_its_failsafe_others_hold_then_land(
-    arducopters, tmp_path
+    three_arducopters, tmp_path
 ):
-    fleet = arducopters(3)
+    fleet = three_arducopters
     cut = fleet.instances[1]  # sysid 2
     relay = CutRelay(cut.port)
     track = TrueTrack(fleet).start()
@@ -106,8 +106,8 @@ def test_link_cut_mid_transit_vehicle_lands_by_its_failsafe_others_hold_then_lan
             assert not h.armed and h.mode == "LAND"
 
 
-def test_killed_station_every_arducopter_lands_by_its_gcs_failsafe(arducopters, tmp_path):
-    fleet = arducopters(3)
+def test_killed_station_every_arducopter_lands_by_its_gcs_failsafe(three_arducopters, tmp_path):
+    fleet = three_arducopters
     track = TrueTrack(fleet).start()
     path = tmp_path / "mission.toml"
     path.write_text(dumps(mission_dict(fleet, hold=60.0)))
@@ -142,15 +142,21 @@ def test_killed_station_every_arducopter_lands_by_its_gcs_failsafe(arducopters, 
 
 
 def test_a_vehicle_that_refuses_to_arm_is_named_with_its_reason_in_one_line(
-    arducopters, tmp_path, capsys
+    three_arducopters, tmp_path, capsys
 ):
     from flocking.cli import main
 
+    fleet = three_arducopters
     # vehicle 2's pre-arm check fails: its battery (12.6 V) is below BATT_ARM_VOLT
-    fleet = arducopters(3, ready=False, per_vehicle_params={2: {"BATT_ARM_VOLT": 20.0}})
-    path = tmp_path / "mission.toml"
-    path.write_text(dumps(mission_dict(fleet, origin_wait=30.0)))
-    code = main(["gcs", str(path), "--out", str(tmp_path / "o")])
+    write_param(fleet.instances[1], "BATT_ARM_VOLT", 20.0)
+    wait_prearm(fleet.instances[1], healthy=False)
+    try:
+        path = tmp_path / "mission.toml"
+        path.write_text(dumps(mission_dict(fleet, origin_wait=5.0)))
+        code = main(["gcs", str(path), "--out", str(tmp_path / "o")])
+    finally:
+        write_param(fleet.instances[1], "BATT_ARM_VOLT", 0.0)
+        wait_prearm(fleet.instances[1], healthy=True)
     err = capsys.readouterr().err.strip().splitlines()
     err = [e for e in err if not e.startswith("flocking: warning:")]
     assert code == 2

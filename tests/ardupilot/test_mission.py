@@ -26,8 +26,8 @@ def true_at(track, fleet, room_origin, wall):
     return np.array(out)
 
 
-def test_six_arducopters_fly_the_formation_outdoors(arducopters, tmp_path):
-    fleet = arducopters(N)
+def test_six_arducopters_fly_the_formation_outdoors(outdoor_six, tmp_path):
+    fleet = outdoor_six
     mission = fleet_mission(fleet)
     assert mission.station.origin is None
     track = TrueTrack(fleet).start()
@@ -56,9 +56,7 @@ def test_six_arducopters_fly_the_formation_outdoors(arducopters, tmp_path):
     assert rms_true < tol
     body = preset(mission.scenario.vehicles.preset).diameter
     assert m["min_separation"] > body
-    tracks = [track.room_positions(i.sysid, room_origin) for i in fleet.instances]
-    k = min(len(t) for t, _ in tracks)
-    q_all = np.stack([q[:k] for _, q in tracks], axis=1)
+    walls, q_all = track.fleet_positions(room_origin)  # true separations, whole flight
     gaps = np.linalg.norm(q_all[:, :, None] - q_all[:, None, :], axis=-1)
     gaps[:, np.arange(N), np.arange(N)] = np.inf
     assert gaps.min() > body
@@ -66,8 +64,7 @@ def test_six_arducopters_fly_the_formation_outdoors(arducopters, tmp_path):
     # landed and disarmed, in LAND, as the vehicles' own heartbeats say; on the ground in truth
     for h in fl.handles:
         assert not h.armed and h.mode == "LAND"
-    q_end = np.array([q[-1] for _, q in tracks])
-    assert np.abs(q_end[:, 2]).max() < 0.1
+    assert np.abs(q_all[-1, :, 2]).max() < 0.1
     # every vehicle got the stream (the mission's setpoints, all of them to it)
     assert min(run.station["setpoints_sent"]) > 0
     assert (run.tlog.parent / "complete.json").is_file()

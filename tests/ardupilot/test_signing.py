@@ -80,9 +80,9 @@ class Probe:
 
 
 def test_signed_mission_then_arducopter_rejects_unsigned_wrong_key_and_replay(
-    arducopters, tmp_path
+    outdoor_six, tmp_path
 ):
-    fleet = arducopters(3)
+    fleet = outdoor_six
     (tmp_path / "fleet.key").write_text("correct horse battery staple\n")
     mission = fleet_mission(fleet, folder=tmp_path, signing_key_file="fleet.key", hold=1.0)
     key = SecretKey.from_file(tmp_path / "fleet.key")
@@ -113,3 +113,26 @@ def test_signed_mission_then_arducopter_rejects_unsigned_wrong_key_and_replay(
         assert probe.read() == before
     finally:
         probe.close()
+        unsign(fleet, key)
+
+
+def unsign(fleet, key: SecretKey) -> None:
+    """Signing off on every instance (SETUP_SIGNING with a zero key, signed), for the fixture's
+    next user; checked by an unsigned parameter read being answered."""
+    from flocking.gcs.signing import disable_signing_message
+
+    for inst in fleet.instances:
+        probe = Probe(inst, key)
+        try:
+            probe.sign_with(key)
+            probe.send_bytes(probe.packed(disable_signing_message(inst.sysid)))
+            time.sleep(0.5)
+            probe.sign_with(None)
+            for _ in range(5):
+                probe.conn.mav.param_request_read_send(inst.sysid, 1, PARAM.encode(), -1)
+                if probe.echo(time.monotonic()) is not None:
+                    break
+            else:
+                raise AssertionError(f"vehicle {inst.sysid} still signing")
+        finally:
+            probe.close()
