@@ -54,9 +54,11 @@ def outdoor_six():
         fleet.stop()
 
 
-@pytest.fixture(scope="module")
+@pytest.fixture(scope="session")
 def three_arducopters():
-    """Three ArduCopter instances outdoors, ready to arm, for one module's tests in turn."""
+    """Three ArduCopter instances outdoors, ready to arm, for the session's tests in turn
+    (faults, signing, the behavioural suite's last instance): each test leaves them landed,
+    disarmed, unsigned, with the parameters it changed set back."""
     fleet = ArduCopterFleet(3)
     try:
         fleet.start()

@@ -26,12 +26,29 @@ class Probe:
         self.inst, self.key = inst, key
         self.conn = connect(f"tcp:127.0.0.1:{5762 + 10 * inst.instance}", 250, 190)
 
+    def vehicle_unix_time(self) -> float:
+        """The vehicle's own Unix time [s] (SYSTEM_TIME: its GPS time; SITL's runs at the
+        speed-up, ahead of the wall clock)."""
+        for _ in range(10):
+            self.conn.mav.command_long_send(
+                self.inst.sysid, 1, mavlink.MAV_CMD_REQUEST_MESSAGE, 0,
+                mavlink.MAVLINK_MSG_ID_SYSTEM_TIME, 0, 0, 0, 0, 0, 0,
+            )  # fmt: skip
+            m = self.conn.recv_match(type="SYSTEM_TIME", blocking=True, timeout=1.0)
+            if m is not None and m.time_unix_usec > 0:
+                return m.time_unix_usec * 1e-6
+        raise AssertionError(f"no SYSTEM_TIME from vehicle {self.inst.sysid}")
+
     def sign_with(self, key: SecretKey | None) -> None:
+        """Sign with ``key`` (None: unsigned). ArduPilot takes a new signed stream only if its
+        timestamp is at most a minute behind its own, which follows its GPS time: the stamps
+        start from the vehicle's time, not this machine's (SITL's runs ahead)."""
         if key is None:
             self.conn.disable_signing()
         else:
+            start = max(timestamp_now(), timestamp_now(self.vehicle_unix_time()))
             self.conn.setup_signing(
-                key.value, sign_outgoing=True, initial_timestamp=timestamp_now(), link_id=1
+                key.value, sign_outgoing=True, initial_timestamp=start, link_id=1
             )
 
     def set_message(self, value: float):
@@ -80,11 +97,13 @@ class Probe:
 
 
 def test_signed_mission_then_arducopter_rejects_unsigned_wrong_key_and_replay(
-    outdoor_six, tmp_path
+    three_arducopters, tmp_path
 ):
-    fleet = outdoor_six
+    fleet = three_arducopters
     (tmp_path / "fleet.key").write_text("correct horse battery staple\n")
-    mission = fleet_mission(fleet, folder=tmp_path, signing_key_file="fleet.key", hold=1.0)
+    mission = fleet_mission(
+        fleet, "six-arducopter", folder=tmp_path, signing_key_file="fleet.key", hold=1.0
+    )
     key = SecretKey.from_file(tmp_path / "fleet.key")
     run = fly_mission(mission, tmp_path / "flight")
     assert run.station["lost"] == [] and run.result.log.t_reached is not None

@@ -27,7 +27,10 @@ GUID_TIMEOUT = 3.0  # [s] both kinds' default
     params=[KINDS[0], pytest.param(KINDS[1], marks=pytest.mark.ardupilot)],
 )
 def rig(request):
-    r = VehicleRig(request.param)
+    instance = None
+    if request.param == "arducopter":  # the last of the session's three
+        instance = request.getfixturevalue("three_arducopters").instances[-1]
+    r = VehicleRig(request.param, instance=instance)
     yield r
     r.close()
 
@@ -124,7 +127,7 @@ def test_a_gps_vehicle_keeps_its_own_ekf_origin(vehicle):
     h = vehicle.handle
     lat, lon, alt = h.request_origin(timeout=5.0)
     assert (lat, lon) == pytest.approx((47.3977, 8.5456), abs=1e-6)
-    h.send(M.MAVLink_set_gps_global_origin_message(1, 473000000, 85000000, 500000))
+    h.send(M.MAVLink_set_gps_global_origin_message(h.sysid, 473000000, 85000000, 500000))
     assert h.request_origin(timeout=5.0)[:2] == pytest.approx((lat, lon), abs=1e-7)
 
 

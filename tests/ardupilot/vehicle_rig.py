@@ -20,13 +20,16 @@ KINDS = ("flocking-sitl", "arducopter")
 class VehicleRig:
     """``kind`` in :data:`KINDS`; ``handle`` is the station's VehicleHandle of system 1."""
 
-    def __init__(self, kind: str, speedup: float = SPEEDUP):
+    def __init__(self, kind: str, speedup: float = SPEEDUP, instance=None):
         self.kind, self.speedup = kind, float(speedup)
         self.sitl = self.copter = None
+        self.sysid = 1
         if kind == "arducopter":
-            self.copter = ArduCopterFleet(1, speedup=speedup).start()
-            self.copter.wait_ready()
-            url = self.copter.instances[0].url
+            if instance is None:  # one of its own, else one of a running fleet's (not ours)
+                self.copter = ArduCopterFleet(1, speedup=speedup).start()
+                self.copter.wait_ready()
+                instance = self.copter.instances[0]
+            url, self.sysid = instance.url, instance.sysid
         else:
             from flocking.gcs.sim_vehicle import SimFleet
 
@@ -38,7 +41,7 @@ class VehicleRig:
             ).start()
         self.link = Link(url, heartbeat_period=1.0 / speedup)
         self.station = Station([self.link]).start()
-        self.handle = self.station.wait_for([1], 30.0)[1]
+        self.handle = self.station.wait_for([self.sysid], 30.0)[self.sysid]
         self.handle.timeout, self.handle.retries = 1.0, 3
         self.history: list = []  # (vehicle time [s], message) of every LOCAL_POSITION_NED
         self.states: list = []  # (vehicle time [s], mode, armed) at every heartbeat
@@ -56,10 +59,12 @@ class VehicleRig:
         return 0.0 if lp is None else lp.time_boot_ms * 1e-3
 
     def wait(self, predicate, seconds: float) -> bool:
-        """Until ``predicate(rig)`` holds, for ``seconds`` of the vehicle's clock (wall:
-        seconds / speedup, + 2 s for the links)."""
-        end = time.monotonic() + seconds / self.speedup + 2.0
-        while time.monotonic() < end:
+        """Until ``predicate(rig)`` holds, for ``seconds`` of the vehicle's clock (which runs
+        slower than the speed-up on a loaded machine; a wall-clock guard of 5 times the
+        speed-up's time + 5 s in case the vehicle stops reporting)."""
+        end = self.now() + seconds
+        guard = time.monotonic() + 5.0 * seconds / self.speedup + 5.0
+        while self.now() < end and time.monotonic() < guard:
             if predicate(self):
                 return True
             time.sleep(0.01)
@@ -91,7 +96,7 @@ class VehicleRig:
     def target(self, mask: int, p=(0, 0, 0), v=(0, 0, 0), a=(0, 0, 0)) -> None:
         self.handle.send(
             M.MAVLink_set_position_target_local_ned_message(
-                0, 1, 1, M.MAV_FRAME_LOCAL_NED, mask, *map(float, p), *map(float, v),
+                0, self.sysid, 1, M.MAV_FRAME_LOCAL_NED, mask, *map(float, p), *map(float, v),
                 *map(float, a), 0.0, 0.0,
             )
         )  # fmt: skip

@@ -88,9 +88,10 @@ class Link:
         """Queue ``msg`` for the I/O thread (safe from any thread)."""
         self.endpoint.post(msg)
 
-    def enable_signing(self, key: signing.SecretKey) -> None:
-        """Start signing with ``key`` (after the vehicles have it); runs in the I/O thread."""
-        self.endpoint.call(lambda ep: signing.enable(ep.conn, key))
+    def enable_signing(self, key: signing.SecretKey, initial_timestamp: int | None = None) -> None:
+        """Start signing with ``key`` (after the vehicles have it); runs in the I/O thread.
+        ``initial_timestamp`` [10 us since 2015]: the first stamp (now when None)."""
+        self.endpoint.call(lambda ep: signing.enable(ep.conn, key, initial_timestamp))
         self.signed = True
 
     def handle(self, sysid: int) -> VehicleHandle | None:

@@ -23,7 +23,7 @@ from flocking.formation.fleet import FleetError
 from flocking.formation.metrics import flight_metrics, formation_rms_series
 from flocking.formation.mission import MissionLog, MissionPlan, fly_formation, make_guidance
 from flocking.formation.run import FormationResult, mission_plan
-from flocking.gcs import preflight
+from flocking.gcs import preflight, signing
 from flocking.gcs.frames import RoomFrame, room_frames
 from flocking.gcs.link import Link, Station
 from flocking.gcs.mavlink_fleet import MavlinkFleet
@@ -113,10 +113,18 @@ def _signing(mission: GcsMission, station: Station, handles, key: SecretKey | No
             "anyone on the link can command the vehicles"
         )
         return
-    for link in station.links:
-        link.enable_signing(key)
+    # the stamps start at the latest clock of this machine's and the vehicles': ArduPilot
+    # takes a new signed stream only if it is at most a minute behind its own timestamp,
+    # which follows its GPS time (SITL's runs at its speed-up, ahead of the wall clock)
+    stamp = signing.timestamp_now()
     for h in handles.values():
-        h.setup_signing(key)
+        t = h.unix_time()
+        if t is not None:
+            stamp = max(stamp, signing.timestamp_now(t))
+    for link in station.links:
+        link.enable_signing(key, stamp)
+    for h in handles.values():
+        h.setup_signing(key, stamp)
     wait = 5.0 / mission.station.time_scale + 1.0
     for h in handles.values():
         since = time.monotonic()

@@ -313,6 +313,25 @@ class VehicleHandle:
 
         self._request(msg, same, timeout, retries, "GPS_GLOBAL_ORIGIN")
 
+    def unix_time(self, timeout: float | None = None) -> float | None:
+        """The vehicle's own Unix time [s] (SYSTEM_TIME, asked for once; its GPS time), or
+        None when it gives none."""
+        timeout = self.timeout if timeout is None else timeout
+        since = time.monotonic()
+        try:
+            res = self.command(
+                M.MAV_CMD_REQUEST_MESSAGE, M.MAVLINK_MSG_ID_SYSTEM_TIME, timeout=timeout,
+                retries=0, check=False,
+            )  # fmt: skip
+        except CommandTimeout:
+            return None
+        if res.result != M.MAV_RESULT_ACCEPTED:
+            return None
+        if not self.wait(lambda h: h.heard_at.get("SYSTEM_TIME", 0.0) > since, timeout):
+            return None
+        usec = self.latest["SYSTEM_TIME"].time_unix_usec
+        return usec * 1e-6 if usec > 0 else None
+
     def text_since(self, since: float, prefixes: tuple[str, ...]) -> str | None:
         """The newest STATUSTEXT heard after wall time ``since`` that starts with one of
         ``prefixes`` (ArduPilot's "PreArm: ..." and "Arm: ..." say why arming was refused)."""
@@ -471,10 +490,10 @@ class VehicleHandle:
             )
         )
 
-    def setup_signing(self, key: signing.SecretKey) -> None:
+    def setup_signing(self, key: signing.SecretKey, initial_timestamp: int | None = None) -> None:
         """Give the vehicle the fleet key (SETUP_SIGNING; no reply exists, so no ACK).
 
         Send it over a link you trust, while the vehicle is disarmed, then call
         ``link.enable_signing(key)``.
         """
-        self.send(signing.setup_signing_message(self.sysid, key))
+        self.send(signing.setup_signing_message(self.sysid, key, initial_timestamp))
