@@ -17,6 +17,7 @@ from flocking.gcs.station import fly_mission
 pytestmark = [pytest.mark.ardupilot, pytest.mark.realtime]
 PARAM = "FS_GCS_TIMEOUT"  # a float parameter the mission does not touch (5 s by default)
 ANSWER = 2.0  # [s] wall to wait for an echo
+AHEAD = 3600.0  # [s] the probe's signing stamps ahead of the wall clock (see Probe.sign_with)
 
 
 class Probe:
@@ -26,27 +27,15 @@ class Probe:
         self.inst, self.key = inst, key
         self.conn = connect(f"tcp:127.0.0.1:{5762 + 10 * inst.instance}", 250, 190)
 
-    def vehicle_unix_time(self) -> float:
-        """The vehicle's own Unix time [s] (SYSTEM_TIME: its GPS time; SITL's runs at the
-        speed-up, ahead of the wall clock)."""
-        for _ in range(10):
-            self.conn.mav.command_long_send(
-                self.inst.sysid, 1, mavlink.MAV_CMD_REQUEST_MESSAGE, 0,
-                mavlink.MAVLINK_MSG_ID_SYSTEM_TIME, 0, 0, 0, 0, 0, 0,
-            )  # fmt: skip
-            m = self.conn.recv_match(type="SYSTEM_TIME", blocking=True, timeout=1.0)
-            if m is not None and m.time_unix_usec > 0:
-                return m.time_unix_usec * 1e-6
-        raise AssertionError(f"no SYSTEM_TIME from vehicle {self.inst.sysid}")
-
     def sign_with(self, key: SecretKey | None) -> None:
         """Sign with ``key`` (None: unsigned). ArduPilot takes a new signed stream only if its
-        timestamp is at most a minute behind its own, which follows its GPS time: the stamps
-        start from the vehicle's time, not this machine's (SITL's runs ahead)."""
+        timestamp is at most a minute behind its own, which follows its GPS time (SITL's runs
+        at the speed-up, ahead of this machine's clock, and its time cannot be asked for
+        unsigned): the probe's stamps run :data:`AHEAD` of this machine's."""
         if key is None:
             self.conn.disable_signing()
         else:
-            start = max(timestamp_now(), timestamp_now(self.vehicle_unix_time()))
+            start = timestamp_now(time.time() + AHEAD)
             self.conn.setup_signing(
                 key.value, sign_outgoing=True, initial_timestamp=start, link_id=1
             )

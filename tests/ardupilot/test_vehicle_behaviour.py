@@ -71,9 +71,10 @@ def test_takeoff_then_land_disarms_about_a_second_after_touchdown(vehicle):
     assert vehicle.wait(lambda r: r.handle.in_air, 2.0)
     vehicle.handle.land()
     assert vehicle.wait(lambda r: not r.handle.armed, 30.0)
-    # touchdown: the first report within 5 cm of the ground, still, after the climb
-    ground = [t for t, lp in vehicle.history if -lp.z < 0.05 and abs(lp.vz) < 0.1]
-    top = max(t for t, lp in vehicle.history if -lp.z > 1.0)
+    # touchdown: the first report within 5 cm of where it took off, still, after the climb
+    g = vehicle.ground_z
+    ground = [t for t, lp in vehicle.history if -lp.z - g < 0.05 and abs(lp.vz) < 0.1]
+    top = max(t for t, lp in vehicle.history if -lp.z - g > 1.0)
     touchdown = min(t for t in ground if t > top)
     disarmed = min(t for t, _, armed in vehicle.states if t > touchdown and not armed)
     assert 0.5 <= disarmed - touchdown <= 3.0, disarmed - touchdown
@@ -126,7 +127,7 @@ def test_parameters_have_arducopters_types_and_defaults(vehicle):
 def test_a_gps_vehicle_keeps_its_own_ekf_origin(vehicle):
     h = vehicle.handle
     lat, lon, alt = h.request_origin(timeout=5.0)
-    assert (lat, lon) == pytest.approx((47.3977, 8.5456), abs=1e-6)
+    assert (lat, lon) == pytest.approx(vehicle.home[:2], abs=1e-6)  # where its GPS was
     h.send(M.MAVLink_set_gps_global_origin_message(h.sysid, 473000000, 85000000, 500000))
     assert h.request_origin(timeout=5.0)[:2] == pytest.approx((lat, lon), abs=1e-7)
 

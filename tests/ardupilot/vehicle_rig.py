@@ -24,12 +24,14 @@ class VehicleRig:
         self.kind, self.speedup = kind, float(speedup)
         self.sitl = self.copter = None
         self.sysid = 1
+        self.home = HOME  # its EKF origin (GPS) [deg, deg, m]
+        self.ground_z = 0.0  # [m] its reported height on the ground before the last takeoff
         if kind == "arducopter":
             if instance is None:  # one of its own, else one of a running fleet's (not ours)
                 self.copter = ArduCopterFleet(1, speedup=speedup).start()
                 self.copter.wait_ready()
                 instance = self.copter.instances[0]
-            url, self.sysid = instance.url, instance.sysid
+            url, self.sysid, self.home = instance.url, instance.sysid, instance.home
         else:
             from flocking.gcs.sim_vehicle import SimFleet
 
@@ -48,6 +50,8 @@ class VehicleRig:
         self._stop = threading.Event()
         self._thread = threading.Thread(target=self._watch, daemon=True, name="rig watch")
         self._thread.start()
+        if self.handle.param("FS_GCS_ENABLE") != 0:  # ArduCopter's default (a shared one)
+            self.handle.set_param("FS_GCS_ENABLE", 0)
         for mid, hz in ((M.MAVLINK_MSG_ID_LOCAL_POSITION_NED, 10.0),
                         (M.MAVLINK_MSG_ID_EXTENDED_SYS_STATE, 10.0)):  # fmt: skip
             self.handle.set_message_interval(mid, hz * speedup)
@@ -110,6 +114,7 @@ class VehicleRig:
 
     def take_off(self, altitude: float = 1.5) -> None:
         h = self.handle
+        self.ground_z = self.z
         h.set_mode("GUIDED")
         h.arm()
         h.takeoff(altitude)
