@@ -268,6 +268,37 @@ def check_ready_to_arm(h: VehicleHandle, hz: float, timeout: float) -> None:
     )
 
 
+def check_home(h: VehicleHandle, timeout: float) -> None:
+    """Wait up to ``timeout`` wall seconds for the vehicle's home (HOME_POSITION, asked for
+    each second): ArduCopter refuses to arm while "AHRS: waiting for home", which its pre-arm
+    bit does not cover (indoors its home comes a moment after its first position). Only an
+    ArduPilot vehicle (its heartbeat's autopilot) is checked: one that cannot be asked (no
+    answer, or UNSUPPORTED) is not, nor are other autopilots (MAVSDK's server accepts the
+    request and sends nothing, as ArduPilot does before it has a home)."""
+    hb = h.heartbeat
+    if hb is None or hb.autopilot != M.MAV_AUTOPILOT_ARDUPILOTMEGA:
+        return
+    end = time.monotonic() + timeout
+    while True:
+        asked = time.monotonic()
+        try:
+            res = h.command(
+                M.MAV_CMD_REQUEST_MESSAGE, M.MAVLINK_MSG_ID_HOME_POSITION, retries=0, check=False
+            )
+        except CommandTimeout:
+            return
+        if res.result == M.MAV_RESULT_UNSUPPORTED:
+            return
+        if h.wait(lambda h, asked=asked: h.heard_at.get("HOME_POSITION", 0.0) > asked, h.timeout):
+            return
+        if time.monotonic() > end:
+            why = h.text_since(0.0, ("PreArm:", "Arm:"))
+            raise PreflightError(
+                f"vehicle {h.sysid} has no home position after {timeout:g} s"
+                + (f": {why}" if why else "")
+            )
+
+
 def set_rates(h: VehicleHandle, hz: float) -> None:
     for mid in (M.MAVLINK_MSG_ID_LOCAL_POSITION_NED, M.MAVLINK_MSG_ID_ATTITUDE):
         try:

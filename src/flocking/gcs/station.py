@@ -188,6 +188,7 @@ def connect_and_check(
         preflight.set_rates(h, st.telemetry_hz)  # ArduCopter streams nothing unasked
         preflight.check_position(h, max(position_wait, st.origin_wait))
         preflight.check_ready_to_arm(h, st.time_scale, st.origin_wait)
+        preflight.check_home(h, st.origin_wait)
 
     # every vehicle at once (a lossy link's retries would add up); the first refusal in the
     # mission's order is reported
