@@ -28,9 +28,13 @@ ENV_PARM = "FLOCKING_ARDUCOPTER_PARM"
 HOME = (47.3977, 8.5456, 488.0)  # [deg, deg, m]
 EARTH_RADIUS = 6378137.0  # [m] (the WGS-84 equatorial radius ArduPilot's Location uses)
 SPACING = 2.0  # [m] between homes, along East
-#: SIM_SPEEDUP the 2-core machine holds with six instances beside the station and other work
-#: (measured by benchmarks/bench_ardupilot.py --speedups)
-SPEEDUP = 2.0
+#: --speedup of the tests: six instances and the station held 3.00 (load ~14), 2.84 (load
+#: ~20) on this 2-core machine (benchmarks/bench_ardupilot.py --speedups 2,3,4,
+#: docs/results/ardupilot.md); the indoor test flies at INDOOR_SPEEDUP
+SPEEDUP = 3.0
+#: ArduCopter's visual odometry is unhealthy after 300 ms of its clock without a fix: the
+#: station's fixes (10 Hz) keep that margin at a lower speed-up on a loaded machine
+INDOOR_SPEEDUP = 2.0
 STAGGER = 1.0  # [s] wall between starts (instances started together were seen to die)
 
 

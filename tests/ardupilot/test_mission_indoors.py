@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from arducopter_sitl import HOME, TrueTrack, read_param
+from arducopter_sitl import HOME, INDOOR_SPEEDUP, TrueTrack, read_param
 from missions import fleet_mission
 from test_mission import true_at
 from true_ranges import TrueRanges
@@ -31,7 +31,9 @@ HOMES = [(2.0 + 2.0 * (k % 3), 1.5 + 2.0 * (k // 3)) for k in range(N)]  # room 
 
 
 def test_six_arducopters_fly_on_wsn_fixes_indoors(arducopters, tmp_path):
-    fleet = arducopters(N, ready=False, params=INDOOR, homes=HOMES)  # not ready until fixes
+    fleet = arducopters(  # not ready to arm until the fixes come
+        N, ready=False, params=INDOOR, homes=HOMES, speedup=INDOOR_SPEEDUP
+    )
     mission = fleet_mission(fleet, "six-sitl-wsn", origin=list(HOME), origin_wait=60.0)
     loc = mission.scenario.localization
     layout = builtin_layout(loc.layout).with_sigma(loc.sigma)
