@@ -27,6 +27,8 @@ FS_GCS_TIMEOUT = 5.0  # [s] ArduCopter's default (the instances keep it)
 #: [s] of its clock: ArduCopter's failsafe check runs in its 10 Hz loop, and the boot clock
 #: of a heartbeat is read from the newest SYSTEM_TIME (10 Hz) carried on at the speedup
 FS_SLACK = 0.5
+#: [s] of its clock: the resolution of a vehicle time read here (SYSTEM_TIME every 0.1 s)
+CLOCK_READ = 0.1
 
 
 def last_heard(track, sysid, before_wall):
@@ -97,7 +99,7 @@ def test_link_cut_mid_transit_vehicle_lands_by_its_failsafe_others_hold_then_lan
     assert landing is not None, "its GCS failsafe never switched it to LAND"
     last = last_heard(track, cut.sysid, landing[0])
     assert last[0] <= relay.cut_at + 0.05
-    assert FS_GCS_TIMEOUT <= landing[1] - last[1] <= FS_GCS_TIMEOUT + FS_SLACK
+    assert FS_GCS_TIMEOUT - CLOCK_READ <= landing[1] - last[1] <= FS_GCS_TIMEOUT + FS_SLACK
     down = track.first_state(cut.sysid, landing[0], lambda mode, armed: not armed)
     assert down is not None, "it never disarmed"
     # the others held (station events: no loss, landed by the station after loss_hold)
@@ -135,7 +137,7 @@ def test_killed_station_every_arducopter_lands_by_its_gcs_failsafe(three_arducop
         assert landing is not None, f"vehicle {s}: its GCS failsafe never switched it to LAND"
         last = last_heard(track, s, landing[0])
         assert last[0] <= t_kill + 0.05  # nothing of the station after its death
-        assert FS_GCS_TIMEOUT <= landing[1] - last[1] <= FS_GCS_TIMEOUT + FS_SLACK
+        assert FS_GCS_TIMEOUT - CLOCK_READ <= landing[1] - last[1] <= FS_GCS_TIMEOUT + FS_SLACK
         down = track.first_state(s, landing[0], lambda mode, armed: not armed)
         assert down is not None, f"vehicle {s} never disarmed"
         assert track.samples[s][-1][3] - track.samples[s][0][3] < 0.1  # on the ground

@@ -59,6 +59,15 @@ class TrueRanges:
         self._stop.set()
         self._thread.join(5.0)
 
+    def _newest(self, sysid: int) -> np.ndarray:
+        """Room position (3,) [m] of ``sysid``'s newest SIM_STATE (height above its first)."""
+        from flocking.gcs.frames import ne_offset
+
+        samples = self.track.samples[sysid]
+        _, lat, lon, alt = samples[-1]
+        n, e = ne_offset(np.asarray(self.room_origin[:2], float), np.array([lat, lon]))
+        return np.array([e, n, alt - samples[0][3]])
+
     def _run(self) -> None:
         nxt = [0.0] * len(self.sysids)
         while not self._stop.is_set():
@@ -67,9 +76,9 @@ class TrueRanges:
                 if self.rate[i] <= 0 or now < nxt[i] or not self.track.samples[sysid]:
                     continue
                 nxt[i] = max(nxt[i] + 1.0 / (self.rate[i] * self.speedup), now)
-                _, q = self.track.room_positions(sysid, self.room_origin, ground_alt=None)
+                q = self._newest(sysid)
                 lay = self.layout
-                r = simulate_ranges(q[-1], lay.anchors, lay.sigmas, self.model, self.rngs[i])
+                r = simulate_ranges(q, lay.anchors, lay.sigmas, self.model, self.rngs[i])
                 stamp = int((now - self._t0) * self.speedup * 1e6)
                 self.frames[i] = RangeFrame(stamp, now, r.ranges[0])
             self._stop.wait(0.005)
