@@ -14,6 +14,7 @@ layout, and one without a WSN estimate. Read, not refused: every vehicle's GUID_
 
 from __future__ import annotations
 
+import contextlib
 from collections import defaultdict
 from dataclasses import dataclass
 
@@ -199,19 +200,132 @@ def guided_timeout(h: VehicleHandle) -> float:
     return float(value)
 
 
-def set_origin_and_check_position(h: VehicleHandle, mission, timeout: float) -> None:
-    """Send the EKF origin (indoors there is no GPS), then wait ``timeout`` [s] mission time
-    for a fresh position."""
-    lat, lon, alt = mission.station.origin
+def establish_origin(h: VehicleHandle, mission, timeout: float) -> tuple[float, float, float]:
+    """The vehicle's EKF origin [deg, deg, m]: the mission's ``station.origin`` when the
+    vehicle takes it (indoors: no GPS), else the one it set itself (a GPS-equipped ArduCopter
+    sets its own about 20 s after boot and refuses another), waited for up to ``timeout``
+    wall seconds."""
+    origin = mission.station.origin
     try:
-        h.set_origin(lat, lon, alt)
+        return h.request_origin(origin, timeout)
     except CommandTimeout:
-        raise PreflightError(f"vehicle {h.sysid}: the EKF origin was not accepted") from None
+        if origin is None:
+            raise PreflightError(
+                f"vehicle {h.sysid}: no EKF origin after {timeout:g} s (no GPS fix yet? "
+                "indoors, without GPS, give station.origin)"
+            ) from None
+        raise PreflightError(
+            f"vehicle {h.sysid}: the EKF origin was not accepted, and it reports none of its own"
+        ) from None
+
+
+def check_shared_origin(mission, origins) -> None:
+    """Localization on: every vehicle must fly in the station's frame (its EKF origin the
+    mission's ``station.origin``), as the WSN fixes are sent in that one frame."""
+    if not mission.scenario.localization.enabled:
+        return
+    want = mission.station.origin
+    if want is None:
+        raise PreflightError(
+            "localization.enabled needs station.origin (the WSN fixes are sent in its frame)"
+        )
+    for v, o in zip(mission.vehicles, origins, strict=True):
+        if abs(o[0] - want[0]) > 2e-7 or abs(o[1] - want[1]) > 2e-7:
+            raise PreflightError(
+                f"vehicle {v.sysid}: its EKF origin ({o[0]:.7f}, {o[1]:.7f}) is its own, not "
+                "station.origin (a GPS set it?): with localization.enabled turn the GPS off "
+                "(GPS1_TYPE 0) so that it takes the station's"
+            )
+
+
+def check_position(h: VehicleHandle, timeout: float) -> None:
+    """Wait for a fresh LOCAL_POSITION_NED (ArduCopter sends it once its EKF has a position,
+    at the rate :func:`set_rates` asked)."""
     since = h.clock.now()
     if not h.wait(lambda h: h.heard_at.get("LOCAL_POSITION_NED", -float("inf")) > since, timeout):
         raise PreflightError(
             f"vehicle {h.sysid}: no position (no LOCAL_POSITION_NED after the EKF origin)"
         )
+
+
+def set_origin_and_check_position(h: VehicleHandle, mission, timeout: float) -> None:
+    """:func:`establish_origin`, :func:`set_rates` (ArduCopter streams nothing it was not
+    asked for), then :func:`check_position`."""
+    establish_origin(h, mission, timeout)
+    set_rates(h, mission.station.telemetry_hz)
+    check_position(h, timeout)
+
+
+#: ArduPilot's STATUSTEXT prefix for a failed pre-arm check
+PREARM_PREFIX = ("PreArm:",)
+PREARM_ASK_WAIT = 2.0  # [s] wall: the texts MAV_CMD_RUN_PREARM_CHECKS makes
+
+
+def check_ready_to_arm(h: VehicleHandle, hz: float, timeout: float) -> None:
+    """Wait up to ``timeout`` wall seconds for the vehicle's pre-arm checks to pass (SYS_STATUS
+    health bit MAV_SYS_STATUS_PREARM_CHECK, which ArduPilot reports); refuse it with its own
+    reason otherwise (MAV_CMD_RUN_PREARM_CHECKS makes ArduPilot say why, as "PreArm: ...").
+    A vehicle that does not report the bit is not checked here (arming will tell)."""
+    bit = M.MAV_SYS_STATUS_PREARM_CHECK
+    try:
+        h.set_message_interval(M.MAVLINK_MSG_ID_SYS_STATUS, hz, retries=0)
+    except (CommandRefused, CommandTimeout):
+        return
+    wall = h.clock.from_wall  # the waits here are a real vehicle's, in wall seconds
+    if not h.wait(lambda h: "SYS_STATUS" in h.latest, wall(2.0 * h.timeout)):
+        return
+    if not h.latest["SYS_STATUS"].onboard_control_sensors_present & bit:
+        return
+    healthy = h.wait(
+        lambda h: h.latest["SYS_STATUS"].onboard_control_sensors_health & bit, wall(timeout)
+    )
+    if healthy:
+        return
+    asked = h.clock.now()
+    with contextlib.suppress(CommandTimeout):
+        h.command(M.MAV_CMD_RUN_PREARM_CHECKS, retries=0, check=False)
+    h.wait(lambda h: h.text_since(asked, PREARM_PREFIX) is not None, wall(PREARM_ASK_WAIT))
+    why = h.text_since(asked, PREARM_PREFIX) or h.text_since(0.0, PREARM_PREFIX)
+    raise PreflightError(
+        f"vehicle {h.sysid} is not ready to arm after {timeout:g} s: "
+        + (why or "its pre-arm checks fail (SYS_STATUS) and it gave no reason")
+    )
+
+
+def check_home(h: VehicleHandle, timeout: float) -> None:
+    """Wait up to ``timeout`` wall seconds for the vehicle's home (HOME_POSITION, asked for
+    each second): ArduCopter refuses to arm while "AHRS: waiting for home", which its pre-arm
+    bit does not cover (indoors its home comes a moment after its first position). Only an
+    ArduPilot vehicle (its heartbeat's autopilot) is checked: one that cannot be asked (no
+    answer, or UNSUPPORTED) is not, nor are other autopilots (MAVSDK's server accepts the
+    request and sends nothing, as ArduPilot does before it has a home)."""
+    hb = h.heartbeat
+    if hb is None or hb.autopilot != M.MAV_AUTOPILOT_ARDUPILOTMEGA:
+        return
+    clock = h.clock
+    end = clock.now() + clock.from_wall(timeout)
+    while True:
+        asked = clock.now()
+        try:
+            res = h.command(
+                M.MAV_CMD_REQUEST_MESSAGE, M.MAVLINK_MSG_ID_HOME_POSITION, retries=0, check=False
+            )
+        except CommandTimeout:
+            return
+        if res.result == M.MAV_RESULT_UNSUPPORTED:
+            return
+        got = h.wait(
+            lambda h, asked=asked: h.heard_at.get("HOME_POSITION", -float("inf")) > asked,
+            clock.from_wall(h.timeout),
+        )
+        if got:
+            return
+        if clock.now() > end:
+            why = h.text_since(0.0, ("PreArm:", "Arm:"))
+            raise PreflightError(
+                f"vehicle {h.sysid} has no home position after {timeout:g} s"
+                + (f": {why}" if why else "")
+            )
 
 
 def set_rates(h: VehicleHandle, hz: float) -> None:

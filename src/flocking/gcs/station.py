@@ -36,7 +36,8 @@ from flocking.gcs.range_source import MavlinkRangeSource
 from flocking.gcs.status import StatusPrinter
 from flocking.gcs.wsn_nav import WsnNavigator
 from flocking.localization import builtin_layout
-from flocking.mavlink.frames import RoomFrame
+from flocking.mavlink import signing
+from flocking.mavlink.frames import RoomFrame, room_frames
 from flocking.mavlink.signing import SecretKey
 from flocking.mavlink.tlog import TlogWriter
 from flocking.model.trajectory import Trajectory
@@ -131,10 +132,18 @@ def _signing(mission: GcsMission, station: Station, handles, key: SecretKey | No
             "anyone on the link can command the vehicles"
         )
         return
-    for link in station.links:
-        link.enable_signing(key)
+    # the stamps start at the latest clock of this machine's and the vehicles': ArduPilot
+    # takes a new signed stream only if it is at most a minute behind its own timestamp,
+    # which follows its GPS time (SITL's runs at its speed-up, ahead of the wall clock)
+    stamp = signing.timestamp_now()
     for h in handles.values():
-        h.setup_signing(key)
+        t = h.unix_time()
+        if t is not None:
+            stamp = max(stamp, signing.timestamp_now(t))
+    for link in station.links:
+        link.enable_signing(key, stamp)
+    for h in handles.values():
+        h.setup_signing(key, stamp)
     mission_s, wall_s = SIGNED_HEARTBEAT_WAIT
     wait = mission_s + station.clock.from_wall(wall_s)
     for h in handles.values():
@@ -158,11 +167,18 @@ def wsn_navigator(mission: GcsMission, clock: Clock | None = None) -> WsnNavigat
 
 
 def connect_and_check(
-    mission: GcsMission, station: Station, key: SecretKey | None, nav: WsnNavigator | None = None
+    mission: GcsMission,
+    station: Station,
+    key: SecretKey | None,
+    nav: WsnNavigator | None = None,
+    range_source=None,
 ):
     """Discovery and every preflight check: the handles in the mission's vehicle order, the
-    links' radio budgets, and the largest GUID_TIMEOUT [s] the vehicles reported. With
-    ``nav``, the WSN estimates start flowing to the vehicles before their position is checked."""
+    links' radio budgets, the largest GUID_TIMEOUT [s] the vehicles reported, and each
+    vehicle's EKF origin (lat, lon, alt) in that order. With ``nav``, the WSN estimates start
+    flowing to the vehicles before their position is checked; their ranges come from
+    ``range_source`` (a :class:`~flocking.gcs.range_source.RangeSource` given the handles in
+    mission order: ``range_source(handles)``), by default what the vehicles relay."""
     st = mission.station
     sysids = [v.sysid for v in mission.vehicles]
     dup = preflight.mission_duplicates(sysids)
@@ -186,21 +202,40 @@ def connect_and_check(
     position_wait = POSITION_WAIT[0] + clock.from_wall(POSITION_WAIT[1])
     if nav is not None:
         ordered = [found[s] for s in sysids]
-        nav.attach(ordered, MavlinkRangeSource(ordered))
+        nav.attach(ordered, (range_source or MavlinkRangeSource)(ordered))
     guid_timeout: dict[int, float] = {}
+    origins: dict[int, tuple[float, float, float]] = {}
 
     def check(h):
         preflight.check_vehicle(h, mission)
         guid_timeout[h.sysid] = preflight.guided_timeout(h)
         if nav is not None:
             preflight.check_external_navigation(h, sysids.index(h.sysid), nav, position_wait)
-        preflight.set_origin_and_check_position(h, mission, position_wait)
-        preflight.set_rates(h, st.telemetry_hz)
+        origins[h.sysid] = preflight.establish_origin(h, mission, st.origin_wait)
+        preflight.set_rates(h, st.telemetry_hz)  # ArduCopter streams nothing unasked
+        preflight.check_position(h, max(position_wait, clock.from_wall(st.origin_wait)))
+        preflight.check_ready_to_arm(h, st.time_scale, st.origin_wait)
+        preflight.check_home(h, st.origin_wait)
 
     # every vehicle at once (a lossy link's retries would add up); the first refusal in the
     # mission's order is reported
     run_parallel(clock, [lambda h=found[s]: check(h) for s in sysids], "preflight")
-    return [found[s] for s in sysids], budgets, max(guid_timeout.values())
+    preflight.check_shared_origin(mission, [origins[s] for s in sysids])
+    return (
+        [found[s] for s in sysids],
+        budgets,
+        max(guid_timeout.values()),
+        [origins[s] for s in sysids],
+    )
+
+
+def vehicle_frames(mission: GcsMission, origins) -> list[RoomFrame]:
+    """Each vehicle's local NED frame in the room: the room's origin is ``station.origin``,
+    or the first vehicle's EKF origin without one (outdoors, every GPS-equipped vehicle set
+    its own; :func:`~flocking.mavlink.frames.room_frames`)."""
+    st = mission.station
+    room_origin = st.origin if st.origin is not None else origins[0]
+    return room_frames(math.radians(st.room_yaw_deg), room_origin, origins)
 
 
 def fly_mission(
@@ -209,8 +244,10 @@ def fly_mission(
     status_stream=None,
     clock: Clock | None = None,
     observer=None,
+    range_source=None,
 ) -> StationRun:
-    """Fly ``mission`` and write the run folder ``out``.
+    """Fly ``mission`` and write the run folder ``out``. With ``localization.enabled``, the
+    WSN ranges come from ``range_source(handles)`` (default: the vehicles relay them).
 
     ``clock`` is mission time for the station and everything it starts (a wall clock at
     ``station.time_scale`` when None; a :class:`~flocking.base.clock.LockstepClock` shared
@@ -227,7 +264,7 @@ def fly_mission(
     """
     clock = clock if clock is not None else WallClock(mission.station.time_scale)
     with clock.participant("station"), contextlib.ExitStack() as folder:
-        return _fly(mission, Path(out), status_stream, clock, folder, observer)
+        return _fly(mission, Path(out), status_stream, clock, folder, observer, range_source)
 
 
 def read_key(mission: GcsMission) -> SecretKey | None:
@@ -246,6 +283,7 @@ def _fly(
     clock: Clock,
     folder: contextlib.ExitStack,
     observer=None,
+    range_source=None,
 ) -> StationRun:
     # nothing is written before the checks pass: the .tlog is held in memory until then, and
     # the folder is created and locked (writing_folder) only once the fleet is ready to fly
@@ -258,14 +296,16 @@ def _fly(
     fleet = printer = None
     nav = wsn_navigator(mission, clock)
     try:
-        handles, budgets, guid_timeout = connect_and_check(mission, station, key, nav)
+        handles, budgets, guid_timeout, origins = connect_and_check(
+            mission, station, key, nav, range_source
+        )
         plan = station_plan(mission, lost_coast=guid_timeout)
         if nav is not None:
             preflight.warn_tolerance(mission, plan.slots, nav.layout)
         warm_up(plan)
         folder.enter_context(writing_folder(out))  # lock, stale temporaries, no complete.json
         tlog.open(out / TLOG)
-        room = RoomFrame(yaw=math.radians(st.room_yaw_deg))
+        room = vehicle_frames(mission, origins)
 
         def goals_of(q0, t0):
             return make_guidance(plan, q0, t0)[1].goals(plan.slots)
