@@ -14,7 +14,7 @@ $(STAMP): $(PY) pyproject.toml
 	$(PY) -m pip install --quiet -e '.[dev,distributed,fast,mavlink,vision,docs]'
 	# test oracle of flocking.quad's dynamics (needs only numpy/scipy, so no deps pulled)
 	$(PY) -m pip install --quiet --no-deps rotorpy==3.0.0
-	# Independent MAVLink clients the simulated vehicles are tested against (tests/gcs), and
+	# Independent MAVLink clients the simulated vehicles are tested against (tests/sitl), and
 	# MAVSDK's C++ server side, the vehicles the ground station is tested against.
 	# MAVProxy without its declared GUI dependencies (vtk, opencv: hundreds of MB).
 	$(PY) -m pip install --quiet --no-deps mavproxy==1.8.75 pyserial

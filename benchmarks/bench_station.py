@@ -20,7 +20,7 @@ matplotlib.use("Agg")
 
 from flocking.gcs.mission_file import mission_from_dict  # noqa: E402
 from flocking.gcs.station import fly_mission  # noqa: E402
-from flocking.sitl.plant import PointMassPlant  # noqa: E402
+from flocking.quad.vehicle_plant import PointMassPlant  # noqa: E402
 from flocking.sitl.sim_vehicle import SimFleet  # noqa: E402
 
 SCALE = 5.0

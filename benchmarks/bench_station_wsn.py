@@ -25,8 +25,8 @@ from flocking.gcs.mission_file import VehicleEntry, load_mission  # noqa: E402
 from flocking.gcs.station import fly_mission  # noqa: E402
 from flocking.localization import builtin_layout, crlb_rmse  # noqa: E402
 from flocking.mavlink.wsn_ranges import WsnConfig  # noqa: E402
-from flocking.sitl.plant import PointMassPlant  # noqa: E402
-from flocking.sitl.sim_vehicle import SimFleet, default_plant, grid_positions  # noqa: E402
+from flocking.quad.vehicle_plant import PointMassPlant  # noqa: E402
+from flocking.sitl.sim_vehicle import SimFleet, default_vehicle_plant, grid_positions  # noqa: E402
 
 
 def free_port() -> int:
@@ -51,7 +51,7 @@ def main() -> None:
     fleet = SimFleet(
         [f"udpout:127.0.0.1:{p}" for p in ports], count=6,
         positions=grid_positions(6) + [2.0, 2.0, 0.0], time_scale=args.scale,
-        plant=PointMassPlant() if args.plant == "point" else default_plant(),
+        plant=PointMassPlant() if args.plant == "point" else default_vehicle_plant(),
         wsn=WsnConfig(layout),
     ).start()  # fmt: skip
     samples, stop = [], threading.Event()

@@ -68,3 +68,9 @@ def test_stop_table_refuses_d():
 
     with pytest.raises(ScenarioError, match="stop.d"):
         scenario_from_dict({"stop": {"d": 3.0}}, "x")
+
+
+def test_the_safety_filter_default_is_the_engines():
+    from flocking.engine.safety import D_SAFE, SafetyFilter
+
+    assert SafetyFilter().d_safe == D_SAFE == SimConfig().d_safe

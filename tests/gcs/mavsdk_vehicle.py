@@ -50,6 +50,7 @@ from mavsdk.plugins.telemetry_server import (
     VelocityNed,
     VtolState,
 )
+
 from mavtest import M, UdpRelay
 
 # PX4 custom mode (main mode, sub mode) <-> ArduCopter custom mode, for the modes the station

@@ -1,30 +1,42 @@
 """The station's link against simulated vehicles: routing by system id, commands with ACKs and
-retries (also through a lossy, slow relay), the .tlog read back by pymavlink, the budget."""
+retries (also through a lossy, slow relay), the .tlog read back by pymavlink, the budget.
+
+Station, vehicles and relays share the test's lockstep clock (conftest ``clock``): every time
+and timeout here is mission time [s], and no result depends on the machine's load."""
 
 from __future__ import annotations
 
-import threading
-
 import numpy as np
 import pytest
-from mavtest import ORIGIN, SCALE, LossyRelay, M, free_udp_port, mavutil
 
 from flocking.gcs.budget import DOWNLINK_DEFAULT, packed_size, radio_budget
-from flocking.gcs.link import Link, Station
+from flocking.gcs.link import Link, StationLinks
 from flocking.gcs.vehicle_handle import CommandRefused, CommandTimeout
 from flocking.mavlink.signing import SecretKey
 from flocking.mavlink.tlog import TlogWriter
-from flocking.sitl.plant import PointMassPlant
+from flocking.quad.vehicle_plant import PointMassPlant
+from mavtest import ORIGIN, SCALE, LossyRelay, M, free_udp_port, mavutil
 
-HB = 1.0 / SCALE  # the station's heartbeat: 1 Hz in simulated time
+CLOCK_SCALE = SCALE  # the lockstep clock's nominal scale (for PlainStation's wall timeouts)
 
 
 @pytest.fixture
-def stations():
+def link(clock):
+    """``Link(url, ...)`` on the test's clock, its heartbeat at 1 Hz (mission time)."""
+
+    def make(url, **kwargs):
+        kwargs.setdefault("heartbeat_period", 1.0)
+        return Link(url, clock=clock, **kwargs)
+
+    return make
+
+
+@pytest.fixture
+def stations(clock):
     made = []
 
     def make(links):
-        s = Station(links).start()
+        s = StationLinks(links, clock).start()
         made.append(s)
         return s
 
@@ -62,16 +74,16 @@ def fly_and_land(handles, alt=2.0):
 
 
 @pytest.mark.parametrize("topology", ["shared port", "port each"])
-def test_six_vehicles_through_the_link(fleets, stations, tmp_path, topology):
+def test_six_vehicles_through_the_link(fleets, stations, link, tmp_path, topology):
     n = 6
     tlog = TlogWriter(tmp_path / "flight.tlog")
     if topology == "shared port":
         port = free_udp_port()
-        links = [Link(f"udpin:127.0.0.1:{port}", tlog=tlog, heartbeat_period=HB)]
+        links = [link(f"udpin:127.0.0.1:{port}", tlog=tlog)]
         fleets(f"udpout:127.0.0.1:{port}", count=n)
     else:
         ports = [free_udp_port() for _ in range(n)]
-        links = [Link(f"udpin:127.0.0.1:{p}", tlog=tlog, heartbeat_period=HB) for p in ports]
+        links = [link(f"udpin:127.0.0.1:{p}", tlog=tlog) for p in ports]
         fleets([f"udpout:127.0.0.1:{p}" for p in ports], count=n)
     station = stations(links)
     handles = station.wait_for(range(1, n + 1), 10)
@@ -100,12 +112,12 @@ def test_six_vehicles_through_the_link(fleets, stations, tmp_path, topology):
     assert stamps == sorted(stamps)
 
 
-def test_tlog_count_and_order_match_what_went_over_the_link(fleets, stations, tmp_path):
+def test_tlog_count_and_order_match_what_went_over_the_link(fleets, stations, link, tmp_path):
     port = free_udp_port()
     path = tmp_path / "one.tlog"
     tlog = TlogWriter(path)
     record = []
-    link = Link(f"udpin:127.0.0.1:{port}", tlog=tlog, heartbeat_period=HB)
+    the_link = link(f"udpin:127.0.0.1:{port}", tlog=tlog)
     inner = tlog.write
 
     def write(msg):  # what the link hands the writer, in order
@@ -114,7 +126,7 @@ def test_tlog_count_and_order_match_what_went_over_the_link(fleets, stations, tm
 
     tlog.write = write
     fleets(f"udpout:127.0.0.1:{port}", plant=PointMassPlant(), count=1, origin=ORIGIN)
-    station = stations([link])
+    station = stations([the_link])
     h = station.wait_for([1], 10)[1]
     h.set_mode("GUIDED")
     h.param("GUID_TIMEOUT")
@@ -128,30 +140,28 @@ def test_tlog_count_and_order_match_what_went_over_the_link(fleets, stations, tm
     assert ("COMMAND_LONG", 255, read[[r[0] for r in read].index("COMMAND_LONG")][2]) in read
 
 
-def test_commands_through_a_lossy_slow_relay(fleets, stations):
-    """20% of packets dropped each way, 100 ms delay: retries get every command through.
-
-    Run at x2 only: the relay's delay and the retry timeouts are wall-clock times, and at x10
-    a 0.5 s timeout would be 5 simulated seconds (long enough for DISARM_DELAY to disarm a
-    vehicle waiting for its takeoff, as ArduCopter would)."""
+def test_commands_through_a_lossy_slow_relay(fleets, stations, link, clock):
+    """20% of packets dropped each way, 200 ms delay (mission time): retries every 1 s get
+    every command through (a longer timeout would give DISARM_DELAY time to disarm a vehicle
+    waiting for its takeoff, as ArduCopter would)."""
     station_port = free_udp_port()
-    relay = LossyRelay(station_port, drop=0.2, delay=0.1, seed=1)
+    relay = LossyRelay(station_port, drop=0.2, delay=0.2, seed=1, clock=clock)
     try:
-        fleets(f"udpout:127.0.0.1:{relay.port}", count=2, origin=ORIGIN, time_scale=2.0)
-        station = stations([Link(f"udpin:127.0.0.1:{station_port}", heartbeat_period=0.5)])
+        fleets(f"udpout:127.0.0.1:{relay.port}", count=2, origin=ORIGIN)
+        station = stations([link(f"udpin:127.0.0.1:{station_port}")])
         handles = station.wait_for([1, 2], 10)
         results = []
         for h in handles.values():
-            results.append(h.set_mode("GUIDED", timeout=0.5, retries=8))
-            results.append(h.arm(timeout=0.5, retries=8))
-            results.append(h.takeoff(1.5, timeout=0.5, retries=8))
+            results.append(h.set_mode("GUIDED", timeout=1.0, retries=8))
+            results.append(h.arm(timeout=1.0, retries=8))
+            results.append(h.takeoff(1.5, timeout=1.0, retries=8))
         assert all(r.accepted for r in results)
         for h in handles.values():
             assert h.wait(lambda h: "LOCAL_POSITION_NED" in h.latest, 5)
             home = h.latest["LOCAL_POSITION_NED"]
             assert h.wait(lambda h, home=home: at(h, (home.x, home.y, -1.5)), 15)
         for h in handles.values():
-            h.land(timeout=0.5, retries=8)
+            h.land(timeout=1.0, retries=8)
         for h in handles.values():
             assert h.wait(lambda h: not h.armed, 20)
         assert relay.dropped > 0
@@ -159,11 +169,11 @@ def test_commands_through_a_lossy_slow_relay(fleets, stations):
         relay.close()
 
 
-def test_refusals_and_timeouts_are_reported(fleets, stations):
+def test_refusals_and_timeouts_are_reported(fleets, stations, link):
     port = free_udp_port()
     fleets(f"udpout:127.0.0.1:{port}", plant=PointMassPlant(), count=1)
-    link = Link(f"udpin:127.0.0.1:{port}", heartbeat_period=HB)
-    station = stations([link])
+    the_link = link(f"udpin:127.0.0.1:{port}")
+    station = stations([the_link])
     h = station.wait_for([1], 10)[1]
     with pytest.raises(CommandRefused):
         h.set_mode("GUIDED")  # no EKF origin yet
@@ -172,23 +182,23 @@ def test_refusals_and_timeouts_are_reported(fleets, stations):
     # a vehicle that never answers: every retry times out
     from flocking.gcs.vehicle_handle import VehicleHandle
 
-    ghost = VehicleHandle(link, 42)
+    ghost = VehicleHandle(the_link, 42)
     with pytest.raises(CommandTimeout):
         ghost.arm(timeout=0.1, retries=2)
 
 
-def test_signed_link_flies_and_keeps_the_key_out_of_the_tlog(fleets, stations, tmp_path):
+def test_signed_link_flies_and_keeps_the_key_out_of_the_tlog(fleets, stations, link, tmp_path):
     key = SecretKey.from_passphrase("link test key")
     port = free_udp_port()
     fleet = fleets(f"udpout:127.0.0.1:{port}", plant=PointMassPlant(), count=2)
     tlog = TlogWriter(tmp_path / "signed.tlog")
-    link = Link(f"udpin:127.0.0.1:{port}", tlog=tlog, heartbeat_period=HB)
-    station = stations([link])
+    the_link = link(f"udpin:127.0.0.1:{port}", tlog=tlog)
+    station = stations([the_link])
     handles = station.wait_for([1, 2], 10)
     for h in handles.values():
         h.setup_signing(key)
     assert handles[1].wait(lambda h: all(v.signed for v in fleet.vehicles), 5)
-    link.enable_signing(key)
+    the_link.enable_signing(key)
     handles[1].latest.clear()
     assert handles[1].wait(lambda h: "HEARTBEAT" in h.latest, 5)  # signed traffic accepted
     fly_and_land(handles, alt=1.0)
@@ -221,13 +231,13 @@ def test_radio_budget_from_packed_sizes():
     assert radio_budget(6, shared=False).total < full.total / 5
 
 
-def test_a_refused_retry_counts_when_the_first_attempt_worked(fleets, stations):
+def test_a_refused_retry_counts_when_the_first_attempt_worked(fleets, stations, link):
     """Lose every ACK of the first takeoff: the retry is refused (already flying, as on
     ArduCopter), and the handle reports success because the vehicle is seen in the air."""
     port = free_udp_port()
     fleets(f"udpout:127.0.0.1:{port}", plant=PointMassPlant(), count=1, origin=ORIGIN)
-    link = Link(f"udpin:127.0.0.1:{port}", heartbeat_period=HB)
-    station = stations([link])
+    the_link = link(f"udpin:127.0.0.1:{port}")
+    station = stations([the_link])
     h = station.wait_for([1], 10)[1]
     h.set_mode("GUIDED")
     h.arm()
@@ -275,10 +285,11 @@ def test_budget_bounds_the_bytes_on_the_wire(fleets, station_factory):
     for name, hz in DOWNLINK_DEFAULT.items():
         assert counts[name] / (t - t0) == pytest.approx(6 * hz, rel=0.1), name
     assert 0.6 * budget.downlink < (rx - rx0) / (t - t0) <= budget.downlink
-    assert (tx - tx0) / (t - t0) <= budget.uplink * 1.15  # heartbeats on the wall clock
+    # the station heartbeats once per simulated second: one more than the window holds whole
+    assert (tx - tx0) / (t - t0) <= budget.uplink * 13 / 12
 
 
-def test_a_killed_station_lands_every_vehicle(fleets, stations):
+def test_a_killed_station_lands_every_vehicle(fleets, stations, link, clock):
     """FS_GCS_ENABLE=5 on three vehicles; the station's link stops: all land and disarm."""
     port = free_udp_port()
     fleet = fleets(
@@ -288,8 +299,8 @@ def test_a_killed_station_lands_every_vehicle(fleets, stations):
         origin=ORIGIN,
         params={"FS_GCS_ENABLE": 5},
     )
-    link = Link(f"udpin:127.0.0.1:{port}", heartbeat_period=HB)
-    station = stations([link])
+    the_link = link(f"udpin:127.0.0.1:{port}")
+    station = stations([the_link])
     handles = station.wait_for([1, 2, 3], 10)
     for h in handles.values():
         assert h.param("FS_GCS_ENABLE") == 5
@@ -299,16 +310,15 @@ def test_a_killed_station_lands_every_vehicle(fleets, stations):
     for h in handles.values():
         assert h.wait(lambda h: h.in_air and h.mode == "GUIDED", 5)
     # ArduCopter arms its GCS failsafe only once it has heard SYSID_MYGCS
-    end = fleet.now() + 5
-    while any(ap.last_gcs_heartbeat is None for ap in fleet.autopilots):
-        assert fleet.now() < end, "the station's heartbeat never reached the vehicles"
-        threading.Event().wait(0.01)
+    heard = clock.wait_for(
+        lambda: all(ap.last_gcs_heartbeat is not None for ap in fleet.autopilots),
+        clock.now() + 5,
+    )
+    assert heard, "the station's heartbeat never reached the vehicles"
     t0 = fleet.now()
-    link.stop()  # the station dies: no more heartbeats
-    end = fleet.now() + 40
-    while fleet.snapshot().armed.any():
-        assert fleet.now() < end, "vehicles still armed"
-        threading.Event().wait(0.05)
+    the_link.stop()  # the station dies: no more heartbeats
+    landed = clock.wait_for(lambda: not fleet.snapshot().armed.any(), clock.now() + 40)
+    assert landed, "vehicles still armed"
     snap = fleet.snapshot()
     assert snap.mode == ("LAND",) * 3 and (snap.p[:, 2] == 0).all()
     for ap in fleet.autopilots:  # FS_GCS_TIMEOUT after the last heartbeat it heard
@@ -318,18 +328,18 @@ def test_a_killed_station_lands_every_vehicle(fleets, stations):
         assert t0 - 1.5 < ap.last_gcs_heartbeat <= t0 + 0.5
 
 
-def test_a_silent_link_is_seen_and_picked_up_again(fleets, stations):
+def test_a_silent_link_is_seen_and_picked_up_again(fleets, stations, link, clock):
     """A relay that drops everything for a while: the handle's silence grows past 3 s
     (simulated), then traffic resumes on the same handle."""
     station_port = free_udp_port()
-    relay = LossyRelay(station_port, drop=0.0, delay=0.0)
+    relay = LossyRelay(station_port, drop=0.0, delay=0.0, clock=clock)
     try:
         fleets(f"udpout:127.0.0.1:{relay.port}", plant=PointMassPlant(), count=1)
-        station = stations([Link(f"udpin:127.0.0.1:{station_port}", heartbeat_period=HB)])
+        station = stations([link(f"udpin:127.0.0.1:{station_port}")])
         h = station.wait_for([1], 10)[1]
         relay.drop = 1.0
-        threading.Event().wait(3.0 / SCALE + 0.2)
-        assert h.silence > 3.0 / SCALE
+        clock.sleep_until(clock.now() + 3.2)
+        assert h.silence > 3.0
         relay.drop = 0.0
         n0 = h.received
         assert h.wait(lambda h: h.received > n0 + 5, 5)

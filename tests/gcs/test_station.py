@@ -8,14 +8,14 @@ import json
 import matplotlib
 import numpy as np
 import pytest
-from mavtest import M, free_udp_port, mavutil
 from stationtest import make_mission, mission_dict, record_setpoints
 
 from flocking.gcs.mavlink_fleet import attitude_quaternion, type_mask
 from flocking.gcs.preflight import PreflightError
 from flocking.gcs.station import fly_mission
 from flocking.mavlink.mav import TYPE_MASK_POS_VEL, TYPE_MASK_POSITION
-from flocking.sitl.plant import PointMassPlant
+from flocking.quad.vehicle_plant import PointMassPlant
+from mavtest import M, free_udp_port, mavutil
 
 matplotlib.use("Agg")
 

@@ -12,7 +12,6 @@ from pathlib import Path
 import matplotlib
 import numpy as np
 import pytest
-from mavtest import LossyRelay, free_udp_port
 from stationtest import (
     Background,
     make_mission,
@@ -24,7 +23,8 @@ from stationtest import (
 
 from flocking.base.clock import LockstepClock
 from flocking.gcs.station import fly_mission
-from flocking.sitl.plant import PointMassPlant
+from flocking.quad.vehicle_plant import PointMassPlant
+from mavtest import LossyRelay, free_udp_port
 
 matplotlib.use("Agg")
 

@@ -7,13 +7,13 @@ from __future__ import annotations
 import matplotlib
 import numpy as np
 import pytest
-from mavtest import free_udp_port
 from stationtest import Background, mission_dict, wait_all_disarmed, wait_flying, wait_transit
 
 from flocking.formation.metrics import formation_rms_series, lost_sphere_clearance
 from flocking.gcs.mission_file import mission_from_dict
 from flocking.gcs.station import fly_mission
-from flocking.sitl.plant import PointMassPlant
+from flocking.quad.vehicle_plant import PointMassPlant
+from mavtest import free_udp_port
 
 matplotlib.use("Agg")
 

@@ -8,7 +8,6 @@ from types import SimpleNamespace
 
 import numpy as np
 import pytest
-from mavtest import free_udp_port  # noqa: F401 (skips this module without pymavlink)
 from test_station_wsn import wsn_mission
 
 from flocking.formation.assignment import assign
@@ -16,6 +15,7 @@ from flocking.formation.io import save_formation_run
 from flocking.formation.mission import MissionLog
 from flocking.gcs.mavlink_fleet import FlightFrames
 from flocking.gcs.station import _result, final_rms, station_plan
+from mavtest import free_udp_port  # noqa: F401 (skips this module without pymavlink)
 
 
 def _refuse(token):

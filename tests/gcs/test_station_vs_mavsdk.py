@@ -1,6 +1,6 @@
 """The ground station against vehicles it did not write: MAVSDK's C++ server side.
 
-The station's own code (Link, Station, VehicleHandle, preflight, MavlinkFleet, and
+The station's own code (Link, StationLinks, VehicleHandle, preflight, MavlinkFleet, and
 ``fly_mission`` with ``fly_formation``) talks to autopilot components built on MAVSDK 4's
 ActionServer, ParamServer, TelemetryServer and MavlinkDirectServer (``mavsdk_vehicle.py``).
 
@@ -44,11 +44,10 @@ if not hasattr(mavsdk, "Mavsdk"):
 
 from mavsdk import ComponentType, Configuration, Mavsdk  # noqa: E402
 from mavsdk_vehicle import MavsdkVehicle  # noqa: E402
-from mavtest import ORIGIN, M, free_udp_port  # noqa: E402
 from stationtest import make_mission  # noqa: E402
 
 from flocking.gcs import preflight  # noqa: E402
-from flocking.gcs.link import Link, Station  # noqa: E402
+from flocking.gcs.link import Link, StationLinks  # noqa: E402
 from flocking.gcs.mavlink_fleet import MavlinkFleet, attitude_quaternion, type_mask  # noqa: E402
 from flocking.gcs.station import fly_mission  # noqa: E402
 from flocking.gcs.vehicle_handle import (  # noqa: E402
@@ -60,6 +59,7 @@ from flocking.mavlink import param_codec  # noqa: E402
 from flocking.mavlink.frames import RoomFrame  # noqa: E402
 from flocking.mavlink.mav import TYPE_MASK_POS_VEL, TYPE_MASK_POSITION  # noqa: E402
 from flocking.quad.setpoint import Setpoint  # noqa: E402
+from mavtest import ORIGIN, M, free_udp_port  # noqa: E402
 
 # realtime: the vehicles are MAVSDK's C++ server, whose timers are wall-clock: the station runs
 # on the wall clock too, and the margins are wall seconds
@@ -87,12 +87,12 @@ def mavsdk_log():
 @pytest.fixture
 def rig(mavsdk_log):
     """``rig(sysids, **kw)``: MAVSDK vehicles sending to one station port, and the station's
-    started :class:`Station` on it; everything is stopped afterwards."""
+    started :class:`StationLinks` on it; everything is stopped afterwards."""
     made: list = []
 
     def make(sysids, heartbeat_period=0.2, **kw):
         port = free_udp_port()
-        station = Station([Link(f"udpin:127.0.0.1:{port}", heartbeat_period=heartbeat_period)])
+        station = StationLinks([Link(f"udpin:127.0.0.1:{port}", heartbeat_period=heartbeat_period)])
         made.append(station.start())
         vehicles = [MavsdkVehicle(s, port, time_scale=SCALE, **kw) for s in sysids]
         made.extend(vehicles)

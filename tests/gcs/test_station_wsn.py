@@ -10,7 +10,6 @@ import threading
 
 import numpy as np
 import pytest
-from mavtest import free_udp_port, mavutil
 from stationtest import mission_dict
 
 from flocking.gcs.mission_file import mission_from_dict
@@ -19,8 +18,9 @@ from flocking.gcs.station import fly_mission
 from flocking.localization import builtin_layout, crlb_rmse
 from flocking.mavlink.mav import mavlink
 from flocking.mavlink.wsn_ranges import WsnConfig
-from flocking.sitl.plant import PointMassPlant
+from flocking.quad.vehicle_plant import PointMassPlant
 from flocking.sitl.sim_vehicle import grid_positions
+from mavtest import free_udp_port, mavutil
 
 CLOCK_SCALE = 5.0  # the missions' station.time_scale: wall-second timeouts alike
 N = 6

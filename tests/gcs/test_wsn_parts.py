@@ -8,7 +8,6 @@ import math
 
 import numpy as np
 import pytest
-from mavtest import M
 
 from flocking.base.clock import WallClock
 from flocking.formation.localizer import Localizer, estimate_positions
@@ -18,7 +17,8 @@ from flocking.mavlink.frames import RoomFrame
 from flocking.mavlink.mav import new_codec
 from flocking.mavlink.wsn_ranges import WsnConfig, message_size, ranges_message, ranges_of
 from flocking.sitl.autopilot import CopterAutopilot
-from flocking.sitl.params import ParamStore
+from flocking.sitl.param_store import ParamStore
+from mavtest import M
 
 
 def _wire(msg):

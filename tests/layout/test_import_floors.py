@@ -140,7 +140,10 @@ def test_no_import_circle():
 
 @pytest.mark.parametrize(
     "module, dep",
-    [("flocking.core.x", "flocking.engine.simulation"), ("flocking.gcs.x", "flocking.sitl.plant")],
+    [
+        ("flocking.core.x", "flocking.engine.simulation"),
+        ("flocking.gcs.x", "flocking.sitl.quad_plant"),
+    ],
 )
 def test_the_rule_catches_an_upward_import(module, dep):
     here, there = _room(module), _room(dep)

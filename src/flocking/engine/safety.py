@@ -214,7 +214,7 @@ class SafetyFilter:
         projections), ``frozen`` (agent-steps stopped by the fallback).
     """
 
-    d_safe: float = 1.0
+    d_safe: float = D_SAFE
     rate: float = 2.0
     sweeps: int = 30
     max_speed: float | None = None

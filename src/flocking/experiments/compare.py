@@ -313,29 +313,53 @@ def run_comparison(
     return run_plan(plan, out, workers, scheduler, progress)
 
 
-def comparison_markdown(cmp: Comparison) -> str:
-    """The summary tables as Markdown: per algorithm, then the paired ratios."""
+def tables_markdown(
+    cmp: Comparison,
+    metrics: list[tuple[str, str]],
+    ratio_metrics: list[tuple[str, str]],
+    ratio_caption: str,
+) -> str:
+    """The summary tables of any comparison (flocking runs, formation flights) as Markdown.
+
+    Parameters
+    ----------
+    cmp : Comparison
+    metrics : list of (key, header)
+        Columns of the summary table after the scenario, the grid keys, the algorithm and
+        ``n``: mean with its 95% CI.
+    ratio_metrics : list of (key, header)
+        Columns of the paired-ratio table after ``n_pairs``; ``{base}`` in a header is the
+        algorithm the others are divided by (the last one).
+    ratio_caption : str
+        The line above the ratio table (without its colon).
+    """
     by = ["scenario", *cmp.group_keys]
-    cols = [
-        *by,
-        "algorithm",
-        "n",
-        ("flocking_path_length", "flocking path length [m]"),
-        ("t_formed", "t formed [s]"),
-        ("t_settled", "t settled [s]"),
-        ("success", "success rate"),
-        ("min_clearance", "min clearance [m]"),
-    ]
     base = cmp.algorithms[-1]
+    cols = [*by, "algorithm", "n", *metrics]
     ratio_cols = [
         *by,
         "algorithm",
         "n_pairs",
-        ("flocking_path_length_ratio", f"path length / {base}"),
+        *[(k, h.format(base=base)) for k, h in ratio_metrics],
     ]
     return (
         summary_markdown(cmp.summary, cols, digits=4)
-        + "\n\nPaired ratio of flocking path lengths (same seed, same start), geometric mean "
-        "with 95% CI:\n\n"
+        + f"\n\n{ratio_caption}:\n\n"
         + summary_markdown([r for r in cmp.ratios if r.get("algorithm") != base], ratio_cols)
+    )
+
+
+def comparison_markdown(cmp: Comparison) -> str:
+    """The summary tables as Markdown: per algorithm, then the paired ratios."""
+    return tables_markdown(
+        cmp,
+        [
+            ("flocking_path_length", "flocking path length [m]"),
+            ("t_formed", "t formed [s]"),
+            ("t_settled", "t settled [s]"),
+            ("success", "success rate"),
+            ("min_clearance", "min clearance [m]"),
+        ],
+        [("flocking_path_length_ratio", "path length / {base}")],
+        "Paired ratio of flocking path lengths (same seed, same start), geometric mean with 95% CI",
     )

@@ -178,35 +178,27 @@ def summarise_formations(
 
 
 def formation_markdown(cmp: Comparison) -> str:
-    """The summary table (mean and 95% CI per scenario and law) and the paired ratios."""
-    from flocking.experiments.stats import summary_markdown
+    """The summary table (mean and 95% CI per scenario and law) and the paired ratios, by
+    the compares' one table writer (:func:`flocking.experiments.compare.tables_markdown`)."""
+    from flocking.experiments.compare import tables_markdown
 
-    by = ["scenario", *cmp.group_keys]
-    cols = [
-        *by,
-        "algorithm",
-        "n",
-        ("formation_rms_final", "final RMS [m]"),
-        ("time_to_formation", "time to formation [s]"),
-        ("min_separation", "min separation [m]"),
-        ("path_length_total", "total path [m]"),
-        ("max_tilt_deg", "max tilt [deg]"),
-        ("min_clearance", "min body clearance [m]"),
-        ("inside_steps", "body-inside frames"),
-        ("success", "success rate"),
-    ]
-    base = cmp.algorithms[-1]
-    ratio_cols = [
-        *by,
-        "algorithm",
-        "n_pairs",
-        ("path_length_total_ratio", f"path / {base}"),
-        ("time_to_formation_ratio", f"time to formation / {base}"),
-    ]
-    return (
-        summary_markdown(cmp.summary, cols, digits=4)
-        + "\n\nPaired ratios (same seed, same start), geometric mean with 95% CI:\n\n"
-        + summary_markdown([r for r in cmp.ratios if r.get("algorithm") != base], ratio_cols)
+    return tables_markdown(
+        cmp,
+        [
+            ("formation_rms_final", "final RMS [m]"),
+            ("time_to_formation", "time to formation [s]"),
+            ("min_separation", "min separation [m]"),
+            ("path_length_total", "total path [m]"),
+            ("max_tilt_deg", "max tilt [deg]"),
+            ("min_clearance", "min body clearance [m]"),
+            ("inside_steps", "body-inside frames"),
+            ("success", "success rate"),
+        ],
+        [
+            ("path_length_total_ratio", "path / {base}"),
+            ("time_to_formation_ratio", "time to formation / {base}"),
+        ],
+        "Paired ratios (same seed, same start), geometric mean with 95% CI",
     )
 
 

@@ -1,7 +1,7 @@
 """The fleet a formation mission flies: one protocol, a simulated and a MAVLink implementation.
 
 The mission (:mod:`flocking.formation.mission`) is written against :class:`Fleet` only, so the
-same code flies the simulated quadrotors (:class:`flocking.formation.sim_fleet.SimFleet`, on a
+same code flies the simulated quadrotors (:class:`flocking.formation.model_fleet.ModelFleet`, on a
 simulated clock) and real or simulated ArduCopters over MAVLink (``flocking.gcs``, on the wall
 clock): the Crazyswarm2 design point.
 """

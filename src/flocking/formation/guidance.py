@@ -34,7 +34,7 @@ from numpy.typing import NDArray
 from flocking.algorithms import FMOA, FMOAParams, OlfatiSaber, OlfatiSaberParams
 from flocking.algorithms.base import FlockingLaw
 from flocking.engine.plant import DoubleIntegrator
-from flocking.engine.safety import make_safety_filter
+from flocking.engine.safety import SafetyFilter
 from flocking.engine.stepper import Stepper
 from flocking.formation.capt import CaptPlan
 from flocking.model.obstacles import Obstacles
@@ -44,6 +44,11 @@ from flocking.quad.setpoint import Setpoint
 FloatArray = NDArray[np.float64]
 
 LAWS = ("fmoa", "olfati-saber", "direct", "capt")
+# the reference's limits: their one definition (MissionPlan and the scenario's [guidance] read
+# these)
+MAX_SPEED = 2.0  # [m/s] WPNAV_SPEED
+MAX_ACCEL = 3.0  # [m/s^2] WPNAV_ACCEL
+LEASH = 0.5  # [m]
 
 
 class Guidance(Protocol):
@@ -96,8 +101,8 @@ class LawGuidance:
         goals: FloatArray,
         obstacles: Obstacles,
         dt: float,
-        max_speed: float = 2.0,
-        leash: float = 0.5,
+        max_speed: float = MAX_SPEED,
+        leash: float = LEASH,
         max_accel: float | None = None,
         d_safe: float | None = None,
     ) -> None:
@@ -105,7 +110,7 @@ class LawGuidance:
         self.goals = np.asarray(goals, dtype=float)
         self.world = World(obstacles, Target(self.goals, np.zeros_like(self.goals)))
         self.dt = float(dt)
-        safety = None if d_safe is None else make_safety_filter("on", d_safe, max_speed)
+        safety = None if d_safe is None else SafetyFilter(d_safe=d_safe, max_speed=max_speed)
         self.plant = DoubleIntegrator(
             max_speed=max_speed,
             integrator="implicit-damping",

@@ -12,7 +12,15 @@ from numpy.typing import NDArray
 from flocking.formation.assignment import Assignment, assign
 from flocking.formation.capt import plan_capt
 from flocking.formation.errors import FormationError
-from flocking.formation.guidance import CaptGuidance, Guidance, LawGuidance, formation_law
+from flocking.formation.guidance import (
+    LEASH,
+    MAX_ACCEL,
+    MAX_SPEED,
+    CaptGuidance,
+    Guidance,
+    LawGuidance,
+    formation_law,
+)
 from flocking.formation.link_loss import check_on_loss
 from flocking.formation.slots import lattice_report
 from flocking.model.obstacles import Obstacles
@@ -44,7 +52,9 @@ class MissionPlan:
     leash : float, [m]
         How far a law's reference may run ahead of its vehicle (see :class:`LawGuidance`).
     d_safe : float or None, [m]
-        Separation the safety layer keeps between the law's reference agents; None: off.
+        Separation the safety layer keeps between the law's reference agents; None: off (the
+        one encoding of "safety off" in the formation wing; a file's ``safety = "off"`` becomes
+        it in :meth:`~flocking.formation.scenario.GuidanceTable.safety_distance`).
     duration : float, [s]
         Time from the assignment to the end of the mission (transit and hold).
     tolerance : float, [m]
@@ -84,11 +94,11 @@ class MissionPlan:
     law_params: dict = field(default_factory=dict)
     guidance_hz: float = 50.0
     obstacles: Obstacles = field(default_factory=lambda: Obstacles.none(3))
-    max_speed: float = 2.0
-    max_accel: float = 2.0
-    leash: float = 0.5
+    max_speed: float = MAX_SPEED
+    max_accel: float = MAX_ACCEL
+    leash: float = LEASH
     d_safe: float | None = None
-    duration: float = 40.0
+    duration: float = 30.0
     tolerance: float = 0.1
     hold: float = 5.0
     stop_when_held: bool = False

@@ -10,9 +10,9 @@ import numpy as np
 from flocking.formation.localizer import Localizer
 from flocking.formation.metrics import flight_metrics, vehicle_obstacle_counts
 from flocking.formation.mission import MissionLog, MissionPlan, fly_formation
+from flocking.formation.model_fleet import ModelFleet
 from flocking.formation.scenario import FormationScenario
 from flocking.formation.scenario_plan import mission_plan
-from flocking.formation.sim_fleet import SimFleet
 from flocking.localization import builtin_layout
 from flocking.model.obstacles import Obstacles
 from flocking.model.trajectory import Trajectory
@@ -64,7 +64,7 @@ def run_formation(scenario: FormationScenario) -> FormationResult:
     if loc.enabled:
         layout = builtin_layout(loc.layout).with_sigma(loc.sigma)
         localizer = Localizer(layout, loc.estimator, loc.rate, rng)
-    fleet = SimFleet(
+    fleet = ModelFleet(
         quads, quads.hover(starts), localizer, scenario.vehicles.velocity_noise, rng,
         sim.monitor_hz, scenario.faults.lose,
     )  # fmt: skip

@@ -14,9 +14,11 @@ from typing import Any
 
 import numpy as np
 
+from flocking.engine.safety import SAFETY_MODES
 from flocking.formation.errors import FormationError
 from flocking.formation.guidance import LAWS
 from flocking.formation.link_loss import ON_LOSS
+from flocking.formation.plan import MissionPlan
 from flocking.formation.slots import TABLES, FormationSpec
 from flocking.localization import METHODS
 from flocking.quad.fleet import LoopRates
@@ -129,15 +131,27 @@ class GuidanceTable:
         Any parameter of the law (``d`` and ``r`` are set from the slots).
     """
 
-    law: str = "fmoa"
-    rate: float = 50.0
-    max_speed: float = 2.0
-    max_accel: float = 3.0
-    leash: float = 0.5
+    law: str = MissionPlan.guidance
+    rate: float = MissionPlan.guidance_hz
+    max_speed: float = MissionPlan.max_speed
+    max_accel: float = MissionPlan.max_accel
+    leash: float = MissionPlan.leash
     safety: str = "on"
     d_safe: float = 0.0  # 0: the preset's diameter + 0.3 m
     lost_travel_cap: float = 0.0  # 0: last speed^2 / (2 max_accel) + leash
     params: dict[str, float] = field(default_factory=dict)
+
+    def safety_distance(self, diameter: float, allowance: float) -> float | None:
+        """The plan's ``d_safe`` [m]: None with ``safety = "off"`` (the one place the file's
+        switch becomes the plan's encoding), else ``d_safe``, or ``diameter + allowance`` [m]
+        when it is 0."""
+        if self.safety == "off":
+            return None
+        return self.d_safe or diameter + allowance
+
+    def travel_cap(self) -> float | None:
+        """The plan's ``lost_travel_cap`` [m]: None (the default cap) when the file's is 0."""
+        return self.lost_travel_cap or None
 
 
 @dataclass(frozen=True)
@@ -181,10 +195,10 @@ class SimulationTable:
         Formation RMS that counts as formed.
     """
 
-    duration: float = 30.0
+    duration: float = MissionPlan.duration
     physics_hz: int = 1000
     monitor_hz: int = 50
-    tolerance: float = 0.1
+    tolerance: float = MissionPlan.tolerance
 
 
 @dataclass(frozen=True)
@@ -203,7 +217,7 @@ class FaultsTable:
         assignment.
     """
 
-    on_loss: str = "hold"
+    on_loss: str = MissionPlan.on_loss
     lose: tuple[tuple[int, float], ...] = ()
 
 
@@ -334,7 +348,7 @@ def formation_from_dict(d: dict[str, Any], source: str) -> FormationScenario:
         max_speed=rd.number(g, "max_speed", "guidance.max_speed", gd.max_speed, positive=True),
         max_accel=rd.number(g, "max_accel", "guidance.max_accel", gd.max_accel, positive=True),
         leash=rd.number(g, "leash", "guidance.leash", gd.leash, positive=True),
-        safety=rd.string(g, "safety", "guidance.safety", gd.safety, choices=("on", "off")),
+        safety=rd.string(g, "safety", "guidance.safety", gd.safety, choices=SAFETY_MODES),
         d_safe=rd.number(g, "d_safe", "guidance.d_safe", gd.d_safe, nonneg=True),
         lost_travel_cap=rd.number(
             g, "lost_travel_cap", "guidance.lost_travel_cap", gd.lost_travel_cap, nonneg=True
@@ -343,7 +357,9 @@ def formation_from_dict(d: dict[str, Any], source: str) -> FormationScenario:
     )
 
     a = rd.table(d.get("assignment", {}), "assignment", {"objective"})
-    objective = rd.string(a, "objective", "assignment.objective", "paper", choices=OBJECTIVES)
+    objective = rd.string(
+        a, "objective", "assignment.objective", MissionPlan.assignment, choices=OBJECTIVES
+    )
 
     lo_ = rd.table(
         d.get("localization", {}), "localization", {x.name for x in fields(LocalizationTable)}

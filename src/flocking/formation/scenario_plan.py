@@ -82,11 +82,11 @@ def mission_plan(scenario: Any) -> MissionPlan:
         duration=scenario.simulation.duration,
         tolerance=scenario.simulation.tolerance,
         leash=g.leash,
-        d_safe=None if g.safety == "off" else (g.d_safe or diameter + SAFETY_ALLOWANCE),
+        d_safe=g.safety_distance(diameter, SAFETY_ALLOWANCE),
         on_loss=scenario.faults.on_loss,
         lost_radius=body.body_radius,
         body_radius=body.body_radius,
-        lost_travel_cap=g.lost_travel_cap or None,
+        lost_travel_cap=g.travel_cap(),
     )
 
 

@@ -2,7 +2,7 @@
 messages routed by system id to a :class:`~flocking.gcs.vehicle_handle.VehicleHandle` per
 vehicle, a GCS heartbeat, optional signing, and a .tlog of everything in and out.
 
-Several vehicles may share a connection (one UDP port, one radio); a :class:`Station` holds
+Several vehicles may share a connection (one UDP port, one radio); a :class:`StationLinks` holds
 the links of a fleet and finds each vehicle's handle wherever it was heard.
 """
 
@@ -160,7 +160,7 @@ class Link:
             self.tlog.write(msg)
 
 
-class Station:
+class StationLinks:
     """The links of one fleet and the vehicles heard on them.
 
     Parameters
@@ -174,7 +174,7 @@ class Station:
             clock if clock is not None else (self.links[0].clock if self.links else WallClock())
         )
 
-    def start(self) -> Station:
+    def start(self) -> StationLinks:
         """Start every link; returns the station, for chaining."""
         for link in self.links:
             link.start()
@@ -185,7 +185,7 @@ class Station:
         for link in self.links:
             link.stop()
 
-    def __enter__(self) -> Station:
+    def __enter__(self) -> StationLinks:
         return self.start()
 
     def __exit__(self, *exc) -> None:

@@ -36,6 +36,7 @@ from pathlib import Path
 from typing import Any
 
 from flocking.formation.link_loss import ON_LOSS
+from flocking.formation.plan import MissionPlan
 from flocking.formation.scenario import FormationScenario, formation_from_dict
 from flocking.scenarios.overrides import apply_overrides
 from flocking.scenarios.schema import ScenarioError, TableReader
@@ -123,10 +124,10 @@ class StationConfig:
     telemetry_hz: float = 10.0
     link_rate: float = 7200.0
     lost_timeout: float = 3.0
-    on_loss: str = "hold"
-    loss_hold: float = 5.0
+    on_loss: str = MissionPlan.on_loss
+    loss_hold: float = 5.0  # the station's own: the plan's None holds to the end of duration
     takeoff_altitude: float = 1.5
-    hold: float = 5.0
+    hold: float = MissionPlan.hold
     land: bool = True
     room_yaw_deg: float = 0.0
     origin: tuple[float, float, float] = (47.3977, 8.5456, 488.0)

@@ -28,7 +28,7 @@ from flocking.formation.mission import MissionLog, MissionPlan, fly_formation, m
 from flocking.formation.run import FormationResult
 from flocking.formation.scenario_plan import mission_plan
 from flocking.gcs import preflight
-from flocking.gcs.link import Link, Station
+from flocking.gcs.link import Link, StationLinks
 from flocking.gcs.mavlink_fleet import MavlinkFleet
 from flocking.gcs.mission_file import GcsMission
 from flocking.gcs.range_source import MavlinkRangeSource
@@ -115,7 +115,7 @@ def open_links(
     return list(links.values())
 
 
-def _signing(mission: GcsMission, station: Station, handles, key: SecretKey | None) -> None:
+def _signing(mission: GcsMission, station: StationLinks, handles, key: SecretKey | None) -> None:
     """Give every vehicle the fleet key (signed, so vehicles that have it accept it too), then
     wait for each one's signed heartbeat."""
     if key is None:
@@ -151,7 +151,10 @@ def wsn_navigator(mission: GcsMission, clock: Clock | None = None) -> WsnNavigat
 
 
 def connect_and_check(
-    mission: GcsMission, station: Station, key: SecretKey | None, nav: WsnNavigator | None = None
+    mission: GcsMission,
+    station: StationLinks,
+    key: SecretKey | None,
+    nav: WsnNavigator | None = None,
 ):
     """Discovery and every preflight check: the handles in the mission's vehicle order, the
     links' radio budgets, and the largest GUID_TIMEOUT [s] the vehicles reported. With
@@ -222,7 +225,7 @@ def _fly(mission: GcsMission, out: Path, status_stream, clock: Clock) -> Station
     key = SecretKey.from_file(key_path) if key_path is not None else None
     begin_folder(out)  # complete.json goes, to be written again last
     tlog = TlogWriter(out / TLOG)
-    station = Station(open_links(mission, tlog, key, clock), clock).start()
+    station = StationLinks(open_links(mission, tlog, key, clock), clock).start()
     fleet = printer = None
     nav = wsn_navigator(mission, clock)
     try:

@@ -44,7 +44,7 @@ from flocking.mavlink import mav
 from flocking.mavlink.ardupilot import BOOT_PARAMS, DEFAULT_RATES, SOURCE_EXTNAV, STREAMS
 from flocking.mavlink.mav import COPTER_MODES, FORCE_MAGIC, mavlink
 from flocking.mavlink.wsn_ranges import ranges_message
-from flocking.sitl.params import ParamStore
+from flocking.sitl.param_store import ParamStore
 
 M = mavlink
 STABILIZE, GUIDED, LOITER, RTL, LAND, BRAKE = (

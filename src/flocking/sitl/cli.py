@@ -133,7 +133,7 @@ def _params(items: list[str]) -> dict[str, float]:
 
 def make_plant(choice: str):
     """The vehicle model named by ``--plant``."""
-    from flocking.sitl.plant import PointMassPlant
+    from flocking.quad.vehicle_plant import PointMassPlant
 
     if choice == "point":
         return PointMassPlant(), "point-mass stand-in"
@@ -147,7 +147,7 @@ def make_plant(choice: str):
         return PointMassPlant(), "point-mass stand-in (flocking.quad not available)"
 
 
-def status_lines(fleet) -> list[str]:
+def vehicle_status_lines(fleet) -> list[str]:
     """One line per vehicle of the :class:`SimFleet`: sysid, mode, armed, room position [m]."""
     snap = fleet.snapshot()
     lines = []
@@ -264,7 +264,7 @@ def run(args) -> int:
                 return 1
             if args.status_every and time.monotonic() >= next_status:
                 print(f"t = {fleet.now():7.1f} s (simulated)", flush=True)
-                print("\n".join(status_lines(fleet)), flush=True)
+                print("\n".join(vehicle_status_lines(fleet)), flush=True)
                 next_status += args.status_every
             time.sleep(0.05)
     except KeyboardInterrupt:

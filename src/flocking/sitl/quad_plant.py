@@ -1,5 +1,5 @@
 """The quadrotor model of :mod:`flocking.quad` (rigid bodies under the PX4-style cascade) as
-a simulated vehicle's :class:`~flocking.sitl.plant.Plant`.
+a simulated vehicle's :class:`~flocking.quad.vehicle_plant.VehiclePlant`.
 
 Frames: both use the room frame (ENU-style, z up). flocking.quad's state names positions
 ``q`` and velocities ``p``; its attitude is body FLU -> room. The autopilot wants ArduPilot's
@@ -16,8 +16,8 @@ import numpy as np
 
 from flocking.quad import IRIS, QuadParams, hover_state, rotation
 from flocking.quad.fleet import FleetState, QuadFleet
-from flocking.quad.setpoint import Setpoint as QuadSetpoint
-from flocking.sitl.plant import PlantState, Setpoint
+from flocking.quad.setpoint import Setpoint
+from flocking.quad.vehicle_plant import VehicleReadout
 
 
 def _merge_rows(old, new, mask: np.ndarray):
@@ -99,10 +99,7 @@ class QuadPlant:
         -------
         FleetState
         """
-        sp = QuadSetpoint(
-            position=setpoint.p, velocity=setpoint.v, acceleration=setpoint.a, yaw=setpoint.yaw
-        )
-        return self.fleet.advance(state, sp, duration)
+        return self.fleet.advance(state, setpoint, duration)
 
     def rest(self, state: FleetState, mask) -> FleetState:
         """Set the vehicles of ``mask`` level on the ground below them, their controllers reset.
@@ -130,7 +127,7 @@ class QuadPlant:
         control = _merge_rows(state.control, fresh, mask)
         return FleetState(vehicles, control, state.tick)
 
-    def observe(self, state: FleetState) -> PlantState:
+    def observe(self, state: FleetState) -> VehicleReadout:
         """The autopilot's view of ``state`` (see the module docstring for the frames).
 
         Parameters
@@ -139,11 +136,11 @@ class QuadPlant:
 
         Returns
         -------
-        PlantState
+        VehicleReadout
             Room positions (n, 3) [m] and velocities (n, 3) [m/s], roll, pitch (FRD) and room
             heading (n, 3) [rad], body rates (p, q, r) FRD (n, 3) [rad/s].
         """
         v = state.vehicles
         w = np.asarray(v.omega)
         rates = np.column_stack([w[:, 0], -w[:, 1], -w[:, 2]])
-        return PlantState(v.t, np.asarray(v.q), np.asarray(v.p), euler_frd(v.att), rates)
+        return VehicleReadout(v.t, np.asarray(v.q), np.asarray(v.p), euler_frd(v.att), rates)

@@ -23,9 +23,10 @@ from flocking.mavlink.endpoint import MavEndpoint
 from flocking.mavlink.frames import RoomFrame
 from flocking.mavlink.mav import COPTER_MODE_NAMES, mavlink
 from flocking.mavlink.wsn_ranges import WsnConfig
+from flocking.quad.setpoint import Setpoint
+from flocking.quad.vehicle_plant import PointMassPlant, VehiclePlant
 from flocking.sitl.autopilot import CopterAutopilot
-from flocking.sitl.params import ParamStore
-from flocking.sitl.plant import Plant, PointMassPlant, Setpoint
+from flocking.sitl.param_store import ParamStore
 
 log = logging.getLogger(__name__)
 
@@ -43,7 +44,7 @@ def port_each(url: str, count: int) -> list[str]:
     return [f"{head}:{int(port) + i}" for i in range(count)]
 
 
-def default_plant() -> Plant:
+def default_vehicle_plant() -> VehiclePlant:
     """The quadrotor cascade of :mod:`flocking.quad` (Iris); the point-mass stand-in only
     where flocking.quad is not installed."""
     try:
@@ -164,8 +165,8 @@ class SimFleet:
         System ids (1..count when None).
     positions : (count, 3) array_like or None
         Room positions on the ground [m]; a 1.5 m grid when None.
-    plant : Plant or None
-        The vehicle model; :func:`default_plant` (the quadrotor cascade) when None.
+    plant : VehiclePlant or None
+        The vehicle model; :func:`default_vehicle_plant` (the quadrotor cascade) when None.
     time_scale : float
         Simulated seconds per wall-clock second (of the wall clock made when ``clock`` is
         None).
@@ -196,7 +197,7 @@ class SimFleet:
         count: int = 1,
         sysids=None,
         positions=None,
-        plant: Plant | None = None,
+        plant: VehiclePlant | None = None,
         time_scale: float = 1.0,
         dt: float = 0.02,
         room: RoomFrame | None = None,
@@ -217,7 +218,7 @@ class SimFleet:
             )
         sysids = list(range(1, count + 1)) if sysids is None else list(sysids)
         self.room = room or RoomFrame()
-        self.plant = plant if plant is not None else default_plant()
+        self.plant = plant if plant is not None else default_vehicle_plant()
         self.clock = clock if clock is not None else WallClock(time_scale)
         self.time_scale = self.clock.time_scale
         self.dt = float(dt)
@@ -303,9 +304,9 @@ class SimFleet:
             if not rest.all():  # all on the ground: nothing moves, the plant is not stepped
                 room = self.room
                 sp = Setpoint(
-                    p=room.pos_to_room(np.array([o[1] for o in outs])),
-                    v=room.vec_to_room(np.array([o[2] for o in outs])),
-                    a=room.vec_to_room(np.array([o[3] for o in outs])),
+                    position=room.pos_to_room(np.array([o[1] for o in outs])),
+                    velocity=room.vec_to_room(np.array([o[2] for o in outs])),
+                    acceleration=room.vec_to_room(np.array([o[3] for o in outs])),
                     yaw=room.yaw_to_room(np.array([o[4] for o in outs])),
                 )
                 state = self.plant.advance(self.state, sp, self.dt)

@@ -1,9 +1,10 @@
-"""What a simulated vehicle flies: a batched vehicle model behind a small protocol.
+"""The one vehicle-plant protocol: a batched vehicle model that a simulated autopilot flies.
 
 The simulated ArduCopter logic (:mod:`flocking.sitl.autopilot`) turns MAVLink targets into a
-room-frame :class:`Setpoint` per vehicle; a :class:`Plant` advances all vehicles at once.
-A quadrotor model with a control cascade plugs in through an adapter with the same three
-methods; :class:`PointMassPlant` is the stand-in used until then and for protocol tests.
+room-frame :class:`~flocking.quad.setpoint.Setpoint` per vehicle (every field given); a
+:class:`VehiclePlant` advances all vehicles at once and reports a :class:`VehicleReadout`.
+The quadrotor cascade plugs in through :class:`flocking.sitl.quad_plant.QuadPlant`;
+:class:`PointMassPlant` is the stand-in for protocol tests.
 """
 
 from __future__ import annotations
@@ -13,30 +14,13 @@ from typing import Protocol
 
 import numpy as np
 
-GRAVITY = 9.80665  # [m/s^2]
+from flocking.quad.params import GRAVITY
+from flocking.quad.setpoint import Setpoint
 
 
 @dataclass(frozen=True)
-class Setpoint:
-    """Room-frame targets for n vehicles (position, velocity and acceleration feed-forward).
-
-    Attributes
-    ----------
-    p : (n, 3) ndarray, [m]
-    v : (n, 3) ndarray, [m/s]
-    a : (n, 3) ndarray, [m/s^2]
-    yaw : (n,) ndarray, [rad], room heading (counter-clockwise from the room's x-axis)
-    """
-
-    p: np.ndarray
-    v: np.ndarray
-    a: np.ndarray
-    yaw: np.ndarray
-
-
-@dataclass(frozen=True)
-class PlantState:
-    """The fields a simulated autopilot reads from any plant state.
+class VehicleReadout:
+    """The fields a simulated autopilot reads from any vehicle plant's state.
 
     Attributes
     ----------
@@ -54,8 +38,11 @@ class PlantState:
     rates: np.ndarray
 
 
-class Plant(Protocol):
-    """A batch of vehicles: start them, advance them, hold some at rest on the ground."""
+class VehiclePlant(Protocol):
+    """A batch of vehicles: start them, advance them, hold some at rest on the ground.
+
+    Implemented by :class:`PointMassPlant` and :class:`flocking.sitl.quad_plant.QuadPlant`.
+    """
 
     def initial(self, p: np.ndarray, yaw: np.ndarray):
         """State of vehicles at rest at room positions ``p`` (n, 3) with headings ``yaw`` (n,)."""
@@ -66,12 +53,12 @@ class Plant(Protocol):
     def rest(self, state, mask: np.ndarray):
         """Put the vehicles where ``mask`` (n,) is true at rest on the ground below them."""
 
-    def observe(self, state) -> PlantState:
+    def observe(self, state) -> VehicleReadout:
         """The autopilot's view of ``state``."""
 
 
 @dataclass(frozen=True)
-class PointState:
+class PointMassState:
     """State of the point-mass stand-in, n vehicles.
 
     Attributes
@@ -127,16 +114,16 @@ class PointMassPlant:
 
         Returns
         -------
-        PointState
+        PointMassState
         """
         p = np.asarray(p, dtype=float).copy()
         n = len(p)
-        return PointState(
+        return PointMassState(
             0.0, p, np.zeros((n, 3)), np.asarray(yaw, dtype=float).copy(), np.zeros((n, 2))
         )
 
     def _accel(self, p, v, sp: Setpoint) -> np.ndarray:
-        a = sp.a + self.kv * (sp.v - v) + self.kp * (sp.p - p)
+        a = sp.acceleration + self.kv * (sp.velocity - v) + self.kp * (sp.position - p)
         a_h = a[:, :2]
         lim = GRAVITY * np.tan(self.max_tilt)
         norm = np.linalg.norm(a_h, axis=1, keepdims=True)
@@ -149,14 +136,14 @@ class PointMassPlant:
 
         Parameters
         ----------
-        state : PointState
+        state : PointMassState
         setpoint : Setpoint
             Room-frame targets, (n, 3) [m], [m/s], [m/s^2], and headings (n,) [rad].
         duration : float, [s]
 
         Returns
         -------
-        PointState
+        PointMassState
         """
         steps = max(1, int(round(duration / self.dt)))
         h = duration / steps
@@ -173,19 +160,19 @@ class PointMassPlant:
         left = -s * a[:, 0] + c * a[:, 1]
         # roll right-wing-down accelerates right; pitch nose-down accelerates forward
         tilt = np.column_stack([np.arctan2(-left, GRAVITY), np.arctan2(-fwd, GRAVITY)])
-        return PointState(state.t + duration, p, v, yaw, tilt)
+        return PointMassState(state.t + duration, p, v, yaw, tilt)
 
     def rest(self, state, mask):
         """Set the vehicles of ``mask`` on the ground below them, still and level.
 
         Parameters
         ----------
-        state : PointState
+        state : PointMassState
         mask : (n,) array_like of bool
 
         Returns
         -------
-        PointState
+        PointMassState
             ``z = 0``, zero velocity and tilt where ``mask``; the others unchanged.
         """
         mask = np.asarray(mask, dtype=bool)
@@ -199,19 +186,22 @@ class PointMassPlant:
         tilt[mask] = 0.0
         return replace(state, p=p, v=v, tilt=tilt)
 
-    def observe(self, state) -> PlantState:
+    def observe(self, state) -> VehicleReadout:
         """The autopilot's view of ``state``.
 
         Parameters
         ----------
-        state : PointState
+        state : PointMassState
 
         Returns
         -------
-        PlantState
+        VehicleReadout
             Room positions (n, 3) [m] and velocities (n, 3) [m/s], Euler angles (n, 3) [rad]
             from the tilt and heading, zero body rates.
         """
         n = len(state.p)
         euler = np.column_stack([state.tilt, state.yaw])
-        return PlantState(state.t, state.p, state.v, euler, np.zeros((n, 3)))
+        return VehicleReadout(state.t, state.p, state.v, euler, np.zeros((n, 3)))
+
+
+__all__ = ["PointMassPlant", "PointMassState", "VehiclePlant", "VehicleReadout"]

@@ -4,14 +4,19 @@ and the cascade's own advance underneath."""
 from __future__ import annotations
 
 import numpy as np
-import pytest
 
-pytest.importorskip("flocking.quad")
-pytest.importorskip("pymavlink")
-from flocking.quad import rotation  # noqa: E402
-from flocking.quad.setpoint import Setpoint as QuadSetpoint  # noqa: E402
-from flocking.sitl.plant import Setpoint  # noqa: E402
-from flocking.sitl.quad_plant import QuadPlant, euler_frd  # noqa: E402
+# the project's own packages: an import error fails the test (no importorskip); neither module
+# needs pymavlink
+from flocking.quad import rotation
+from flocking.quad.setpoint import Setpoint
+from flocking.sitl.quad_plant import QuadPlant, euler_frd
+
+
+def _sp(position, n):
+    return Setpoint(
+        position=position, velocity=np.zeros((n, 3)), acceleration=np.zeros((n, 3)),
+        yaw=np.zeros(n),
+    )  # fmt: skip
 
 
 def test_euler_signs_match_ardupilot():
@@ -29,7 +34,7 @@ def test_euler_signs_match_ardupilot():
 def test_forward_acceleration_pitches_nose_down():
     plant = QuadPlant()
     s = plant.initial(np.array([[0.0, 0.0, 2.0]]), np.array([0.0]))  # heading room +x
-    sp = Setpoint(np.array([[5.0, 0.0, 2.0]]), np.zeros((1, 3)), np.zeros((1, 3)), np.zeros(1))
+    sp = _sp(np.array([[5.0, 0.0, 2.0]]), 1)
     s = plant.advance(s, sp, 0.3)
     obs = plant.observe(s)
     assert obs.v[0, 0] > 0.1
@@ -40,7 +45,7 @@ def test_rest_resets_only_the_masked_vehicles():
     plant = QuadPlant()
     p0 = np.array([[0.0, 0.0, 0.0], [2.0, 0.0, 0.0]])
     s = plant.initial(p0, np.zeros(2))
-    up = Setpoint(p0 + [0.0, 0.0, 1.0], np.zeros((2, 3)), np.zeros((2, 3)), np.zeros(2))
+    up = _sp(p0 + [0.0, 0.0, 1.0], 2)
     s = plant.advance(s, up, 0.5)
     flying = plant.observe(s).p.copy()
     assert (flying[:, 2] > 0.05).all()
@@ -53,12 +58,20 @@ def test_rest_resets_only_the_masked_vehicles():
     assert not r.control.velocity.integral[0].any()
 
 
+def test_the_point_mass_stand_in_takes_the_same_setpoint():
+    from flocking.quad.vehicle_plant import PointMassPlant, VehicleReadout
+
+    plant = PointMassPlant()
+    s = plant.advance(plant.initial(np.zeros((1, 3)), np.zeros(1)), _sp([[1.0, 0.0, 0.0]], 1), 0.1)
+    obs = plant.observe(s)
+    assert isinstance(obs, VehicleReadout)
+    assert obs.v[0, 0] > 0.1 and obs.euler[0, 1] < 0.0  # nose down towards +x
+
+
 def test_advance_is_the_cascade_itself():
     plant = QuadPlant()
     s = plant.initial(np.array([[0.0, 0.0, 1.0]]), np.array([0.0]))
-    sp = Setpoint(np.array([[1.0, 2.0, 1.5]]), np.zeros((1, 3)), np.zeros((1, 3)), np.zeros(1))
+    sp = _sp(np.array([[1.0, 2.0, 1.5]]), 1)
     ours = plant.advance(s, sp, 0.1)
-    direct = plant.fleet.advance(
-        s, QuadSetpoint(position=sp.p, velocity=sp.v, acceleration=sp.a, yaw=sp.yaw), 0.1
-    )
+    direct = plant.fleet.advance(s, sp, 0.1)
     np.testing.assert_array_equal(ours.q, direct.q)

@@ -1,5 +1,6 @@
-"""Helpers for the MAVLink tests: free loopback ports and a plain pymavlink ground station
-(independent of flocking.gcs.link). Importing it skips the test module without pymavlink."""
+"""Helpers for the MAVLink tests (tests/mavlink, tests/gcs, tests/sitl): free loopback ports, a
+plain pymavlink ground station (independent of flocking.gcs.link) and UDP relays, all in
+mission time on a clock. Importing it skips the test module without pymavlink."""
 
 from __future__ import annotations
 
@@ -41,59 +42,150 @@ def settled_at(st, sysid, ned, tol):
     return err < tol and np.linalg.norm([m.vx, m.vy, m.vz]) < 0.05
 
 
-class PlainStation:
-    """A ground station written directly on pymavlink, one connection per URL, one thread.
+class _Locked:
+    """A pymavlink codec whose ``*_send`` calls hold the station's connection lock."""
 
-    It sends a GCS heartbeat every ``1 / scale`` wall seconds (1 Hz in simulated time) while
-    ``heartbeats`` is true, and remembers the latest message of each type per system.
+    def __init__(self, mav, lock):
+        self._mav, self._lock = mav, lock
+
+    def __getattr__(self, name):
+        attr = getattr(self._mav, name)
+        if not name.endswith("_send"):
+            return attr
+
+        def send(*args, **kwargs):
+            with self._lock:
+                return attr(*args, **kwargs)
+
+        return send
+
+
+class _LockedConn:
+    """A pymavlink connection for the test's thread: writes and sends hold the station's lock
+    (its I/O thread reads the same connection)."""
+
+    def __init__(self, conn, lock):
+        self._conn, self._lock = conn, lock
+
+    @property
+    def mav(self):
+        return _Locked(self._conn.mav, self._lock)
+
+    def write(self, data):
+        with self._lock:
+            return self._conn.write(data)
+
+    def __getattr__(self, name):
+        return getattr(self._conn, name)
+
+
+class PlainStation:
+    """A ground station written directly on pymavlink, one connection per URL, one I/O thread.
+
+    It runs in mission time on ``clock`` (a :class:`~flocking.base.clock.LockstepClock` shared
+    with the simulated vehicles in one process; a wall clock at ``scale`` when None): its I/O
+    loop is one of the clock's I/O loops, sends a GCS heartbeat every simulated second while
+    ``heartbeats`` is true, runs the :meth:`stream` callbacks at their rates, and remembers the
+    latest message of each type per system. Timeouts (``seconds``) are wall seconds at the
+    clock's nominal scale (``clock.from_wall``).
     """
 
-    def __init__(self, urls, scale: float = SCALE, sysid: int = 255, compid: int = 190):
+    name = "plain station"
+    poll = 0.002  # [s] wall, between reads on a wall clock
+
+    def __init__(self, urls, scale: float = SCALE, sysid: int = 255, compid: int = 190, clock=None):
+        import threading
+
+        from flocking.base.clock import WallClock
+
         urls = [urls] if isinstance(urls, str) else urls
-        self.conns = [
+        self.clock = clock if clock is not None else WallClock(time_scale=scale)
+        self.scale = self.clock.time_scale
+        self._lock = threading.RLock()  # pymavlink connections are not thread-safe
+        self._conns = [
             mavutil.mavlink_connection(u, source_system=sysid, source_component=compid)
             for u in urls
         ]
+        self.conns = [_LockedConn(c, self._lock) for c in self._conns]
         self.route: dict[int, object] = {}
         self.latest: dict[tuple[int, str], object] = {}
         self.history: list = []
-        self.scale = scale
         self.heartbeats = True
-        self._next_hb = 0.0
-        self.on_pump = None  # called on every pump iteration (e.g. to stream a message)
+        self._next_hb = -float("inf")
+        self._streams: list = []  # [next time, period, fn]
+        self._stop = threading.Event()
+        self._io = self.clock.io(self.name, self.poll)
+        self._thread = threading.Thread(target=self._run, name=self.name, daemon=True)
+        self._thread.start()
 
     def close(self):
-        for c in self.conns:
+        self._stop.set()
+        self._io.close()
+        self._thread.join(2.0)
+        for c in self._conns:
             c.close()
 
-    def pump(self, seconds: float = 0.0, until=None, what: str = "condition") -> bool:
-        end = time.monotonic() + seconds
-        while True:
-            for c in self.conns:
+    def stream(self, fn, period: float) -> None:
+        """Call ``fn()`` in the I/O thread every ``period`` [s] of mission time (to stream a
+        message: it may send on the connections)."""
+        with self._lock:
+            self._streams.append([self.clock.now(), float(period), fn])
+        self._io.kick()
+
+    def _round(self) -> tuple[bool, float]:
+        busy = False
+        with self._lock:
+            for c, locked in zip(self._conns, self.conns, strict=True):
                 while True:
                     m = c.recv_msg()
                     if m is None:
                         break
+                    busy = True
                     if m.get_type() == "BAD_DATA":
                         continue
                     s = m.get_srcSystem()
-                    self.route.setdefault(s, c)
+                    self.route.setdefault(s, locked)
                     self.latest[(s, m.get_type())] = m
                     self.history.append(m)
-            if self.on_pump is not None:
-                self.on_pump()
-            now = time.monotonic()
+            now = self.clock.now()
             if self.heartbeats and now >= self._next_hb:
-                for c in self.conns:
+                for c in self._conns:
                     c.mav.heartbeat_send(M.MAV_TYPE_GCS, M.MAV_AUTOPILOT_INVALID, 0, 0, 0)
-                self._next_hb = now + 1.0 / self.scale
-            if until is not None and until():
-                return True
-            if now > end:
-                if until is not None:
-                    raise AssertionError(f"timed out waiting for {what}")
-                return False
-            time.sleep(0.002)
+                self._next_hb = now + 1.0
+                busy = True
+            wake = self._next_hb if self.heartbeats else float("inf")
+            for entry in self._streams:
+                if now >= entry[0]:
+                    entry[0] = now + entry[1]
+                    if entry[2]() is not False:
+                        busy = True
+                wake = min(wake, entry[0])
+        return busy, wake
+
+    def _run(self) -> None:
+        io = self._io
+        try:
+            while not self._stop.is_set():
+                token = io.begin()
+                busy, wake = self._round()
+                if busy:
+                    self.clock.notify()
+                elif io.read_timeout > 0:
+                    time.sleep(io.read_timeout)
+                io.end(token, busy, wake)
+        finally:
+            io.close()
+
+    def pump(self, seconds: float = 0.0, until=None, what: str = "condition") -> bool:
+        """Wait ``seconds`` (wall at the clock's scale) of mission time, or until ``until()``
+        holds (an AssertionError naming ``what`` if it does not by then)."""
+        deadline = self.clock.now() + self.clock.from_wall(seconds)
+        if until is None:
+            self.clock.sleep_until(deadline)
+            return False
+        if self.clock.wait_for(until, deadline):
+            return True
+        raise AssertionError(f"timed out waiting for {what}")
 
     def wait_vehicles(self, sysids, seconds=10.0):
         self.pump(seconds, lambda: all(s in self.route for s in sysids), "heartbeats")

@@ -1,4 +1,11 @@
-"""`flocking sitl` as a user runs it: vehicles appear on the station's port(s), then stop."""
+"""`flocking sitl` as a user runs it: vehicles appear on the station's port(s), then stop.
+
+The command builds its fleet on the wall clock (its station is another process; it takes no
+clock), so the two tests that fly it are ``realtime``: their margins are wall seconds at x5
+(``--duration`` 2 and 1.5 s wall; 10 s wall to hear the vehicles; 3 and 5 s for one parameter
+round trip), each several times what an idle machine needs, and the rate check counts
+simulated timestamps, which the load does not move. The plain station runs on a wall clock at
+the same x5."""
 
 from __future__ import annotations
 
@@ -6,9 +13,9 @@ import argparse
 import threading
 
 import pytest
-from mavtest import PlainStation, free_udp_port
 
 from flocking.sitl import cli as sitl_cli
+from mavtest import PlainStation, free_udp_port
 
 
 def parse(argv):
@@ -24,6 +31,7 @@ def run_in_thread(args):
     return t, result
 
 
+@pytest.mark.realtime
 @pytest.mark.parametrize("port_each", [False, True])
 def test_sitl_vehicles_reach_the_station(port_each, capsys):
     count = 3
@@ -97,6 +105,7 @@ def test_sitl_reports_an_unknown_parameter(capsys):
     assert "NO_SUCH_PARAM" in capsys.readouterr().err
 
 
+@pytest.mark.realtime
 def test_sitl_wsn_sends_every_vehicles_ranges(capsys):
     """--wsn box: each vehicle relays its 8 nodes' ranges (DEBUG_FLOAT_ARRAY "WSN") at
     --wsn-rate, booted with VISO_TYPE 1; --grid-at puts the first vehicle there, so the ranges

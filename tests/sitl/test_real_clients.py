@@ -15,6 +15,7 @@ import time
 
 import numpy as np
 import pytest
+
 from mavtest import ORIGIN, free_udp_port
 
 # realtime: MAVSDK, dronekit and MAVProxy keep wall-clock timeouts of their own (MAVProxy is another

@@ -8,11 +8,11 @@ import struct
 
 import numpy as np
 import pytest
-from mavtest import M, free_udp_port
 
 from flocking.mavlink import signing
 from flocking.mavlink.signing import SecretKey
-from flocking.sitl.plant import PointMassPlant
+from flocking.quad.vehicle_plant import PointMassPlant
+from mavtest import M, free_udp_port
 
 KEY = SecretKey.from_passphrase("fleet secret for the tests")
 OTHER = SecretKey.from_passphrase("someone else's secret")

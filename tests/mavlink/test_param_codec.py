@@ -8,9 +8,9 @@ import struct
 import pytest
 from hypothesis import assume, given
 from hypothesis import strategies as st
-from mavtest import M
 
 from flocking.mavlink import param_codec as pc
+from mavtest import M
 
 RANGES = {
     M.MAV_PARAM_TYPE_INT8: (-(2**7), 2**7 - 1),

@@ -1,7 +1,7 @@
 """Simulated vehicles for the formation mission: quadrotors under their cascade, on a simulated
 clock, with WSN positions in the loop, and a truthful record of the flight.
 
-The mission only sees :meth:`SimFleet.observe`: WSN estimates of the positions when a
+The mission only sees :meth:`ModelFleet.observe`: WSN estimates of the positions when a
 :class:`~flocking.formation.localizer.Localizer` is given, and the velocities the vehicles'
 own estimators report (the true velocity plus ``velocity_noise``). The vehicles fly on their
 estimate too: a position target ``x`` handed to a vehicle whose estimate is off by ``e`` brings
@@ -17,7 +17,7 @@ declares the loss at once; a station needs its ``lost_timeout`` of silence, by w
 vehicle's sphere has grown by up to that long at full speed). The vehicle itself hears no more
 commands: it drops its velocity and acceleration targets and holds its last position target
 (an autopilot braking to its last target, as ArduCopter does once GUID_TIMEOUT has passed), until
-:meth:`SimFleet.land` lands every vehicle at the end (its own failsafe would have landed it by
+:meth:`ModelFleet.land` lands every vehicle at the end (its own failsafe would have landed it by
 then; ArduCopter with FS_GCS_ENABLE = 5 lands it FS_GCS_TIMEOUT after the link died).
 """
 
@@ -74,7 +74,7 @@ class FlightRecord:
         return {k: np.array(v) for k, v in vars(self).items()}
 
 
-class SimFleet:
+class ModelFleet:
     """n simulated quadrotors the mission flies.
 
     Parameters

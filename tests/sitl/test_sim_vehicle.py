@@ -4,9 +4,9 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from mavtest import ORIGIN, M, free_udp_port, settled_at
 
-from flocking.sitl.plant import PointMassPlant
+from flocking.quad.vehicle_plant import PointMassPlant
+from mavtest import ORIGIN, M, free_udp_port, settled_at
 
 ALT = 2.0
 
@@ -263,7 +263,10 @@ def test_gcs_failsafe_lands_when_the_station_goes_quiet(fleets, station_factory)
         st.conns[0].write(beat.pack(other))
         st.pump(0.05)
         assert fleet.now() - t0 < 9.0, "no failsafe"
-    assert fleet.now() - t0 > 5.0  # FS_GCS_TIMEOUT
+    ap = fleet.autopilots[0]
+    (when,) = [t for t, text in ap.events if "GCS Failsafe" in text]
+    assert 5.0 < when - ap.last_gcs_heartbeat <= 5.0 + 2 * fleet.dt  # FS_GCS_TIMEOUT
+    assert ap.last_gcs_heartbeat <= t0  # the last one from the station, not from system 200
     st.pump(20, lambda: not st.armed(1), "landed and disarmed")
     assert fleet.snapshot().p[0, 2] == 0.0
     assert any("GCS Failsafe" in text for _, text in fleet.autopilots[0].events)

@@ -3,13 +3,11 @@ receives VISION_POSITION_ESTIMATE, flies on that estimate, and lands when it sto
 
 from __future__ import annotations
 
-import time
-
 import numpy as np
 import pytest
-from mavtest import M, free_udp_port, settled_at
 
-from flocking.sitl.plant import PointMassPlant
+from flocking.quad.vehicle_plant import PointMassPlant
+from mavtest import M, free_udp_port, settled_at
 
 RATE = 20.0  # [Hz] simulated, the external fixes
 EXTNAV = {"EK3_SRC1_POSXY": 6, "EK3_SRC1_POSZ": 6, "VISO_TYPE": 1}
@@ -17,17 +15,16 @@ EXTNAV = {"EK3_SRC1_POSXY": 6, "EK3_SRC1_POSZ": 6, "VISO_TYPE": 1}
 
 def extnav_streamer(st, fleet, bias_ned=(0.0, 0.0, 0.0)):
     """Send vehicle 1 its true position (+ bias) as VISION_POSITION_ESTIMATE at RATE."""
-    state = {"next": 0.0, "on": True}
+    state = {"on": True}
 
     def send():
-        now = time.monotonic()
-        if not state["on"] or now < state["next"] or 1 not in st.route:
-            return
-        state["next"] = now + 1.0 / (RATE * fleet.time_scale)
+        if not state["on"] or 1 not in st.route:
+            return False
         p = fleet.room.pos_to_ned(fleet.snapshot().p[0]) + np.asarray(bias_ned)
         st.mav(1).vision_position_estimate_send(int(fleet.now() * 1e6), *p, 0.0, 0.0, 0.0)
+        return True
 
-    st.on_pump = send
+    st.stream(send, 1.0 / RATE)  # mission time, in the station's I/O loop
     return state
 
 
