@@ -23,7 +23,7 @@ import numpy as np
 
 matplotlib.use("Agg")
 
-from bench_station import fly_and_cut_a_radio  # noqa: E402 (benchmarks/, run as a script)
+from bench_station import fly_and_cut_a_radio, make_clock  # noqa: E402 (benchmarks/, run as a script)
 from flocking.formation.builtin_scenarios import load_formation  # noqa: E402
 from flocking.formation.metrics import lost_sphere_clearance  # noqa: E402
 from flocking.formation.run import run_formation  # noqa: E402
@@ -109,7 +109,7 @@ def station(out: str, L: float) -> None:
                     "on_loss": "reassign", "set_params": {"FS_GCS_ENABLE": 5}},
     }  # fmt: skip
     mission = mission_from_dict(d, "benchmark")
-    run = fly_and_cut_a_radio(mission, port, out, SCALE)
+    run = fly_and_cut_a_radio(mission, port, out, make_clock("wall", SCALE))
     m, log, tr = run.result.metrics, run.result.log, run.result.trajectory
     c = lost_sphere_clearance(tr.t, tr.q, log.t, log.q, log.lost_radius)[:, :, 2]
     c = c[log.t >= log.reassignments[0].t]

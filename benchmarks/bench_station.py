@@ -3,21 +3,27 @@ time x5) fly the paper formation through `flocking.gcs.station.fly_mission`; the
 radio is stopped mid-transit. Prints the setpoint rate at each vehicle (simulated time), time
 to formation, final RMS and the link-loss detection time.
 
-    PYTHONPATH=src python benchmarks/bench_station.py
+    PYTHONPATH=src python benchmarks/bench_station.py [--clock wall|lockstep]
+
+``--clock wall`` (the default): the station and the vehicles on one scaled wall clock, as a
+user runs them; the figures then include what the machine's load does to the threads.
+``--clock lockstep``: one simulated clock for all (flocking.base.clock.LockstepClock), the
+same figures without the scheduler: what the station's logic achieves.
 """
 
 from __future__ import annotations
 
+import argparse
 import socket
 import tempfile
 import threading
-import time
 
 import matplotlib
 import numpy as np
 
 matplotlib.use("Agg")
 
+from flocking.base.clock import LockstepClock, WallClock  # noqa: E402
 from flocking.gcs.mission_file import mission_from_dict  # noqa: E402
 from flocking.gcs.station import fly_mission  # noqa: E402
 from flocking.quad.vehicle_plant import PointMassPlant  # noqa: E402
@@ -63,13 +69,18 @@ def arrivals(fleet):
     return times
 
 
-def flight(out: str) -> None:
+def make_clock(kind: str, scale: float = SCALE):
+    """The one clock of a run: ``"wall"`` (scaled) or ``"lockstep"``."""
+    return WallClock(scale) if kind == "wall" else LockstepClock(time_scale=scale)
+
+
+def flight(out: str, clock) -> None:
     port = free_port()
     fleet = SimFleet(f"udpout:127.0.0.1:{port}", count=6, plant=PointMassPlant(),
-                     time_scale=SCALE).start()  # fmt: skip
+                     time_scale=clock.time_scale, clock=clock).start()  # fmt: skip
     try:
         got = arrivals(fleet)
-        run = fly_mission(mission(port), out)
+        run = fly_mission(mission(port), out, clock=clock)
     finally:
         fleet.stop()
     rates = [(len(t) - 1) / (t[-1] - t[0]) for t in map(np.asarray, got)]
@@ -80,40 +91,48 @@ def flight(out: str) -> None:
           f"{100 * m['formation_rms_final']:.2f} cm")  # fmt: skip
 
 
-def fly_and_cut_a_radio(mission, port: int, out: str, scale: float, vehicle: int = 2):
+def fly_and_cut_a_radio(mission, port: int, out: str, clock, vehicle: int = 2):
     """Fly ``mission`` with six simulated point-mass vehicles on ``port`` and stop vehicle
     ``vehicle``'s radio once the transit has begun (a vehicle 0.3 m from where it climbed
-    to); the station's run."""
+    to); the station's run. Everything on ``clock``."""
     fleet = SimFleet(f"udpout:127.0.0.1:{port}", count=6, plant=PointMassPlant(),
-                     time_scale=scale).start()  # fmt: skip
+                     time_scale=clock.time_scale, clock=clock).start()  # fmt: skip
     result = {}
-    th = threading.Thread(target=lambda: result.update(run=fly_mission(mission, out)))
-    th.start()
+    th = threading.Thread(target=lambda: result.update(run=fly_mission(mission, out, clock=clock)))
+    state = {"start": None}
+
+    def transit_begun() -> bool:
+        p = fleet.snapshot().p
+        if state["start"] is None and (p[:, 2] > 1.45).all():
+            state["start"] = p[:, :2].copy()
+        start = state["start"]
+        return start is not None and np.linalg.norm(p[:, :2] - start, axis=1).max() > 0.3
+
     try:
-        start = None
-        while True:  # the transit has begun
-            p = fleet.snapshot().p
-            if start is None and (p[:, 2] > 1.45).all():
-                start = p[:, :2].copy()
-            if start is not None and np.linalg.norm(p[:, :2] - start, axis=1).max() > 0.3:
-                break
-            time.sleep(0.02)
-        fleet.vehicles[vehicle].endpoint.stop()
+        with clock.participant("benchmark"):  # mission time holds until the radio is cut
+            th.start()
+            while not clock.wait_for(transit_begun, clock.now() + 0.1):
+                pass
+            fleet.vehicles[vehicle].endpoint.stop()
         th.join(120)
     finally:
         fleet.stop()
     return result["run"]
 
 
-def loss(out: str) -> None:
+def loss(out: str, clock) -> None:
     port = free_port()
-    run = fly_and_cut_a_radio(mission(port), port, out, SCALE)
+    run = fly_and_cut_a_radio(mission(port), port, out, clock)
     lost = [e for e in run.station["events"] if e["what"] == "lost"]
     print(f"link loss: vehicle {lost[0]['sysid']} declared lost after {lost[0]['silence']:.3f} s "
           "of silence (lost_timeout 3 s)")  # fmt: skip
 
 
 if __name__ == "__main__":
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--clock", choices=["wall", "lockstep"], default="wall")
+    args = ap.parse_args()
+    print(f"clock: {args.clock}, time x{SCALE:g}")
     with tempfile.TemporaryDirectory() as tmp:
-        flight(f"{tmp}/flight")
-        loss(f"{tmp}/loss")
+        flight(f"{tmp}/flight", make_clock(args.clock))
+        loss(f"{tmp}/loss", make_clock(args.clock))

@@ -5,6 +5,7 @@ read in-process. Prints the time to formation (as the station saw it), the final
 RMS in truth and as reported/estimated, the vehicles' EKF error, and the estimate rate.
 
     PYTHONPATH=src python benchmarks/bench_station_wsn.py [--plant quad|point] [--scale 1]
+        [--clock wall|lockstep]
 """
 
 from __future__ import annotations
@@ -21,6 +22,7 @@ import numpy as np
 
 matplotlib.use("Agg")
 
+from flocking.base.clock import LockstepClock, WallClock  # noqa: E402
 from flocking.gcs.mission_file import VehicleEntry, load_mission  # noqa: E402
 from flocking.gcs.station import fly_mission  # noqa: E402
 from flocking.localization import builtin_layout, crlb_rmse  # noqa: E402
@@ -39,7 +41,14 @@ def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--plant", choices=["quad", "point"], default="quad")
     ap.add_argument("--scale", type=float, default=1.0)
+    ap.add_argument(
+        "--clock", choices=["wall", "lockstep"], default="wall",
+        help="one scaled wall clock for station and vehicles (as a user runs them), or one "
+        "simulated lockstep clock (the figures without the scheduler)",
+    )  # fmt: skip
     args = ap.parse_args()
+    clock = WallClock(args.scale) if args.clock == "wall" else LockstepClock(args.scale)
+    print(f"clock: {args.clock}, time x{args.scale:g}")
     ports = [free_port() for _ in range(6)]
     mission = load_mission("six-sitl-wsn")  # on free ports, at the time scale
     mission = replace(
@@ -50,26 +59,25 @@ def main() -> None:
     layout = builtin_layout("paper-room")
     fleet = SimFleet(
         [f"udpout:127.0.0.1:{p}" for p in ports], count=6,
-        positions=grid_positions(6) + [2.0, 2.0, 0.0], time_scale=args.scale,
+        positions=grid_positions(6) + [2.0, 2.0, 0.0], time_scale=args.scale, clock=clock,
         plant=PointMassPlant() if args.plant == "point" else default_vehicle_plant(),
         wsn=WsnConfig(layout),
     ).start()  # fmt: skip
     samples, stop = [], threading.Event()
 
-    def record():
+    def record():  # a snapshot every 0.02 s wall at the clock's scale, in mission time
         while not stop.is_set():
             samples.append(fleet.snapshot())
-            time.sleep(0.02)
+            clock.sleep_until(clock.now() + clock.from_wall(0.02))
 
-    th = threading.Thread(target=record)
-    th.start()
+    th = clock.start_thread(record, "benchmark recorder")
     t0 = time.monotonic()
     try:
         with tempfile.TemporaryDirectory() as tmp:
-            run = fly_mission(mission, f"{tmp}/flight")
+            run = fly_mission(mission, f"{tmp}/flight", clock=clock)
     finally:
         stop.set()
-        th.join()
+        clock.join(th)
         fleet.stop()
     wall = time.monotonic() - t0
     m, wsn = run.result.metrics, run.station["wsn"]
