@@ -90,7 +90,7 @@ user_errors()  # import what a refusal needs once, before forking
 import flocking.scenarios.resolve, flocking.scenarios.validate, flocking.experiments.compare  # noqa
 try:  # the vehicle side's imports too (pymavlink), when the extra is installed
     import flocking.sitl.cli, flocking.sitl.sim_vehicle, flocking.gcs.mission_file  # noqa
-    import flocking.gcs.station, flocking.sitl.params  # noqa
+    import flocking.gcs.station, flocking.sitl.param_store  # noqa
 except ImportError:
     pass
 import signal

@@ -13,7 +13,7 @@ from vehicle_rig import KINDS, VehicleRig
 
 from flocking.gcs.vehicle_handle import CommandRefused
 from flocking.mavlink.mav import COPTER_MODES, MASK_YAW, MASK_YAW_RATE, TYPE_MASK_POSITION, mavlink
-from flocking.sitl.params import DEFAULTS
+from flocking.sitl.param_store import DEFAULTS
 
 M = mavlink
 pytestmark = pytest.mark.realtime
@@ -114,7 +114,7 @@ def test_message_interval_sets_the_rate_on_the_vehicle_clock(vehicle):
 
 
 def test_parameters_have_arducopters_types_and_defaults(vehicle):
-    """flocking sitl's table (flocking.sitl.params.DEFAULTS) is the expectation: on the
+    """flocking sitl's table (flocking.sitl.param_store.DEFAULTS) is the expectation: on the
     flocking sitl vehicle it checks the wire, on ArduCopter the table itself."""
     h = vehicle.handle
     for name, (default, ptype) in DEFAULTS.items():

@@ -29,7 +29,6 @@ import pytest
 from conftest import screenshot_dir
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "gcs"))  # the station's helpers
-from mavtest import free_udp_port  # noqa: E402
 from stationtest import (  # noqa: E402
     Background,
     mission_dict,
@@ -37,6 +36,8 @@ from stationtest import (  # noqa: E402
     wait_all_disarmed,
     wait_flying,
 )
+
+from mavtest import free_udp_port  # noqa: E402
 
 pytestmark = pytest.mark.slow
 
@@ -63,7 +64,7 @@ def sim_fleet(clock):
     """Six simulated vehicles on ``clock`` on one UDP port (``flocking sitl --count 6``);
     stopped afterwards."""
     pytest.importorskip("pymavlink", reason="pymavlink is not installed")
-    from flocking.sitl.plant import PointMassPlant
+    from flocking.quad.vehicle_plant import PointMassPlant
     from flocking.sitl.sim_vehicle import SimFleet
 
     port = free_udp_port()

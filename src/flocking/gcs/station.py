@@ -29,7 +29,7 @@ from flocking.formation.mission import MissionLog, MissionPlan, fly_formation, m
 from flocking.formation.run import FormationResult
 from flocking.formation.scenario_plan import mission_plan
 from flocking.gcs import preflight
-from flocking.gcs.link import Link, Station
+from flocking.gcs.link import Link, StationLinks
 from flocking.gcs.mavlink_fleet import MavlinkFleet
 from flocking.gcs.mission_file import GcsMission
 from flocking.gcs.range_source import MavlinkRangeSource
@@ -60,7 +60,7 @@ class StationRun:
     result : FormationResult or None
         The run folder's content (None when the flight did not reach the mission).
     station : dict
-        Station measurements (also in ``metrics.json`` under ``"station"``).
+        StationLinks measurements (also in ``metrics.json`` under ``"station"``).
     fleet : MavlinkFleet
     tlog : Path
     tlog_messages : int
@@ -123,7 +123,7 @@ def open_links(
     return list(links.values())
 
 
-def _signing(mission: GcsMission, station: Station, handles, key: SecretKey | None) -> None:
+def _signing(mission: GcsMission, station: StationLinks, handles, key: SecretKey | None) -> None:
     """Give every vehicle the fleet key (signed, so vehicles that have it accept it too), then
     wait for each one's signed heartbeat."""
     if key is None:
@@ -168,7 +168,7 @@ def wsn_navigator(mission: GcsMission, clock: Clock | None = None) -> WsnNavigat
 
 def connect_and_check(
     mission: GcsMission,
-    station: Station,
+    station: StationLinks,
     key: SecretKey | None,
     nav: WsnNavigator | None = None,
     range_source=None,
@@ -292,7 +292,7 @@ def _fly(
     check_out_dir(out)
     check_not_busy(out)
     tlog = TlogWriter(None)
-    station = Station(open_links(mission, tlog, key, clock), clock).start()
+    station = StationLinks(open_links(mission, tlog, key, clock), clock).start()
     fleet = printer = None
     nav = wsn_navigator(mission, clock)
     try:

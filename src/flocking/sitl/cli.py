@@ -187,7 +187,7 @@ def _origin(text: str) -> tuple[float, float, float]:
 
 def _param(item: str) -> tuple[str, float]:
     """One ``--param NAME=VALUE``: a parameter the vehicles keep, a value its type holds."""
-    from flocking.sitl.params import DEFAULTS, INT8, INT16
+    from flocking.sitl.param_store import DEFAULTS, INT8, INT16
 
     name, sep, value = item.partition("=")
     name = name.strip().upper()
@@ -268,7 +268,7 @@ def check_options(args) -> tuple[list[str] | str, object, object]:
 
 def make_plant(choice: str):
     """The vehicle model named by ``--plant``."""
-    from flocking.sitl.plant import PointMassPlant
+    from flocking.quad.vehicle_plant import PointMassPlant
 
     if choice == "point":
         return PointMassPlant(), "point-mass stand-in"
@@ -282,7 +282,7 @@ def make_plant(choice: str):
         return PointMassPlant(), "point-mass stand-in (flocking.quad not available)"
 
 
-def status_lines(fleet) -> list[str]:
+def vehicle_status_lines(fleet) -> list[str]:
     """One line per vehicle of the :class:`SimFleet`: sysid, mode, armed, room position [m]."""
     snap = fleet.snapshot()
     lines = []
@@ -380,7 +380,7 @@ def run(args) -> int:
                 break
             if args.status_every and time.monotonic() >= next_status:
                 print(f"t = {fleet.now():7.1f} s (simulated)", flush=True)
-                print("\n".join(status_lines(fleet)), flush=True)
+                print("\n".join(vehicle_status_lines(fleet)), flush=True)
                 next_status += args.status_every
             time.sleep(0.05)
     except KeyboardInterrupt:

@@ -1,6 +1,6 @@
 """The live page of a simulated formation (``flocking formation ... --ui``).
 
-The formation simulator runs in simulated time (:class:`flocking.formation.sim_fleet.SimFleet`).
+The formation simulator runs in simulated time (:class:`flocking.formation.model_fleet.ModelFleet`).
 The feed wraps the fleet's ``wait_until``: every ``1 / rate`` simulated seconds it hands the
 server a frame of the same shape as a flight's (:mod:`flocking.ui.live`), and with ``speed``
 it paces the simulation to that many simulated seconds per wall second so that it can be
