@@ -24,6 +24,21 @@ def parse(argv):
     return parser.parse_args(["sitl", *argv])
 
 
+def refused(capsys, argv) -> str:
+    """``flocking sitl ARGV`` through the command line's one error path: exit code 2, before
+    anything starts; returns the one line on stderr."""
+    from flocking.cli import main
+
+    try:
+        code = main(["sitl", *argv])
+    except SystemExit as exc:  # argparse's refusals exit from the parser
+        code = exc.code
+    assert code == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and err.startswith("flocking: error:"), err
+    return err
+
+
 def run_in_thread(args):
     result = {}
     t = threading.Thread(target=lambda: result.setdefault("rc", args.func(args)), daemon=True)
@@ -76,33 +91,19 @@ def test_sitl_vehicles_reach_the_station(port_each, capsys):
     assert "sysid  12  STABILIZE" in out
 
 
-def test_sitl_rejects_a_bad_param():
-    args = parse(["--param", "FS_GCS_ENABLE", "--duration", "0"])
-    with pytest.raises(SystemExit):
-        args.func(args)
+def test_sitl_rejects_a_bad_param(capsys):
+    assert "NAME=VALUE" in refused(capsys, ["--param", "FS_GCS_ENABLE", "--duration", "0.1"])
 
 
 def test_sitl_refuses_vehicles_sharing_a_listening_port(capsys):
-    args = parse(
-        [
-            "--count",
-            "2",
-            "--connect",
-            f"udpin:127.0.0.1:{free_udp_port()}",
-            "--duration",
-            "0",
-            "--plant",
-            "point",
-        ]
-    )
-    assert args.func(args) == 2
-    assert "--port-each" in capsys.readouterr().err
+    url = f"udpin:127.0.0.1:{free_udp_port()}"
+    argv = ["--count", "2", "--connect", url, "--duration", "0.1", "--plant", "point"]
+    assert "--port-each" in refused(capsys, argv)
 
 
 def test_sitl_reports_an_unknown_parameter(capsys):
-    args = parse(["--param", "NO_SUCH_PARAM=1", "--duration", "0", "--plant", "point"])
-    assert args.func(args) == 2
-    assert "NO_SUCH_PARAM" in capsys.readouterr().err
+    argv = ["--param", "NO_SUCH_PARAM=1", "--duration", "0.1", "--plant", "point"]
+    assert "NO_SUCH_PARAM" in refused(capsys, argv)
 
 
 @pytest.mark.realtime
@@ -146,9 +147,7 @@ def test_sitl_wsn_sends_every_vehicles_ranges(capsys):
      ("--wsn-rate", "0", "--wsn-rate"), ("--grid-at", "1", "--grid-at")],
 )  # fmt: skip
 def test_sitl_refuses_bad_wsn_options(capsys, flag, value, words):
-    argv = ["--duration", "0", "--plant", "point", flag, value]
+    argv = ["--duration", "0.1", "--plant", "point", flag, value]
     if flag != "--wsn":
         argv += ["--wsn", "box"]
-    args = parse(argv)
-    assert args.func(args) == 2
-    assert words in capsys.readouterr().err
+    assert words in refused(capsys, argv)

@@ -315,7 +315,8 @@ def check_home(h: VehicleHandle, timeout: float) -> None:
         if res.result == M.MAV_RESULT_UNSUPPORTED:
             return
         got = h.wait(
-            lambda h, asked=asked: h.heard_at.get("HOME_POSITION", -float("inf")) > asked,
+            # at or after the request: in lockstep the answer may come at the same instant
+            lambda h, asked=asked: h.heard_at.get("HOME_POSITION", -float("inf")) >= asked,
             clock.from_wall(h.timeout),
         )
         if got:

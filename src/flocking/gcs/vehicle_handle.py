@@ -372,7 +372,7 @@ class VehicleHandle:
         if res.result != M.MAV_RESULT_ACCEPTED:
             return None
         heard = self.wait(
-            lambda h: h.heard_at.get("SYSTEM_TIME", -float("inf")) > since,
+            lambda h: h.heard_at.get("SYSTEM_TIME", -float("inf")) >= since,
             self.clock.from_wall(timeout),
         )
         if not heard:
