@@ -191,7 +191,12 @@ def test_live_page_of_a_flight(browser, servers, clock, sim_fleet, tmp_path):
     # each position drawn is one the station itself observed (its flight record) within a
     # telemetry period: the page shows the station's view, not something else
     station = feed.fleet.frames.arrays()
-    for f, qf in zip(shown, q, strict=True):
+    # the feed and the station look at the same instants in lockstep, in either order: the
+    # frames of the last telemetry period may not be in the station's record yet
+    done = station["t"][-1] - 1.0 / TELEMETRY_HZ
+    judged = [(f, qf) for f, qf in zip(shown, q, strict=True) if f["t"] <= done]
+    assert len(judged) >= len(shown) - 2
+    for f, qf in judged:
         near = np.abs(station["t"] - f["t"]) <= 1.0 / TELEMETRY_HZ + 1e-9
         for i in range(N):
             assert np.any(np.all(station["q"][near, i] == qf[i], axis=1)), (f["t"], i)

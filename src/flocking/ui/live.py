@@ -291,8 +291,9 @@ def reported(fleet):
         lp = h.latest.get("LOCAL_POSITION_NED")
         if lp is None:
             continue
-        q[i] = fleet.room.pos_to_room((lp.x, lp.y, lp.z))
-        p[i] = fleet.room.vec_to_room((lp.vx, lp.vy, lp.vz))
+        room = fleet.rooms[i]  # each vehicle's own local frame (its own EKF origin outdoors)
+        q[i] = room.pos_to_room((lp.x, lp.y, lp.z))
+        p[i] = room.vec_to_room((lp.vx, lp.vy, lp.vz))
         age = now - h.heard_at.get("LOCAL_POSITION_NED", now)
         ok[i] = not lost[i] and age < fleet.lost_timeout and h.armed and h.mode == "GUIDED"
     return q, p, ok, silence, lost
