@@ -155,3 +155,43 @@ def test_any_set_string_is_an_override_or_a_refusal_naming_it(item):
     except ScenarioError as exc:
         assert "\n" not in str(exc).strip("\n") or "\n" in item  # only the user's own text
         assert str(exc).startswith(f"--set {item}"), str(exc)
+
+
+#: Issue 19's bad cameras, each through `flocking formation --set` (the camera is off in
+#: formation-obstacle, so each refusal is the value's own).
+BAD_CAMERAS = [
+    ("perception.width=0", "perception.width"),
+    ("perception.height=-120", "perception.height"),
+    ("perception.hfov_deg=180", "perception.hfov_deg"),
+    ("perception.hfov_deg=270.5", "perception.hfov_deg"),
+    ("perception.fps=0", "perception.fps"),
+    ("perception.fps=-30", "perception.fps"),
+    ("perception.noise_sigma=-0.1", "perception.noise_sigma"),
+    ("perception.camera=maybe", "perception.camera"),
+]
+
+
+@pytest.mark.parametrize(("item", "key"), BAD_CAMERAS)
+def test_a_bad_camera_is_refused_before_the_formation_flies(warm, tmp_path, item, key):
+    res = warm("formation", "formation-obstacle", "--set", item, "--out", "o", cwd=tmp_path)
+    assert_refused(res, key)
+    assert not (tmp_path / "o").exists()
+
+
+def test_a_camera_without_the_vision_extra_is_refused_naming_the_extra(tmp_path):
+    """OpenCV hidden from the interpreter (``sys.modules["cv2"] = None``): the import system's
+    own way of saying a module is not installed."""
+    import subprocess
+    import sys
+
+    from hostile_helpers import env
+
+    code = ("import sys; sys.modules['cv2'] = None; from flocking.cli import main; "
+            "sys.exit(main(sys.argv[1:]))")  # fmt: skip
+    for args in (["formation-camera"], ["formation-obstacle", "--set", "perception.camera=on"]):
+        res = subprocess.run([sys.executable, "-c", code, "formation", *args, "--out", "o"],
+                             capture_output=True, text=True, cwd=tmp_path, env=env(),
+                             timeout=120)  # fmt: skip
+        line = assert_refused(res, "perception.camera", "vision")
+        assert "flocking[vision]" in line
+        assert not (tmp_path / "o").exists()

@@ -54,6 +54,7 @@ def save_formation_run(
             title=f"{s.name}: {s.guidance.law}, {s.vehicles.count} x {s.vehicles.preset}, "
             f"seed {s.seed}" + (f", on_loss = {result.plan.on_loss}" if result.log.lost else ""),
             lost=result.log.lost_sphere_list(),
+            perceived=None if result.perception is None else result.perception.last_estimates(),
         )  # fmt: skip
         save_figure(fig, out / FIGURE)
         written.append(out / FIGURE)

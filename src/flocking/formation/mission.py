@@ -32,7 +32,7 @@ now seen."""
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 from numpy.typing import NDArray
@@ -48,6 +48,7 @@ from flocking.formation.loss_guidance import (
 )
 from flocking.formation.metrics import formation_rms_series, lost_sphere_clearance, time_below
 from flocking.formation.plan import MissionPlan, make_guidance
+from flocking.model.obstacles import Obstacles
 
 FloatArray = NDArray[np.float64]
 
@@ -218,6 +219,11 @@ def fly_formation(fleet: Fleet, plan: MissionPlan) -> MissionLog:
     if not obs.ok.all():
         raise FleetError(f"no position for vehicles {np.flatnonzero(~obs.ok).tolist()}")
     n = fleet.n
+    perceived = _perceiver(fleet, plan)
+    truth = plan
+    if perceived is not None:
+        # the guidance knows no obstacle but what the cameras report, step by step
+        plan = replace(plan, obstacles=Obstacles.none(3))
     guidance, chosen = make_guidance(plan, obs.q, obs.t)
     q_assigned = np.array(obs.q, dtype=float)
     goals = chosen.goals(plan.slots)
@@ -277,12 +283,15 @@ def fly_formation(fleet: Fleet, plan: MissionPlan) -> MissionLog:
                 changes.append((obs.t, goals.copy()))
                 fleet.show_goals(goals)
             rows = np.flatnonzero(active)
+            seen = plan.obstacles if perceived is None else perceived()
             if active.all():
+                if perceived is not None:
+                    guidance.set_obstacles(seen)
                 setpoint, lab = guidance.setpoints(obs.t, obs.q, obs.p)
                 radii.append(np.full(n, np.nan))
             else:
                 ahead = spheres_of(plan, ~active, obs, cmd_v, sphere_lead(plan))
-                guidance.set_obstacles(ahead.obstacles(plan.obstacles))
+                guidance.set_obstacles(ahead.obstacles(seen))
                 sub, lab_sub = guidance.setpoints(obs.t, obs.q[rows], obs.p[rows])
                 setpoint = widen_setpoint(sub, rows, obs.q)
                 radii.append(spheres_of(plan, ~active, obs, cmd_v).radius_row(n))
@@ -312,8 +321,21 @@ def fly_formation(fleet: Fleet, plan: MissionPlan) -> MissionLog:
     return MissionLog(
         np.array(ts), np.stack(qs), goals, _labels(labels), chosen, t_start, t_reached,
         tuple(lost), tuple(lost_at), tuple(reassigned), tuple(changes),
-        np.stack(radii) if lost else None, q_assigned, plan.body_radius,
+        np.stack(radii) if lost else None, q_assigned, truth.body_radius,
     )  # fmt: skip
+
+
+def _perceiver(fleet: Fleet, plan: MissionPlan):
+    """With ``plan.perceive``, the fleet's ``perceived_obstacles`` (the cameras' obstacles,
+    read at every guidance step); otherwise None (the plan's obstacles are known)."""
+    if not plan.perceive:
+        return None
+    get = getattr(fleet, "perceived_obstacles", None)
+    if get is None:
+        raise FleetError("perceive: this fleet has no cameras (perceived_obstacles)")
+    if plan.guidance == "capt":
+        raise FleetError("perceive: capt flies open-loop lines and avoids no obstacle")
+    return get
 
 
 def _labels(labels: list) -> NDArray[np.int8] | None:

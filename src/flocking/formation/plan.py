@@ -75,6 +75,10 @@ class MissionPlan:
         ArduCopter: GUID_TIMEOUT; the simulated formation's vehicles: 0).
     body_radius : float, [m]
         The vehicles' body radius (``QuadParams.body_radius``), for the log's clearances.
+    perceive : bool
+        The guidance avoids only the obstacles the fleet's cameras report
+        (``fleet.perceived_obstacles()``, read at every guidance step); ``obstacles`` are then
+        the truth the flight is judged on, never given to the guidance.
     """
 
     slots: FloatArray
@@ -102,6 +106,7 @@ class MissionPlan:
     lost_travel_cap: float | None = None
     lost_coast: float = 0.0
     body_radius: float = 0.0
+    perceive: bool = False
 
     def __post_init__(self) -> None:
         check_on_loss(self.on_loss, "on_loss")

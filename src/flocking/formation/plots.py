@@ -33,6 +33,7 @@ def flight_figure(
     q_est: FloatArray | None = None,
     title: str = "",
     lost: list[tuple[FloatArray, float]] | None = None,
+    perceived: list[tuple[FloatArray, float]] | None = None,
 ):
     """Four panels: 3D paths with slots and obstacles, the top view, altitudes, formation RMS.
 
@@ -51,6 +52,9 @@ def flight_figure(
         Positions the mission saw (WSN estimates), drawn on the RMS panel too.
     lost : list of (centre (3,), radius) or None, [m]
         Lost vehicles' spheres at their largest, drawn dashed on the top view.
+    perceived : list of (centre (3,), radius) or None, [m]
+        Spheres the cameras reported (each track's last confirmed estimate), drawn as blue
+        dashed circles on the top view and blue wire spheres in 3D; the true ones are red.
     """
     import matplotlib
     from matplotlib.figure import Figure
@@ -82,11 +86,16 @@ def flight_figure(
     for center, radius in zip(obstacles.centers, obstacles.radii, strict=True):
         ax3.plot_surface(*_sphere_mesh(center, radius), color="tab:red", alpha=0.35, lw=0)
         top.add_patch(Circle(center[:2], radius, color="tab:red", alpha=0.35))
+    for center, radius in perceived or []:
+        ax3.plot_wireframe(*_sphere_mesh(np.asarray(center), radius, 10), color="tab:blue",
+                           lw=0.3, alpha=0.5)  # fmt: skip
+        top.add_patch(Circle(center[:2], radius, fill=False, ls="--", lw=0.8, color="tab:blue"))
     for center, radius in lost or []:
         top.add_patch(Circle(center[:2], radius, fill=False, ls="--", color="tab:red"))
     ax3.set(xlabel="x [m]", ylabel="y [m]", zlabel="z [m]", title="paths (o start, * slot)")
     top.set(xlabel="x (east) [m]", ylabel="y (north) [m]",
-            title="top view" + (" (x lost, dashed: its sphere)" if lost else ""))  # fmt: skip
+            title="top view" + (" (x lost, dashed: its sphere)" if lost else "")
+            + ("\nred: true obstacles, blue dashed: perceived" if perceived else ""))  # fmt: skip
     top.set_aspect("equal", adjustable="datalim")
     top.legend(fontsize=7, loc="best")
     alt.set(xlabel="t [s]", ylabel="altitude z [m]", title="altitude (dotted: slot)")

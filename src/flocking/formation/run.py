@@ -31,6 +31,7 @@ class FormationResult:
     log: MissionLog
     trajectory: Trajectory
     metrics: dict[str, Any]
+    perception: Any = None  # PerceptionLog with [perception] camera = "on"
 
 
 def start_positions(scenario: FormationScenario, rng: np.random.Generator) -> np.ndarray:
@@ -64,9 +65,10 @@ def run_formation(scenario: FormationScenario) -> FormationResult:
     if loc.enabled:
         layout = builtin_layout(loc.layout).with_sigma(loc.sigma)
         localizer = Localizer(layout, loc.estimator, loc.rate, rng)
+    cameras = _cameras(scenario)
     fleet = SimFleet(
         quads, quads.hover(starts), localizer, scenario.vehicles.velocity_noise, rng,
-        sim.monitor_hz, scenario.faults.lose,
+        sim.monitor_hz, scenario.faults.lose, cameras,
     )  # fmt: skip
     plan = mission_plan(scenario)
     log = fly_formation(fleet, plan)
@@ -90,9 +92,32 @@ def run_formation(scenario: FormationScenario) -> FormationResult:
         **metrics,
         "on_loss": plan.on_loss,
         **log.loss_metrics(rec["t"], rec["q"], plan.tolerance),
+        "perception_camera": scenario.perception.camera,
     }
+    if cameras is not None:
+        from flocking.perception.loop_metrics import perception_metrics
+
+        metrics.update(perception_metrics(cameras.log, plan.obstacles, log.t_start))
+        metrics["perception_delay"] = cameras.delay
     traj = _trajectory(rec, log, localizer, plan.obstacles, params.body_radius)
-    return FormationResult(scenario, plan, log, traj, metrics)
+    return FormationResult(
+        scenario, plan, log, traj, metrics, None if cameras is None else cameras.log
+    )
+
+
+def _cameras(scenario: FormationScenario):
+    """One camera per vehicle in the paper room with the scenario's spheres, or None
+    (``[perception] camera = "off"``). Their noise has its own generator, seeded by the
+    scenario's seed, so the flight's own stream is that of the same seed without cameras."""
+    pt = scenario.perception
+    if pt.camera != "on":
+        return None
+    from flocking.perception.fleet import CameraFleet
+    from flocking.perception.scene import Scene
+
+    scene = Scene.room(spheres=[(tuple(c), r) for c, r in scenario.spheres])
+    rng = np.random.default_rng([scenario.seed, 19])
+    return CameraFleet(pt.spec, scene, scenario.vehicles.count, rng, delay=pt.delay)
 
 
 def assignment_loss(

@@ -19,6 +19,7 @@ from flocking.formation.guidance import LAWS
 from flocking.formation.link_loss import ON_LOSS
 from flocking.formation.slots import TABLES, FormationSpec
 from flocking.localization import METHODS
+from flocking.perception.config import PerceptionTable, read_perception
 from flocking.quad.fleet import LoopRates
 from flocking.quad.params import PRESETS
 from flocking.scenarios.schema import ScenarioError, TableReader
@@ -27,7 +28,7 @@ OBJECTIVES = ("paper", "sum", "sumsq", "bottleneck")
 ROOM_LAYOUTS = ("paper-room", "box")  # the 3D layouts of flocking.localization
 TOP_KEYS = {
     "name", "description", "seed", "formation", "vehicles", "guidance", "assignment",
-    "localization", "obstacles", "simulation", "faults",
+    "localization", "obstacles", "simulation", "faults", "perception",
 }  # fmt: skip
 
 
@@ -220,8 +221,8 @@ class FormationScenario:
     assignment : {"paper", "sum", "sumsq", "bottleneck"}
         ``[assignment] objective``: the paper's rule, or the optimal assignment of least total,
         squared total or longest distance.
-    formation, vehicles, guidance, localization, spheres, simulation, faults
-        The tables of the file.
+    formation, vehicles, guidance, localization, spheres, simulation, faults, perception
+        The tables of the file (``[perception]``: :mod:`flocking.perception.config`).
     """
 
     name: str
@@ -235,6 +236,7 @@ class FormationScenario:
     spheres: tuple[tuple[tuple[float, float, float], float], ...]
     simulation: SimulationTable
     faults: FaultsTable = field(default_factory=FaultsTable)
+    perception: PerceptionTable = field(default_factory=PerceptionTable)
 
     def to_dict(self) -> dict[str, Any]:
         """The TOML-shaped dictionary (every default present)."""
@@ -253,6 +255,7 @@ class FormationScenario:
                 "on_loss": self.faults.on_loss,
                 "lose": [{"vehicle": v, "at": t} for v, t in self.faults.lose],
             },
+            "perception": self.perception.to_dict(),
         }
 
 
@@ -392,9 +395,17 @@ def formation_from_dict(d: dict[str, Any], source: str) -> FormationScenario:
         raise rd.fail("simulation.duration", f"shorter than one guidance step 1/{gt.rate:g} s")
 
     faults = _faults(rd, d.get("faults", {}), vt.count)
+    perception = read_perception(d.get("perception", {}), source)
+    if perception.camera == "on" and gt.law == "capt":
+        raise rd.fail(
+            "perception.camera",
+            '"on" needs a law that avoids obstacles (fmoa, olfati-saber, direct): '
+            "capt flies open-loop lines",
+        )
     scenario = FormationScenario(
-        name, description, seed, ft, vt, gt, objective, lt, tuple(spheres), st, faults
-    )
+        name, description, seed, ft, vt, gt, objective, lt, tuple(spheres), st, faults,
+        perception,
+    )  # fmt: skip
     try:
         slots = scenario.formation.spec(vt.count).slots()
     except FormationError as exc:

@@ -87,6 +87,7 @@ def mission_plan(scenario: Any) -> MissionPlan:
         lost_radius=body.body_radius,
         body_radius=body.body_radius,
         lost_travel_cap=g.lost_travel_cap or None,
+        perceive=scenario.perception.camera == "on",
     )
 
 

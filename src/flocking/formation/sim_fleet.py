@@ -30,6 +30,8 @@ from numpy.typing import NDArray
 
 from flocking.formation.fleet import FleetError, Observation
 from flocking.formation.localizer import Localizer
+from flocking.model.obstacles import Obstacles
+from flocking.perception.fleet import CameraFleet
 from flocking.quad.fleet import FleetState, QuadFleet
 from flocking.quad.setpoint import Setpoint
 
@@ -93,6 +95,12 @@ class SimFleet:
     losses : sequence of (int, float)
         ``(vehicle, t)``: the vehicle's radio dies at simulated time ``t`` [s], at the first
         record frame at or after it (module docstring).
+    cameras : CameraFleet or None
+        A camera on each vehicle (:mod:`flocking.perception.fleet`): frames are taken at the
+        physics tick nearest each ``k / fps`` [s], posed by the true state; the detector is
+        given the position estimates, the true attitudes and the velocities with
+        ``velocity_noise`` (drawn from the cameras' own generator, so the flight's stream is
+        the same as without cameras). None: no camera.
     """
 
     def __init__(
@@ -104,6 +112,7 @@ class SimFleet:
         rng: np.random.Generator,
         monitor_hz: int = 50,
         losses: tuple[tuple[int, float], ...] = (),
+        cameras: CameraFleet | None = None,
     ) -> None:
         physics_hz = quads.rates.physics_hz
         if physics_hz % monitor_hz:
@@ -125,6 +134,8 @@ class SimFleet:
         self.commanded = Setpoint(position=np.array(initial.q))
         self.setpoint = self.commanded
         self.record = FlightRecord()
+        self.cameras = cameras
+        self._frame = 0  # index of the next camera frame
         self._lose_due()
         self.record.append(self.state, self._estimate(), ~self.lost)
 
@@ -207,10 +218,41 @@ class SimFleet:
         hz = self.quads.rates.physics_hz
         target_tick = round(t * hz)
         while self.state.tick < target_tick:
-            ticks = min(self.ticks_per_frame, target_tick - self.state.tick)
-            self.state = self.quads.advance(self.state, self.setpoint, ticks / hz)
+            end = self.state.tick + min(self.ticks_per_frame, target_tick - self.state.tick)
+            while self.cameras is not None and self._camera_tick() <= end:
+                self._advance_to(self._camera_tick())
+                self._capture()
+            self._advance_to(end)
             self._lose_due()
             self.record.append(self.state, self._estimate(), ~self.lost)
+
+    def _advance_to(self, tick: int) -> None:
+        if tick > self.state.tick:
+            hz = self.quads.rates.physics_hz
+            self.state = self.quads.advance(
+                self.state, self.setpoint, (tick - self.state.tick) / hz
+            )
+
+    def _camera_tick(self) -> int:
+        assert self.cameras is not None
+        return round(self._frame * self.quads.rates.physics_hz / self.cameras.spec.fps)
+
+    def _capture(self) -> None:
+        cams = self.cameras
+        assert cams is not None
+        st = self.state
+        vel = np.array(st.p)
+        if self.velocity_noise:
+            vel = vel + cams.rng.normal(0.0, self.velocity_noise, size=vel.shape)
+        cams.capture(st.t, np.array(st.q), np.array(st.att), self._estimate(), vel,
+                     np.array(st.p), ~self.lost)  # fmt: skip
+        self._frame += 1
+
+    def perceived_obstacles(self) -> Obstacles:
+        """The obstacles the cameras report now (none without cameras)."""
+        if self.cameras is None:
+            return Obstacles.none(3)
+        return self.cameras.obstacles()
 
     def takeoff(self, altitude: FloatArray, timeout: float = 10.0) -> None:
         """The simulated vehicles start hovering: climb (or descend) to ``altitude`` (n,) [m]."""

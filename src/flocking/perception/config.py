@@ -9,11 +9,12 @@
     hfov_deg = 90.0        # (0, 180)
     fps = 30.0             # [Hz] > 0
     noise_sigma = 2.0      # [gray levels] >= 0
+    delay = 0.0            # [s] >= 0: video latency, frame taken -> frame at the detector
 
 Bad values raise :class:`~flocking.scenarios.ScenarioError` with one line naming the source,
 the key and the allowed range, before anything runs (the command line prints it as
-``flocking: error: ...`` and exits 2). Not yet read by a formation scenario: see
-docs/perception.md for the state of the closed loop.
+``flocking: error: ...`` and exits 2). A formation scenario's ``[perception]`` table
+(:mod:`flocking.formation.scenario`); ``camera = "on"`` closes the loop in the simulator.
 """
 
 from __future__ import annotations
@@ -25,21 +26,24 @@ from typing import Any
 from flocking.perception.camera import CameraError, CameraSpec
 from flocking.scenarios.schema import ScenarioError, TableReader
 
-KEYS = {"camera", "width", "height", "hfov_deg", "fps", "noise_sigma"}
+KEYS = {"camera", "width", "height", "hfov_deg", "fps", "noise_sigma", "delay"}
 
 
 @dataclass(frozen=True)
 class PerceptionTable:
-    """``[perception]``, resolved: ``camera`` "on"/"off" and the :class:`CameraSpec`."""
+    """``[perception]``, resolved: ``camera`` "on"/"off", the :class:`CameraSpec` and the
+    video ``delay`` [s]."""
 
     camera: str = "off"
     spec: CameraSpec = field(default_factory=CameraSpec)
+    delay: float = 0.0
 
     def to_dict(self) -> dict[str, Any]:
         """The table as it would be written back to a scenario file."""
         s = self.spec
         return {"camera": self.camera, "width": s.width, "height": s.height,
-                "hfov_deg": s.hfov_deg, "fps": s.fps, "noise_sigma": s.noise_sigma}  # fmt: skip
+                "hfov_deg": s.hfov_deg, "fps": s.fps, "noise_sigma": s.noise_sigma,
+                "delay": self.delay}  # fmt: skip
 
 
 def vision_available() -> bool:
@@ -70,6 +74,7 @@ def read_perception(d: Any, source: str, *, vision: bool | None = None) -> Perce
         "fps": rd.number(t, "fps", "perception.fps", dflt.fps),
         "noise_sigma": rd.number(t, "noise_sigma", "perception.noise_sigma", dflt.noise_sigma),
     }
+    delay = rd.number(t, "delay", "perception.delay", 0.0, nonneg=True)
     try:
         spec = CameraSpec(**kw)
     except CameraError as exc:
@@ -79,7 +84,7 @@ def read_perception(d: Any, source: str, *, vision: bool | None = None) -> Perce
             "perception.camera",
             "\"on\" needs OpenCV: install the vision extra (pip install 'flocking[vision]')",
         )
-    return PerceptionTable(camera, spec)
+    return PerceptionTable(camera, spec, delay)
 
 
 __all__ = ["KEYS", "PerceptionTable", "read_perception", "vision_available"]

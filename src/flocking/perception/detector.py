@@ -190,6 +190,8 @@ class SphereDetector:
                 break
         if travelled < self.params.shift and len(span) < self.past.maxlen:
             return []
+        if travelled < 0.5 * self.params.shift:
+            return []  # too little parallax over the whole buffer: no depth to be had
         return self._detect(span[j], now, span[j:])
 
     def _detect(self, then: _Past, now: _Past, span: list[_Past]) -> list[SphereEstimate]:
