@@ -12,7 +12,7 @@ the sphere on the path, collision-course runs at 1 m/s), detection rate after co
 (frames with >= 30 sphere pixels and true time to contact <= the warning level 1.5 s), false
 alarms (confirmed tracks matching no sphere, per 100 frame pairs), time-to-contact error
 (relative, 0.5-2 s), sphere estimate error within 2 m of surface range, processing time per
-frame (detector + tracker, one core).
+frame (detector + tracker, CPU time of one thread, OpenCV on one thread).
 
 Run: ``.venv/bin/python benchmarks/bench_perception.py [--runs N] [--size 160x120]``; writes
 docs/results/perception.md (command, date, commit) and prints it.
@@ -26,6 +26,7 @@ import math
 import subprocess
 import sys
 import time
+from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 
 import numpy as np
@@ -84,6 +85,8 @@ def path_ttc(p, v, c, r) -> float:
 
 
 def run_one(seed: int, kind: str, speed: float, size: tuple[int, int]) -> dict:
+    import cv2
+
     from flocking.perception import CameraSpec, Renderer, Scene
     from flocking.perception.detector import SphereDetector
     from flocking.perception.tracker import SphereTracker
@@ -91,6 +94,7 @@ def run_one(seed: int, kind: str, speed: float, size: tuple[int, int]) -> dict:
     from flocking.quad.params import IRIS
     from flocking.quad.setpoint import Setpoint
 
+    cv2.setNumThreads(1)  # processing is measured on one core, as CPU time of this thread
     rng = np.random.default_rng(seed)
     start, head, spheres, main = make_scene(rng, kind)
     spec = CameraSpec(width=size[0], height=size[1])
@@ -127,10 +131,10 @@ def run_one(seed: int, kind: str, speed: float, size: tuple[int, int]) -> dict:
         if surf < 0.3:
             break
         frame = ren.render(t, p, att, rng)
-        t0 = time.perf_counter()
+        t0 = time.thread_time()
         ests = det.update(t, frame.image, p, att, v)
         conf = trk.update(t, ests, p, att)
-        out["ms"].append(1e3 * (time.perf_counter() - t0))
+        out["ms"].append(1e3 * (time.thread_time() - t0))
         out["frames"] += 1
         match = {}
         for tr in conf:
@@ -201,7 +205,8 @@ def table(results: list[dict], size) -> str:
          f"{_pct(ce, 90):.3f} m ({len(ce)} frames)", "median <= 0.15, p90 <= 0.30 m"),
         ("radius error within 2 m of surface range", f"median {_pct(re_, 50):.3f} m",
          "median <= 0.05 m"),
-        ("processing per frame (detector + tracker)", f"median {_pct(ms, 50):.1f} ms, p95 "
+        ("processing per frame (detector + tracker, CPU time, one core)",
+         f"median {_pct(ms, 50):.1f} ms, p95 "
          f"{_pct(ms, 95):.1f} ms", "<= 33 ms"),
     ]  # fmt: skip
     counts = ", ".join(f"{k}: {sum(r['kind'] == k for r in results)}" for k in KINDS)
@@ -228,16 +233,14 @@ def main() -> None:
     parser.add_argument("--runs", type=int, default=8, help="runs per kind and speed")
     parser.add_argument("--size", default="160x120")
     parser.add_argument("--out", default="docs/results/perception.md")
+    parser.add_argument("--workers", type=int, default=1, help="runs in parallel processes")
     args = parser.parse_args()
     size = tuple(int(x) for x in args.size.split("x"))
     commit = _commit()  # read before the runs: the code measured is the code at this commit
-    results = []
-    seed = 0
-    for kind in KINDS:
-        for speed in SPEEDS:
-            for _ in range(args.runs):
-                results.append(run_one(seed, kind, speed, size))
-                seed += 1
+    jobs = [(kind, speed) for kind in KINDS for speed in SPEEDS for _ in range(args.runs)]
+    with ProcessPoolExecutor(args.workers) as pool:
+        results = list(pool.map(run_one, range(len(jobs)), *zip(*jobs, strict=True),
+                                [size] * len(jobs)))  # fmt: skip
     cmd = "python " + " ".join(["benchmarks/bench_perception.py", *sys.argv[1:]])
     text = "\n".join([
         "# One-camera sphere detector: measured against the renderer's ground truth", "",

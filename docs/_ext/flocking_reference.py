@@ -72,6 +72,8 @@ def _formats() -> dict[str, tuple[str, list[Table]]]:
     from flocking.algorithms import ALGORITHMS
     from flocking.formation import scenario as fs
     from flocking.gcs import mission_file as mf
+    from flocking.perception import camera as pcam
+    from flocking.perception import config as pc
     from flocking.scenarios import schema as ss
 
     params = []
@@ -112,6 +114,8 @@ def _formats() -> dict[str, tuple[str, list[Table]]]:
         Table("obstacles.spheres[]", ss.SphereSpec, dim=3, note="spheres, in the room frame"),
         Table("simulation", fs.SimulationTable),
         Table("faults", fs.FaultsTable, note="simulation only: a mission file refuses it"),
+        Table("perception", pc.PerceptionTable, skip=("spec",), note="cameras (issue 19)"),
+        Table("perception", pcam.CameraSpec, note="the camera of every vehicle"),
     ]
     mission = [
         Table("vehicle[]", mf.VehicleEntry, note="one per vehicle; several may share a URL"),

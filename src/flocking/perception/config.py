@@ -31,8 +31,18 @@ KEYS = {"camera", "width", "height", "hfov_deg", "fps", "noise_sigma", "delay"}
 
 @dataclass(frozen=True)
 class PerceptionTable:
-    """``[perception]``, resolved: ``camera`` "on"/"off", the :class:`CameraSpec` and the
-    video ``delay`` [s]."""
+    """``[perception]``, resolved.
+
+    Attributes
+    ----------
+    camera : {"on", "off"}
+        "on": a camera on every vehicle, and the guidance avoids only the spheres the detector
+        reports (needs the ``vision`` extra).
+    spec : CameraSpec
+        The camera (``width``, ``height``, ``hfov_deg``, ``fps``, ``noise_sigma``).
+    delay : float, [s]
+        Video latency: a frame reaches the detector this long after it was taken (>= 0).
+    """
 
     camera: str = "off"
     spec: CameraSpec = field(default_factory=CameraSpec)

@@ -22,15 +22,20 @@ Per frame, against the frame ``baseline`` frames earlier (:mod:`flocking.percept
    surface at range ``s = D h(theta)``, ``h = cos(theta) - sqrt(sin^2(alpha) - sin^2(theta))``,
    along a ray at angle ``theta`` from ``u``; its optical depth is ``s / |v|`` (``v`` the
    pixel ray with ``z_c = 1``), so the flow of the disc's pixels is ``(1 / D) b`` with
-   ``b = a |v| / h`` and ``1 / D`` follows by least squares over the pixels within
-   ``0.85 alpha`` (away from the blurred boundary). Then ``R = D sin(alpha)``, the centre is
-   ``p + D R_c u``;
+   ``b = a |v| / h``; each pixel within ``inner * alpha`` of ``u`` (away from the boundary,
+   where the dense flow is blurred into the farther background's) gives
+   ``1 / D_i = b_i . flow_i / |b_i|^2``, and ``1 / D`` is their ``|b_i|^2``-weighted median.
+   Then ``R = D sin(alpha)``, the centre is ``p + D R_c u``. Discarded: ``D > max_range``,
+   ``R < min_radius``, and a sphere whose centre is nearer than ``free_share * R`` to a known
+   plane or behind it (mostly inside the room's surfaces: a blob on a known plane);
 5. time to contact: ``tau = (D - R) / (v . u_world)`` (inf when not closing), and, as the
    paper's flow cue, the divergence of an affine fit ``flow = A x + b`` over the disc:
    ``tau_div = 2 dt / tr(A)`` (exact for a fronto-parallel surface approached head-on).
 
-Uncertainties: ``sigma(1/D)`` from the least-squares residuals, ``sigma(alpha)`` one pixel of
-the silhouette, propagated to the centre (along the ray ``sigma_D``, across it
+Uncertainties: ``sigma(1/D) = 1.2533 x 1.4826 MAD / sqrt(k / w^2)``, the median's standard
+error over the ``k`` pixels counted as ``k / w^2`` independent samples (Farneback's window
+``w x w`` correlates the flow errors within it), ``sigma(alpha)`` one pixel of the
+silhouette, propagated to the centre (along the ray ``sigma_D``, across it
 ``D sigma(alpha)``) and radius.
 
 Where the paper is silent: it names "optical flow and image entropy" only. The de-rotation, the
@@ -80,6 +85,14 @@ class DetectorParams:
         Smallest blob (the issue's "in view": at least 30 pixels).
     max_range : float, [m]
         Farther estimates are discarded (too little parallax to trust).
+    min_radius : float, [m]
+        Smaller spheres are discarded (specks of flow noise on the room's surfaces).
+    inner : float
+        The range is fitted over the pixels within ``inner * alpha`` of the silhouette's
+        centre (away from the boundary, where the flow is blurred into the background's).
+    free_share : float
+        A sphere whose centre is nearer than ``free_share * R`` to a known plane, or behind
+        it, is discarded: it lies mostly inside the room's surfaces (a blob on a known plane).
     """
 
     baseline: int = 15
@@ -92,6 +105,9 @@ class DetectorParams:
     entropy_bins: int = 16
     min_pixels: int = 30
     max_range: float = 6.0
+    min_radius: float = 0.15
+    inner: float = 0.7
+    free_share: float = 0.5
     flow: FlowParams = field(default_factory=FlowParams)
 
 
@@ -256,10 +272,11 @@ class SphereDetector:
         alpha = float(np.mean(np.arccos(np.clip(edge @ u_c, -1.0, 1.0))))
         if not 0.0 < alpha < 1.4:
             return None
-        # the disc's pixels within 0.85 alpha of u
+        # the disc's pixels within `inner` alpha of u
+        prm = self.params
         unit = self.rays / self.ray_norm[..., None]
         cos_t = unit @ u_c
-        inner = cos_t > math.cos(0.85 * alpha)
+        inner = cos_t > math.cos(prm.inner * alpha)
         if np.count_nonzero(inner) < 8:
             return None
         theta = np.arccos(np.clip(cos_t[inner], -1.0, 1.0))
@@ -267,25 +284,41 @@ class SphereDetector:
         h = np.cos(theta) - np.sqrt(np.maximum(sa2 - np.sin(theta) ** 2, 0.0))
         b = a[inner] * (self.ray_norm[inner] / h)[:, None]  # (k, 2)
         fl = flow[inner].astype(float)
-        bb = float(np.sum(b * b))
-        if bb <= 0:
+        bb_i = np.einsum("ik,ik->i", b, b)
+        keep = bb_i > 1e-9
+        if np.count_nonzero(keep) < 8:
             return None
-        inv_d = float(np.sum(b * fl)) / bb
+        # per pixel 1/D_i = b_i . flow_i / |b_i|^2; their |b_i|^2-weighted median is the range
+        # (robust to the pixels whose flow the boundary's blur pulled towards the background)
+        est = np.einsum("ik,ik->i", b[keep], fl[keep]) / bb_i[keep]
+        wts = bb_i[keep]
+        order = np.argsort(est)
+        cum = np.cumsum(wts[order])
+        inv_d = float(est[order][np.searchsorted(cum, 0.5 * cum[-1])])
         if inv_d <= 0:
             return None
-        res = fl - inv_d * b
-        dof = max(2 * len(b) - 1, 1)
-        sigma_inv_d = math.sqrt(float(np.sum(res * res)) / dof / bb)
+        # its sigma: 1.4826 MAD x 1.2533 (the median's efficiency), over the independent
+        # samples, one per flow window (winsize^2 pixels) of the fit
+        mad = 1.4826 * float(np.median(np.abs(est - inv_d)))
+        k_eff = max(len(est) / float(prm.flow.winsize**2), 1.0)
+        sigma_inv_d = 1.2533 * mad / math.sqrt(k_eff)
         dist = 1.0 / inv_d
-        if dist > self.params.max_range:
+        if dist > prm.max_range:
             return None
         radius = dist * math.sin(alpha)
+        if radius < prm.min_radius:
+            return None
         sigma_d = sigma_inv_d * dist * dist
         sigma_alpha = 1.0 / f
         sigma_r = math.hypot(sigma_d * math.sin(alpha), dist * math.cos(alpha) * sigma_alpha)
         sigma_c = max(sigma_d, dist * sigma_alpha)
         u_world = rc @ u_c
         center = now.pos + dist * u_world
+        room = self.room.scene
+        if room.n_planes:
+            free = np.einsum("pk,pk->p", room.plane_normals, center - room.plane_points)
+            if free.min() < prm.free_share * radius:
+                return None
         closing = float(v @ u_world)
         ttc = (dist - radius) / closing if closing > 1e-6 else math.inf
         # affine fit of the flow over the disc: tr(A) = 2 T_z rho for a fronto-parallel surface
