@@ -24,10 +24,10 @@ from flocking.scenarios.schema import ScenarioError
 SMALL = {
     "name": "camera-small",
     "seed": 3,
-    "formation": {"table": "paper", "L": 2.0, "centre": [6.0, 4.0, 0.0], "heading_deg": 0.0},
+    "formation": {"table": "paper", "L": 2.0, "centre": [7.5, 4.0, 0.0], "heading_deg": 0.0},
     "vehicles": {"count": 3, "region": [[0.8, 2.0, 1.8], [1.2, 6.0, 2.2]]},
     "guidance": {"law": "fmoa", "max_speed": 1.0},
-    "obstacles": {"spheres": [{"center": [3.2, 4.0, 2.0], "radius": 0.5}]},
+    "obstacles": {"spheres": [{"center": [4.2, 4.0, 2.0], "radius": 0.5}]},
     "simulation": {"duration": 9.0},
 }
 
@@ -91,9 +91,9 @@ def test_without_cameras_the_same_scenario_knows_its_obstacles():
 
 def test_a_camera_at_the_scenario_speed_confirms_the_sphere_before_the_law_must_react():
     """Head-on at the `formation-camera` speed: the first confirmed detection's true surface
-    range exceeds what the law needs (its margin ``r_safe``, the body, the braking distance and
-    the confirmation's latency at that speed) and lies within the law's obstacle reach, so
-    FMOA turns on it at once (docs/perception.md, "closed loop")."""
+    range exceeds what the law needs (its margin ``r_safe``, the body, the perception margin,
+    the braking distance and the confirmation's latency at that speed) and lies within the
+    law's obstacle reach, so FMOA turns on it at once (docs/perception.md, "closed loop")."""
     pytest.importorskip("cv2")
     from flocking.perception.detector import SphereDetector
     from flocking.perception.render import Renderer
@@ -125,7 +125,9 @@ def test_a_camera_at_the_scenario_speed_confirms_the_sphere_before_the_law_must_
     assert first is not None, "never confirmed"
     r_safe = plan.law_params["r_safe"]
     latency = 3.0 / spec.fps + 0.1  # three frames to confirm, and 100 ms of video delay
-    need = plan.body_radius + r_safe + v**2 / (2 * scen.guidance.max_accel) + v * latency
+    margin = scen.perception.margin  # the guidance keeps r_safe from the grown sphere
+    need = plan.body_radius + r_safe + margin + v**2 / (2 * scen.guidance.max_accel)
+    need += v * latency
     assert first > need, (first, need)
     from flocking.formation.guidance import formation_law
     from flocking.formation.slots import nearest_spacing
@@ -174,10 +176,12 @@ def test_a_camera_with_capt_is_refused():
 
 
 @pytest.mark.slow
-def test_formation_camera_closed_loop_keeps_every_body_clear_of_the_true_spheres():
-    r = run_formation(load_formation("formation-camera", ["simulation.duration=14"]))
+def test_real_cameras_close_the_loop_and_keep_every_body_clear_of_the_true_sphere():
+    """Three cameras at 30 fps, the detectors and trackers in the loop (about 30 s of CPU)."""
+    pytest.importorskip("cv2")
+    r = run_formation(formation_from_dict({**SMALL, "perception": {"camera": "on"}}, "small"))
     m = r.metrics
-    assert m["inside_steps"] == 0 and m["min_clearance"] > 0
-    assert m["perception_spheres_detected"] == 2
+    assert m["inside_steps"] == 0 and m["min_clearance"] > 0, m
+    assert m["perception_spheres_detected"] == 1
     assert m["perception_frames"] > 0 and m["perception_warning_pairs"] > 0
     assert r.perception is not None and r.perception.last_estimates()

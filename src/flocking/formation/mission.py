@@ -211,15 +211,17 @@ def fly_formation(fleet: Fleet, plan: MissionPlan) -> MissionLog:
     fleet does not stretch the mission. A vehicle that stops being ``ok`` (lost, landed) is
     handled by ``plan.on_loss`` (see the module docstring). Whatever ends the mission, an error
     or Ctrl-C included, the last command is a position-only hold (no velocity or acceleration
-    feed-forward left in force).
+    feed-forward left in force). With ``plan.perceive`` the guidance is given no obstacle but
+    ``fleet.perceived_obstacles()`` (the cameras' confirmed spheres), read at every guidance
+    step; ``plan.obstacles`` stay the truth the flight is judged on.
     """
+    perceived = _perceiver(fleet, plan)  # refused before anything flies
     if plan.takeoff_altitude is not None:
         fleet.takeoff(plan.takeoff_altitude, plan.takeoff_timeout)
     obs = fleet.observe()
     if not obs.ok.all():
         raise FleetError(f"no position for vehicles {np.flatnonzero(~obs.ok).tolist()}")
     n = fleet.n
-    perceived = _perceiver(fleet, plan)
     truth = plan
     if perceived is not None:
         # the guidance knows no obstacle but what the cameras report, step by step

@@ -117,7 +117,9 @@ def _cameras(scenario: FormationScenario):
 
     scene = Scene.room(spheres=[(tuple(c), r) for c, r in scenario.spheres])
     rng = np.random.default_rng([scenario.seed, 19])
-    return CameraFleet(pt.spec, scene, scenario.vehicles.count, rng, delay=pt.delay)
+    return CameraFleet(
+        pt.spec, scene, scenario.vehicles.count, rng, delay=pt.delay, margin=pt.margin
+    )
 
 
 def assignment_loss(

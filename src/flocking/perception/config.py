@@ -10,6 +10,7 @@
     fps = 30.0             # [Hz] > 0
     noise_sigma = 2.0      # [gray levels] >= 0
     delay = 0.0            # [s] >= 0: video latency, frame taken -> frame at the detector
+    margin = 0.3           # [m] >= 0: added to every perceived sphere's radius for the guidance
 
 Bad values raise :class:`~flocking.scenarios.ScenarioError` with one line naming the source,
 the key and the allowed range, before anything runs (the command line prints it as
@@ -26,7 +27,7 @@ from typing import Any
 from flocking.perception.camera import CameraError, CameraSpec
 from flocking.scenarios.schema import ScenarioError, TableReader
 
-KEYS = {"camera", "width", "height", "hfov_deg", "fps", "noise_sigma", "delay"}
+KEYS = {"camera", "width", "height", "hfov_deg", "fps", "noise_sigma", "delay", "margin"}
 
 
 @dataclass(frozen=True)
@@ -42,18 +43,22 @@ class PerceptionTable:
         The camera (``width``, ``height``, ``hfov_deg``, ``fps``, ``noise_sigma``).
     delay : float, [s]
         Video latency: a frame reaches the detector this long after it was taken (>= 0).
+    margin : float, [m]
+        Added to the radius of every sphere the cameras report before the guidance sees it
+        (>= 0): the detector's centre error, spent on the safe side.
     """
 
     camera: str = "off"
     spec: CameraSpec = field(default_factory=CameraSpec)
     delay: float = 0.0
+    margin: float = 0.3
 
     def to_dict(self) -> dict[str, Any]:
         """The table as it would be written back to a scenario file."""
         s = self.spec
         return {"camera": self.camera, "width": s.width, "height": s.height,
                 "hfov_deg": s.hfov_deg, "fps": s.fps, "noise_sigma": s.noise_sigma,
-                "delay": self.delay}  # fmt: skip
+                "delay": self.delay, "margin": self.margin}  # fmt: skip
 
 
 def vision_available() -> bool:
@@ -85,6 +90,7 @@ def read_perception(d: Any, source: str, *, vision: bool | None = None) -> Perce
         "noise_sigma": rd.number(t, "noise_sigma", "perception.noise_sigma", dflt.noise_sigma),
     }
     delay = rd.number(t, "delay", "perception.delay", 0.0, nonneg=True)
+    margin = rd.number(t, "margin", "perception.margin", 0.3, nonneg=True)
     try:
         spec = CameraSpec(**kw)
     except CameraError as exc:
@@ -94,7 +100,7 @@ def read_perception(d: Any, source: str, *, vision: bool | None = None) -> Perce
             "perception.camera",
             "\"on\" needs OpenCV: install the vision extra (pip install 'flocking[vision]')",
         )
-    return PerceptionTable(camera, spec, delay)
+    return PerceptionTable(camera, spec, delay, margin)
 
 
 __all__ = ["KEYS", "PerceptionTable", "read_perception", "vision_available"]

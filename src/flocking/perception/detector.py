@@ -105,7 +105,7 @@ class DetectorParams:
     entropy_bins: int = 16
     min_pixels: int = 30
     max_range: float = 6.0
-    min_radius: float = 0.15
+    min_radius: float = 0.25
     inner: float = 0.7
     free_share: float = 0.5
     flow: FlowParams = field(default_factory=FlowParams)

@@ -11,8 +11,9 @@ merged.
 Merging **(choice)**: the confirmed tracks of all vehicles, taken most certain first (smallest
 ``sigma_center``); a track whose centre lies within the larger of the two radii of a merged
 sphere joins it (inverse-variance mean of centre and radius, as the tracker fuses). The sphere
-handed to the guidance is the fused radius plus ``inflate`` times the fused centre sigma (the
-estimate's uncertainty spent on the safe side), the centre sigma floored at the tracker's floor.
+handed to the guidance is the fused radius plus ``margin`` plus ``inflate`` times the fused
+centre sigma (the estimate's error and uncertainty spent on the safe side), the centre sigma
+floored at the tracker's floor.
 
 Everything the loop saw is kept in :class:`PerceptionLog` for the metrics
 (:func:`flocking.perception.loop_metrics.perception_metrics`) and the figure.
@@ -110,6 +111,8 @@ class CameraFleet:
         Video latency: a frame reaches its detector this long after it was taken (>= 0).
     inflate : float
         Sigmas of the centre added to each merged radius.
+    margin : float, [m]
+        Added to each merged radius as well.
     detector, tracker : DetectorParams, TrackerParams, optional
     """
 
@@ -121,6 +124,7 @@ class CameraFleet:
         rng: np.random.Generator,
         delay: float = 0.0,
         inflate: float = 1.0,
+        margin: float = 0.0,
         detector: DetectorParams | None = None,
         tracker: TrackerParams | None = None,
     ) -> None:
@@ -131,6 +135,7 @@ class CameraFleet:
         self.rng = rng
         self.delay = float(delay)
         self.inflate = float(inflate)
+        self.margin = float(margin)
         self.renderer = Renderer(spec, scene)
         room = scene.planes_only()
         self.detectors = [SphereDetector(spec, room, detector) for _ in range(self.n)]
@@ -227,7 +232,7 @@ class CameraFleet:
             else:
                 groups.append([np.array(tr.center, float), float(tr.radius), wc, wr])
         centers = np.array([g[0] for g in groups]).reshape(-1, 3)
-        radii = np.array([g[1] + self.inflate / math.sqrt(g[2]) for g in groups])
+        radii = np.array([g[1] + self.margin + self.inflate / math.sqrt(g[2]) for g in groups])
         new = Obstacles.from_lists(
             3, [(list(c), float(r)) for c, r in zip(centers, radii, strict=True)]
         )
