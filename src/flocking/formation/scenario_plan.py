@@ -87,6 +87,7 @@ def mission_plan(scenario: Any) -> MissionPlan:
         lost_radius=body.body_radius,
         body_radius=body.body_radius,
         lost_travel_cap=g.travel_cap(),
+        perceive=scenario.perception.camera == "on",
     )
 
 
