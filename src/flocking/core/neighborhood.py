@@ -143,6 +143,11 @@ class VerletCache:
         if not (np.isfinite(self.skin) and self.skin >= 0):
             raise ValueError(f"skin must be >= 0, got {self.skin}")
 
+    @property
+    def reference_positions(self) -> FloatArray | None:
+        """Positions (n, dim) [m] at the last build (None before the first); not to be changed."""
+        return self._q_ref
+
     def needs_rebuild(self, q: FloatArray) -> bool:
         """Whether the lists built at the last reference positions may miss a pair at ``q``."""
         if self._q_ref is None or self._q_ref.shape != q.shape:

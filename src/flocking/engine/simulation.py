@@ -28,6 +28,7 @@ from numpy.typing import NDArray
 from flocking.algorithms.base import FlockingLaw
 from flocking.base.errors import FlockingError
 from flocking.core.neighborhood import Neighborhood, VerletCache
+from flocking.engine.compiled_loop import CompiledLoop, choose_loop
 from flocking.engine.plant import INTEGRATORS, DoubleIntegrator, Plant
 from flocking.engine.safety import D_SAFE, SAFETY_MODES, make_safety_filter
 from flocking.engine.stepper import (
@@ -315,6 +316,7 @@ def simulate(
     progress: ProgressFn | None = None,
     plant: Plant | None = None,
     observers: tuple[StepObserver, ...] = (),
+    loop: str | None = None,
 ) -> Trajectory:
     """Run the loop from ``initial`` until ``config.duration`` or until the flock settles.
 
@@ -332,6 +334,11 @@ def simulate(
         limits, integrator and safety layer). A plant given here brings its own safety layer.
     observers : sequence of StepObserver
         Called before every step (internal agent order), e.g. an extra safety monitor.
+    loop : {"auto", "compiled", "python"} or None
+        Which loop steps the run (:mod:`flocking.engine.compiled_loop`); None reads
+        ``FLOCKING_LOOP`` (default ``"auto"``: the compiled loop where it covers the case). The
+        results do not depend on it (to rounding); ``Trajectory.step_stats["loop"]`` says which
+        ran.
 
     Returns
     -------
@@ -360,10 +367,25 @@ def simulate(
         settled_flags.append(flag)
         return flag
 
-    for k in range(1, n_steps + 1):
+    loop_kind = choose_loop(stepper, len(observers), loop)
+    stepper.loop = loop_kind
+    driver = CompiledLoop(stepper) if loop_kind == "compiled" else None
+
+    def advance(steps: int) -> None:
+        if driver is not None:
+            driver.advance(steps)
+        else:
+            for _ in range(steps):
+                stepper.step()
+
+    k = 0
+    while k < n_steps:
         before = stepper.internal_state
-        path_before = stepper.path.copy() if k == 1 else None
-        stepper.step()
+        path_before = stepper.path.copy() if k == 0 else None
+        # to the next recorded frame (the first step alone: frame 0 takes its labels)
+        nxt = 1 if k == 0 else min((k // config.record_every + 1) * config.record_every, n_steps)
+        advance(nxt - k)
+        k = nxt
         if k == 1:
             # frame 0 carries the labels the law gave for the initial state
             record(before, stepper.labels, path_before)

@@ -249,6 +249,8 @@ class Stepper:
             *observers,
         )
         self.labels: NDArray[np.int8] | None = None
+        #: which loop steps it: "python" (:meth:`step`) or "compiled" (set by the driver)
+        self.loop = "python"
 
     def user(self, x):
         """An internal per-agent array in the caller's agent order."""
@@ -302,7 +304,7 @@ class Stepper:
         )
         self.path += np.linalg.norm(self.plant.view(self._state).p, axis=1) * self.dt
 
-    def step_stats(self) -> dict[str, float]:
+    def step_stats(self) -> dict[str, Any]:
         """What the built-in monitors saw over every step so far (see :class:`CollisionMonitor`,
         :class:`MotionMonitor`), plus the safety filter's counters when the plant has one."""
         out = {
@@ -310,6 +312,7 @@ class Stepper:
             "min_distance": self.collision_monitor.min_distance,
             "peak_speed": self.motion_monitor.peak_speed,
             "peak_accel": self.motion_monitor.peak_accel,
+            "loop": self.loop,
         }
         stats = getattr(getattr(self.plant, "velocity_filter", None), "stats", None)
         if stats:

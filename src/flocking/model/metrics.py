@@ -111,7 +111,8 @@ def summary(
     agent_steps_inside, collision_steps, peak_speed, peak_accel, final_deviation_energy,
     final_velocity_mismatch, final_relative_connectivity, final_largest_component,
     final_cohesion_radius, final_order``, and the safety filter's counters
-    (``safety_corrected``, ``safety_frozen``: agent-steps) when it ran.
+    (``safety_corrected``, ``safety_frozen``: agent-steps) when it ran, and ``loop``
+    (``"compiled"`` or ``"python"``: which step loop ran, :mod:`flocking.engine.compiled_loop`).
 
     ``collision_steps`` and ``peak_accel`` come from every step (``traj.step_stats``) and are
     None for a trajectory without them (one loaded from disk); ``min_distance`` and
@@ -125,7 +126,11 @@ def summary(
     steps = traj.step_stats
     min_dist = min(float(np.min(frames.min_distance)), float(steps.get("min_distance", np.inf)))
     frame_speed = float(np.sqrt(np.einsum("tnd,tnd->tn", traj.p, traj.p).max())) if traj.n else 0.0
-    extra = {k: int(v) for k, v in steps.items() if k in ("safety_corrected", "safety_frozen")}
+    extra: dict[str, Any] = {
+        k: int(v) for k, v in steps.items() if k in ("safety_corrected", "safety_frozen")
+    }
+    if "loop" in steps:
+        extra["loop"] = str(steps["loop"])
     return {
         "n": traj.n,
         "dim": traj.dim,

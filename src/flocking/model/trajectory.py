@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
@@ -43,10 +44,11 @@ class Trajectory:
         Extra per-frame arrays, each with the frame axis first, e.g. ``goal_q`` (T, n, dim) [m]
         (the navigation target's track), a plant's attitude or rotor speeds, estimated positions.
         :mod:`flocking.runs.io` saves and loads them without knowing them.
-    step_stats : dict of str to float
+    step_stats : dict of str to float (and ``loop``, a str)
         What was checked at every integration step (not only the recorded frames):
         ``collision_steps``, ``min_distance`` [m], ``peak_speed`` [m/s], ``peak_accel``
-        [m/s^2], and the safety filter's counters; empty for a trajectory loaded from disk.
+        [m/s^2], the safety filter's counters, and which loop stepped the run (``loop``:
+        ``"compiled"`` or ``"python"``); empty for a trajectory loaded from disk.
     """
 
     t: FloatArray
@@ -62,7 +64,7 @@ class Trajectory:
     inside_steps: NDArray[np.int64]
     label_names: dict[int, str] = field(default_factory=dict)
     channels: dict[str, np.ndarray] = field(default_factory=dict)
-    step_stats: dict[str, float] = field(default_factory=dict)
+    step_stats: dict[str, Any] = field(default_factory=dict)
 
     @property
     def case(self) -> NDArray[np.int8] | None:

@@ -1,0 +1,578 @@
+"""Numba kernel of the whole step loop for the common case: many steps of the double integrator
+under Olfati-Saber's law or FMOA, with the per-step monitors and the safety layer's screen, in one
+call (so Python is entered once per recorded frame, not once per step).
+
+Each step does, in the order of :meth:`flocking.engine.stepper.Stepper.step`: the Verlet lists'
+rebuild test, the obstacle, collision and motion monitors, the law (the same kernels as the
+numba backend, the same sums in the same order), the plant's implicit or explicit update, the
+redirect, the after-rule term, the actuator limits, the safety layer's screen, then
+``q+ = q + p+ dt`` and the path. The kernel returns before finishing a step in two cases that the
+Python driver (:mod:`flocking.engine.compiled_loop`) handles with the reference code:
+
+- ``REBUILD``: the lists must be rebuilt (nothing of that step done yet);
+- ``FILTER``: the safety screen cannot rule out a binding constraint (or a velocity is not
+  finite): the monitors and the law are done and the proposed velocities are in ``p_next``; the
+  driver applies :class:`flocking.engine.safety.SafetyFilter` and finishes the step.
+
+Importing this module requires numba.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+
+from flocking.algorithms.kernels.fmoa_kernel import fmoa_decide
+from flocking.algorithms.kernels.pairs import _bump, alpha_pairs, beta_obstacles, formed_pairs
+from flocking.algorithms.kernels.safety_kernel import (
+    alpha_damping_pairs,
+    any_pair_within,
+    any_sphere_within,
+    any_wall_within,
+)
+from flocking.core.compiled import JIT
+from flocking.core.kernels import max_sq_displacement
+
+OK, REBUILD, FILTER = 0, 1, 2
+LAW_OS, LAW_FMOA = 0, 1
+MAG_WORK, MAG_EUCLIDEAN, MAG_SIGMA = 0, 1, 2
+SAFETY_TOL = 1e-9  # flocking.engine.safety.TOL
+SCREEN_WIDE = 1.0 + 1e-6  # flocking.engine.safety.might_bind's widening
+
+# indices into the float parameter vector ``fp``
+(
+    F_R,
+    F_EPS,
+    F_R_ALPHA,
+    F_D_ALPHA,
+    F_H_ALPHA,
+    F_A,
+    F_B,
+    F_C1A,
+    F_C2A,
+    F_R_PRIME,
+    F_D_BETA,
+    F_H_BETA,
+    F_C1B,
+    F_C2B,
+    F_C1G,
+    F_C2G,
+    F_D,
+    F_DELTA_D,
+    F_DELTA_V,
+    F_R_SAFE,
+    F_STALL_SPEED,
+    F_MAX_ACCEL,
+    F_MAX_SPEED,
+    F_D_SAFE,
+    F_SPHERE_REACH,
+    F_MONITOR_REACH,
+    F_SKIN,
+) = range(27)
+N_FP = 27
+
+# indices into the int parameter vector ``ip``
+(
+    I_LAW,
+    I_OBSTACLE_TERM,
+    I_NAVIGATION,
+    I_HAS_TARGET,
+    I_BETA_AFTER,
+    I_MAGNITUDE,
+    I_STALL_PULL,
+    I_IMPLICIT,
+    I_SAFETY,
+    I_MONITOR_OBSTACLES,
+) = range(10)
+N_IP = 10
+
+# indices into the running scalars ``acc``
+A_COLLISIONS, A_MIN_DISTANCE, A_PEAK_SPEED, A_PEAK_ACCEL, A_HAS_PREV, A_FILTER_STEPS = range(6)
+N_ACC = 6
+
+
+@njit(**JIT)
+def _obstacle_monitor(q, sa, sk, centers, radii, wall_points, wall_normals, reach, clear, inside):
+    """``ObstacleMonitor.before_step`` (``near_clearance`` from the sphere candidates)."""
+    n, dim = q.shape
+    c = np.full(n, np.inf)
+    for t in range(sa.shape[0]):
+        a = sa[t]
+        k = sk[t]
+        s2 = 0.0
+        for d in range(dim):
+            x = q[a, d] - centers[k, d]
+            s2 += x * x
+        gap = math.sqrt(s2) - radii[k]
+        if gap < reach and gap < c[a]:
+            c[a] = gap
+    for w in range(wall_points.shape[0]):
+        for a in range(n):
+            h = 0.0
+            for d in range(dim):
+                h += (q[a, d] - wall_points[w, d]) * wall_normals[w, d]
+            if h < c[a]:
+                c[a] = h
+    for a in range(n):
+        if c[a] < clear[a]:
+            clear[a] = c[a]
+        if c[a] < 0:
+            inside[a] += 1
+
+
+@njit(**JIT)
+def _collision_monitor(q, i, j, d_safe, radius, acc):
+    """``CollisionMonitor.before_step`` over the listed pairs."""
+    m = i.shape[0]
+    if m == 0:
+        return
+    ds2 = d_safe * d_safe
+    count = 0
+    best = np.inf
+    for t in range(m):
+        s2 = 0.0
+        for d in range(q.shape[1]):
+            x = q[i[t], d] - q[j[t], d]
+            s2 += x * x
+        if s2 < ds2:
+            count += 1
+        if s2 < best:
+            best = s2
+    acc[A_COLLISIONS] += count
+    dist = math.sqrt(best)
+    if dist <= radius and dist < acc[A_MIN_DISTANCE]:
+        acc[A_MIN_DISTANCE] = dist
+
+
+@njit(**JIT)
+def _motion_monitor(p, p_prev, dt, acc):
+    """``MotionMonitor.before_step``."""
+    n, dim = p.shape
+    if n == 0:
+        return
+    best = 0.0
+    best_dv = 0.0
+    for a in range(n):
+        s2 = 0.0
+        v2 = 0.0
+        for d in range(dim):
+            s2 += p[a, d] * p[a, d]
+            x = p[a, d] - p_prev[a, d]
+            v2 += x * x
+        if s2 > best:
+            best = s2
+        if v2 > best_dv:
+            best_dv = v2
+    acc[A_PEAK_SPEED] = max(acc[A_PEAK_SPEED], math.sqrt(best))
+    if acc[A_HAS_PREV] != 0.0:
+        acc[A_PEAK_ACCEL] = max(acc[A_PEAK_ACCEL], math.sqrt(best_dv) / dt)
+    for a in range(n):
+        for d in range(dim):
+            p_prev[a, d] = p[a, d]
+    acc[A_HAS_PREV] = 1.0
+
+
+@njit(**JIT)
+def _gamma(q, p, q_r, p_r, c1, c2, out):
+    """``gamma_all`` with one goal ``q_r``, ``p_r`` (dim,) for every agent."""
+    n, dim = q.shape
+    for ii in range(n):
+        s2 = 0.0
+        for d in range(dim):
+            s2 += (q[ii, d] - q_r[d]) ** 2
+        root = math.sqrt(1.0 + s2)
+        for d in range(dim):
+            out[ii, d] += -c1 * ((q[ii, d] - q_r[d]) / root) - c2 * (p[ii, d] - p_r[d])
+
+
+@njit(**JIT)
+def _beta_damping(q, sa, sk, centers, radii, wall_points, wall_normals, r_prime, eps, d_beta, h):
+    """``sum_k b_ik`` (n,) of ``terms.beta_damping`` before its factor ``c2``."""
+    n, dim = q.shape
+    out = np.zeros(n)
+    for t in range(sa.shape[0]):
+        a = sa[t]
+        k = sk[t]
+        s2 = 0.0
+        for d in range(dim):
+            s2 += (q[a, d] - centers[k, d]) ** 2
+        dist = math.sqrt(s2)
+        if not dist - radii[k] < r_prime:
+            continue
+        mu = radii[k] / dist
+        z2 = 0.0
+        for d in range(dim):
+            x = (mu * q[a, d] + (1.0 - mu) * centers[k, d]) - q[a, d]
+            z2 += x * x
+        z = (math.sqrt(1.0 + eps * z2) - 1.0) / eps
+        out[a] += _bump(z / d_beta, h)
+    for w in range(wall_normals.shape[0]):
+        ny = 0.0
+        for d in range(dim):
+            ny += wall_normals[w, d] * wall_points[w, d]
+        for a in range(n):
+            nq = 0.0
+            for d in range(dim):
+                nq += wall_normals[w, d] * q[a, d]
+            sd = nq - ny
+            if not abs(sd) < r_prime:
+                continue
+            z2 = 0.0
+            for d in range(dim):
+                x = (q[a, d] - wall_normals[w, d] * sd) - q[a, d]
+                z2 += x * x
+            z = (math.sqrt(1.0 + eps * z2) - 1.0) / eps
+            out[a] += _bump(z / d_beta, h)
+    return out
+
+
+@njit(**JIT)
+def _danger_pairs(q, sa, sk, centers, radii, r_safe, r):
+    """``fmoa_geometry.danger_pairs`` from the sphere candidates: agent, unit, rho, D, alpha."""
+    dim = q.shape[1]
+    m = sa.shape[0]
+    reach = r + r_safe
+    keep = np.zeros(m, dtype=np.bool_)
+    rho_all = np.empty(m)
+    count = 0
+    for t in range(m):
+        a = sa[t]
+        k = sk[t]
+        s2 = 0.0
+        for d in range(dim):
+            x = q[a, d] - centers[k, d]
+            s2 += x * x
+        dist = math.sqrt(s2)
+        rho_all[t] = dist
+        if dist - radii[k] <= reach and dist - (radii[k] + r_safe) <= r:
+            keep[t] = True
+            count += 1
+    agent = np.empty(count, dtype=np.intp)
+    unit = np.empty((count, dim))
+    rho = np.empty(count)
+    danger = np.empty(count)
+    alpha = np.empty(count)
+    u = 0
+    for t in range(m):
+        if not keep[t]:
+            continue
+        a = sa[t]
+        k = sk[t]
+        dist = rho_all[t]
+        agent[u] = a
+        rho[u] = dist
+        big_d = radii[k] + r_safe
+        danger[u] = big_d
+        guard = max(dist, 1e-300)
+        for d in range(dim):
+            unit[u, d] = (centers[k, d] - q[a, d]) / guard
+        alpha[u] = math.asin(min(max(big_d / guard, 0.0), 1.0))
+        u += 1
+    return agent, unit, rho, danger, alpha
+
+
+@njit(**JIT)
+def _norm_row(x, a):
+    s = 0.0
+    for d in range(x.shape[1]):
+        s += x[a, d] * x[a, d]
+    return math.sqrt(s)
+
+
+@njit(**JIT)
+def _fmoa_redirect(q, p, p_next, i, j, sa, sk, centers, radii, fp, ip, q_r, p_r, goal_full):
+    """``FMOA.redirect``: the velocities after the rule (n, dim) and the case labels (n,)."""
+    n, dim = q.shape
+    formed = np.zeros(n, dtype=np.bool_)
+    formed_pairs(q, p, i, j, fp[F_R], fp[F_D], fp[F_DELTA_D], fp[F_DELTA_V], formed)
+    agent, unit, rho, danger, alpha = _danger_pairs(
+        q, sa, sk, centers, radii, fp[F_R_SAFE], fp[F_R]
+    )
+    has_target = ip[I_HAS_TARGET] != 0
+    # judged velocities (stall = "pull")
+    judged = p_next
+    stalled = np.zeros(n, dtype=np.bool_)
+    any_stalled = False
+    if ip[I_STALL_PULL] != 0 and has_target and n > 0:
+        for a in range(n):
+            if _norm_row(p_next, a) < fp[F_STALL_SPEED]:
+                stalled[a] = True
+                any_stalled = True
+        if any_stalled:
+            judged = p_next.copy()
+            c1 = fp[F_C1G]
+            c2 = fp[F_C2G]
+            pull = np.empty(dim)
+            for a in range(n):
+                if not stalled[a]:
+                    continue
+                s2 = 0.0
+                for d in range(dim):
+                    s2 += (q[a, d] - q_r[d]) ** 2
+                root = math.sqrt(1.0 + s2)
+                size2 = 0.0
+                for d in range(dim):
+                    pull[d] = -c1 * ((q[a, d] - q_r[d]) / root) - c2 * (p_r[d] - p_r[d])
+                    size2 += pull[d] * pull[d]
+                size = math.sqrt(size2)
+                if not size > 0:
+                    stalled[a] = False
+                    continue
+                cruise = size / c2 if c2 > 0 else 0.0
+                speed_j = max(fp[F_STALL_SPEED], cruise)
+                f = speed_j / size
+                for d in range(dim):
+                    judged[a, d] = pull[d] * f
+    case, turned, direction, raw = fmoa_decide(
+        q, judged, formed, agent, unit, rho, danger, alpha, goal_full, has_target, fp[F_R]
+    )
+    out = judged.copy()
+    mag = ip[I_MAGNITUDE]
+    eps = fp[F_EPS]
+    for a in range(n):
+        if not turned[a]:
+            continue
+        speed = _norm_row(judged, a)
+        if mag == MAG_WORK:
+            along = 0.0
+            b2 = 0.0
+            for d in range(dim):
+                along += (judged[a, d] - p[a, d]) * direction[a, d]
+                b2 += p[a, d] * p[a, d]
+            speed = min(speed, math.sqrt(b2) + max(along, 0.0))
+            if any_stalled and stalled[a]:
+                speed = max(speed, _norm_row(judged, a))  # the stalled agent's floor
+        elif mag == MAG_SIGMA:
+            v_len = _norm_row(raw, a)
+            sig_v = (math.sqrt(1.0 + eps * v_len * v_len) - 1.0) / eps
+            if sig_v > 0:
+                sig_s = (math.sqrt(1.0 + eps * speed * speed) - 1.0) / eps
+                speed = sig_s * v_len / max(sig_v, 1e-300)
+        for d in range(dim):
+            out[a, d] = speed * direction[a, d]
+    if any_stalled:
+        for a in range(n):
+            if stalled[a] and not turned[a]:
+                for d in range(dim):
+                    out[a, d] = p_next[a, d]
+    return out, case
+
+
+@njit(**JIT)
+def _screen(q, p, i, j, sa, sk, centers, radii, wall_points, wall_normals, dt, d_safe, radius, sr):
+    """``safety.max_speed_of`` and ``safety.might_bind``: True when the filter must run (or a
+    velocity is not finite, which the reference filter refuses)."""
+    n, dim = p.shape
+    best = 0.0
+    for a in range(n):
+        s = 0.0
+        for d in range(dim):
+            s += p[a, d] * p[a, d]
+        if s > best:
+            best = s
+    vmax = math.sqrt(best)
+    if not math.isfinite(vmax):
+        return True
+    for a in range(n):  # a NaN row is not caught by the max above
+        for d in range(dim):
+            if not math.isfinite(p[a, d]):
+                return True
+    step = vmax * dt
+    reach = (d_safe * (1.0 + SAFETY_TOL) + 2.0 * step) * SCREEN_WIDE
+    if reach > radius:
+        return True
+    if any_pair_within(q, i, j, reach):
+        return True
+    obs_reach = (0.5 * d_safe + step + SAFETY_TOL * d_safe) * SCREEN_WIDE
+    if centers.shape[0] > 0:
+        if obs_reach > sr:
+            return True
+        if any_sphere_within(q, sa, sk, centers, radii, obs_reach):
+            return True
+    return wall_points.shape[0] > 0 and any_wall_within(q, wall_points, wall_normals, obs_reach)
+
+
+@njit(**JIT)
+def run_steps(
+    q,
+    p,
+    p_next_out,
+    path,
+    labels,
+    t0,
+    k0,
+    dt,
+    n_steps,
+    i,
+    j,
+    sa,
+    sk,
+    q_ref,
+    centers,
+    radii,
+    wall_points,
+    wall_normals,
+    target_q,
+    target_v,
+    fp,
+    ip,
+    clear,
+    inside,
+    p_prev,
+    acc,
+):
+    """Up to ``n_steps`` steps from step ``k0`` (time ``t0 + k0 dt``); ``q``, ``p`` (n, dim),
+    ``path`` (n,), ``labels`` (n,), the monitors' arrays and ``acc`` are updated in place.
+
+    Returns ``(steps_done, status)``: ``status`` is ``OK`` after ``n_steps`` whole steps, else
+    ``REBUILD`` or ``FILTER`` for the step ``k0 + steps_done`` (see the module docstring).
+    """
+    n, dim = q.shape
+    law = ip[I_LAW]
+    implicit = ip[I_IMPLICIT] != 0
+    has_target = ip[I_HAS_TARGET] != 0
+    skin = fp[F_SKIN]
+    threshold = (0.5 * skin) ** 2
+    q_r = np.zeros(dim)
+    p_r = np.zeros(dim)
+    goal_full = np.zeros((n, dim)) if law == LAW_FMOA else np.zeros((0, dim))
+    for s in range(n_steps):
+        k = k0 + s
+        t = t0 + k * dt if k > 0 else t0
+        # the Verlet lists' test (VerletCache.needs_rebuild)
+        if skin == 0.0:
+            for a in range(n):
+                for d in range(dim):
+                    if q[a, d] != q_ref[a, d]:
+                        return s, REBUILD
+        elif n > 0 and max_sq_displacement(q, q_ref) > threshold:
+            return s, REBUILD
+        # the monitors
+        if ip[I_MONITOR_OBSTACLES] != 0:
+            _obstacle_monitor(
+                q, sa, sk, centers, radii, wall_points, wall_normals, fp[F_MONITOR_REACH], clear,
+                inside,
+            )  # fmt: skip
+        _collision_monitor(q, i, j, fp[F_D_SAFE], fp[F_R], acc)
+        _motion_monitor(p, p_prev, dt, acc)
+        if has_target:
+            for d in range(dim):
+                q_r[d] = target_q[d] + target_v[d] * t
+                p_r[d] = target_v[d]
+        # the law's control
+        u = np.zeros((n, dim))
+        alpha_pairs(
+            q, p, i, j, fp[F_R], fp[F_EPS], fp[F_R_ALPHA], fp[F_D_ALPHA], fp[F_H_ALPHA], fp[F_A],
+            fp[F_B], fp[F_C1A], fp[F_C2A], u,
+        )  # fmt: skip
+        beta_in_control = law == LAW_OS and ip[I_OBSTACLE_TERM] != 0
+        beta_in_control = beta_in_control or (law == LAW_FMOA and ip[I_BETA_AFTER] == 0)
+        has_obstacles = centers.shape[0] + wall_points.shape[0] > 0
+        c2_beta = fp[F_C2B] if law == LAW_OS else 0.0
+        if beta_in_control and has_obstacles:
+            ub = np.zeros((n, dim))
+            beta_obstacles(
+                q, p, sa, sk, centers, radii, wall_points, wall_normals, fp[F_R_PRIME],
+                fp[F_EPS], fp[F_D_BETA], fp[F_H_BETA], fp[F_C1B], c2_beta, ub,
+            )  # fmt: skip
+            for a in range(n):
+                for d in range(dim):
+                    u[a, d] += ub[a, d]
+        if ip[I_NAVIGATION] != 0:
+            ug = np.zeros((n, dim))
+            _gamma(q, p, q_r, p_r, fp[F_C1G], fp[F_C2G], ug)
+            for a in range(n):
+                for d in range(dim):
+                    u[a, d] += ug[a, d]
+        # the plant: implicit damping or explicit Euler
+        w = np.zeros(n)
+        if implicit:
+            alpha_damping_pairs(
+                q, i, j, fp[F_R], fp[F_EPS], fp[F_R_ALPHA], fp[F_H_ALPHA], w
+            )  # fmt: skip
+            for a in range(n):
+                w[a] = fp[F_C2A] * w[a]
+            if law == LAW_OS and ip[I_OBSTACLE_TERM] != 0 and fp[F_C2B] != 0 and has_obstacles:
+                bd = _beta_damping(
+                    q, sa, sk, centers, radii, wall_points, wall_normals, fp[F_R_PRIME],
+                    fp[F_EPS], fp[F_D_BETA], fp[F_H_BETA],
+                )  # fmt: skip
+                for a in range(n):
+                    w[a] += fp[F_C2B] * bd[a]
+            if ip[I_NAVIGATION] != 0:
+                for a in range(n):
+                    w[a] += fp[F_C2G]
+        p_next = np.empty((n, dim))
+        for a in range(n):
+            for d in range(dim):
+                if implicit:
+                    p_next[a, d] = (p[a, d] + u[a, d] * dt + w[a] * p[a, d] * dt) / (
+                        1.0 + w[a] * dt
+                    )
+                else:
+                    p_next[a, d] = p[a, d] + u[a, d] * dt
+        # FMOA's rule, then its beta term after it
+        if law == LAW_FMOA:
+            if has_target:
+                for a in range(n):
+                    for d in range(dim):
+                        goal_full[a, d] = q_r[d]
+            p_next, case = _fmoa_redirect(
+                q, p, p_next, i, j, sa, sk, centers, radii, fp, ip, q_r, p_r, goal_full
+            )
+            for a in range(n):
+                labels[a] = case[a]
+            if ip[I_BETA_AFTER] != 0:
+                after = np.zeros((n, dim))
+                if has_obstacles:
+                    beta_obstacles(
+                        q, p, sa, sk, centers, radii, wall_points, wall_normals, fp[F_R_PRIME],
+                        fp[F_EPS], fp[F_D_BETA], fp[F_H_BETA], fp[F_C1B], 0.0, after,
+                    )  # fmt: skip
+                for a in range(n):
+                    for d in range(dim):
+                        if implicit:
+                            p_next[a, d] = p_next[a, d] + after[a, d] * dt / (1.0 + w[a] * dt)
+                        else:
+                            p_next[a, d] = p_next[a, d] + after[a, d] * dt
+        # actuator limits
+        if fp[F_MAX_ACCEL] > 0:
+            limit = fp[F_MAX_ACCEL] * dt
+            for a in range(n):
+                s2 = 0.0
+                for d in range(dim):
+                    s2 += (p_next[a, d] - p[a, d]) ** 2
+                size = math.sqrt(s2)
+                if size > limit:
+                    f = limit / max(size, 1e-300)
+                    for d in range(dim):
+                        p_next[a, d] = p[a, d] + (p_next[a, d] - p[a, d]) * f
+        if fp[F_MAX_SPEED] > 0:
+            cap = fp[F_MAX_SPEED]
+            for a in range(n):
+                speed = _norm_row(p_next, a)
+                if speed > cap:
+                    f = cap / max(speed, 1e-300)
+                    for d in range(dim):
+                        p_next[a, d] = p_next[a, d] * f
+        # the safety layer: its screen here, the filter itself in Python when it may bind
+        if ip[I_SAFETY] != 0:
+            if _screen(
+                q, p_next, i, j, sa, sk, centers, radii, wall_points, wall_normals, dt,
+                fp[F_D_SAFE], fp[F_R], fp[F_SPHERE_REACH],
+            ):  # fmt: skip
+                for a in range(n):
+                    for d in range(dim):
+                        p_next_out[a, d] = p_next[a, d]
+                return s, FILTER
+            acc[A_FILTER_STEPS] += 1
+        for a in range(n):
+            sp = 0.0
+            for d in range(dim):
+                q[a, d] = q[a, d] + p_next[a, d] * dt
+                p[a, d] = p_next[a, d]
+                sp += p_next[a, d] * p_next[a, d]
+            path[a] += math.sqrt(sp) * dt
+    return n_steps, OK
