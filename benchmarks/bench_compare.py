@@ -58,21 +58,7 @@ def timed_compare(loop: str, seeds: int, workers: int, extra: list[str]) -> tupl
         shutil.rmtree(folder, ignore_errors=True)
 
 
-def main(argv: list[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    ap.add_argument("--seeds", type=int, default=10)
-    ap.add_argument("--workers", type=int, default=2)
-    ap.add_argument("--loops", default="compiled,python")
-    ap.add_argument("--out", default=os.path.join(HERE, "..", "docs", "results", "speed-compare.md"))
-    ap.add_argument("scenarios", nargs="*", help="default: the suite")
-    args = ap.parse_args(argv)
-    timed_compare("compiled", 1, 1, args.scenarios[:1] or ["door"])  # warm the numba cache
-    rows = []
-    for loop in args.loops.split(","):
-        before = load()
-        elapsed, runs = timed_compare(loop, args.seeds, args.workers, args.scenarios)
-        rows.append((loop, elapsed, runs, before, load()))
-        print(f"{loop}: {elapsed:.1f} s, {runs} runs", flush=True)
+def write_table(args, argv, rows) -> None:
     lines = [
         "# `flocking compare` wall time: compiled loop vs the previous loop",
         "",
@@ -94,7 +80,25 @@ def main(argv: list[str] | None = None) -> int:
     text = "\n".join(lines) + "\n"
     with open(args.out, "w") as f:
         f.write(text)
-    print(text)
+    print(text, flush=True)
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--seeds", type=int, default=10)
+    ap.add_argument("--workers", type=int, default=2)
+    ap.add_argument("--loops", default="compiled,python")
+    ap.add_argument("--out", default=os.path.join(HERE, "..", "docs", "results", "speed-compare.md"))
+    ap.add_argument("scenarios", nargs="*", help="default: the suite")
+    args = ap.parse_args(argv)
+    timed_compare("compiled", 1, 1, args.scenarios[:1] or ["door"])  # warm the numba cache
+    rows: list[tuple[str, float, int, str, str]] = []
+    for loop in args.loops.split(","):
+        before = load()
+        elapsed, runs = timed_compare(loop, args.seeds, args.workers, args.scenarios)
+        rows.append((loop, elapsed, runs, before, load()))
+        print(f"{loop}: {elapsed:.1f} s, {runs} runs", flush=True)
+        write_table(args, argv, rows)  # after every row: a long run leaves what it measured
     return 0
 
 

@@ -132,6 +132,13 @@ class CompiledLoop:
         ip[lk.I_IMPLICIT] = plant.integrator == "implicit-damping"
         self.filter = plant.velocity_filter
         ip[lk.I_SAFETY] = self.filter is not None
+        if self.filter is not None:
+            fp[lk.F_D_SAFE_FILTER] = self.filter.d_safe
+            fp[lk.F_RATE] = self.filter.rate
+            fp[lk.F_SWEEPS] = self.filter.sweeps
+            fp[lk.F_FILTER_MAX_SPEED] = (
+                -1.0 if self.filter.max_speed is None else self.filter.max_speed
+            )
         ip[lk.I_MONITOR_OBSTACLES] = stepper.obstacle_monitor.active
         if fmoa:
             fp[lk.F_D] = prm.d
@@ -186,7 +193,7 @@ class CompiledLoop:
             sk = self.empty if nbrs.sphere_index is None else nbrs.sphere_index
             acc[:] = (
                 mon_c.collision_steps, mon_c.min_distance, mon_m.peak_speed, mon_m.peak_accel,
-                float(mon_m._p_prev is not None), 0.0,
+                float(mon_m._p_prev is not None), 0.0, 0.0, 0.0,
             )  # fmt: skip
             done, status = lk.run_steps(
                 q, p, self.p_next, st.path, self.labels, st.t0, st.k, st.dt, remaining, nbrs.i,
@@ -202,6 +209,8 @@ class CompiledLoop:
                 mon_m._p_prev = p_prev
             if self.filter is not None:
                 self.filter.stats["steps"] += int(acc[lk.A_FILTER_STEPS])
+                self.filter.stats["corrected"] += int(acc[lk.A_CORRECTED])
+                self.filter.stats["frozen"] += int(acc[lk.A_FROZEN])
             st.k += done
             remaining -= done
             if done and self.fmoa:

@@ -70,8 +70,12 @@ SCREEN_WIDE = 1.0 + 1e-6  # flocking.engine.safety.might_bind's widening
     F_SPHERE_REACH,
     F_MONITOR_REACH,
     F_SKIN,
-) = range(27)
-N_FP = 27
+    F_RATE,
+    F_SWEEPS,
+    F_FILTER_MAX_SPEED,
+    F_D_SAFE_FILTER,
+) = range(31)
+N_FP = 31
 
 # indices into the int parameter vector ``ip``
 (
@@ -89,8 +93,17 @@ N_FP = 27
 N_IP = 10
 
 # indices into the running scalars ``acc``
-A_COLLISIONS, A_MIN_DISTANCE, A_PEAK_SPEED, A_PEAK_ACCEL, A_HAS_PREV, A_FILTER_STEPS = range(6)
-N_ACC = 6
+(
+    A_COLLISIONS,
+    A_MIN_DISTANCE,
+    A_PEAK_SPEED,
+    A_PEAK_ACCEL,
+    A_HAS_PREV,
+    A_FILTER_STEPS,
+    A_CORRECTED,
+    A_FROZEN,
+) = range(8)
+N_ACC = 8
 
 
 @njit(**JIT)
@@ -395,6 +408,263 @@ def _screen(q, p, i, j, sa, sk, centers, radii, wall_points, wall_normals, dt, d
 
 
 @njit(**JIT)
+def _unit_or_axis(v, a, out_row):
+    """``safety.unit_or_axis`` for one row: its norm, the unit row (first axis when zero)."""
+    s = 0.0
+    for d in range(v.shape[0]):
+        s += v[d] * v[d]
+    norm = math.sqrt(s)
+    for d in range(v.shape[0]):
+        out_row[d] = v[d] / norm if norm > 0 else (1.0 if d == 0 else 0.0)
+    return norm
+
+
+@njit(**JIT)
+def _candidates(q, vmax, i, j, sa, sk, centers, radii, wall_points, wall_normals, dt, d_safe):
+    """``safety.candidates``: pairs (ci, cj, dist, normal) and obstacle rows (agent, obstacle,
+    h, normal), spheres first (in candidate order), then each wall's agents in index order."""
+    n, dim = q.shape
+    step = vmax * dt
+    reach = d_safe * (1.0 + SAFETY_TOL) + 2.0 * step
+    r2 = reach * reach
+    m = 0
+    for t in range(i.shape[0]):
+        s2 = 0.0
+        for d in range(dim):
+            x = q[i[t], d] - q[j[t], d]
+            s2 += x * x
+        if s2 < r2:
+            m += 1
+    ci = np.empty(m, dtype=np.intp)
+    cj = np.empty(m, dtype=np.intp)
+    dist = np.empty(m)
+    nrm = np.empty((m, dim))
+    v = np.empty(dim)
+    u = 0
+    for t in range(i.shape[0]):
+        s2 = 0.0
+        for d in range(dim):
+            x = q[i[t], d] - q[j[t], d]
+            s2 += x * x
+        if s2 < r2:
+            ci[u] = i[t]
+            cj[u] = j[t]
+            for d in range(dim):
+                v[d] = q[i[t], d] - q[j[t], d]
+            dist[u] = _unit_or_axis(v, u, nrm[u])
+            u += 1
+    margin = 0.5 * d_safe
+    obs_reach = step + SAFETY_TOL * d_safe
+    n_s = centers.shape[0]
+    n_rows = 0
+    for t in range(sa.shape[0]):
+        s2 = 0.0
+        for d in range(dim):
+            x = q[sa[t], d] - centers[sk[t], d]
+            s2 += x * x
+        if math.sqrt(s2) - radii[sk[t]] < margin + obs_reach:
+            n_rows += 1
+    for w in range(wall_points.shape[0]):
+        for a in range(n):
+            h = 0.0
+            for d in range(dim):
+                h += (q[a, d] - wall_points[w, d]) * wall_normals[w, d]
+            if h - margin < obs_reach:
+                n_rows += 1
+    agent = np.empty(n_rows, dtype=np.intp)
+    obstacle = np.empty(n_rows, dtype=np.intp)
+    hs = np.empty(n_rows)
+    n_obs = np.empty((n_rows, dim))
+    u = 0
+    for t in range(sa.shape[0]):
+        s2 = 0.0
+        for d in range(dim):
+            x = q[sa[t], d] - centers[sk[t], d]
+            s2 += x * x
+        dd = math.sqrt(s2)
+        if dd - radii[sk[t]] < margin + obs_reach:
+            agent[u] = sa[t]
+            obstacle[u] = sk[t]
+            for d in range(dim):
+                v[d] = q[sa[t], d] - centers[sk[t], d]
+            _unit_or_axis(v, u, n_obs[u])
+            hs[u] = dd - radii[sk[t]] - margin
+            u += 1
+    for w in range(wall_points.shape[0]):
+        for a in range(n):
+            h = 0.0
+            for d in range(dim):
+                h += (q[a, d] - wall_points[w, d]) * wall_normals[w, d]
+            h = h - margin
+            if h < obs_reach:
+                agent[u] = a
+                obstacle[u] = n_s + w
+                hs[u] = h
+                for d in range(dim):
+                    n_obs[u, d] = wall_normals[w, d]
+                u += 1
+    return ci, cj, dist, nrm, agent, obstacle, hs, n_obs
+
+
+@njit(**JIT)
+def _max_speed(p):
+    best = 0.0
+    for a in range(p.shape[0]):
+        s = 0.0
+        for d in range(p.shape[1]):
+            s += p[a, d] * p[a, d]
+        if s > best:
+            best = s
+    return math.sqrt(best)
+
+
+@njit(**JIT)
+def _filter(q, p_next, i, j, sa, sk, centers, radii, wall_points, wall_normals, dt, fp):
+    """``safety.filter_velocities`` after its screen: ``(ok, p, corrected, frozen)``; ``ok`` is
+    False when the Verlet lists do not cover the candidates (the reference then searches a tree)."""
+    n, dim = q.shape
+    d_safe = fp[F_D_SAFE_FILTER]
+    vmax = _max_speed(p_next)
+    if d_safe * (1.0 + SAFETY_TOL) + 2.0 * vmax * dt > fp[F_R]:
+        return False, p_next, 0, 0
+    if 0.5 * d_safe + vmax * dt + SAFETY_TOL * d_safe > fp[F_SPHERE_REACH] and centers.shape[0]:
+        return False, p_next, 0, 0
+    ci, cj, dist, nrm, agent, obstacle, hs, n_obs = _candidates(
+        q, vmax, i, j, sa, sk, centers, radii, wall_points, wall_normals, dt, d_safe
+    )
+    m = ci.shape[0]
+    k = agent.shape[0]
+    if m + k == 0:
+        return True, p_next, 0, 0
+    gamma = min(1.0, fp[F_RATE] * dt)
+    b = np.empty(m)
+    for t in range(m):
+        b[t] = -gamma * (dist[t] - d_safe * (1.0 + SAFETY_TOL)) / dt
+    b_obs = np.empty(k)
+    for t in range(k):
+        b_obs[t] = -gamma * (hs[t] - SAFETY_TOL * d_safe) / dt
+    # averaged projections (safety.project), the sums in np.add.at's order
+    p = p_next.copy()
+    s = np.empty(m)
+    s_obs = np.empty(k)
+    corr = np.empty((n, dim))
+    count = np.empty(n, dtype=np.int64)
+    for _ in range(int(fp[F_SWEEPS])):
+        any_on = False
+        for t in range(m):
+            x = 0.0
+            for d in range(dim):
+                x += nrm[t, d] * (p[ci[t], d] - p[cj[t], d])
+            s[t] = b[t] - x
+            if s[t] > 0:
+                any_on = True
+        for t in range(k):
+            x = 0.0
+            for d in range(dim):
+                x += n_obs[t, d] * p[agent[t], d]
+            s_obs[t] = b_obs[t] - x
+            if s_obs[t] > 0:
+                any_on = True
+        if not any_on:
+            break
+        corr[:] = 0.0
+        count[:] = 0
+        for t in range(m):
+            if s[t] > 0:
+                for d in range(dim):
+                    corr[ci[t], d] += 0.5 * s[t] * nrm[t, d]
+                count[ci[t]] += 1
+        for t in range(m):
+            if s[t] > 0:
+                for d in range(dim):
+                    corr[cj[t], d] -= 0.5 * s[t] * nrm[t, d]
+                count[cj[t]] += 1
+        for t in range(k):
+            if s_obs[t] > 0:
+                for d in range(dim):
+                    corr[agent[t], d] += s_obs[t] * n_obs[t, d]
+                count[agent[t]] += 1
+        for a in range(n):
+            c = max(count[a], 1)
+            for d in range(dim):
+                p[a, d] += corr[a, d] / c
+    corrected = 0
+    cap = fp[F_FILTER_MAX_SPEED]
+    for a in range(n):
+        changed = False
+        for d in range(dim):
+            if p[a, d] != p_next[a, d]:
+                changed = True
+        if changed:
+            corrected += 1
+            if cap > 0:
+                sp = 0.0
+                for d in range(dim):
+                    sp += p[a, d] * p[a, d]
+                sp = math.sqrt(sp)
+                if sp > cap:
+                    f = cap / max(sp, 1e-300)
+                    for d in range(dim):
+                        p[a, d] = p[a, d] * f
+    vmax2 = _max_speed(p)
+    if vmax2 > vmax:  # the projections sped someone up: widen the exact check
+        if d_safe * (1.0 + SAFETY_TOL) + 2.0 * vmax2 * dt > fp[F_R]:
+            return False, p_next, 0, 0
+        if (
+            0.5 * d_safe + vmax2 * dt + SAFETY_TOL * d_safe > fp[F_SPHERE_REACH]
+            and centers.shape[0]
+        ):
+            return False, p_next, 0, 0
+        ci, cj, dist, nrm, agent, obstacle, hs, n_obs = _candidates(
+            q, vmax2, i, j, sa, sk, centers, radii, wall_points, wall_normals, dt, d_safe
+        )
+        m = ci.shape[0]
+        k = agent.shape[0]
+    frozen = np.zeros(n, dtype=np.bool_)
+    n_s = centers.shape[0]
+    qn = np.empty(dim)
+    while True:
+        bad = False
+        for t in range(m):
+            s2 = 0.0
+            for d in range(dim):
+                x = (q[ci[t], d] + p[ci[t], d] * dt) - (q[cj[t], d] + p[cj[t], d] * dt)
+                s2 += x * x
+            if math.sqrt(s2) < min(d_safe, dist[t]):
+                frozen[ci[t]] = True
+                frozen[cj[t]] = True
+                bad = True
+        for t in range(k):
+            a = agent[t]
+            for d in range(dim):
+                qn[d] = q[a, d] + p[a, d] * dt
+            ob = obstacle[t]
+            if ob < n_s:
+                s2 = 0.0
+                for d in range(dim):
+                    s2 += (qn[d] - centers[ob, d]) ** 2
+                h_next = math.sqrt(s2) - radii[ob]
+            else:
+                h_next = 0.0
+                for d in range(dim):
+                    h_next += (qn[d] - wall_points[ob - n_s, d]) * n_obs[t, d]
+            if h_next - 0.5 * d_safe < min(0.0, hs[t]):
+                frozen[a] = True
+                bad = True
+        if not bad:
+            break
+        for a in range(n):
+            if frozen[a]:
+                for d in range(dim):
+                    p[a, d] = 0.0
+    n_frozen = 0
+    for a in range(n):
+        if frozen[a]:
+            n_frozen += 1
+    return True, p, corrected, n_frozen
+
+
+@njit(**JIT)
 def run_steps(
     q,
     p,
@@ -561,12 +831,19 @@ def run_steps(
         if ip[I_SAFETY] != 0:
             if _screen(
                 q, p_next, i, j, sa, sk, centers, radii, wall_points, wall_normals, dt,
-                fp[F_D_SAFE], fp[F_R], fp[F_SPHERE_REACH],
+                fp[F_D_SAFE_FILTER], fp[F_R], fp[F_SPHERE_REACH],
             ):  # fmt: skip
-                for a in range(n):
-                    for d in range(dim):
-                        p_next_out[a, d] = p_next[a, d]
-                return s, FILTER
+                done, p_f, corrected, frozen = _filter(
+                    q, p_next, i, j, sa, sk, centers, radii, wall_points, wall_normals, dt, fp
+                )
+                if not done or not math.isfinite(_max_speed(p_next)):
+                    for a in range(n):
+                        for d in range(dim):
+                            p_next_out[a, d] = p_next[a, d]
+                    return s, FILTER
+                p_next = p_f
+                acc[A_CORRECTED] += corrected
+                acc[A_FROZEN] += frozen
             acc[A_FILTER_STEPS] += 1
         for a in range(n):
             sp = 0.0
