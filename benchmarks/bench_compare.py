@@ -88,7 +88,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--seeds", type=int, default=10)
     ap.add_argument("--workers", type=int, default=2)
     ap.add_argument("--loops", default="compiled,python")
-    ap.add_argument("--out", default=os.path.join(HERE, "..", "docs", "results", "speed-compare.md"))
+    default_out = os.path.join(HERE, "..", "docs", "results", "speed-compare.md")
+    ap.add_argument("--out", default=default_out)
     ap.add_argument("scenarios", nargs="*", help="default: the suite")
     args = ap.parse_args(argv)
     timed_compare("compiled", 1, 1, args.scenarios[:1] or ["door"])  # warm the numba cache

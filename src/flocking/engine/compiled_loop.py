@@ -19,6 +19,7 @@ does not cover.
 from __future__ import annotations
 
 import os
+from typing import Any
 
 import numpy as np
 
@@ -97,7 +98,8 @@ class CompiledLoop:
 
         self.k = lk
         self.st = stepper
-        law, plant, world = stepper.law, stepper.plant, stepper.world
+        law: Any = stepper.law  # OlfatiSaber or FMOA (compiled_unsupported)
+        plant, world = stepper.plant, stepper.world
         assert isinstance(plant, DoubleIntegrator)
         prm = law.params
         obs = world.obstacles
