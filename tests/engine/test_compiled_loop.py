@@ -193,3 +193,47 @@ def test_the_choice_is_recorded_and_can_be_forced(monkeypatch):
 
     traj = simulate(law, state, world, cfg, observers=(Count(),))
     assert traj.step_stats["loop"] == "python" and len(seen) == 21
+
+
+def run_stepper(law_name: str, backend: str, state, world, steps: int, parallel: bool | None):
+    """``steps`` steps of a Stepper with the default plant; compiled when ``parallel`` is not
+    None (then with the given pair-sum kernels), else the Python loop."""
+    from flocking.engine.compiled_loop import CompiledLoop
+    from flocking.engine.simulation import default_plant
+    from flocking.engine.stepper import Stepper
+
+    st = Stepper(law_of(law_name, backend), default_plant(SimConfig()), world, state, 0.01)
+    if parallel is None:
+        for _ in range(steps):
+            st.step()
+    else:
+        CompiledLoop(st, parallel=parallel).advance(steps)
+    return st
+
+
+@pytest.mark.parametrize("law_name", ["fmoa", "olfati-saber"])
+@pytest.mark.parametrize("dim", [2, 3])
+def test_the_parallel_pair_sums_match_and_do_not_depend_on_the_threads(law_name, dim):
+    import numba
+
+    state, world = scene(20 + dim, dim, n=60)
+    ref = run_stepper(law_name, "numpy", state, world, 150, None)
+    runs = {}
+    threads = [1, 2] if numba.config.NUMBA_NUM_THREADS >= 2 else [1]
+    before = numba.get_num_threads()
+    try:
+        for k in threads:
+            numba.set_num_threads(k)
+            runs[k] = run_stepper(law_name, "numba", state, world, 150, True)
+    finally:
+        numba.set_num_threads(before)
+    one = runs[1]
+    np.testing.assert_allclose(one.state.q, ref.state.q, rtol=0, atol=TOL)
+    np.testing.assert_allclose(one.state.p, ref.state.p, rtol=0, atol=TOL)
+    np.testing.assert_allclose(one.path, ref.path, rtol=0, atol=TOL)
+    assert one.step_stats()["collision_steps"] == ref.step_stats()["collision_steps"]
+    for st in runs.values():  # every thread count: the same numbers (to 1e-12; in fact exactly)
+        np.testing.assert_allclose(st.state.q, one.state.q, rtol=0, atol=1e-12)
+        np.testing.assert_allclose(st.state.p, one.state.p, rtol=0, atol=1e-12)
+        np.testing.assert_array_equal(st.labels, one.labels)
+        assert st.step_stats() == one.step_stats()

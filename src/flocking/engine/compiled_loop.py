@@ -31,6 +31,9 @@ from flocking.engine.stepper import SAFETY_REACH, Stepper, cached_neighborhood
 from flocking.model.world import SwarmState
 
 LOOPS = ("auto", "compiled", "python")
+#: agents from which the pair sums run on every core (per-agent neighbour lists, see
+#: :mod:`flocking.algorithms.kernels.parallel_kernel`)
+PARALLEL_MIN = 20_000
 LOOP_ENV = "FLOCKING_LOOP"
 
 
@@ -90,9 +93,11 @@ class CompiledLoop:
 
     The stepper's objects (state, step count, path, labels, monitors, the safety filter's
     counters) stay the truth between calls, so the Python loop could take over at any step.
+    ``parallel`` (None: from :data:`PARALLEL_MIN` agents) runs the pair sums on every core; the
+    results then do not depend on the number of threads.
     """
 
-    def __init__(self, stepper: Stepper) -> None:
+    def __init__(self, stepper: Stepper, parallel: bool | None = None) -> None:
         from flocking.algorithms.fmoa import FMOA
         from flocking.algorithms.kernels import loop_kernel as lk
 
@@ -173,6 +178,22 @@ class CompiledLoop:
         self.labels = np.zeros(n, dtype=np.int8)
         self.p_next = np.empty((n, dim))
         self.fmoa = fmoa
+        self.parallel = n >= PARALLEL_MIN if parallel is None else bool(parallel)
+        ip[lk.I_PARALLEL] = self.parallel
+        self._csr_of: object = None
+        self._csr = (np.zeros(1, dtype=np.int64), self.empty)
+
+    def neighbour_lists(self, nbrs) -> tuple[np.ndarray, np.ndarray]:
+        """Per-agent lists of ``nbrs``'s pairs (built once per Verlet rebuild), or empty ones."""
+        if not self.parallel:
+            return self._csr
+        if self._csr_of is not nbrs:
+            from flocking.algorithms.kernels.parallel_kernel import csr_of_pairs
+
+            n = self.st.internal_state.q.shape[0]
+            self._csr = csr_of_pairs(nbrs.i, nbrs.j, n)
+            self._csr_of = nbrs
+        return self._csr
 
     def advance(self, steps: int) -> None:
         """``steps`` steps of the stepper, as ``stepper.step()`` would make them."""
@@ -193,13 +214,14 @@ class CompiledLoop:
             q_ref = st.cache.reference_positions
             sa = self.empty if nbrs.sphere_agent is None else nbrs.sphere_agent
             sk = self.empty if nbrs.sphere_index is None else nbrs.sphere_index
+            start, nb = self.neighbour_lists(nbrs)
             acc[:] = (
                 mon_c.collision_steps, mon_c.min_distance, mon_m.peak_speed, mon_m.peak_accel,
                 float(mon_m._p_prev is not None), 0.0, 0.0, 0.0,
             )  # fmt: skip
             done, status = lk.run_steps(
                 q, p, self.p_next, st.path, self.labels, st.t0, st.k, st.dt, remaining, nbrs.i,
-                nbrs.j, sa, sk, q_ref, self.centers, self.radii, self.wall_points,
+                nbrs.j, start, nb, sa, sk, q_ref, self.centers, self.radii, self.wall_points,
                 self.wall_normals, self.target_q, self.target_v, self.fp, self.ip,
                 st.obstacle_monitor.clearance, st.obstacle_monitor.inside_steps, p_prev, acc,
             )  # fmt: skip

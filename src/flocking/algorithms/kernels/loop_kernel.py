@@ -26,6 +26,12 @@ from numba import njit
 
 from flocking.algorithms.kernels.fmoa_kernel import fmoa_decide
 from flocking.algorithms.kernels.pairs import _bump, alpha_pairs, beta_obstacles, formed_pairs
+from flocking.algorithms.kernels.parallel_kernel import (
+    alpha_and_damping,
+    any_pair_within_csr,
+    formed_csr,
+    pair_minimum,
+)
 from flocking.algorithms.kernels.safety_kernel import (
     alpha_damping_pairs,
     any_pair_within,
@@ -89,8 +95,9 @@ N_FP = 31
     I_IMPLICIT,
     I_SAFETY,
     I_MONITOR_OBSTACLES,
-) = range(10)
-N_IP = 10
+    I_PARALLEL,
+) = range(11)
+N_IP = 11
 
 # indices into the running scalars ``acc``
 (
@@ -295,11 +302,16 @@ def _norm_row(x, a):
 
 
 @njit(**JIT)
-def _fmoa_redirect(q, p, p_next, i, j, sa, sk, centers, radii, fp, ip, q_r, p_r, goal_full):
+def _fmoa_redirect(
+    q, p, p_next, i, j, start, nb, sa, sk, centers, radii, fp, ip, q_r, p_r, goal_full
+):
     """``FMOA.redirect``: the velocities after the rule (n, dim) and the case labels (n,)."""
     n, dim = q.shape
     formed = np.zeros(n, dtype=np.bool_)
-    formed_pairs(q, p, i, j, fp[F_R], fp[F_D], fp[F_DELTA_D], fp[F_DELTA_V], formed)
+    if ip[I_PARALLEL] != 0:
+        formed_csr(q, p, start, nb, fp[F_R], fp[F_D], fp[F_DELTA_D], fp[F_DELTA_V], formed)
+    else:
+        formed_pairs(q, p, i, j, fp[F_R], fp[F_D], fp[F_DELTA_D], fp[F_DELTA_V], formed)
     agent, unit, rho, danger, alpha = _danger_pairs(
         q, sa, sk, centers, radii, fp[F_R_SAFE], fp[F_R]
     )
@@ -374,7 +386,10 @@ def _fmoa_redirect(q, p, p_next, i, j, sa, sk, centers, radii, fp, ip, q_r, p_r,
 
 
 @njit(**JIT)
-def _screen(q, p, i, j, sa, sk, centers, radii, wall_points, wall_normals, dt, d_safe, radius, sr):
+def _screen(
+    q, p, i, j, start, nb, parallel, sa, sk, centers, radii, wall_points, wall_normals, dt,
+    d_safe, radius, sr,
+):  # fmt: skip
     """``safety.max_speed_of`` and ``safety.might_bind``: True when the filter must run (or a
     velocity is not finite, which the reference filter refuses)."""
     n, dim = p.shape
@@ -396,7 +411,10 @@ def _screen(q, p, i, j, sa, sk, centers, radii, wall_points, wall_normals, dt, d
     reach = (d_safe * (1.0 + SAFETY_TOL) + 2.0 * step) * SCREEN_WIDE
     if reach > radius:
         return True
-    if any_pair_within(q, i, j, reach):
+    if parallel:
+        if any_pair_within_csr(q, start, nb, reach):
+            return True
+    elif any_pair_within(q, i, j, reach):
         return True
     obs_reach = (0.5 * d_safe + step + SAFETY_TOL * d_safe) * SCREEN_WIDE
     if centers.shape[0] > 0:
@@ -677,6 +695,8 @@ def run_steps(
     n_steps,
     i,
     j,
+    start,
+    nb,
     sa,
     sk,
     q_ref,
@@ -703,6 +723,7 @@ def run_steps(
     law = ip[I_LAW]
     implicit = ip[I_IMPLICIT] != 0
     has_target = ip[I_HAS_TARGET] != 0
+    parallel = ip[I_PARALLEL] != 0
     skin = fp[F_SKIN]
     threshold = (0.5 * skin) ** 2
     q_r = np.zeros(dim)
@@ -725,7 +746,15 @@ def run_steps(
                 q, sa, sk, centers, radii, wall_points, wall_normals, fp[F_MONITOR_REACH], clear,
                 inside,
             )  # fmt: skip
-        _collision_monitor(q, i, j, fp[F_D_SAFE], fp[F_R], acc)
+        if parallel:
+            if i.shape[0] > 0:
+                low, total = pair_minimum(q, start, nb, fp[F_D_SAFE] * fp[F_D_SAFE])
+                acc[A_COLLISIONS] += total
+                dist = math.sqrt(low)
+                if dist <= fp[F_R] and dist < acc[A_MIN_DISTANCE]:
+                    acc[A_MIN_DISTANCE] = dist
+        else:
+            _collision_monitor(q, i, j, fp[F_D_SAFE], fp[F_R], acc)
         _motion_monitor(p, p_prev, dt, acc)
         if has_target:
             for d in range(dim):
@@ -733,10 +762,17 @@ def run_steps(
                 p_r[d] = target_v[d]
         # the law's control
         u = np.zeros((n, dim))
-        alpha_pairs(
-            q, p, i, j, fp[F_R], fp[F_EPS], fp[F_R_ALPHA], fp[F_D_ALPHA], fp[F_H_ALPHA], fp[F_A],
-            fp[F_B], fp[F_C1A], fp[F_C2A], u,
-        )  # fmt: skip
+        w_alpha = np.zeros(n)
+        if parallel:
+            alpha_and_damping(
+                q, p, start, nb, fp[F_R], fp[F_EPS], fp[F_R_ALPHA], fp[F_D_ALPHA], fp[F_H_ALPHA],
+                fp[F_A], fp[F_B], fp[F_C1A], fp[F_C2A], u, w_alpha,
+            )  # fmt: skip
+        else:
+            alpha_pairs(
+                q, p, i, j, fp[F_R], fp[F_EPS], fp[F_R_ALPHA], fp[F_D_ALPHA], fp[F_H_ALPHA],
+                fp[F_A], fp[F_B], fp[F_C1A], fp[F_C2A], u,
+            )  # fmt: skip
         beta_in_control = law == LAW_OS and ip[I_OBSTACLE_TERM] != 0
         beta_in_control = beta_in_control or (law == LAW_FMOA and ip[I_BETA_AFTER] == 0)
         has_obstacles = centers.shape[0] + wall_points.shape[0] > 0
@@ -759,9 +795,12 @@ def run_steps(
         # the plant: implicit damping or explicit Euler
         w = np.zeros(n)
         if implicit:
-            alpha_damping_pairs(
-                q, i, j, fp[F_R], fp[F_EPS], fp[F_R_ALPHA], fp[F_H_ALPHA], w
-            )  # fmt: skip
+            if parallel:
+                w = w_alpha
+            else:
+                alpha_damping_pairs(
+                    q, i, j, fp[F_R], fp[F_EPS], fp[F_R_ALPHA], fp[F_H_ALPHA], w
+                )  # fmt: skip
             for a in range(n):
                 w[a] = fp[F_C2A] * w[a]
             if law == LAW_OS and ip[I_OBSTACLE_TERM] != 0 and fp[F_C2B] != 0 and has_obstacles:
@@ -790,8 +829,9 @@ def run_steps(
                     for d in range(dim):
                         goal_full[a, d] = q_r[d]
             p_next, case = _fmoa_redirect(
-                q, p, p_next, i, j, sa, sk, centers, radii, fp, ip, q_r, p_r, goal_full
-            )
+                q, p, p_next, i, j, start, nb, sa, sk, centers, radii, fp, ip, q_r, p_r,
+                goal_full,
+            )  # fmt: skip
             for a in range(n):
                 labels[a] = case[a]
             if ip[I_BETA_AFTER] != 0:
@@ -830,8 +870,8 @@ def run_steps(
         # the safety layer: its screen here, the filter itself in Python when it may bind
         if ip[I_SAFETY] != 0:
             if _screen(
-                q, p_next, i, j, sa, sk, centers, radii, wall_points, wall_normals, dt,
-                fp[F_D_SAFE_FILTER], fp[F_R], fp[F_SPHERE_REACH],
+                q, p_next, i, j, start, nb, parallel, sa, sk, centers, radii, wall_points,
+                wall_normals, dt, fp[F_D_SAFE_FILTER], fp[F_R], fp[F_SPHERE_REACH],
             ):  # fmt: skip
                 done, p_f, corrected, frozen = _filter(
                     q, p_next, i, j, sa, sk, centers, radii, wall_points, wall_normals, dt, fp
