@@ -38,7 +38,11 @@ MEMORY_TARGET_MB = 1024.0
 
 
 def steps_for(n: int, loop: str) -> int:
-    base = {100: 3000, 1_000: 600, 10_000: 60, 100_000: 12, 1_000_000: 4}.get(n, 4)
+    """Steps timed: enough for a few Verlet rebuilds; the same for both loops from 100,000 on
+    (a rebuild there costs many steps, so the windows must contain alike shares of them)."""
+    if n >= 100_000:
+        return {100_000: 30}.get(n, 10)
+    base = {100: 3000, 1_000: 600, 10_000: 60}.get(n, 60)
     return base if loop == "compiled" else max(3, base // 3)
 
 
