@@ -15,7 +15,11 @@ station) and :mod:`flocking.sitl` (simulated vehicles).
 """
 
 from flocking.base.lazy import lazy_names
+from flocking.base.plugins import provide
 from flocking.base.version import __version__ as __version__
+
+# the scenario build asks for global guidance by name (flocking.base.plugins)
+provide("guidance", "flocking.navigation.wiring")
 
 _WHERE = {
     # the engine
@@ -42,6 +46,9 @@ _WHERE = {
     "build_world": "flocking.scenarios",
     "RunResult": "flocking.runs.runner",
     "run_scenario": "flocking.runs.runner",
+    # global guidance
+    "Planner": "flocking.navigation",
+    "PathGuide": "flocking.navigation",
     # formation flight, the station and its simulated vehicles
     "load_formation": "flocking.formation.builtin_scenarios",
     "run_formation": "flocking.formation.run",

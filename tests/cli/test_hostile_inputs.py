@@ -148,6 +148,17 @@ SPECIFIC = [
     (["demo", "--seeds", "0", "--out", "o"], ["--seeds"]),
     (["localize", "--drop-prob", "1", "--out", "o"], ["--drop-prob"]),
     (["scenarios", "no-such"], ["neither a file nor a built-in"]),
+    # issue 24: global guidance that cannot plan
+    (["run", "tiny.toml", "--set", 'guidance.global="carrot"', "--set",
+      "target.position=[62.0, 22.0]", "--out", "o"], ["target.position", "no free cell"]),
+    (["run", "tiny.toml", "--set", 'guidance.global="per-agent"', "--set",
+      "guidance.resolution=0.0001", "--out", "o"], ["guidance.resolution", "GB"]),
+    (["run", "tiny.toml", "--set", 'guidance.global="carrot"', "--set",
+      "guidance.resolution=0", "--out", "o"], ["guidance.resolution: must be > 0"]),
+    (["run", "tiny.toml", "--set", 'guidance.global="far"', "--out", "o"],
+     ["guidance.global: must be one of off, carrot, per-agent"]),
+    (["compare", "tiny.toml", "--set", 'guidance.global="carrot"', "--set",
+      "target.position=[62.0, 22.0]", "--out", "o"], ["no free cell"]),
 ]  # fmt: skip
 
 

@@ -41,4 +41,7 @@ def run_scenario(
         "integrator": sim.integrator,
         **metrics,
     }
+    stats = getattr(setup.world.guide, "stats", None)
+    if stats is not None and hasattr(stats, "as_metrics"):
+        metrics.update(stats.as_metrics())  # planning wall time and re-plans of a guided run
     return RunResult(scenario, setup.world, traj, frames, metrics)

@@ -91,4 +91,20 @@ def build_run(scenario: Scenario, source: str = "scenario") -> RunSetup:
         stop_when_settled=st.when_settled,
         settle=st.rule,
     )
-    return RunSetup(law, SwarmState(0.0, q, p), build_world(scenario), config)
+    initial = SwarmState(0.0, q, p)
+    world = build_world(scenario)
+    if scenario.guidance.on:
+        world = World(
+            world.obstacles, world.target, guidance_plugin().build(scenario, world, initial)
+        )
+    return RunSetup(law, initial, world, config)
+
+
+def guidance_plugin():
+    """The ``"guidance"`` plugin (:mod:`flocking.base.plugins`; the navigation room provides it)."""
+    from flocking.base.plugins import get
+
+    plugin = get("guidance")
+    if plugin is None:
+        raise ScenarioError("guidance: no planner is installed (flocking.navigation)")
+    return plugin

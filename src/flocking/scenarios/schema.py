@@ -159,6 +159,56 @@ class StopSpec(SettleRule):
         return SettleRule(**{f.name: getattr(self, f.name) for f in fields(SettleRule)})
 
 
+GUIDANCE_MODES = ("off", "carrot", "per-agent")
+
+
+@dataclass(frozen=True)
+class GuidanceSpec:
+    """The ``[guidance]`` table: global guidance around concave obstacles (``flocking.navigation``).
+
+    Attributes
+    ----------
+    global_ : {"off", "carrot", "per-agent"}
+        The TOML key ``global``. "off": the law's own gamma term steers to the destination;
+        "carrot": one navigation target on the planned path, leading the rearmost agent;
+        "per-agent": the carrot, and each separated or stalled agent's own downhill goal.
+    resolution : float, [m]
+        Cell side of the planning grid, > 0.
+    margin : float, [m]
+        The grid covers the start region, the obstacles and the destination plus this much.
+    lookahead : float, [m]
+        How far along the path the carrot leads the rearmost agent.
+    separation : float, [m]
+        Path distance behind the flock's median beyond which an agent is separated.
+    min_progress : float, [m/s]
+        Downhill speed below which an agent behind the carrot is stalled.
+    replan_period : float, [s]
+        Re-plan interval for a moving destination.
+    """
+
+    global_: str = "off"
+    resolution: float = 1.0
+    margin: float = 30.0
+    lookahead: float = 20.0
+    separation: float = 50.0
+    min_progress: float = 0.2
+    replan_period: float = 1.0
+
+    @property
+    def on(self) -> bool:
+        """Whether guidance is on."""
+        return self.global_ != "off"
+
+    def to_dict(self) -> dict[str, Any]:
+        """The TOML table (``global`` for ``global_``)."""
+        d = asdict(self)
+        d["global"] = d.pop("global_")
+        return {"global": d.pop("global"), **d}
+
+
+GUIDANCE_KEYS = {"global"} | {f.name for f in fields(GuidanceSpec) if f.name != "global_"}
+
+
 STOP_KEYS = ("when_settled",) + tuple(
     f.name for f in fields(SettleRule) if f.name not in ("d", "r")
 )
@@ -179,7 +229,7 @@ class Scenario:
         Dimension of space (3D: spheres, and FMOA in the plane of ``d_q`` and ``p``).
     algorithm : str
         A name of :data:`flocking.algorithms.ALGORITHMS`.
-    agents, spheres, walls, target, params, simulation, stop
+    agents, spheres, walls, target, params, simulation, stop, guidance
         The tables of the file.
     """
 
@@ -195,6 +245,7 @@ class Scenario:
     params: dict[str, Any] = field(default_factory=dict)
     simulation: SimulationSpec = field(default_factory=SimulationSpec)
     stop: StopSpec = field(default_factory=StopSpec)
+    guidance: GuidanceSpec = field(default_factory=GuidanceSpec)
 
     def to_dict(self) -> dict[str, Any]:
         """The TOML-shaped dictionary of this scenario (every default present)."""
@@ -216,6 +267,8 @@ class Scenario:
         out["simulation"] = asdict(self.simulation)
         stop = asdict(self.stop)
         out["stop"] = {k: stop[k] for k in STOP_KEYS}
+        if self.guidance != GuidanceSpec():  # absent when default: old files' dicts unchanged
+            out["guidance"] = self.guidance.to_dict()
         return out
 
 
@@ -390,6 +443,7 @@ TOP_KEYS = {
     "params",
     "simulation",
     "stop",
+    "guidance",
 }
 
 
@@ -508,6 +562,18 @@ def scenario_from_dict(d: dict[str, Any], source: str) -> Scenario:
             if k != "when_settled"
         },
     )
+    g = rd.table(d.get("guidance", {}), "guidance", GUIDANCE_KEYS)
+    gd = GuidanceSpec()
+    guidance = GuidanceSpec(
+        global_=rd.string(g, "global", "guidance.global", gd.global_, choices=GUIDANCE_MODES),
+        **{
+            k: rd.number(g, k, f"guidance.{k}", getattr(gd, k), nonneg=k in _NONNEG_GUIDANCE,
+                         positive=k not in _NONNEG_GUIDANCE)
+            for k in GUIDANCE_KEYS - {"global"}
+        },
+    )  # fmt: skip
+    if guidance.on and target is None:
+        raise rd.fail("guidance.global", f"{guidance.global_!r} needs a [target] to go to")
     return Scenario(
         name=name,
         description=description,
@@ -521,7 +587,11 @@ def scenario_from_dict(d: dict[str, Any], source: str) -> Scenario:
         params=params,
         simulation=simulation,
         stop=stop,
+        guidance=guidance,
     )
+
+
+_NONNEG_GUIDANCE = {"margin", "min_progress"}
 
 
 def _array_of_tables(rd: TableReader, d: dict, key: str, path: str) -> list[dict]:

@@ -15,7 +15,9 @@ Decisions (each refused, not warned about):
   of a centimetre are meaningless out there;
 - a run whose recorded frames and working arrays would not fit in this machine's physical memory
   (:func:`run_memory_bytes`); the 50-step million-agent example is estimated at 1.7 GB;
-- a start region that overlaps an obstacle (as :func:`flocking.scenarios.build.build_run` does).
+- a start region that overlaps an obstacle (as :func:`flocking.scenarios.build.build_run` does);
+- with ``[guidance]`` on, a planning grid that would not fit in memory or a destination in no
+  free cell of it (the ``"guidance"`` plugin's check, :mod:`flocking.navigation.wiring`).
 """
 
 from __future__ import annotations
@@ -158,6 +160,8 @@ def check_runnable(scenario: Scenario, source: str, memory: int | None = None) -
             f"{_gb(need)}; this machine has {_gb(budget)}, enough for about {fits} agents "
             "with this recording (lower agents.count or raise simulation.record_every)"
         )
-    from flocking.scenarios.build import check_region_clear
+    from flocking.scenarios.build import check_region_clear, guidance_plugin
 
     check_region_clear(scenario, source)
+    if scenario.guidance.on:
+        guidance_plugin().check(scenario, source, memory)

@@ -1,0 +1,197 @@
+"""Guidance from a navigation function, as the engine's navigation target (``World.guide``).
+
+Two modes (``[guidance] global`` of a flocking scenario):
+
+- ``"carrot"``: one navigation target for the flock, a point on the planned path whose value of
+  the navigation function is ``D_c = max_i D(q_i) - L`` (``L`` the lookahead): it stays ``L``
+  ahead of the rearmost agent and so waits for it. Once ``D_c <= 0`` the target is the
+  destination itself, and the law settles there as it would without guidance.
+- ``"per-agent"``: the carrot waits for the rearmost agent of the flock (agents with
+  ``D_i <= median D + separation``); an agent that is separated (``D_i > median D + separation``)
+  or not making progress (downhill speed ``p_i . g_i`` below ``min_progress`` while more than
+  ``d`` behind the carrot) steers instead to its own goal, the cell ``own_steps`` successors down
+  its own shortest path, ``g_i`` the unit vector towards it: each agent's way out of a pocket is
+  downhill, since the field has no local minimum on its grid.
+
+A moving destination is re-planned every ``replan_period`` seconds of mission time: the target
+at ``t`` uses the plan of the destination at ``floor(t / T) T``, so the answer is a pure
+function
+of the state, as :class:`~flocking.model.world.GoalProvider` requires (plans are cached; the
+graph is built once and only the search is re-run).
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import NDArray
+
+from flocking.model.world import SwarmState, Target
+from flocking.navigation.field import NavigationField, Planner
+
+FloatArray = NDArray[np.float64]
+
+MODES = ("off", "carrot", "per-agent")
+
+
+@dataclass(frozen=True)
+class GuidanceSettings:
+    """How a :class:`PathGuide` steers.
+
+    Attributes
+    ----------
+    mode : {"carrot", "per-agent"}
+    lookahead : float, [m]
+        ``L``: how far (in ``D``) the carrot leads the rearmost agent.
+    separation : float, [m]
+        An agent farther than this (in ``D``) behind the flock's median is separated.
+    min_progress : float, [m/s]
+        Below this downhill speed an agent behind the carrot is not making progress.
+    behind : float, [m]
+        How far behind the carrot (in ``D``) an agent must be to count as not making progress.
+    own_lookahead : float, [m]
+        How far down its own path an agent's own goal is.
+    replan_period : float, [s]
+        Re-plan interval for a moving destination.
+    """
+
+    mode: str = "carrot"
+    lookahead: float = 20.0
+    separation: float = 50.0
+    min_progress: float = 0.2
+    behind: float = 7.0
+    own_lookahead: float = 10.0
+    replan_period: float = 1.0
+
+
+@dataclass
+class PlanStats:
+    """Wall time spent planning and steering, and the number of plans (the first included)."""
+
+    planning_s: float = 0.0
+    plans: int = 0
+    steering_s: float = 0.0
+
+    def as_metrics(self) -> dict[str, float | int]:
+        """The metric keys of a run: ``planning_s``, ``replans``, ``guidance_steer_s``."""
+        return {
+            "planning_s": self.planning_s,
+            "replans": max(self.plans - 1, 0),
+            "guidance_steer_s": self.steering_s,
+        }
+
+
+@dataclass
+class _Plan:
+    field: NavigationField
+    path: FloatArray  # (k, dim) cell centres from the start to the destination
+    path_d: FloatArray  # (k,) D along it, decreasing
+    own: NDArray[np.intp]  # (size,) own-goal cell of every cell
+
+
+class PathGuide:
+    """A :class:`~flocking.model.world.GoalProvider` that follows a planned path.
+
+    Parameters
+    ----------
+    planner : Planner
+        Grid, grown obstacles and graph of the scenario.
+    target : Target
+        The destination (static or moving).
+    start : (dim,) ndarray, [m]
+        Where the planned path starts (the flock's initial centroid).
+    settings : GuidanceSettings
+    """
+
+    def __init__(
+        self, planner: Planner, target: Target, start: FloatArray, settings: GuidanceSettings
+    ) -> None:
+        if np.ndim(target.position) != 1:
+            raise ValueError("guidance needs one destination for the flock, not one per agent")
+        self.planner = planner
+        self.target = target
+        self.start = np.asarray(start, float)
+        self.settings = settings
+        self.stats = PlanStats(planning_s=planner.build_s)
+        self.moving = bool(np.any(np.asarray(target.velocity) != 0))
+        self._plans: dict[int, _Plan] = {}
+        self._plan(0)
+
+    @property
+    def path(self) -> FloatArray:
+        """The first plan's path from the start to the destination, (k, dim) [m]."""
+        return self._plans[min(self._plans)].path
+
+    def _plan(self, k: int) -> _Plan:
+        got = self._plans.get(k)
+        if got is not None:
+            return got
+        t0 = time.perf_counter()
+        goal = self.target.at(k * self.settings.replan_period)[0]
+        f = self.planner.field(goal, snap=k > 0)
+        path = f.path_from(self.start)
+        path_d = f.value(path) if len(path) > 1 else np.array([np.inf])
+        steps = max(1, math.ceil(self.settings.own_lookahead / f.grid.h))
+        own = f.ahead(np.arange(f.grid.size), steps)
+        plan = _Plan(f, path, path_d, own)
+        if len(self._plans) > 2:  # a moving destination: keep the last few only
+            self._plans.pop(min(self._plans))
+        self._plans[k] = plan
+        self.stats.planning_s += time.perf_counter() - t0
+        self.stats.plans += 1
+        return plan
+
+    def plan_at(self, t: float) -> _Plan:
+        """The plan in force at mission time ``t`` [s]."""
+        k = int(math.floor(t / self.settings.replan_period + 1e-9)) if self.moving else 0
+        return self._plan(k)
+
+    def steer(self, state: SwarmState) -> tuple[FloatArray, FloatArray]:
+        """``(q_r, p_r)`` each (n, dim) [m], [m/s]: the carrot, the destination or own goals."""
+        t0 = time.perf_counter()
+        out = self._steer(state)
+        self.stats.steering_s += time.perf_counter() - t0
+        return out
+
+    def _steer(self, state: SwarmState) -> tuple[FloatArray, FloatArray]:
+        s = self.settings
+        plan = self.plan_at(state.t)
+        f = plan.field
+        q, p = state.q, state.p
+        n, dim = q.shape
+        q_t, p_t = self.target.at(state.t)
+        goal_q = np.broadcast_to(q_t, (n, dim)).copy()
+        goal_p = np.broadcast_to(p_t, (n, dim)).copy()
+        cell = f.lookup(q)
+        d = f.distance[cell] + np.linalg.norm(q - f.grid.centre_of(cell), axis=1)
+        reach = np.isfinite(d)
+        if not reach.any():
+            return goal_q, goal_p
+        flock = reach.copy()
+        if s.mode == "per-agent":
+            flock &= d <= np.median(d[reach]) + s.separation
+        d_c = float(d[flock].max()) - s.lookahead
+        if d_c > 0 and np.isfinite(plan.path_d[0]):
+            # the point of the path at level d_c (D decreases along the path)
+            carrot = np.array(
+                [np.interp(d_c, plan.path_d[::-1], plan.path[::-1, k]) for k in range(dim)]
+            )
+            goal_q[reach] = carrot
+            goal_p[reach] = 0.0
+        if s.mode == "per-agent":
+            own = f.grid.centre_of(plan.own[cell])
+            g = own - q
+            g /= np.maximum(np.linalg.norm(g, axis=1, keepdims=True), 1e-12)
+            slow = np.einsum("ij,ij->i", p, g) < s.min_progress
+            alone = reach & ~flock
+            stuck = reach & slow & (d > max(d_c, 0.0) + s.behind)
+            mine = alone | stuck
+            goal_q[mine] = own[mine]
+            goal_p[mine] = 0.0
+        return goal_q, goal_p
+
+
+__all__ = ["MODES", "GuidanceSettings", "PathGuide", "PlanStats"]

@@ -1,0 +1,123 @@
+"""A flocking scenario's ``[guidance]`` table -> its grid, its checks and its guide.
+
+Registered with :mod:`flocking.base.plugins` as ``"guidance"`` when imported: the scenario build
+(:func:`flocking.scenarios.build.build_run`) and its checks
+(:func:`flocking.scenarios.validate.check_runnable`) ask for it by that name.
+
+The grid covers the start region, every sphere, and the destination (its whole track over the
+run's duration when it moves), plus ``guidance.margin``; obstacles are grown by the law's
+``d_prime`` (the distance its beta term keeps from an obstacle).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from flocking.base.plugins import register
+from flocking.model.obstacles import Obstacles
+from flocking.model.world import SwarmState, World
+from flocking.navigation.field import Grid, PlanError, Planner, point_clearance
+from flocking.navigation.guide import GuidanceSettings, PathGuide
+from flocking.scenarios.schema import Scenario, ScenarioError
+from flocking.scenarios.validate import physical_memory_bytes, run_memory_bytes, scenario_param
+
+
+def clearance_of(scenario: Scenario) -> float:
+    """The law's clearance from obstacles, [m]: ``params.d_prime`` (0.6 d by default)."""
+    value = scenario_param(scenario, "d_prime")
+    if value is None:
+        value = 0.6 * float(scenario_param(scenario, "d", 7.0))
+    return float(value)
+
+
+def scenario_grid(scenario: Scenario) -> Grid:
+    """The planning grid of ``scenario`` (module doc)."""
+    g = scenario.guidance
+    lo = [np.asarray(scenario.agents.region[0], float)]
+    hi = [np.asarray(scenario.agents.region[1], float)]
+    for s in scenario.spheres:
+        lo.append(np.asarray(s.center) - s.radius)
+        hi.append(np.asarray(s.center) + s.radius)
+    if scenario.target is not None:
+        q0 = np.asarray(scenario.target.position, float)
+        q1 = q0 + np.asarray(scenario.target.velocity, float) * scenario.simulation.duration
+        lo += [q0, q1]
+        hi += [q0, q1]
+    return Grid.covering(np.min(lo, axis=0) - g.margin, np.max(hi, axis=0) + g.margin, g.resolution)
+
+
+def check(scenario: Scenario, source: str, memory: int | None = None) -> None:
+    """Refuse guidance that cannot plan, before anything runs (one line each).
+
+    A grid whose plan would not fit in memory (beside the run itself), or a destination in no
+    free cell (within the law's clearance of an obstacle, on the grid).
+    """
+    if not scenario.guidance.on:
+        return
+    grid = scenario_grid(scenario)
+    budget = physical_memory_bytes() if memory is None else memory
+    need = grid.memory_bytes()
+    if budget is not None and need + run_memory_bytes(scenario) > budget:
+        raise ScenarioError(
+            f"{source}: guidance.resolution: a grid of {grid.size:.3g} cells "
+            f"({' x '.join(map(str, grid.shape))}) at {grid.h:g} m needs about {need / 1e9:.3g} "
+            f"GB; this machine has {budget / 1e9:.3g} GB (raise guidance.resolution)"
+        )
+    assert scenario.target is not None  # the schema refuses guidance without a target
+    goal = np.asarray(scenario.target.position, float)
+    centre = grid.centre_of(grid.cell_of(goal[None]))
+    obstacles = _obstacles(scenario)
+    clear = clearance_of(scenario)
+    if point_clearance(centre, obstacles)[0] <= clear:
+        raise ScenarioError(
+            f"{source}: target.position: {list(scenario.target.position)} is in no free cell of "
+            f"the {grid.h:g} m guidance grid (within params.d_prime = {clear:g} m of an "
+            "obstacle); move it or lower guidance.resolution"
+        )
+
+
+def _obstacles(scenario: Scenario) -> Obstacles:
+    return Obstacles.from_lists(
+        scenario.dim,
+        [(list(s.center), s.radius) for s in scenario.spheres],
+        [(list(w.point), list(w.normal)) for w in scenario.walls],
+    )
+
+
+def settings_of(scenario: Scenario) -> GuidanceSettings:
+    """The :class:`GuidanceSettings` of the ``[guidance]`` table."""
+    g = scenario.guidance
+    return GuidanceSettings(
+        mode=g.global_,
+        lookahead=g.lookahead,
+        separation=g.separation,
+        min_progress=g.min_progress,
+        behind=float(scenario_param(scenario, "d", 7.0)),
+        replan_period=g.replan_period,
+    )
+
+
+def guide_for(scenario: Scenario, world: World, initial: SwarmState) -> PathGuide:
+    """The guide of ``scenario`` in ``world``, its path starting at the flock's centroid."""
+    assert world.target is not None
+    planner = Planner(scenario_grid(scenario), world.obstacles, clearance_of(scenario))
+    try:
+        return PathGuide(planner, world.target, initial.q.mean(axis=0), settings_of(scenario))
+    except PlanError as exc:
+        raise ScenarioError(f"guidance: {exc}") from None
+
+
+@dataclass(frozen=True)
+class Guidance:
+    """What the scenario floor asks of the ``"guidance"`` plugin."""
+
+    check: Any = check
+    build: Any = guide_for
+
+
+register("guidance", Guidance())
+
+__all__ = ["Guidance", "check", "clearance_of", "guide_for", "scenario_grid", "settings_of"]
