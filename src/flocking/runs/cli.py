@@ -142,8 +142,9 @@ def run_figures(out: Path, result) -> list[str]:
     traj, obstacles = result.trajectory, result.world.obstacles
     d, dd = scenario_param(scen, "d"), scen.stop.delta_d
     title = f"{scen.name}, {scen.algorithm}, seed {scen.seed}"
-    save_figure(snapshot_figure(traj, obstacles, d, dd, -1, title), out / "final.png")
-    save_figure(panels_figure(traj, obstacles, d, dd, 6, title), out / "snapshots.png")
+    path = getattr(result.world.guide, "path", None)  # the planned path of global guidance
+    save_figure(snapshot_figure(traj, obstacles, d, dd, -1, title, path), out / "final.png")
+    save_figure(panels_figure(traj, obstacles, d, dd, 6, title, path), out / "snapshots.png")
     return ["final.png", "snapshots.png"]
 
 

@@ -151,10 +151,23 @@ def _legend(ax, traj: Trajectory) -> None:
         ax.legend(handles=handles, loc="upper left", fontsize=7, framealpha=0.8)
 
 
+def _draw_path(ax, path: NDArray[np.float64] | None) -> None:
+    """A planned path (k, dim) [m] (global guidance), dashed, under the agents."""
+    if path is not None and len(path) > 1:
+        ax.plot(path[:, 0], path[:, 1], "--", color="tab:green", linewidth=1.2, zorder=0.5)
+
+
 def snapshot_figure(
-    traj: Trajectory, obstacles: Obstacles, d: float, delta_d: float, frame: int = -1, title=""
+    traj: Trajectory,
+    obstacles: Obstacles,
+    d: float,
+    delta_d: float,
+    frame: int = -1,
+    title="",
+    path: NDArray[np.float64] | None = None,
 ):
-    """A single-frame figure of ``traj`` (the last frame by default)."""
+    """A single-frame figure of ``traj`` (the last frame by default), with the planned ``path``
+    (k, dim) [m] of global guidance when given."""
     xl, yl = _limits(traj, obstacles, list(range(traj.n_frames)))
     fig = _figure((10, 10 * (yl[1] - yl[0]) / (xl[1] - xl[0]) + 1.2))
     ax = fig.subplots()
@@ -164,6 +177,7 @@ def snapshot_figure(
     stride = draw_frame(
         ax, traj.q[k], traj.p[k], obstacles, d, delta_d, target, case, arrow_scale=3.0
     )
+    _draw_path(ax, path)
     ax.set_xlim(*xl)
     ax.set_ylim(*yl)
     ax.set_title((title or f"t = {traj.t[k]:.1f} s") + _subsampled(stride))
@@ -175,9 +189,16 @@ def snapshot_figure(
 
 
 def panels_figure(
-    traj: Trajectory, obstacles: Obstacles, d: float, delta_d: float, n_panels: int = 6, title=""
+    traj: Trajectory,
+    obstacles: Obstacles,
+    d: float,
+    delta_d: float,
+    n_panels: int = 6,
+    title="",
+    path: NDArray[np.float64] | None = None,
 ):
-    """The paper's Figure 6: snapshots of one run over time, agents coloured by FMOA case."""
+    """The paper's Figure 6: snapshots of one run over time, agents coloured by FMOA case (and
+    the planned ``path`` (k, dim) [m] of global guidance when given)."""
     frames = np.linspace(0, traj.n_frames - 1, n_panels).round().astype(int).tolist()
     cols = 3
     rows = int(np.ceil(n_panels / cols))
@@ -191,6 +212,7 @@ def panels_figure(
         stride = draw_frame(
             ax, traj.q[k], traj.p[k], obstacles, d, delta_d, target, case, arrow_scale=3.0
         )
+        _draw_path(ax, path)
         ax.set_xlim(*xl)
         ax.set_ylim(*yl)
         ax.set_title(f"t = {traj.t[k]:.1f} s", fontsize=9)
