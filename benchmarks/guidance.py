@@ -69,15 +69,15 @@ def planning_10k(resolution: float) -> dict:
     world = build_world(scen)
     q = np.column_stack([rng.uniform(0, 300, 10000), rng.uniform(0, 2000, 10000)])
     state = SwarmState(0.0, q, np.zeros_like(q))
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     guide = guide_for(scen, world, state)
-    total = time.perf_counter() - t0
+    total, cpu = time.perf_counter() - t0, time.process_time() - c0
     t1 = time.perf_counter()
     guide.steer(state)
     steer = time.perf_counter() - t1
     g = guide.planner.grid
     return {"resolution": resolution, "cells": g.size, "shape": g.shape, "plan_s": total,
-            "steer_s": steer}  # fmt: skip
+            "plan_cpu_s": cpu, "steer_s": steer}  # fmt: skip
 
 
 def header(args: argparse.Namespace) -> list[str]:
@@ -168,11 +168,16 @@ def main() -> int:
         body += ["## Planning a 10,000-agent flock in a 2 km x 2 km field", "",
                  "150 random circles; grid, grown obstacles, graph, one search and the path, then "
                  "one steer of all 10,000 agents.", "",
-                 "| resolution [m] | cells | plan [s] | one steer [s] |",
-                 "| ---: | ---: | ---: | ---: |"]  # fmt: skip
+                 "Wall time, and the CPU time of this process (on a shared machine the wall "
+                 "time is mostly waiting for a core).", "",
+                 "| resolution [m] | cells | plan, wall [s] | plan, CPU [s] | one steer [s] |",
+                 "| ---: | ---: | ---: | ---: | ---: |"]  # fmt: skip
         for res in (2.0, 4.0):
             p = planning_10k(res)
-            body.append(f"| {res:g} | {p['cells']} | {p['plan_s']:.2f} | {p['steer_s']:.4f} |")
+            body.append(
+                f"| {res:g} | {p['cells']} | {p['plan_s']:.2f} | {p['plan_cpu_s']:.2f} | "
+                f"{p['steer_s']:.4f} |"
+            )
         body.append("")
     jobs = []
     if args.only in ("all", "traps"):

@@ -96,6 +96,13 @@ def _formats() -> dict[str, tuple[str, list[Table]]]:
         ),
         Table("simulation", ss.SimulationSpec),
         Table("stop", ss.StopSpec, skip=("d", "r"), note="the settle rule (see Metrics)"),
+        Table(
+            "guidance",
+            ss.GuidanceSpec,
+            rename=(("global_", "global"),),
+            note="global guidance around concave obstacles (flocking.navigation); needs a "
+            "[target]; obstacles are grown by params.d_prime",
+        ),
     ]
     formation = [
         Table("", fs.FormationScenario, only=("name", "description", "seed")),
@@ -225,6 +232,8 @@ def _probe_dict(table: Table, name: str, value: Any) -> dict:
         leaf = {"point": [0.0, -1e6], "normal": [0.0, 1.0], **leaf}
     if table.path == "target" and name != "position":
         leaf = {"position": [100.0, 40.0], **leaf}
+    if table.path == "guidance":
+        return {"target": {"position": [100.0, 40.0]}, "guidance": leaf}
     if table.path == "faults" and name == "lose":
         return {"faults": {"lose": value}}
     if not table.path:
