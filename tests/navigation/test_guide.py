@@ -19,7 +19,9 @@ GOAL = np.array([90.0, 0.0])
 def _guide(mode="carrot", velocity=(0.0, 0.0), **kw) -> PathGuide:
     grid = Grid.covering([-20.0, -50.0], [110.0, 50.0], 1.0)
     target = Target(GOAL.copy(), np.array(velocity, float))
-    return PathGuide(Planner(grid, WALL, 3.0), target, np.zeros(2), GuidanceSettings(mode, **kw))
+    return PathGuide(
+        Planner(grid, WALL, 3.0), target, np.zeros((1, 2)), GuidanceSettings(mode, **kw)
+    )
 
 
 def _state(q, p=None, t=0.0) -> SwarmState:

@@ -3,8 +3,9 @@
 Two modes (``[guidance] global`` of a flocking scenario):
 
 - ``"carrot"``: one navigation target for the flock, a point on the planned path whose value of
-  the navigation function is ``D_c = max_i D(q_i) - L`` (``L`` the lookahead): it stays ``L``
-  ahead of the rearmost agent and so waits for it. Once ``D_c <= 0`` the target is the
+  the navigation function is ``D_c = max_i D(q_i) - L - d sqrt(n) / 2`` (``L`` the lookahead,
+  the second term the radius of a lattice of the flock's size): it stays that far ahead of the
+  rearmost agent and so waits for it. Once ``D_c <= 0`` the target is the
   destination itself, and the law settles there as it would without guidance.
 - ``"per-agent"``: the carrot waits for the rearmost agent of the flock (agents with
   ``D_i <= median D + separation``); an agent that is separated (``D_i > median D + separation``)
@@ -54,6 +55,11 @@ class GuidanceSettings:
         How far behind the carrot (in ``D``) an agent must be to count as not making progress.
     own_lookahead : float, [m]
         How far down its own path an agent's own goal is.
+    spacing : float, [m]
+        The lattice distance ``d``: the carrot leads the rearmost agent by ``L`` plus the radius
+        of a lattice of the flock's size, ``d sqrt(n) / 2``, so that it stays ahead of a flock
+        gathered round it (with a lead shorter than that radius it would sit inside the flock
+        and never move on).
     replan_period : float, [s]
         Re-plan interval for a moving destination.
     """
@@ -65,6 +71,7 @@ class GuidanceSettings:
     behind: float = 7.0
     own_lookahead: float = 10.0
     replan_period: float = 1.0
+    spacing: float = 0.0
 
 
 @dataclass
@@ -101,8 +108,9 @@ class PathGuide:
         Grid, grown obstacles and graph of the scenario.
     target : Target
         The destination (static or moving).
-    start : (dim,) ndarray, [m]
-        Where the planned path starts (the flock's initial centroid).
+    start : (n, dim) ndarray, [m]
+        The flock's initial positions: the planned path starts at the one farthest from the
+        destination (in ``D``).
     settings : GuidanceSettings
     """
 
@@ -113,7 +121,7 @@ class PathGuide:
             raise ValueError("guidance needs one destination for the flock, not one per agent")
         self.planner = planner
         self.target = target
-        self.start = np.asarray(start, float)
+        self.start = np.atleast_2d(np.asarray(start, float))
         self.settings = settings
         self.stats = PlanStats(planning_s=planner.build_s)
         self.moving = bool(np.any(np.asarray(target.velocity) != 0))
@@ -132,7 +140,9 @@ class PathGuide:
         t0 = time.perf_counter()
         goal = self.target.at(k * self.settings.replan_period)[0]
         f = self.planner.field(goal, snap=k > 0)
-        path = f.path_from(self.start)
+        d0 = f.value(self.start)
+        far = np.where(np.isfinite(d0), d0, -np.inf)
+        path = f.path_from(self.start[int(np.argmax(far))])
         path_d = f.value(path) if len(path) > 1 else np.array([np.inf])
         steps = max(1, math.ceil(self.settings.own_lookahead / f.grid.h))
         own = f.ahead(np.arange(f.grid.size), steps)
@@ -173,7 +183,8 @@ class PathGuide:
         flock = reach.copy()
         if s.mode == "per-agent":
             flock &= d <= np.median(d[reach]) + s.separation
-        d_c = float(d[flock].max()) - s.lookahead
+        lead = s.lookahead + s.spacing * math.sqrt(int(flock.sum())) / 2.0
+        d_c = float(d[flock].max()) - lead
         if d_c > 0 and np.isfinite(plan.path_d[0]):
             # the point of the path at level d_c (D decreases along the path)
             carrot = np.array(

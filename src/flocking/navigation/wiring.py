@@ -96,16 +96,18 @@ def settings_of(scenario: Scenario) -> GuidanceSettings:
         separation=g.separation,
         min_progress=g.min_progress,
         behind=float(scenario_param(scenario, "d", 7.0)),
+        spacing=float(scenario_param(scenario, "d", 7.0)),
         replan_period=g.replan_period,
     )
 
 
 def guide_for(scenario: Scenario, world: World, initial: SwarmState) -> PathGuide:
-    """The guide of ``scenario`` in ``world``, its path starting at the flock's centroid."""
+    """The guide of ``scenario`` in ``world``, its path starting at the agent of ``initial``
+    farthest from the destination."""
     assert world.target is not None
     planner = Planner(scenario_grid(scenario), world.obstacles, clearance_of(scenario))
     try:
-        return PathGuide(planner, world.target, initial.q.mean(axis=0), settings_of(scenario))
+        return PathGuide(planner, world.target, initial.q, settings_of(scenario))
     except PlanError as exc:
         raise ScenarioError(f"guidance: {exc}") from None
 
