@@ -155,6 +155,9 @@ def main() -> int:
     ap.add_argument("--open", default=",".join(OPEN), help="comma list of open layouts, or ''")
     ap.add_argument("--only", choices=["all", "traps", "open", "planning"], default="all")
     ap.add_argument("--workers", type=int, default=2)
+    ap.add_argument(
+        "--no-off", action="store_true", help="trap layouts: only the guided runs (no baseline)"
+    )
     ap.add_argument("--out", required=True)
     args = ap.parse_args()
     from flocking.experiments.suite import TRAPS
@@ -181,15 +184,16 @@ def main() -> int:
         body.append("")
     jobs = []
     if args.only in ("all", "traps"):
+        modes = (args.mode,) if args.no_off else ("off", args.mode)
         jobs += [(s, law, k, m) for s in traps for law in laws for k in range(args.seeds)
-                 for m in ("off", args.mode)]  # fmt: skip
+                 for m in modes]  # fmt: skip
     if args.only in ("all", "open"):
         jobs += [(s, law, k, m) for s in opens for law in laws for k in range(args.seeds)
                  for m in ("off", args.mode)]  # fmt: skip
     rows: list[dict] = []
     if jobs:
         with ProcessPoolExecutor(args.workers) as pool:
-            for r in pool.map(one_run, jobs):
+            for r in pool.map(one_run, jobs, chunksize=1):
                 rows.append(r)
                 print(json.dumps({k: r[k] for k in ("scenario", "algorithm", "seed", "mode",
                                                     "settled", "wall_s")}), flush=True)  # fmt: skip

@@ -88,3 +88,14 @@ def test_off_changes_nothing_and_guidance_is_built_when_on():
     assert isinstance(build_run(on).world.guide, PathGuide)
     with pytest.raises(ScenarioError, match="guidance.resolution: must be > 0"):
         load_scenario("u-trap", overrides=['guidance.global="carrot"', "guidance.resolution=0"])
+
+
+def test_the_carrot_moves_along_the_path_at_the_given_speed():
+    g = _guide(lookahead=15.0, speed=1.5)
+    q, p = g.steer(_state([[-10.0, 0.0], [0.0, 5.0]]))
+    assert np.allclose(np.linalg.norm(p, axis=1), 1.5)
+    f = g.plan_at(0.0).field
+    # a step along p_r lowers D: the carrot's velocity points down the path
+    assert f.value(q[:1] + 3.0 * p[:1] / 1.5)[0] < f.value(q[:1])[0]
+    q_end, p_end = g.steer(_state([[85.0, 0.0]]))
+    assert np.allclose(q_end, GOAL) and np.allclose(p_end, 0.0)  # the destination's own

@@ -60,6 +60,11 @@ class GuidanceSettings:
         of a lattice of the flock's size, ``d sqrt(n) / 2``, so that it stays ahead of a flock
         gathered round it (with a lead shorter than that radius it would sit inside the flock
         and never move on).
+    speed : float, [m/s]
+        The carrot's velocity ``p_r`` along the path (and an own goal's along its own path):
+        the law's cruise speed ``c1_gamma / c2_gamma``, so that a flock centred on its carrot
+        still moves (with ``p_r = 0`` the gamma terms of agents ahead of and behind the carrot
+        cancel and the flock crawls); 0: a static carrot.
     replan_period : float, [s]
         Re-plan interval for a moving destination.
     """
@@ -72,6 +77,7 @@ class GuidanceSettings:
     own_lookahead: float = 10.0
     replan_period: float = 1.0
     spacing: float = 0.0
+    speed: float = 0.0
 
 
 @dataclass
@@ -190,8 +196,15 @@ class PathGuide:
             carrot = np.array(
                 [np.interp(d_c, plan.path_d[::-1], plan.path[::-1, k]) for k in range(dim)]
             )
+            # the path's direction at the carrot: towards the point one lookahead further on
+            ahead = np.array(
+                [np.interp(d_c - s.lookahead, plan.path_d[::-1], plan.path[::-1, k])
+                 for k in range(dim)]
+            )  # fmt: skip
+            tangent = ahead - carrot
+            tangent /= max(float(np.linalg.norm(tangent)), 1e-12)
             goal_q[reach] = carrot
-            goal_p[reach] = 0.0
+            goal_p[reach] = s.speed * tangent
         if s.mode == "per-agent":
             own = f.grid.centre_of(plan.own[cell])
             g = own - q
@@ -201,7 +214,7 @@ class PathGuide:
             stuck = reach & slow & (d > max(d_c, 0.0) + s.behind)
             mine = alone | stuck
             goal_q[mine] = own[mine]
-            goal_p[mine] = 0.0
+            goal_p[mine] = s.speed * g[mine]
         return goal_q, goal_p
 
 

@@ -97,6 +97,8 @@ def settings_of(scenario: Scenario) -> GuidanceSettings:
         min_progress=g.min_progress,
         behind=float(scenario_param(scenario, "d", 7.0)),
         spacing=float(scenario_param(scenario, "d", 7.0)),
+        speed=float(scenario_param(scenario, "c1_gamma", 10.0))
+        / float(scenario_param(scenario, "c2_gamma", 2.0 * 10.0**0.5)),
         replan_period=g.replan_period,
     )
 
