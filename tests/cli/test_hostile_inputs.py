@@ -160,6 +160,17 @@ SPECIFIC = [
     (["view", "run0", "--port", "70000"], ["--port", "0 to 65535"]),
     (["gcs", "six-sitl", "--out", "o", "--ui", "--ui-host", "0.0.0.0"], ["--ui-host"]),
     (["gcs", "six-sitl", "--out", "o", "--ui", "--ui-token", "x" * 15], ["--ui-token"]),
+    # issue 24: global guidance that cannot plan
+    (["run", "tiny.toml", "--set", 'guidance.global="carrot"', "--set",
+      "target.position=[62.0, 22.0]", "--out", "o"], ["target.position", "no free cell"]),
+    (["run", "tiny.toml", "--set", 'guidance.global="per-agent"', "--set",
+      "guidance.resolution=0.0001", "--out", "o"], ["guidance.resolution", "GB"]),
+    (["run", "tiny.toml", "--set", 'guidance.global="carrot"', "--set",
+      "guidance.resolution=0", "--out", "o"], ["guidance.resolution: must be > 0"]),
+    (["run", "tiny.toml", "--set", 'guidance.global="far"', "--out", "o"],
+     ["guidance.global: must be one of off, carrot, per-agent"]),
+    (["compare", "tiny.toml", "--set", 'guidance.global="carrot"', "--set",
+      "target.position=[62.0, 22.0]", "--out", "o"], ["no free cell"]),
 ]  # fmt: skip
 
 
