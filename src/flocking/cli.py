@@ -19,6 +19,7 @@ traceback: what the library logs is one ``flocking: ...`` line (the traceback wi
 
 from __future__ import annotations
 
+import _thread
 import argparse
 import importlib
 import logging
@@ -164,6 +165,15 @@ def _use_agg() -> None:
     matplotlib.use("Agg")
 
 
+def _interrupt_from_a_callback(unraisable) -> None:
+    """``sys.unraisablehook``: a Ctrl-C that lands in a C callback (numba compiling a kernel)
+    is swallowed there with a traceback; deliver it to the main thread instead, quietly."""
+    if issubclass(unraisable.exc_type, KeyboardInterrupt):
+        _thread.interrupt_main()
+        return
+    sys.__unraisablehook__(unraisable)
+
+
 def main(argv: list[str] | None = None) -> int:
     """Run the command line ``argv`` (default: ``sys.argv[1:]``).
 
@@ -177,6 +187,7 @@ def main(argv: list[str] | None = None) -> int:
         The exit code: 0, 1 (a run failed, or an unexpected error), 2 (bad input), 130
         (interrupted).
     """
+    sys.unraisablehook = _interrupt_from_a_callback
     try:
         parser = build_parser()
     except KeyboardInterrupt:  # Ctrl-C while the subcommands are still being imported

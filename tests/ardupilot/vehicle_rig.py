@@ -10,7 +10,7 @@ import time
 
 from arducopter_sitl import HOME, SPEEDUP, ArduCopterFleet, free_udp_port
 
-from flocking.gcs.link import Link, Station
+from flocking.gcs.link import Link, StationLinks
 from flocking.mavlink.mav import mavlink
 
 M = mavlink
@@ -42,7 +42,7 @@ class VehicleRig:
                 f"udpout:127.0.0.1:{port}", count=1, time_scale=speedup, origin=HOME
             ).start()
         self.link = Link(url, heartbeat_period=1.0 / speedup)
-        self.station = Station([self.link]).start()
+        self.station = StationLinks([self.link]).start()
         self.handle = self.station.wait_for([self.sysid], 30.0)[self.sysid]
         self.handle.timeout, self.handle.retries = 1.0, 3
         self.history: list = []  # (vehicle time [s], message) of every LOCAL_POSITION_NED

@@ -56,6 +56,8 @@ def read_layout(path: str | Path) -> Layout:
     from flocking.base.files import read_small_text
 
     p = Path(path)
+    if not p.exists() and not p.is_symlink():
+        raise LayoutError(f"{p}: no such layout file")
     try:  # never blocks on a FIFO or reads a device; a layout is a few kB
         text = read_small_text(p, MAX_LAYOUT_BYTES)
     except UsageError as exc:
