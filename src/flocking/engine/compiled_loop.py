@@ -32,8 +32,11 @@ from flocking.model.world import SwarmState
 
 LOOPS = ("auto", "compiled", "python")
 #: agents from which the pair sums run on every core (per-agent neighbour lists, see
-#: :mod:`flocking.algorithms.kernels.parallel_kernel`)
-PARALLEL_MIN = 20_000
+#: :mod:`flocking.algorithms.kernels.parallel_kernel`); None: only when asked for
+#: (``CompiledLoop(parallel=True)``). Measured on the shared 2-core machine the parallel kernels
+#: were slower than the serial ones (docs/results/speed-loop-large.md), so they are off until a
+#: quiet-machine measurement says otherwise.
+PARALLEL_MIN: int | None = None
 LOOP_ENV = "FLOCKING_LOOP"
 
 
@@ -93,8 +96,8 @@ class CompiledLoop:
 
     The stepper's objects (state, step count, path, labels, monitors, the safety filter's
     counters) stay the truth between calls, so the Python loop could take over at any step.
-    ``parallel`` (None: from :data:`PARALLEL_MIN` agents) runs the pair sums on every core; the
-    results then do not depend on the number of threads.
+    ``parallel`` (None: from :data:`PARALLEL_MIN` agents, if set) runs the pair sums on every
+    core; the results then do not depend on the number of threads.
     """
 
     def __init__(self, stepper: Stepper, parallel: bool | None = None) -> None:
@@ -178,7 +181,9 @@ class CompiledLoop:
         self.labels = np.zeros(n, dtype=np.int8)
         self.p_next = np.empty((n, dim))
         self.fmoa = fmoa
-        self.parallel = n >= PARALLEL_MIN if parallel is None else bool(parallel)
+        if parallel is None:
+            parallel = PARALLEL_MIN is not None and n >= PARALLEL_MIN
+        self.parallel = bool(parallel)
         ip[lk.I_PARALLEL] = self.parallel
         self._csr_of: object = None
         self._csr = (np.zeros(1, dtype=np.int64), self.empty)
