@@ -31,7 +31,9 @@ test: $(STAMP)
 	# in-process tests on every core (lockstep clocks: load-independent), then the few on the
 	# wall clock (other processes, MAVSDK, MAVProxy) alone; exit code 5 (none selected) is fine
 	$(PY) -m pytest -q -n auto -m 'not realtime' || [ $$? -eq 5 ]
-	$(PY) -m pytest -q -p no:xdist -m realtime || [ $$? -eq 5 ]
+	$(PY) -m pytest -q -p no:xdist -m 'realtime and not ardupilot' || [ $$? -eq 5 ]
+	# ArduPilot SITL last: its fleets live for the whole session and would load the others
+	$(PY) -m pytest -q -p no:xdist -m ardupilot || [ $$? -eq 5 ]
 	$(MAKE) docs SPHINXOPTS='-W --keep-going -q'
 
 # The documentation site -> docs/_build/html (the reference pages are generated from the code).
