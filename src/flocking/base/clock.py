@@ -227,6 +227,11 @@ class WallClock:
         """Mission time now [s]; see :meth:`Clock.now`."""
         return (self._source() - self._wall0) * self.time_scale
 
+    def wall_time_of(self, t: float) -> float:
+        """The wall clock's own reading (``time.monotonic`` by default) [s] at mission time
+        ``t`` [s]: to match what another program stamped on the wall clock (SITL's truth)."""
+        return self._wall0 + t / self.time_scale
+
     def from_wall(self, seconds: float) -> float:
         """Mission seconds for ``seconds`` of wall time; see :meth:`Clock.from_wall`."""
         return seconds * self.time_scale

@@ -212,6 +212,14 @@ class MavlinkFleet:
         """The station clock's reading [s] at mission time ``t``."""
         return self._t0 + t
 
+    def wall_of(self, t: float) -> float:
+        """The wall clock's reading (``time.monotonic``) [s] at mission time ``t``, for a
+        fleet on a :class:`~flocking.base.clock.WallClock` (real vehicles, ArduPilot SITL)."""
+        wall_time_of = getattr(self._clock, "wall_time_of", None)
+        if wall_time_of is None:
+            raise TypeError(f"{self._clock!r} is not a wall clock: it has no wall time")
+        return wall_time_of(self.clock_time_of(t))
+
     def observe(self) -> Observation:
         """The vehicles now, room frame: positions (n, 3) [m] (the WSN estimates when ``positions``
         is given), velocities (n, 3) [m/s], ages (n,) [s] and ``ok`` (heard, armed in GUIDED, not
