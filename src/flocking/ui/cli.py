@@ -99,18 +99,7 @@ def formation_with_ui(args, fly) -> int:
     if not (math.isfinite(speed) and speed >= 0):
         raise UsageError("--ui-speed", f"must be a finite number >= 0, got {speed}")
     feed = SimFeed(speed=speed if speed > 0 else None)
-    server = serve(
-        args.ui_host, args.ui_port, args.ui_token, "--ui-host", "--ui-port", "--ui-token",
-        live=feed,
-    )  # fmt: skip
-    feed.attach_server(server)
-    print(f"flocking formation: live page {server.url}", file=sys.stderr, flush=True)
-    args.formation_observer = feed
-    try:
-        return fly(args)
-    finally:
-        feed.close()
-        server.stop()
+    return fly_with_page(args, fly, feed, "formation", "formation_observer")
 
 
 def serve(
@@ -167,14 +156,19 @@ def gcs_with_ui(args, fly) -> int:
         return fly(args)
     from flocking.ui.live import LiveFeed
 
-    feed = LiveFeed()
+    return fly_with_page(args, fly, LiveFeed(), "gcs", "station_observer")
+
+
+def fly_with_page(args, fly, feed, command: str, observer_attr: str) -> int:
+    """Serve the live page of ``feed`` (``--ui-host``, ``--ui-port``, ``--ui-token``), hand the
+    feed to the command as ``args.<observer_attr>``, run ``fly(args)``, stop both after."""
     server = serve(
         args.ui_host, args.ui_port, args.ui_token, "--ui-host", "--ui-port", "--ui-token",
         live=feed,
     )  # fmt: skip
     feed.attach_server(server)
-    print(f"flocking gcs: live page {server.url}", file=sys.stderr, flush=True)
-    args.station_observer = feed
+    print(f"flocking {command}: live page {server.url}", file=sys.stderr, flush=True)
+    setattr(args, observer_attr, feed)
     try:
         return fly(args)
     finally:
