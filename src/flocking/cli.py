@@ -167,11 +167,27 @@ def _use_agg() -> None:
 
 def _interrupt_from_a_callback(unraisable) -> None:
     """``sys.unraisablehook``: a Ctrl-C that lands in a C callback (numba compiling a kernel)
-    is swallowed there with a traceback; deliver it to the main thread instead, quietly."""
+    is swallowed there with a traceback; deliver it to the main thread instead, quietly.
+
+    It is delivered from another thread, after this hook has returned: a KeyboardInterrupt
+    raised inside the hook would itself be swallowed (with a traceback) by the interpreter.
+    """
     if issubclass(unraisable.exc_type, KeyboardInterrupt):
-        _thread.interrupt_main()
+        try:
+            _deliver_interrupt_later()
+        except KeyboardInterrupt:  # the delivery came early, still inside the hook: again
+            _deliver_interrupt_later()
         return
     sys.__unraisablehook__(unraisable)
+
+
+def _deliver_interrupt_later() -> None:
+    import threading
+
+    # a moment later: `start` waits for the thread to run, so at once would land in the hook
+    timer = threading.Timer(0.05, _thread.interrupt_main)
+    timer.daemon = True
+    timer.start()
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -1,0 +1,33 @@
+"""A Ctrl-C swallowed by a C callback reaches the main thread, without a traceback."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+
+SCRIPT = """
+import sys, time
+from flocking import cli
+sys.unraisablehook = cli._interrupt_from_a_callback
+
+class Swallowed:
+    def __del__(self):  # the interpreter hands this to sys.unraisablehook
+        raise KeyboardInterrupt
+
+try:
+    for _ in range(200):
+        Swallowed()
+        time.sleep(0.01)
+except KeyboardInterrupt:
+    print("interrupted")
+else:
+    print("not interrupted")
+"""
+
+
+def test_a_swallowed_ctrl_c_interrupts_the_main_thread_quietly():
+    for _ in range(5):
+        res = subprocess.run([sys.executable, "-c", SCRIPT], capture_output=True, text=True,
+                             timeout=60)  # fmt: skip
+        assert res.stdout.strip() == "interrupted", res.stdout + res.stderr
+        assert "Traceback" not in res.stderr and "Exception ignored" not in res.stderr, res.stderr
