@@ -15,7 +15,8 @@ from __future__ import annotations
 
 import importlib.util
 import os
-from functools import cache
+from contextlib import contextmanager
+from functools import cache, wraps
 from typing import Any
 
 from flocking.base.errors import FlockingError
@@ -63,4 +64,75 @@ def resolve_backend(name: str | None = None) -> str:
     return name
 
 
-__all__ = ["BACKENDS", "ENV_VAR", "JIT", "BackendError", "numba_available", "resolve_backend"]
+def lock_cache(dispatcher: Any) -> Any:
+    """``dispatcher`` (a numba ``njit(cache=True)`` function) with its on-disk cache read and
+    written under an exclusive lock shared by every process, and returned.
+
+    numba's cache is an index (signature -> data file) beside the data files. Two processes
+    that compile different signatures of one function at once both read the old index, both
+    take the same data file name and overwrite each other's entry: a later process then loads
+    one signature's machine code for another and crashes (numba issues 4807 and 10128; seen
+    here as segfaults when ``pytest -n 2`` or ``--workers 2`` ran on a fresh install). Under
+    the lock (``fcntl.flock`` on ``<index>.lock``) each save reads the index the last one
+    wrote. Without ``fcntl`` (not POSIX), or where numba's cache has another shape, it is
+    returned unchanged.
+    """
+    cache_file = getattr(getattr(dispatcher, "_cache", None), "_cache_file", None)
+    index = getattr(cache_file, "_index_path", None)
+    if cache_file is None or index is None or getattr(cache_file, "_flocking_locked", False):
+        return dispatcher
+    try:
+        import fcntl
+    except ImportError:
+        return dispatcher
+
+    @contextmanager
+    def locked():
+        try:
+            fd = os.open(f"{index}.lock", os.O_WRONLY | os.O_CREAT, 0o666)
+        except OSError:  # a cache folder we cannot write to: numba will not write there either
+            yield
+            return
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX)
+            yield
+        finally:
+            os.close(fd)  # closing releases the lock
+
+    def under_lock(method):
+        @wraps(method)
+        def call(*args, **kwargs):
+            with locked():
+                return method(*args, **kwargs)
+
+        return call
+
+    cache_file.save = under_lock(cache_file.save)
+    cache_file.load = under_lock(cache_file.load)
+    cache_file._flocking_locked = True
+    return dispatcher
+
+
+def kernel(func: Any = None, **options: Any) -> Any:
+    """``numba.njit`` with :data:`JIT` (and ``options``), its cache under :func:`lock_cache`.
+
+    Use as ``@kernel`` or ``@kernel(parallel=True)``. Import it only where numba is present.
+    """
+    from numba import njit
+
+    def make(f: Any) -> Any:
+        return lock_cache(njit(**{**JIT, **options})(f))
+
+    return make if func is None else make(func)
+
+
+__all__ = [
+    "BACKENDS",
+    "ENV_VAR",
+    "JIT",
+    "BackendError",
+    "kernel",
+    "lock_cache",
+    "numba_available",
+    "resolve_backend",
+]

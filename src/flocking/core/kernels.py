@@ -3,12 +3,10 @@ numba (see :func:`flocking.core.compiled.numba_available`)."""
 
 from __future__ import annotations
 
-from numba import njit
-
-from flocking.core.compiled import JIT
+from flocking.core.compiled import kernel
 
 
-@njit(**JIT)
+@kernel
 def max_sq_displacement(q, q_ref):
     """``max_i ||q_i - q_ref_i||^2`` [m^2]: the Verlet lists' rebuild test."""
     n, dim = q.shape

@@ -15,7 +15,6 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from numba import njit
 
 from flocking.algorithms.fmoa_cases import (  # noqa: E402  (plain ints and floats)
     CONE_TOL,
@@ -28,10 +27,10 @@ from flocking.algorithms.fmoa_cases import (  # noqa: E402  (plain ints and floa
     D,
 )
 from flocking.algorithms.fmoa_cases import ESCAPE_MARGIN as MARGIN
-from flocking.core.compiled import JIT
+from flocking.core.compiled import kernel
 
 
-@njit(**JIT)
+@kernel
 def _dot(x, y):
     s = 0.0
     for c in range(x.shape[0]):
@@ -39,19 +38,19 @@ def _dot(x, y):
     return s
 
 
-@njit(**JIT)
+@kernel
 def _norm(x):
     return math.sqrt(_dot(x, x))
 
 
-@njit(**JIT)
+@kernel
 def _in_cone(v, unit, alpha):
     """``fmoa_geometry.in_cone`` for one vector."""
     nv = _norm(v)
     return nv > 0 and _dot(v, unit) > nv * math.cos(alpha) + CONE_TOL * nv
 
 
-@njit(**JIT)
+@kernel
 def _perp_unit(axis, cand1, cand2, n_cand, out):
     """``fmoa_geometry.perpendicular_unit`` for one axis and up to two candidates."""
     dim = axis.shape[0]
@@ -86,7 +85,7 @@ def _perp_unit(axis, cand1, cand2, n_cand, out):
         out[c] = out[c] / nn
 
 
-@njit(**JIT)
+@kernel
 def _intervals(rows, start, order, unit, alpha, gap, limit, e1, e2, cen, half, ivl_start):
     """Cone intervals in each row's escape plane; returns their total count."""
     total = 0
@@ -109,7 +108,7 @@ def _intervals(rows, start, order, unit, alpha, gap, limit, e1, e2, cen, half, i
     return total
 
 
-@njit(**JIT)
+@kernel
 def _escape(rows, start, order, unit, alpha, gap, limit, direction, e1, out, blocked):
     """``escape_cones`` for the agents ``rows`` with pairs of ``gap <= limit``."""
     k = rows.shape[0]
@@ -154,7 +153,7 @@ def _escape(rows, start, order, unit, alpha, gap, limit, direction, e1, out, blo
                 out[t, c] = ct * e1[t, c] + st * e2[t, c]
 
 
-@njit(**JIT)
+@kernel
 def fmoa_decide(q, p, formed, agent, unit, rho, danger, alpha, q_gamma, has_target, r):
     """FMOA's cases for all agents; see :func:`flocking.algorithms.fmoa.decide`.
 

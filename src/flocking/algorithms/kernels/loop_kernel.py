@@ -22,7 +22,6 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from numba import njit
 
 from flocking.algorithms.kernels.fmoa_kernel import fmoa_decide
 from flocking.algorithms.kernels.pairs import _bump, alpha_pairs, beta_obstacles, formed_pairs
@@ -38,7 +37,7 @@ from flocking.algorithms.kernels.safety_kernel import (
     any_sphere_within,
     any_wall_within,
 )
-from flocking.core.compiled import JIT
+from flocking.core.compiled import kernel
 from flocking.core.kernels import max_sq_displacement
 
 OK, REBUILD, FILTER = 0, 1, 2
@@ -113,7 +112,7 @@ N_IP = 11
 N_ACC = 8
 
 
-@njit(**JIT)
+@kernel
 def _obstacle_monitor(q, sa, sk, centers, radii, wall_points, wall_normals, reach, clear, inside):
     """``ObstacleMonitor.before_step`` (``near_clearance`` from the sphere candidates)."""
     n, dim = q.shape
@@ -142,7 +141,7 @@ def _obstacle_monitor(q, sa, sk, centers, radii, wall_points, wall_normals, reac
             inside[a] += 1
 
 
-@njit(**JIT)
+@kernel
 def _collision_monitor(q, i, j, d_safe, radius, acc):
     """``CollisionMonitor.before_step`` over the listed pairs."""
     m = i.shape[0]
@@ -166,7 +165,7 @@ def _collision_monitor(q, i, j, d_safe, radius, acc):
         acc[A_MIN_DISTANCE] = dist
 
 
-@njit(**JIT)
+@kernel
 def _motion_monitor(p, p_prev, dt, acc):
     """``MotionMonitor.before_step``."""
     n, dim = p.shape
@@ -194,7 +193,7 @@ def _motion_monitor(p, p_prev, dt, acc):
     acc[A_HAS_PREV] = 1.0
 
 
-@njit(**JIT)
+@kernel
 def _gamma(q, p, q_r, p_r, c1, c2, out):
     """``gamma_all`` with one goal ``q_r``, ``p_r`` (dim,) for every agent."""
     n, dim = q.shape
@@ -207,7 +206,7 @@ def _gamma(q, p, q_r, p_r, c1, c2, out):
             out[ii, d] += -c1 * ((q[ii, d] - q_r[d]) / root) - c2 * (p[ii, d] - p_r[d])
 
 
-@njit(**JIT)
+@kernel
 def _beta_damping(q, sa, sk, centers, radii, wall_points, wall_normals, r_prime, eps, d_beta, h):
     """``sum_k b_ik`` (n,) of ``terms.beta_damping`` before its factor ``c2``."""
     n, dim = q.shape
@@ -248,7 +247,7 @@ def _beta_damping(q, sa, sk, centers, radii, wall_points, wall_normals, r_prime,
     return out
 
 
-@njit(**JIT)
+@kernel
 def _danger_pairs(q, sa, sk, centers, radii, r_safe, r):
     """``fmoa_geometry.danger_pairs`` from the sphere candidates: agent, unit, rho, D, alpha."""
     dim = q.shape[1]
@@ -293,7 +292,7 @@ def _danger_pairs(q, sa, sk, centers, radii, r_safe, r):
     return agent, unit, rho, danger, alpha
 
 
-@njit(**JIT)
+@kernel
 def _norm_row(x, a):
     s = 0.0
     for d in range(x.shape[1]):
@@ -301,7 +300,7 @@ def _norm_row(x, a):
     return math.sqrt(s)
 
 
-@njit(**JIT)
+@kernel
 def _fmoa_redirect(
     q, p, p_next, i, j, start, nb, sa, sk, centers, radii, fp, ip, q_r, p_r, goal_full
 ):
@@ -385,7 +384,7 @@ def _fmoa_redirect(
     return out, case
 
 
-@njit(**JIT)
+@kernel
 def _screen(
     q, p, i, j, start, nb, parallel, sa, sk, centers, radii, wall_points, wall_normals, dt,
     d_safe, radius, sr,
@@ -425,7 +424,7 @@ def _screen(
     return wall_points.shape[0] > 0 and any_wall_within(q, wall_points, wall_normals, obs_reach)
 
 
-@njit(**JIT)
+@kernel
 def _unit_or_axis(v, a, out_row):
     """``safety.unit_or_axis`` for one row: its norm, the unit row (first axis when zero)."""
     s = 0.0
@@ -437,7 +436,7 @@ def _unit_or_axis(v, a, out_row):
     return norm
 
 
-@njit(**JIT)
+@kernel
 def _candidates(q, vmax, i, j, sa, sk, centers, radii, wall_points, wall_normals, dt, d_safe):
     """``safety.candidates``: pairs (ci, cj, dist, normal) and obstacle rows (agent, obstacle,
     h, normal), spheres first (in candidate order), then each wall's agents in index order."""
@@ -524,7 +523,7 @@ def _candidates(q, vmax, i, j, sa, sk, centers, radii, wall_points, wall_normals
     return ci, cj, dist, nrm, agent, obstacle, hs, n_obs
 
 
-@njit(**JIT)
+@kernel
 def _max_speed(p):
     best = 0.0
     for a in range(p.shape[0]):
@@ -536,7 +535,7 @@ def _max_speed(p):
     return math.sqrt(best)
 
 
-@njit(**JIT)
+@kernel
 def _filter(q, p_next, i, j, sa, sk, centers, radii, wall_points, wall_normals, dt, fp):
     """``safety.filter_velocities`` after its screen: ``(ok, p, corrected, frozen)``; ``ok`` is
     False when the Verlet lists do not cover the candidates (the reference then searches a tree)."""
@@ -682,7 +681,7 @@ def _filter(q, p_next, i, j, sa, sk, centers, radii, wall_points, wall_normals, 
     return True, p, corrected, n_frozen
 
 
-@njit(**JIT)
+@kernel
 def run_steps(
     q,
     p,

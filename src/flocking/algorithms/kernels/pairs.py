@@ -11,12 +11,11 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from numba import njit
 
-from flocking.core.compiled import JIT
+from flocking.core.compiled import kernel
 
 
-@njit(**JIT)
+@kernel
 def _bump(z: float, h: float) -> float:
     """``rho_h(z)`` (Olfati-Saber eq. 10); see :func:`flocking.core.potentials.bump`."""
     if z >= 0.0 and z < h:
@@ -26,13 +25,13 @@ def _bump(z: float, h: float) -> float:
     return 0.0
 
 
-@njit(**JIT)
+@kernel
 def _sigma_1(z: float) -> float:
     """``sigma_1(z) = z / sqrt(1 + z^2)``."""
     return z / math.sqrt(1.0 + z * z)
 
 
-@njit(**JIT)
+@kernel
 def alpha_pairs(q, p, i, j, r, eps, r_alpha, d_alpha, h, a, b, c1, c2, out):
     """Add ``u_alpha`` of the pairs ``(i, j)`` into ``out`` (n, dim); :func:`terms.alpha_term`.
 
@@ -66,7 +65,7 @@ def alpha_pairs(q, p, i, j, r, eps, r_alpha, d_alpha, h, a, b, c1, c2, out):
             out[jj, d] -= f
 
 
-@njit(**JIT)
+@kernel
 def _beta_one(q, p, ii, qh, ph, eps, d_beta, h_beta, c1, c2, out):
     """Add one beta-agent's ``c1 phi_beta(z) n_ik + c2 b_ik (p_hat - p_i)`` to ``out[ii]``."""
     dim = q.shape[1]
@@ -84,7 +83,7 @@ def _beta_one(q, p, ii, qh, ph, eps, d_beta, h_beta, c1, c2, out):
             out[ii, d] += m * (ph[d] - p[ii, d])
 
 
-@njit(**JIT)
+@kernel
 def beta_obstacles(
     q,
     p,
@@ -150,7 +149,7 @@ def beta_obstacles(
             _beta_one(q, p, ii, qh, ph, eps, d_beta, h_beta, c1, c2, out)
 
 
-@njit(**JIT)
+@kernel
 def gamma_all(q, p, q_r, p_r, c1, c2, out):
     """Add ``u_gamma = -c1 sigma_1(q_i - q_r,i) - c2 (p_i - p_r,i)`` into ``out``; eq. 2.
 
@@ -165,7 +164,7 @@ def gamma_all(q, p, q_r, p_r, c1, c2, out):
             out[ii, d] += -c1 * ((q[ii, d] - q_r[ii, d]) / root) - c2 * (p[ii, d] - p_r[ii, d])
 
 
-@njit(**JIT)
+@kernel
 def formed_pairs(q, p, i, j, radius, d_lat, delta_d, delta_v, out):
     """Mark ``out[i] = out[j] = True`` for pairs within ``radius`` with ``| ||q_j - q_i|| - d |
     <= delta_d`` and ``||p_j - p_i|| <= delta_v``; :func:`flocking.model.settle.formed_agents`."""

@@ -13,15 +13,13 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from numba import njit, prange
+from numba import prange
 
 from flocking.algorithms.kernels.pairs import _bump, _sigma_1
-from flocking.core.compiled import JIT
-
-PJIT = {**JIT, "parallel": True}
+from flocking.core.compiled import kernel
 
 
-@njit(**JIT)
+@kernel
 def csr_of_pairs(i, j, n):
     """Per-agent neighbour lists of the pairs ``(i, j)``: ``start`` (n + 1,) and ``nb`` (2m,),
     agent ``a``'s neighbours being ``nb[start[a]:start[a + 1]]`` in pair-list order."""
@@ -42,7 +40,7 @@ def csr_of_pairs(i, j, n):
     return start, nb
 
 
-@njit(**PJIT)
+@kernel(parallel=True)
 def alpha_and_damping(q, p, start, nb, r, eps, r_alpha, d_alpha, h, a, b, c1, c2, out, w_out):
     """``u_alpha`` into ``out`` (n, dim) and ``sum_j a_ij`` into ``w_out`` (n,), per agent over
     its neighbour list (``pairs.alpha_pairs`` and ``safety_kernel.alpha_damping_pairs``)."""
@@ -73,7 +71,7 @@ def alpha_and_damping(q, p, start, nb, r, eps, r_alpha, d_alpha, h, a, b, c1, c2
         w_out[ii] = w
 
 
-@njit(**PJIT)
+@kernel(parallel=True)
 def formed_csr(q, p, start, nb, radius, d_lat, delta_d, delta_v, out):
     """``pairs.formed_pairs`` per agent: ``out[a]`` when some neighbour is within ``radius`` at
     ``d +- delta_d`` with a velocity within ``delta_v``."""
@@ -92,7 +90,7 @@ def formed_csr(q, p, start, nb, radius, d_lat, delta_d, delta_v, out):
                 break
 
 
-@njit(**PJIT)
+@kernel(parallel=True)
 def pair_minimum(q, start, nb, ds2):
     """Smallest squared pair distance and the number of pairs below ``ds2`` (each pair once)."""
     n, dim = q.shape
@@ -120,7 +118,7 @@ def pair_minimum(q, start, nb, ds2):
     return low, total
 
 
-@njit(**PJIT)
+@kernel(parallel=True)
 def any_pair_within_csr(q, start, nb, reach):
     """``safety_kernel.any_pair_within`` over the neighbour lists."""
     n, dim = q.shape

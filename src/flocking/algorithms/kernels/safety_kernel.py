@@ -12,13 +12,11 @@ from __future__ import annotations
 
 import math
 
-from numba import njit
-
 from flocking.algorithms.kernels.pairs import _bump
-from flocking.core.compiled import JIT
+from flocking.core.compiled import kernel
 
 
-@njit(**JIT)
+@kernel
 def max_speed(p) -> float:
     """``max_i ||p_i||`` [m/s] of ``p`` (n, dim)."""
     best = 0.0
@@ -31,7 +29,7 @@ def max_speed(p) -> float:
     return math.sqrt(best)
 
 
-@njit(**JIT)
+@kernel
 def any_pair_within(q, i, j, reach) -> bool:
     """Whether some listed pair is closer than ``reach`` [m] (``safety.close_pairs``)."""
     r2 = reach * reach
@@ -45,7 +43,7 @@ def any_pair_within(q, i, j, reach) -> bool:
     return False
 
 
-@njit(**JIT)
+@kernel
 def any_sphere_within(q, agent, sphere, centers, radii, reach) -> bool:
     """Whether some listed agent-sphere pair has a surface gap below ``reach`` [m]
     (``obstacles.sphere_pairs``)."""
@@ -59,7 +57,7 @@ def any_sphere_within(q, agent, sphere, centers, radii, reach) -> bool:
     return False
 
 
-@njit(**JIT)
+@kernel
 def any_wall_within(q, points, normals, reach) -> bool:
     """Whether some agent is closer than ``reach`` [m] to a wall's plane, or behind it."""
     for w in range(points.shape[0]):
@@ -72,7 +70,7 @@ def any_wall_within(q, points, normals, reach) -> bool:
     return False
 
 
-@njit(**JIT)
+@kernel
 def alpha_damping_pairs(q, i, j, r, eps, r_alpha, h, out):
     """Add ``sum_j a_ij`` of the pairs into ``out`` (n,) (``terms.alpha_damping`` before its
     factor ``c2_alpha``); ``a_ij = rho_h(||q_j - q_i||_sigma / r_alpha)`` is 0 beyond ``r``, where

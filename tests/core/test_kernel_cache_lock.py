@@ -1,0 +1,125 @@
+"""numba's on-disk cache stays right when processes compile one kernel at once.
+
+Without the lock (numba issues 4807, 10128) processes that compile different signatures of one
+function together overwrite each other's index entries: signatures go missing from the cache,
+or one signature's code is loaded for another (wrong numbers or a segfault).
+"""
+
+from __future__ import annotations
+
+import importlib
+import multiprocessing
+import sys
+
+import pytest
+
+pytest.importorskip("numba")
+
+SOURCE = """from flocking.core.compiled import kernel
+
+@kernel
+def twice_plus_one(x):
+    return x * 2 + 1
+"""
+#: how long the first process waits, holding the old index, for the second one to save
+PAUSE = 5.0
+
+
+def _cache_file(root: str, name: str):
+    sys.path.insert(0, root)
+    mod = importlib.import_module(name)
+    return mod.twice_plus_one, mod.twice_plus_one._cache._cache_file
+
+
+def _first(root: str, name: str, has_read, second_saved) -> None:
+    """Compile the int signature; pause in its save, after reading the index."""
+    f, cache_file = _cache_file(root, name)
+    read, save = cache_file._load_index, cache_file.save
+    saving = []
+
+    def read_then_pause():
+        index = read()
+        if saving:  # the save's read, not the lookup before compiling
+            has_read.set()
+            second_saved.wait(PAUSE)  # without the lock the second saves meanwhile
+        return index
+
+    def save_noting(*args):
+        saving.append(True)
+        return save(*args)
+
+    cache_file._load_index = read_then_pause
+    cache_file.save = save_noting
+    f(1)
+
+
+def _second(root: str, name: str, has_read, second_saved) -> None:
+    """Once the first holds the old index, compile the float signature and save it."""
+    f, cache_file = _cache_file(root, name)
+    write = cache_file._save_index
+
+    def write_then_tell(overloads):
+        write(overloads)
+        second_saved.set()
+
+    cache_file._save_index = write_then_tell
+    has_read.wait(120)
+    f(1.5)
+
+
+def _from_cache(root: str, name: str, out) -> None:
+    f, _ = _cache_file(root, name)
+    wrong = [x for x in (1, 1.5) if f(x) != x * 2 + 1]
+    out.put((sum(f.stats.cache_hits.values()), wrong))
+
+
+def _run(ctx, *procs):
+    for p in procs:
+        p.start()
+    for p in procs:
+        p.join(180)
+    return [p.exitcode for p in procs]
+
+
+def test_two_processes_saving_one_kernel_at_once_keep_both_signatures(tmp_path):
+    ctx = multiprocessing.get_context("spawn")
+    (tmp_path / "kernels_twice.py").write_text(SOURCE)
+    root, name = str(tmp_path), "kernels_twice"
+    has_read, second_saved = ctx.Event(), ctx.Event()
+    args = (root, name, has_read, second_saved)
+    assert _run(ctx, ctx.Process(target=_first, args=args),
+                ctx.Process(target=_second, args=args)) == [0, 0]  # fmt: skip
+    out = ctx.Queue()
+    assert _run(ctx, ctx.Process(target=_from_cache, args=(root, name, out))) == [0], (
+        "loading the cache crashed"
+    )
+    hits, wrong = out.get(timeout=10)
+    assert wrong == [], "a signature was loaded with the other's code"
+    assert hits == 2, "a signature's cache entry was lost (overwritten by the other process)"
+
+
+KERNEL_MODULES = [
+    "flocking.core.kernels",
+    "flocking.algorithms.kernels.pairs",
+    "flocking.algorithms.kernels.fmoa_kernel",
+    "flocking.algorithms.kernels.safety_kernel",
+    "flocking.algorithms.kernels.loop_kernel",
+    "flocking.algorithms.kernels.parallel_kernel",
+    "flocking.quad.physics_kernel",
+    "flocking.quad.cascade_kernel",
+]
+
+
+def test_every_kernel_of_the_package_is_under_the_lock():
+    from numba.core.registry import CPUDispatcher
+
+    found = 0
+    for mod_name in KERNEL_MODULES:
+        mod = importlib.import_module(mod_name)
+        for attr, obj in vars(mod).items():
+            if isinstance(obj, CPUDispatcher) and obj.__module__ == mod_name:
+                found += 1
+                assert getattr(obj._cache._cache_file, "_flocking_locked", False), (
+                    f"{mod_name}.{attr} is compiled without flocking.core.compiled.kernel"
+                )
+    assert found > 30
