@@ -364,18 +364,28 @@ class TrueTrack:
     instance, read on each one's SERIAL1 (TCP 5762 + 10 I: a second link, so the station's
     own link carries only the station's traffic), at ``hz`` of ArduPilot's clock.
 
-    ``samples[sysid]``: list of (wall time [s], lat [deg], lon [deg], alt [m]);
+    ``samples[sysid]``: list of (wall time [s], lat [deg], lon [deg], alt [m]), the wall time
+    when this process read it (late by however long the reader waited: under load a backlog
+    of samples is read at once; :meth:`room_positions` gives each one's send time instead);
+    ``sample_boot[sysid]``: its boot clock [s] (that of the SYSTEM_TIME just before it in the
+    stream: SYSTEM_TIME comes at ``clock_hz``, so at most 1 / ``clock_hz`` s earlier);
+    ``clock[sysid]``: list of (wall time read [s], boot clock [s]) of every SYSTEM_TIME;
     ``states[sysid]``: list of (wall time [s], its boot clock [s] (SYSTEM_TIME), mode
     number, armed) at each of its heartbeats on that link; ``heard[sysid]``: (wall, boot)
     of each station heartbeat it routed on to that link.
     """
 
-    def __init__(self, fleet: ArduCopterFleet, hz: float = 10.0):
+    def __init__(self, fleet: ArduCopterFleet, hz: float = 10.0, clock_hz: float = 25.0):
         import threading
 
         self.fleet = fleet
         self.hz = hz
+        self.clock_hz = clock_hz
         self.samples: dict[int, list[tuple[float, float, float, float]]] = {
+            inst.sysid: [] for inst in fleet.instances
+        }
+        self.sample_boot: dict[int, list[float]] = {inst.sysid: [] for inst in fleet.instances}
+        self.clock: dict[int, list[tuple[float, float]]] = {
             inst.sysid: [] for inst in fleet.instances
         }
         self.states: dict[int, list[tuple[float, float, int, bool]]] = {
@@ -411,13 +421,13 @@ class TrueTrack:
             while not self._stop.is_set():
                 now = time.monotonic()
                 if (not got or inst.sysid not in self.boot) and now - asked > 1.0:
-                    for mid in (
-                        mavlink.MAVLINK_MSG_ID_SIM_STATE,
-                        mavlink.MAVLINK_MSG_ID_SYSTEM_TIME,
+                    for mid, hz in (
+                        (mavlink.MAVLINK_MSG_ID_SIM_STATE, self.hz),
+                        (mavlink.MAVLINK_MSG_ID_SYSTEM_TIME, self.clock_hz),
                     ):
                         conn.mav.command_long_send(
                             inst.sysid, 1, mavlink.MAV_CMD_SET_MESSAGE_INTERVAL, 0,
-                            mid, 1e6 / self.hz, 0, 0, 0, 0, 0,
+                            mid, 1e6 / hz, 0, 0, 0, 0, 0,
                         )  # fmt: skip
                     asked = now
                 msg = conn.recv_match(
@@ -434,9 +444,13 @@ class TrueTrack:
                     continue
                 kind = msg.get_type()
                 if kind == "SIM_STATE":
+                    if inst.sysid not in self.boot:
+                        continue  # no boot clock to stamp it with yet
+                    self.sample_boot[inst.sysid].append(self.boot[inst.sysid][1])
                     got.append((wall, msg.lat_int * 1e-7, msg.lon_int * 1e-7, msg.alt))
                 elif kind == "SYSTEM_TIME":
                     self.boot[inst.sysid] = (wall, msg.time_boot_ms * 1e-3)
+                    self.clock[inst.sysid].append(self.boot[inst.sysid])
                 elif inst.sysid in self.boot:
                     armed = bool(msg.base_mode & mavlink.MAV_MODE_FLAG_SAFETY_ARMED)
                     boot = self._boot(inst.sysid, wall)
@@ -481,16 +495,45 @@ class TrueTrack:
     def room_positions(self, sysid: int, room_origin, ground_alt: float | None = None):
         """(wall times (k,), room positions (k, 3) [m]) of ``sysid``: East/North of
         ``room_origin`` (room yaw 0), height above ``ground_alt`` [m] (default: its first
-        sample's, on the ground)."""
+        sample's, on the ground). The times are when SITL sent each sample
+        (:meth:`sent_wall`), not when this process read it."""
         import numpy as np
 
         from flocking.mavlink.frames import ne_offset
 
-        a = np.array(self.samples[sysid], dtype=float).reshape(-1, 4)
+        n = min(len(self.samples[sysid]), len(self.sample_boot[sysid]))
+        a = np.array(self.samples[sysid][:n], dtype=float).reshape(-1, 4)
         ne = ne_offset(np.asarray(room_origin, float)[None, :2], a[:, 1:3])
         ground = a[0, 3] if ground_alt is None else ground_alt
         q = np.column_stack([ne[:, 1], ne[:, 0], a[:, 3] - ground])
-        return a[:, 0], q
+        return self.sent_wall(sysid, np.array(self.sample_boot[sysid][:n])), q
+
+    def sent_wall(self, sysid: int, boot, window: float = 2.0):
+        """Wall times [s] at which ``sysid``'s boot clock read ``boot`` (k,) [s].
+
+        Each SYSTEM_TIME j was read at ``w_j``, no earlier than it was sent, and the boot clock
+        runs at most ``speedup`` times the wall clock, so the send time of boot ``b`` is at most
+        ``w_j - (b_j - b) / speedup`` for every later j: the least of these over the next
+        ``window`` s of boot clock (the reads that waited least) is the estimate. A backlog
+        read at once, which stamps many samples with one late wall time, does not move it (a
+        stall shorter than ``window`` / ``speedup`` s of wall time). Where SITL runs slower than
+        its speed-up the bound from a read d s of boot clock later is off by d times the
+        shortfall: the nearest reads that did not wait decide.
+        """
+        import numpy as np
+
+        c = np.array(self.clock[sysid], dtype=float).reshape(-1, 2)
+        w, b = c[:, 0], c[:, 1]
+        s = self.fleet.speedup
+        u = w - b / s  # an upper bound of (send wall - boot / speedup) at each read
+        boot = np.asarray(boot, dtype=float)
+        lo = np.searchsorted(b, boot, side="left")
+        hi = np.searchsorted(b, boot + window, side="right")
+        out = np.empty(boot.shape)
+        for k in range(boot.size):  # k samples, a few hundred: after the flight, not live
+            j0, j1 = lo[k], max(hi[k], lo[k] + 1)
+            out[k] = boot[k] / s + u[j0:j1].min() if j0 < b.size else boot[k] / s + u[-1]
+        return out
 
 
 def write_param(inst: Instance, name: str, value: float, timeout: float = 10.0) -> float:

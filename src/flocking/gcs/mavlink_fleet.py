@@ -27,6 +27,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from flocking.base.clock import Clock, WallClock, run_parallel
+from flocking.base.errors import warn
 from flocking.formation.fleet import FleetError, Observation
 from flocking.gcs.vehicle_handle import CommandRefused, CommandTimeout, VehicleHandle
 from flocking.mavlink.frames import RoomFrame
@@ -81,6 +82,32 @@ def arming_refusal(h: VehicleHandle, since: float) -> str | None:
 
     h.wait(got, 0.0) or h.wait(got, h.clock.from_wall(REFUSAL_TEXT_WAIT))
     return found[-1] if found else None
+
+
+#: attempts to arm a vehicle whose pre-arm checks failed a moment and pass again
+ARM_ATTEMPTS = 3
+#: how long [s wall] a refused vehicle's pre-arm checks are given to pass again
+PREARM_RECOVERY_WAIT = 2.0
+
+
+def prearm_passes_again(h: VehicleHandle, since: float) -> bool:
+    """Whether the vehicle reports its pre-arm checks passing (SYS_STATUS health bit
+    MAV_SYS_STATUS_PREARM_CHECK) in a SYS_STATUS heard after mission time ``since``, within
+    :data:`PREARM_RECOVERY_WAIT` wall seconds: a refusal that was a moment's (indoors, a
+    visual-odometry fix that came late: "PreArm: VisOdom: not healthy"). False for a vehicle
+    that does not report the bit."""
+    bit = M.MAV_SYS_STATUS_PREARM_CHECK
+
+    def passing(h) -> bool:
+        msg = h.latest.get("SYS_STATUS")
+        return (
+            msg is not None
+            and h.heard_at.get("SYS_STATUS", -float("inf")) > since
+            and bool(msg.onboard_control_sensors_present & bit)
+            and bool(msg.onboard_control_sensors_health & bit)
+        )
+
+    return bool(h.wait(passing, h.clock.from_wall(PREARM_RECOVERY_WAIT)))
 
 
 def _row(a: np.ndarray | None, i: int) -> np.ndarray | None:
@@ -291,14 +318,18 @@ class MavlinkFleet:
                     self._send_target(i, Setpoint(position=[[q[0], q[1], alt[i]]]), 0)
                     return
                 h.set_mode("GUIDED")
-                asked = h.clock.now()
-                try:
-                    h.arm()
-                except CommandRefused as exc:
-                    why = arming_refusal(h, asked)
-                    raise FleetError(
-                        f"takeoff: vehicle {h.sysid} refused to arm: {why or exc}"
-                    ) from None
+                for attempt in range(1, ARM_ATTEMPTS + 1):
+                    asked = h.clock.now()
+                    try:
+                        h.arm()
+                        break
+                    except CommandRefused as exc:
+                        why = arming_refusal(h, asked)
+                        if attempt == ARM_ATTEMPTS or not prearm_passes_again(h, h.clock.now()):
+                            raise FleetError(
+                                f"takeoff: vehicle {h.sysid} refused to arm: {why or exc}"
+                            ) from None
+                        warn(f"vehicle {h.sysid} refused to arm ({why or exc}); arming again")
                 h.takeoff(float(alt[i]))
             except (CommandRefused, CommandTimeout) as exc:
                 raise FleetError(f"takeoff: vehicle {h.sysid}: {exc}") from None
