@@ -33,10 +33,7 @@ test: $(STAMP)
 	$(PY) -m pytest -q -n auto -m 'not realtime' || [ $$? -eq 5 ]
 	$(PY) -m pytest -q -p no:xdist -m 'realtime and not ardupilot' || [ $$? -eq 5 ]
 	# ArduPilot SITL last: its fleets live for the whole session and would load the others.
-	# NOT GATING (temporary, see issue 18's note of 2026-12-20): two mission tests fail after the
-	# clock merge (outdoor: a true separation of 0.18 m; indoor: VisOdom under load); fix, then
-	# remove the `|| echo`.
-	$(PY) -m pytest -q -p no:xdist -m ardupilot || echo 'WARNING: ArduPilot SITL tests FAILED (not gating: issue 18)'
+	$(PY) -m pytest -q -p no:xdist -m ardupilot || [ $$? -eq 5 ]
 	$(MAKE) docs SPHINXOPTS='-W --keep-going -q'
 
 # The documentation site -> docs/_build/html (the reference pages are generated from the code).

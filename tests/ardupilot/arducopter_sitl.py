@@ -370,9 +370,11 @@ class TrueTrack:
     ``sample_boot[sysid]``: its boot clock [s] (that of the SYSTEM_TIME just before it in the
     stream: SYSTEM_TIME comes at ``clock_hz``, so at most 1 / ``clock_hz`` s earlier);
     ``clock[sysid]``: list of (wall time read [s], boot clock [s]) of every SYSTEM_TIME;
-    ``states[sysid]``: list of (wall time [s], its boot clock [s] (SYSTEM_TIME), mode
-    number, armed) at each of its heartbeats on that link; ``heard[sysid]``: (wall, boot)
-    of each station heartbeat it routed on to that link.
+    ``states[sysid]``: list of (wall time read [s], its boot clock [s], mode number, armed)
+    at each of its heartbeats on that link; ``heard[sysid]``: (wall time read, boot clock)
+    of each station heartbeat it routed on to that link. Every boot clock here is that of
+    the SYSTEM_TIME just before the message in the stream: at most 1 / ``clock_hz`` s early,
+    whatever the reader's delay.
     """
 
     def __init__(self, fleet: ArduCopterFleet, hz: float = 10.0, clock_hz: float = 25.0):
@@ -438,7 +440,7 @@ class TrueTrack:
                 wall = time.monotonic()
                 if msg.get_type() == "HEARTBEAT" and msg.get_srcSystem() != inst.sysid:
                     if inst.sysid in self.boot:  # the station's, routed on by ArduPilot
-                        self.heard[inst.sysid].append((wall, self._boot(inst.sysid, wall)))
+                        self.heard[inst.sysid].append((wall, self.boot[inst.sysid][1]))
                     continue
                 if msg.get_srcSystem() != inst.sysid or msg.get_srcComponent() != 1:
                     continue
@@ -453,20 +455,10 @@ class TrueTrack:
                     self.clock[inst.sysid].append(self.boot[inst.sysid])
                 elif inst.sysid in self.boot:
                     armed = bool(msg.base_mode & mavlink.MAV_MODE_FLAG_SAFETY_ARMED)
-                    boot = self._boot(inst.sysid, wall)
+                    boot = self.boot[inst.sysid][1]
                     self.states[inst.sysid].append((wall, boot, msg.custom_mode, armed))
         finally:
             conn.close()
-
-    def _boot(self, sysid: int, wall: float) -> float:
-        w0, b0 = self.boot[sysid]
-        return b0 + (wall - w0) * self.fleet.speedup
-
-    def boot_at(self, sysid: int, wall: float) -> float:
-        """Vehicle ``sysid``'s boot clock [s] at wall time ``wall`` (from its newest
-        SYSTEM_TIME before ``wall``, carried on at the speedup)."""
-        w, b, _, _ = max((x for x in self.states[sysid] if x[0] <= wall), key=lambda x: x[0])
-        return b + (wall - w) * self.fleet.speedup
 
     def first_state(self, sysid: int, after_wall: float, test):
         """The first (wall, boot, mode, armed) after ``after_wall`` for which

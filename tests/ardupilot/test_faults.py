@@ -24,11 +24,12 @@ from flocking.scenarios.toml_io import dumps
 pytestmark = [pytest.mark.ardupilot, pytest.mark.realtime]
 LAND = COPTER_MODES["LAND"]
 FS_GCS_TIMEOUT = 5.0  # [s] ArduCopter's default (the instances keep it)
-#: [s] of its clock: ArduCopter's failsafe check runs in its 10 Hz loop, and the boot clock
-#: of a heartbeat is read from the newest SYSTEM_TIME (10 Hz) carried on at the speedup
+#: [s] of its clock: ArduCopter's failsafe check runs in its 10 Hz loop, and its LAND shows
+#: in the next heartbeat on SERIAL1
 FS_SLACK = 0.5
-#: [s] of its clock: the resolution of a vehicle time read here (SYSTEM_TIME every 0.1 s)
-CLOCK_READ = 0.1
+#: [s] of its clock: a message's boot time read here is that of the SYSTEM_TIME before it
+#: in the stream (TrueTrack's clock_hz, 25 Hz), at most this early
+CLOCK_READ = 0.04
 
 
 def last_heard(track, sysid, before_wall):
@@ -98,7 +99,8 @@ def test_link_cut_mid_transit_vehicle_lands_by_its_failsafe_others_hold_then_lan
     landing = track.first_state(cut.sysid, relay.cut_at, lambda mode, armed: mode == LAND)
     assert landing is not None, "its GCS failsafe never switched it to LAND"
     last = last_heard(track, cut.sysid, landing[0])
-    assert last[0] <= relay.cut_at + 0.05
+    # nothing of the station after the cut (sent then, by its clock, however late it was read)
+    assert track.sent_wall(cut.sysid, [last[1]])[0] <= relay.cut_at + 0.05
     assert FS_GCS_TIMEOUT - CLOCK_READ <= landing[1] - last[1] <= FS_GCS_TIMEOUT + FS_SLACK
     down = track.first_state(cut.sysid, landing[0], lambda mode, armed: not armed)
     assert down is not None, "it never disarmed"
@@ -136,7 +138,7 @@ def test_killed_station_every_arducopter_lands_by_its_gcs_failsafe(three_arducop
         landing = track.first_state(s, t_kill, lambda mode, armed: mode == LAND)
         assert landing is not None, f"vehicle {s}: its GCS failsafe never switched it to LAND"
         last = last_heard(track, s, landing[0])
-        assert last[0] <= t_kill + 0.05  # nothing of the station after its death
+        assert track.sent_wall(s, [last[1]])[0] <= t_kill + 0.05  # nothing after its death
         assert FS_GCS_TIMEOUT - CLOCK_READ <= landing[1] - last[1] <= FS_GCS_TIMEOUT + FS_SLACK
         down = track.first_state(s, landing[0], lambda mode, armed: not armed)
         assert down is not None, f"vehicle {s} never disarmed"
