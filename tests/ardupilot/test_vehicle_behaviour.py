@@ -153,3 +153,29 @@ def test_gcs_failsafe_lands_after_fs_gcs_timeout(vehicle):
 
 def test_land_mode_number_is_arducopters(vehicle):
     assert COPTER_MODES["LAND"] == 9 and COPTER_MODES["GUIDED"] == 4
+
+
+def test_rtl_climbs_to_rtl_alt_flies_home_and_lands(vehicle):
+    h = vehicle.handle
+    saved = {name: h.param(name) for name in ("RTL_ALT", "RTL_LOIT_TIME")}
+    h.set_param("RTL_ALT", 300)  # [cm]: 3 m, above the 1.5 m it flies at
+    h.set_param("RTL_LOIT_TIME", 1000)  # [ms]
+    try:
+        vehicle.take_off(1.5)
+        (x0, y0, _), _ = vehicle.position()  # home: where it armed (a vertical takeoff)
+        away = (x0 + 3.0, y0, -1.5 - vehicle.ground_z)
+        vehicle.stream(6.0, TYPE_MASK_POSITION, p=away)
+        start = vehicle.now()
+        h.set_mode("RTL")
+        assert vehicle.wait(lambda r: not r.handle.armed, 60.0), "RTL did not land and disarm"
+        flown = [(t, lp) for t, lp in vehicle.history if t >= start]
+        height = np.array([-lp.z - vehicle.ground_z for _, lp in flown])
+        from_home = np.array([math.dist((lp.x, lp.y), (x0, y0)) for _, lp in flown])
+        assert height.max() == pytest.approx(3.0, abs=0.25)  # climbed to RTL_ALT...
+        top = int(np.argmax(height > 2.8))
+        assert from_home[top] > 2.5  # ...before it flew home
+        assert from_home[-1] < 0.5 and height[-1] < 0.1  # down at home
+    finally:
+        vehicle.land_and_disarm()
+        for name, value in saved.items():
+            h.set_param(name, value)
