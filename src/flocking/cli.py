@@ -14,7 +14,9 @@ argparse's usage errors too. Interrupted: exit 130. Every run of a comparison ra
 A resource outside the program that fails (:class:`~flocking.base.errors.Unavailable`: a port
 taken, a connection refused, nothing heard): one line, exit 1. Threads never print a
 traceback: what the library logs is one ``flocking: ...`` line (the traceback with
-``FLOCKING_TRACEBACK=1``).
+``FLOCKING_TRACEBACK=1``); a command whose own thread failed
+(:class:`~flocking.base.errors.ThreadFault`, after the command landed what it flies): one line
+naming the thread and the exception, exit 1.
 """
 
 from __future__ import annotations
@@ -30,6 +32,7 @@ from flocking.base.errors import (
     EXIT_FAILED,
     EXIT_INTERRUPTED,
     EXIT_USAGE,
+    ThreadFault,
     Unavailable,
     error_line,
     one_line,
@@ -222,6 +225,13 @@ def main(argv: list[str] | None = None) -> int:
     except BrokenPipeError:
         os._exit(0)
     except Unavailable as exc:
+        print(error_line(exc), file=sys.stderr)
+        return EXIT_FAILED
+    except ThreadFault as exc:  # one of the command's threads failed; the command acted on it
+        if os.environ.get(TRACEBACK_ENV):
+            import traceback
+
+            traceback.print_exception(exc.error, file=sys.stderr)
         print(error_line(exc), file=sys.stderr)
         return EXIT_FAILED
     except MemoryError:

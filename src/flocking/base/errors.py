@@ -39,6 +39,49 @@ class Unavailable(Exception):
     ``flocking: error: ...``, and exits with code 1."""
 
 
+class ThreadFault(Exception):
+    """An unexpected exception in one of a run's own threads (not the user's input, not the
+    world's); the command line prints its message as one line, ``flocking: error: ...``, and
+    exits with code 1. See :mod:`flocking.base.faults`.
+
+    Parameters
+    ----------
+    thread : str
+        The thread's name.
+    error : BaseException
+        What it raised.
+    t : float or None, [s]
+        Mission time of the fault, when known.
+
+    Attributes
+    ----------
+    outcome : str
+        What the run did about it (set by the run: "every vehicle it still hears landed").
+    """
+
+    def __init__(self, thread: str, error: BaseException, t: float | None = None) -> None:
+        super().__init__(thread, error)
+        self.thread = thread
+        self.error = error
+        self.t = t
+        self.outcome = ""
+
+    @property
+    def what(self) -> str:
+        """The exception in one line: ``Type: message``."""
+        text = one_line(self.error)
+        return f"{type(self.error).__name__}: {text}" if text else type(self.error).__name__
+
+    def __str__(self) -> str:
+        at = f" at t = {self.t:.2f} s" if self.t is not None else ""
+        tail = f"; {self.outcome}" if self.outcome else ""
+        return f"{self.thread} thread failed{at}: {self.what}{tail}"
+
+    def record(self) -> dict[str, object]:
+        """The fault as JSON-able data (for a run folder)."""
+        return {"thread": self.thread, "error": self.what, "t": self.t, "outcome": self.outcome}
+
+
 def one_line(message: object) -> str:
     """``message`` as a single line (newlines and tabs become spaces, runs of spaces collapse)."""
     return " ".join(str(message).split())

@@ -40,6 +40,9 @@ class Link:
         own time, which is the mission's).
     clock : Clock or None
         Mission time (a wall clock when None).
+    on_fault : callable(thread name, exception) or None
+        Told when the I/O thread stops on an unexpected exception (see
+        :class:`~flocking.mavlink.endpoint.MavEndpoint`).
     """
 
     def __init__(
@@ -52,6 +55,7 @@ class Link:
         heartbeat_period: float = 1.0,
         baud: int = 57600,
         clock: Clock | None = None,
+        on_fault=None,
     ):
         self.url = url
         self.clock = clock if clock is not None else WallClock()
@@ -73,6 +77,7 @@ class Link:
             baud=baud,
             name=f"station link {url}",
             clock=self.clock,
+            on_fault=on_fault,
         )
         self.signed = key is not None
         if key is not None:
@@ -91,6 +96,12 @@ class Link:
     def stop(self) -> None:
         """Stop the I/O thread and close the connection."""
         self.endpoint.stop()
+
+    @property
+    def alive(self) -> bool:
+        """Whether the I/O thread still serves the link (False before start, after stop, or
+        once it stopped on a fault: nothing sent on it goes out)."""
+        return self.endpoint.alive
 
     def send(self, msg) -> None:
         """Queue ``msg`` for the I/O thread (safe from any thread)."""

@@ -27,6 +27,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from flocking.base.clock import Clock, WallClock, run_parallel
+from flocking.base.faults import Faults
 from flocking.formation.fleet import FleetError, Observation
 from flocking.gcs.vehicle_handle import CommandRefused, CommandTimeout, VehicleHandle
 from flocking.mavlink.frames import RoomFrame
@@ -45,6 +46,7 @@ from flocking.quad.setpoint import Setpoint
 FloatArray = NDArray[np.float64]
 M = mavlink
 TAKEOFF_TOLERANCE = 0.05  # [m]
+SENDER = "station setpoints"  # the sender thread's name
 
 
 def type_mask(position: bool, velocity: bool, acceleration: bool, yaw: bool) -> int:
@@ -158,6 +160,11 @@ class MavlinkFleet:
     positions : WsnNavigator or None
         Where the mission's positions come from instead of LOCAL_POSITION_NED:
         ``positions.estimates()`` -> room positions (n, 3) [m] and ages (n,) [s].
+    faults : Faults or None
+        The station's: the sender thread records its unexpected exception there (instead of
+        dying with it), and the mission's next :meth:`observe` or :meth:`wait_until` raises
+        the first fault any station thread recorded
+        (:class:`~flocking.base.errors.ThreadFault`); :meth:`land` never does.
     """
 
     def __init__(
@@ -169,8 +176,10 @@ class MavlinkFleet:
         lost_timeout: float = 3.0,
         on_assign: Callable | None = None,
         positions=None,
+        faults: Faults | None = None,
     ):
         self.handles = list(handles)
+        self.faults = faults
         self.positions = positions
         self.takeoff_tolerance = TAKEOFF_TOLERANCE  # [m]
         self.rooms = list(room) if isinstance(room, list | tuple) else [room] * len(handles)
@@ -196,7 +205,8 @@ class MavlinkFleet:
         self.sent = np.zeros(self.n, dtype=int)
         self.send_times: list[float] = []
         self._stop = threading.Event()
-        self._sender = clock.start_thread(self._stream, "station setpoints")
+        stream = self._stream if faults is None else faults.guard(self._stream, SENDER)
+        self._sender = clock.start_thread(stream, SENDER)
 
     # ------------------------------------------------------------------ Fleet protocol
     @property
@@ -224,8 +234,9 @@ class MavlinkFleet:
         """The vehicles now, room frame: positions (n, 3) [m] (the WSN estimates when ``positions``
         is given), velocities (n, 3) [m/s], ages (n,) [s] and ``ok`` (heard, armed in GUIDED, not
         lost). Recorded in :attr:`frames`; the first observation with every vehicle ok after takeoff
-        calls ``on_assign``.
+        calls ``on_assign``. Raises the first fault of a station thread (``faults``).
         """
+        self._check_faults()
         t = self.clock()
         q, p, att, age, ok = self._state(t)
         seen = q
@@ -259,8 +270,14 @@ class MavlinkFleet:
             self.target = setpoint
 
     def wait_until(self, t: float) -> None:
-        """Sleep until mission time ``t`` [s], on the fleet's clock."""
+        """Sleep until mission time ``t`` [s], on the fleet's clock; then raise the first fault
+        of a station thread (``faults``), if any."""
         self._clock.sleep_until(self._t0 + t)
+        self._check_faults()
+
+    def _check_faults(self) -> None:
+        if self.faults is not None:
+            self.faults.check()
 
     def takeoff(self, altitude: FloatArray, timeout: float) -> None:
         """Set GUIDED, arm and take off every vehicle at once.
@@ -352,7 +369,10 @@ class MavlinkFleet:
         """Stop the stream and land every vehicle (LAND mode), then wait until all are disarmed.
 
         Lost vehicles are sent LAND once without waiting for an answer; the others are commanded all
-        at once, so one silent vehicle's retries do not hold back the rest.
+        at once, so one silent vehicle's retries do not hold back the rest. A vehicle whose link
+        no longer runs (its I/O thread stopped on a fault) cannot be told anything: it is left
+        to its own GCS failsafe (an event says so) and not waited for. Never raises a station
+        thread's fault: this is also how the station ends a mission after one.
 
         Raises
         ------
@@ -361,8 +381,11 @@ class MavlinkFleet:
         """
         with self._lock:
             self.target = None
-        lost = [i in self.lost for i in range(self.n)]
-        for i in np.flatnonzero(lost):  # no answer expected: do not wait for one
+        dead = [not getattr(h.link, "alive", True) for h in self.handles]
+        lost = [i in self.lost or dead[i] for i in range(self.n)]
+        for i in np.flatnonzero(dead):
+            self._event(self.clock(), self.handles[i].sysid, "LAND not sent: its link stopped")
+        for i in np.flatnonzero(np.array(lost) & ~np.array(dead)):  # no answer expected
             h = self.handles[i]
             h.send(
                 M.MAVLink_command_long_message(
@@ -384,13 +407,13 @@ class MavlinkFleet:
         start = self.clock()
         while True:
             self.poll()
-            down = [not h.armed for i, h in enumerate(self.handles) if i not in self.lost]
-            if all(down):
+            waited = [h for i, h in enumerate(self.handles) if i not in self.lost and not dead[i]]
+            if not any(h.armed for h in waited):
                 return
             if self.clock() - start > timeout:
                 up = [h.sysid for h in self.handles if h.armed]
                 raise FleetError(f"land: vehicles {up} still armed after {timeout:g} s")
-            self.wait_until(self.clock() + self._clock.from_wall(0.05))
+            self._clock.sleep_until(self._clock.now() + self._clock.from_wall(0.05))
 
     # ------------------------------------------------------------------ the station's side
     def stop(self) -> None:

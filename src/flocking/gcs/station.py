@@ -17,7 +17,8 @@ from typing import Any
 import numpy as np
 
 from flocking.base.clock import Clock, WallClock, run_parallel
-from flocking.base.errors import Unavailable, warn
+from flocking.base.errors import ThreadFault, Unavailable, warn
+from flocking.base.faults import Faults
 from flocking.base.outdir import check_not_busy, check_out_dir, writing_folder
 from flocking.formation.fleet import FleetError
 from flocking.formation.metrics import (
@@ -45,6 +46,8 @@ from flocking.quad.params import preset
 from flocking.runs.io import write_marker
 
 TLOG = "flight.tlog"
+FAULT = "fault.json"  # what a station thread's fault was and what the station did about it
+MISSION_THREAD = "station mission"  # the thread that flies the mission (fly_mission's caller)
 ID_LISTEN = 0.5  # [s] wall: listening for two senders with one system id
 SIGNED_HEARTBEAT_WAIT = (5.0, 1.0)  # [s] mission (5 heartbeats) + [s] wall (round trips)
 POSITION_WAIT = (3.0, 2.0)  # [s] mission + [s] wall: a fresh position or WSN estimate
@@ -95,10 +98,15 @@ def station_plan(mission: GcsMission, lost_coast: float = GUID_TIMEOUT) -> Missi
 
 
 def open_links(
-    mission: GcsMission, tlog: TlogWriter, key: SecretKey | None, clock: Clock | None = None
+    mission: GcsMission,
+    tlog: TlogWriter,
+    key: SecretKey | None,
+    clock: Clock | None = None,
+    faults: Faults | None = None,
 ) -> list[Link]:
     """One :class:`Link` per distinct URL (vehicles sharing a URL share its link), on
-    ``clock`` (a wall clock at ``station.time_scale`` when None)."""
+    ``clock`` (a wall clock at ``station.time_scale`` when None); a link's I/O thread that
+    stops on an unexpected exception records it in ``faults``."""
     st = mission.station
     clock = clock if clock is not None else WallClock(st.time_scale)
     links: dict[str, Link] = {}
@@ -113,6 +121,7 @@ def open_links(
                     heartbeat_period=1.0,  # [s] mission time
                     baud=v.baud,
                     clock=clock,
+                    on_fault=None if faults is None else faults.record,
                 )
             except BaseException:  # one URL cannot be opened: close the others
                 for made in links.values():
@@ -154,16 +163,19 @@ def _signing(mission: GcsMission, station: StationLinks, handles, key: SecretKey
             )
 
 
-def wsn_navigator(mission: GcsMission, clock: Clock | None = None) -> WsnNavigator | None:
+def wsn_navigator(
+    mission: GcsMission, clock: Clock | None = None, faults: Faults | None = None
+) -> WsnNavigator | None:
     """The WSN navigation of a mission with ``localization.enabled`` (None without), on
-    ``clock`` (a wall clock at ``station.time_scale`` when None)."""
+    ``clock`` (a wall clock at ``station.time_scale`` when None); its thread's unexpected
+    exception is recorded in ``faults``."""
     loc = mission.scenario.localization
     if not loc.enabled:
         return None
     layout = builtin_layout(loc.layout).with_sigma(loc.sigma)
     room = RoomFrame(yaw=math.radians(mission.station.room_yaw_deg))
     clock = clock if clock is not None else WallClock(mission.station.time_scale)
-    return WsnNavigator(layout, loc.estimator, loc.rate, room, clock)
+    return WsnNavigator(layout, loc.estimator, loc.rate, room, clock, faults)
 
 
 def connect_and_check(
@@ -261,6 +273,12 @@ def fly_mission(
         Takeoff or landing failed (every reachable vehicle was told to land).
     KeyboardInterrupt
         After landing every vehicle.
+    ThreadFault
+        One of the station's threads (the setpoint sender, the status printer, the WSN
+        estimator, a link's I/O thread, or the mission's own thread) raised an unexpected
+        exception: the station stopped the mission, landed every vehicle it still hears, and
+        wrote what it has (see :func:`end_on_fault`); the first fault is raised, its
+        ``outcome`` says what was done.
     """
     clock = clock if clock is not None else WallClock(mission.station.time_scale)
     with clock.participant("station"), contextlib.ExitStack() as folder:
@@ -291,14 +309,22 @@ def _fly(
     key = read_key(mission)
     check_out_dir(out)
     check_not_busy(out)
+    faults = Faults(clock.notify, clock.now)  # every station thread records its fault here
     tlog = TlogWriter(None)
-    station = StationLinks(open_links(mission, tlog, key, clock), clock).start()
+    station = StationLinks(open_links(mission, tlog, key, clock, faults), clock).start()
     fleet = printer = None
-    nav = wsn_navigator(mission, clock)
+    nav = wsn_navigator(mission, clock, faults)
     try:
-        handles, budgets, guid_timeout, origins = connect_and_check(
-            mission, station, key, nav, range_source
-        )
+        try:
+            handles, budgets, guid_timeout, origins = connect_and_check(
+                mission, station, key, nav, range_source
+            )
+        except Exception as exc:  # a refusal or a timeout may be a station thread's fault
+            if faults.first is None:
+                raise
+            raise _settled(faults.first, "nothing had taken off; nothing written") from exc
+        if faults.first is not None:
+            raise _settled(faults.first, "nothing had taken off; nothing written")
         plan = station_plan(mission, lost_coast=guid_timeout)
         if nav is not None:
             preflight.warn_tolerance(mission, plan.slots, nav.layout)
@@ -310,30 +336,56 @@ def _fly(
         def goals_of(q0, t0):
             return make_guidance(plan, q0, t0)[1].goals(plan.slots)
 
-        fleet = MavlinkFleet(handles, room, clock, st.setpoint_hz, st.lost_timeout, goals_of, nav)
+        fleet = MavlinkFleet(
+            handles, room, clock, st.setpoint_hz, st.lost_timeout, goals_of, nav, faults
+        )
+        faults.now = fleet.clock  # faults are stamped in the mission's time from now on
         if nav is not None:  # the reported height jitters with the fixes: allow 3 sd more
             fleet.takeoff_tolerance += 3.0 * max(nav.height_sd(i) for i in range(nav.n))
-        printer = StatusPrinter(fleet, st.status_every, status_stream, clock).start()
+        printer = StatusPrinter(fleet, st.status_every, status_stream, clock, faults).start()
         flown = fleet if observer is None else observer.flying(fleet, plan, mission)
+        if faults.first is not None:
+            raise _fault_written(out, _settled(faults.first, "nothing had taken off"))
         t_takeoff = fleet.clock()
+        log = fault = None
         try:
             log = fly_formation(flown, plan)
             landed = bool(log.lost) and plan.on_loss == "land"
             t_end_mission = fleet.clock()
             if st.land and not landed:
                 flown.land(plan.land_timeout)
-        except (KeyboardInterrupt, FleetError):
+        except KeyboardInterrupt:
             _land_on_the_way_out(flown, plan.land_timeout)
             raise
+        except Exception as exc:  # a FleetError; a station thread's fault; the mission's own
+            fault = faults.first
+            if fault is None and not isinstance(exc, FleetError):
+                fault = faults.record(MISSION_THREAD, exc)
+            if fault is None:
+                _land_on_the_way_out(flown, plan.land_timeout)
+                raise
+            try:
+                _land_on_the_way_out(flown, plan.land_timeout)
+            except Exception as again:  # kept, after the first: the first is what is reported
+                faults.record("station landing", again)
+            if log is None:  # stopped in flight: the .tlog and the fault, no complete.json
+                fault.outcome = _landing_outcome(fleet)
+                raise _fault_written(out, fault) from (None if fault is exc else exc)
         t_down = fleet.clock()
         result = _result(mission, plan, log, fleet)
         station_metrics = _station_metrics(fleet, log, budgets, t_takeoff, t_end_mission, t_down)
         if nav is not None:
             station_metrics["wsn"] = _wsn_metrics(fleet, nav, log)
+        fault = faults.first  # one while the vehicles landed: the flight's record is whole
+        if fault is not None:
+            fault.outcome = _landing_outcome(fleet) + f"; {out} is complete"
+            station_metrics["fault"] = fault.record()
         result.metrics["station"] = station_metrics
         from flocking.formation.io import save_formation_run
 
         written = save_formation_run(out, result, marker=False)
+        if fault is not None:
+            written.append(_write_fault(out, fault))
         run = StationRun(result, station_metrics, fleet, out / TLOG)
     finally:
         if observer is not None:
@@ -347,9 +399,53 @@ def _fly(
         station.stop()
         tlog.close()
     run.tlog_messages = tlog.count
+    if fault is None and faults.first is not None:  # a thread failed as the station stopped
+        fault = _settled(faults.first, f"after the flight; {out} is complete")
+        written.append(_write_fault(out, fault))
     # last, once the .tlog is closed: a folder without complete.json is partial
     write_marker(out, [*(p.name for p in written), TLOG], kind="flight")
+    if fault is not None:
+        raise fault
     return run
+
+
+def _settled(fault: ThreadFault, outcome: str) -> ThreadFault:
+    fault.outcome = outcome
+    return fault
+
+
+def _fault_written(out: Path, fault: ThreadFault) -> ThreadFault:
+    """``fault`` after writing it to ``out``/fault.json (the .tlog is closed after it); its
+    outcome names the files the partial folder holds."""
+    fault.outcome = (
+        f"{fault.outcome}; {out} holds {TLOG} and {FAULT} (partial: no complete.json)"
+    ).lstrip("; ")
+    _write_fault(out, fault)
+    return fault
+
+
+def _write_fault(out: Path, fault: ThreadFault) -> Path:
+    from flocking.runs.io import write_json
+
+    write_json(fault.record(), out / FAULT)
+    return out / FAULT
+
+
+def _landing_outcome(fleet: MavlinkFleet) -> str:
+    """What the landing after a fault achieved, from the vehicles' own reports."""
+    up = [h.sysid for h in fleet.handles if h.armed]
+    gone = [
+        h.sysid
+        for i, h in enumerate(fleet.handles)
+        if i in fleet.lost or not getattr(h.link, "alive", True)
+    ]
+    words = "landed every vehicle it still hears"
+    if gone:
+        words += f" (vehicles {gone} not heard: left to their own failsafe)"
+    still = [s for s in up if s not in gone]
+    if still:
+        words += f"; vehicles {still} still armed after the landing time"
+    return words
 
 
 def warm_up(plan: MissionPlan) -> None:

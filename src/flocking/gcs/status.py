@@ -43,9 +43,14 @@ class StatusPrinter:
         stderr when None.
     clock : Clock or None
         The fleet's (a wall clock at the fleet's time scale when None).
+    faults : Faults or None
+        Where the printing thread records an unexpected exception (instead of dying with it);
+        the station acts on it.
     """
 
-    def __init__(self, fleet, every: float, stream=None, clock: Clock | None = None):
+    THREAD = "station status"
+
+    def __init__(self, fleet, every: float, stream=None, clock: Clock | None = None, faults=None):
         self.fleet = fleet
         self.every = every
         self.stream = stream if stream is not None else sys.stderr
@@ -53,11 +58,13 @@ class StatusPrinter:
         self._stop = threading.Event()
         self._shown = 0
         self._thread: ClockThread | None = None
+        self.faults = faults
 
     def start(self) -> StatusPrinter:
         """Start the printing thread (not when ``every`` <= 0); returns the printer."""
         if self.every > 0:
-            self._thread = self.clock.start_thread(self._run, "station status")
+            run = self._run if self.faults is None else self.faults.guard(self._run, self.THREAD)
+            self._thread = self.clock.start_thread(run, self.THREAD)
         return self
 
     def stop(self) -> None:
@@ -66,7 +73,13 @@ class StatusPrinter:
         self.clock.notify()
         if self._thread is not None:
             self.clock.join(self._thread, self.clock.now() + self.clock.from_wall(2.0))
-        self.events()
+        if self.faults is None:
+            self.events()
+            return
+        try:
+            self.events()
+        except Exception as exc:  # recorded: the station reports it
+            self.faults.record(self.THREAD, exc)
 
     def events(self) -> None:
         """Print the fleet's link events not shown yet, one line each."""

@@ -87,10 +87,21 @@ class WsnNavigator:
     room : RoomFrame
     clock : Clock or float
         Mission time (the handles'); a number is a wall clock's time scale.
+    faults : Faults or None
+        Where the estimator thread records an unexpected exception (instead of dying with
+        it); the station acts on it.
     """
 
+    THREAD = "station WSN"
+
     def __init__(
-        self, layout: Layout, method: str, rate: float, room: RoomFrame, clock: Clock | float = 1.0
+        self,
+        layout: Layout,
+        method: str,
+        rate: float,
+        room: RoomFrame,
+        clock: Clock | float = 1.0,
+        faults=None,
     ):
         self.layout = layout
         self.method = method
@@ -105,6 +116,7 @@ class WsnNavigator:
         self._lock = threading.Lock()
         self._stop = threading.Event()
         self._thread: ClockThread | None = None
+        self.faults = faults
 
     # ------------------------------------------------------------------ set-up
     def attach(self, handles: list[VehicleHandle], source: RangeSource) -> WsnNavigator:
@@ -118,7 +130,8 @@ class WsnNavigator:
         self.sent_at: list[list[float]] = [[] for _ in range(n)]  # clock times
         self.wrong_count: dict[int, int] = {}  # vehicle -> ranges per frame, if not m
         self._next = np.full(n, -np.inf)  # [us] source stamp from which the next is used
-        self._thread = self.clock.start_thread(self._run, "station WSN")
+        run = self._run if self.faults is None else self.faults.guard(self._run, self.THREAD)
+        self._thread = self.clock.start_thread(run, self.THREAD)
         return self
 
     def stop(self) -> None:

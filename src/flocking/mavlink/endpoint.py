@@ -46,6 +46,9 @@ class MavEndpoint:
         Longest wait for input before ``on_tick`` runs (wall clock).
     clock : Clock or None
         Mission time (a wall clock when None).
+    on_fault : callable(thread name, exception) or None
+        Told of an unexpected exception that stops the I/O thread (from that thread), instead
+        of its being logged; the exception is kept in :attr:`error` either way.
     """
 
     def __init__(
@@ -60,6 +63,7 @@ class MavEndpoint:
         baud: int = 57600,
         name: str = "mavlink",
         clock: Clock | None = None,
+        on_fault: Callable[[str, BaseException], object] | None = None,
     ):
         self.url = url
         self.conn = mav.connect(url, source_system, source_component, baud=baud)
@@ -78,6 +82,7 @@ class MavEndpoint:
         self._stop = threading.Event()
         self._thread = threading.Thread(target=self._run, name=f"{name} I/O", daemon=True)
         self.error: BaseException | None = None
+        self.on_fault = on_fault
 
     @property
     def mav(self):
@@ -192,6 +197,9 @@ class MavEndpoint:
                 io.end(token, busy, INF if wake is None else wake)
         except Exception as exc:  # the thread must not die silently
             self.error = exc
-            log.exception("%s I/O thread stopped", self.name)
+            if self.on_fault is not None:
+                self.on_fault(f"{self.name} I/O", exc)
+            else:
+                log.exception("%s I/O thread stopped", self.name)
         finally:
             io.close()

@@ -21,6 +21,8 @@ time (``now``, [s]). The facts it reproduces are ArduCopter 4.x's:
   (ArduCopter's default) keeps flying;
 - LAND disarms once its land detector has felt the ground for 1 s (LAND_DETECT_TIME); a
   vehicle armed on the ground disarms after DISARM_DELAY;
+- not ArduCopter's: a fault of the simulation's own threads (the vehicle's link, the
+  physics) lands it, or disarms it on the ground (:meth:`CopterAutopilot.fault_failsafe`);
 - position source EK3_SRC1_POSXY: 3 (GPS, or here any configured/sent origin) or 6 (external
   navigation): then a position estimate also needs VISION_POSITION_ESTIMATE or ODOMETRY within
   EXTNAV_TIMEOUT; the vehicle reports and flies its estimate (the last fix, dead-reckoned with
@@ -764,6 +766,27 @@ class CopterAutopilot:
         if self.mode != LAND:
             self.mode = LAND
             self._enter_mode(now)
+
+    def fault_failsafe(self, now: float, why: str) -> None:
+        """The vehicle's software failed (``why``: its link's thread, the simulation's
+        physics): land now if flying (LAND, whatever FS_GCS_ENABLE says: nothing will command
+        it again), disarm if armed on the ground; one CRITICAL STATUSTEXT either way."""
+        with self.lock:
+            self._event(now, f"Internal Error Failsafe: {why}"[:50], M.MAV_SEVERITY_CRITICAL)
+            if not self.armed:
+                return
+            if not self.airborne:
+                self._disarm(now, "Internal Error: disarming on ground")
+                return
+            if self.mode != LAND:
+                self.mode = LAND
+                self._enter_mode(now)
+
+    def motors_off(self, now: float, why: str) -> None:
+        """Disarm at once, in flight too (the simulation cannot fly the vehicle any more)."""
+        with self.lock:
+            if self.armed:
+                self._disarm(now, f"Internal Error: {why}"[:50])
 
     def _failsafe_gcs(self, now: float) -> None:
         enable = int(self.params["FS_GCS_ENABLE"])

@@ -327,13 +327,14 @@ def run(args) -> int:
 
     Every option is checked before anything starts (a bad one raises a user error: exit 2;
     a URL that cannot be opened raises :class:`~flocking.base.errors.Unavailable`: exit 1).
-    A fault in a vehicle's thread (physics or I/O) stops the fleet; the thread's one line is
-    the report.
+    A fault in a vehicle's thread (physics or I/O): that vehicle lands (or disarms on the
+    ground) at once, every other one after it, then the fleet stops and the fault is raised
+    (:class:`~flocking.base.errors.ThreadFault`: one line, exit 1).
 
     Returns
     -------
     int
-        The exit code: 0, or 1 (a vehicle's thread stopped on an error).
+        The exit code: 0.
     """
     from flocking.base.errors import UsageError
 
@@ -372,11 +373,11 @@ def run(args) -> int:
     fleet.start()
     t0 = time.monotonic()
     next_status = t0
-    code = 0
+    fault = None
     try:
         while args.duration is None or time.monotonic() - t0 < args.duration:
-            if _fault(fleet) is not None:
-                code = 1  # the thread logged its one line; the fleet stops below
+            fault = fleet.faults.first
+            if fault is not None:
                 break
             if args.status_every and time.monotonic() >= next_status:
                 print(f"t = {fleet.now():7.1f} s (simulated)", flush=True)
@@ -386,6 +387,8 @@ def run(args) -> int:
     except KeyboardInterrupt:
         pass
     finally:
+        if fault is not None:
+            fault.outcome = land_after_fault(fleet)
         fleet.stop()
         wall = time.monotonic() - t0
         print(
@@ -393,14 +396,23 @@ def run(args) -> int:
             f"wall (x{fleet.now() / max(wall, 1e-9):.1f} achieved)",
             flush=True,
         )
-    return code
+    if fault is not None:
+        raise fault  # one line, exit 1 (flocking.cli)
+    return 0
 
 
-def _fault(fleet) -> BaseException | None:
-    """The error a vehicle's physics or I/O thread stopped on, or None."""
-    if fleet.error is not None:
-        return fleet.error
-    for v in fleet.vehicles:
-        if v.endpoint.error is not None:
-            return v.endpoint.error
-    return None
+def land_after_fault(fleet) -> str:
+    """After a fault of one of ``fleet``'s threads, before the program ends: every vehicle
+    lands (or disarms on the ground) as the faulted one does; wait, on the fleet's clock, until
+    all are disarmed, within :meth:`~flocking.sitl.sim_vehicle.SimFleet.landing_time` (or
+    until the physics stops). Returns what came of it, for the error line."""
+    fleet.fault_failsafe(None, "flocking sitl stops")
+    clock = fleet.clock
+    deadline = clock.now() + fleet.landing_time()
+    clock.wait_for(lambda: fleet.all_disarmed() or fleet.physics_stopped, deadline)
+    up = [ap.sysid for ap in fleet.autopilots if ap.armed]
+    if fleet.physics_stopped:
+        return "the physics could not go on: every vehicle's motors stopped where it was"
+    if up:
+        return f"vehicles {up} still armed after the landing time"
+    return "every vehicle landed and disarmed"

@@ -18,6 +18,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from flocking.base.clock import Clock, ClockThread, WallClock
+from flocking.base.faults import Faults
 from flocking.mavlink import signing
 from flocking.mavlink.endpoint import MavEndpoint
 from flocking.mavlink.frames import RoomFrame
@@ -25,10 +26,11 @@ from flocking.mavlink.mav import COPTER_MODE_NAMES, mavlink
 from flocking.mavlink.wsn_ranges import WsnConfig
 from flocking.quad.setpoint import Setpoint
 from flocking.quad.vehicle_plant import PointMassPlant, VehiclePlant
-from flocking.sitl.autopilot import CopterAutopilot
+from flocking.sitl.autopilot import LAND_DETECT_TIME, CopterAutopilot
 from flocking.sitl.param_store import ParamStore
 
 log = logging.getLogger(__name__)
+PHYSICS = "sim physics"  # the physics thread's name
 
 
 def grid_positions(count: int, spacing: float = 1.5, columns: int = 3) -> np.ndarray:
@@ -85,6 +87,7 @@ class SimVehicle:
             self._on_message,
             name=f"sim vehicle {self.sysid}",
             clock=fleet.clock,
+            on_fault=self._on_fault,
         )
         self.signed = False
         self.rejected_signing_setups = 0
@@ -94,6 +97,12 @@ class SimVehicle:
     def _enable_signing(self, key: signing.SecretKey, stamp: int) -> None:
         signing.enable(self.endpoint.conn, key, initial_timestamp=stamp)
         self.signed = True
+
+    def _on_fault(self, thread: str, error: BaseException) -> None:
+        """The vehicle's I/O thread stopped on ``error``: nothing reaches it or leaves it any
+        more, so it lands (or disarms on the ground) at once, and the fleet records it."""
+        self.fleet.faults.record(thread, error, self.fleet.now())
+        self.fleet.fault_failsafe([self.fleet.vehicles.index(self)], "its link stopped")
 
     def _on_message(self, ep: MavEndpoint, msg) -> None:
         if msg.get_type() == "SETUP_SIGNING":
@@ -189,6 +198,16 @@ class SimFleet:
     clock : Clock or None
         The time the physics runs on (its I/O threads too); simulated time ``now()`` is the
         clock's time since :meth:`start`.
+
+    Attributes
+    ----------
+    faults : Faults
+        Unexpected exceptions of the fleet's threads, first first. A vehicle whose I/O thread
+        fails lands (or disarms on the ground: :meth:`CopterAutopilot.fault_failsafe`); a
+        failed physics step lands every vehicle, and the physics steps on while the steps
+        still move time (a fault that stops time stops the physics and the motors with it).
+    error : BaseException or None
+        The physics thread's first exception.
     """
 
     def __init__(
@@ -248,6 +267,8 @@ class SimFleet:
         self._stop = threading.Event()
         self._thread: ClockThread | None = None
         self.error: BaseException | None = None
+        self.faults = Faults(self.clock.notify, self.now)
+        self.physics_stopped = False
         self._observe()
 
     def now(self) -> float:
@@ -258,7 +279,7 @@ class SimFleet:
         """Start every vehicle's MAVLink endpoint and the physics thread; returns the fleet."""
         for v in self.vehicles:
             v.endpoint.start()
-        self._thread = self.clock.start_thread(self._run, "sim physics")
+        self._thread = self.clock.start_thread(self._run, PHYSICS)
         return self
 
     def stop(self) -> None:
@@ -285,15 +306,69 @@ class SimFleet:
                 target = t0 + (clock.now() - c0)
                 steps = 0
                 while self.t + self.dt <= target + 1e-9 and steps < 50:
-                    self.step()
+                    before = self.t
+                    try:
+                        self.step()
+                    except Exception as exc:  # see the class doc: land, or stop
+                        if not self._physics_fault(exc, moved=self.t > before):
+                            return
                     steps += 1
                 if steps == 50:  # running behind: let the simulated clock slip, not pile up
                     c0 = clock.now()
                     t0 = self.t
                 clock.wait_for(self._stop.is_set, c0 + (self.t + self.dt - t0))
-        except Exception as exc:
+        except Exception as exc:  # outside a step (the clock): the physics cannot go on
+            if self.error is None:
+                self.error = exc
+                self.faults.record(PHYSICS, exc, self.t)
+            self._motors_off()
+
+    def _physics_fault(self, exc: Exception, moved: bool) -> bool:
+        """A physics step raised ``exc``: the first time, every vehicle lands; afterwards the
+        physics goes on only while its steps still move time (``moved``). Returns whether the
+        physics goes on."""
+        first = self.error is None
+        if first:
             self.error = exc
-            log.exception("simulated fleet physics stopped")
+            self.faults.record(PHYSICS, exc, self.t)
+            self.fault_failsafe(None, "physics fault")
+            return True
+        if moved:
+            return True
+        self._motors_off()
+        return False
+
+    def _motors_off(self) -> None:
+        self.physics_stopped = True
+        with self._lock:
+            for ap in self.autopilots:
+                ap.motors_off(self.t, "physics stopped")
+        self.clock.notify()
+
+    def fault_failsafe(self, which=None, why: str = "fault") -> None:
+        """Vehicles ``which`` (indices; every one when None) land now, or disarm on the
+        ground (:meth:`CopterAutopilot.fault_failsafe`)."""
+        rows = range(len(self.autopilots)) if which is None else which
+        for i in rows:
+            self.autopilots[i].fault_failsafe(self.t, why)
+        self.clock.notify()
+
+    def all_disarmed(self) -> bool:
+        """Whether no vehicle is armed (landed, or never flown)."""
+        return not any(ap.armed for ap in self.autopilots)
+
+    def landing_time(self) -> float:
+        """A bound [s, simulated] on the time a LAND takes from now: every vehicle's height
+        at its descent speeds (WPNAV_SPEED_DN above 10 m, LAND_SPEED below), the land
+        detector's second, and 5 s for the brake and touchdown."""
+        bound = 0.0
+        for ap in self.autopilots:
+            if not ap.armed:
+                continue
+            h = max(ap.altitude, 0.0)
+            fast, slow = ap.params["WPNAV_SPEED_DN"] / 100.0, ap.params["LAND_SPEED"] / 100.0
+            bound = max(bound, max(h - 10.0, 0.0) / fast + min(h, 10.0) / slow)
+        return bound + LAND_DETECT_TIME + 5.0
 
     def step(self) -> None:
         """Advance every vehicle by one autopilot period ``dt``."""
