@@ -118,6 +118,31 @@ def test_a_physics_step_that_fails_once_lands_every_vehicle(
     assert not fleet.physics_stopped
 
 
+def test_a_physics_step_that_keeps_failing_but_moves_time_lands_every_vehicle(
+    own_fleets, station_factory, monkeypatch
+):
+    """Vehicle 2's telemetry raises at every step, after the step has moved the vehicles and
+    the time: the physics goes on, and every vehicle lands."""
+    port = free_udp_port()
+    st = station_factory(f"udpin:127.0.0.1:{port}")
+    fleet = own_fleets(f"udpout:127.0.0.1:{port}")
+    _flying(fleet, st)
+    second = fleet.vehicles[1]
+
+    def emit(self, now):
+        if self is second:
+            raise Injected("injected fault")
+        return orig(self, now)
+
+    orig = sim_vehicle.SimVehicle.emit_telemetry
+    monkeypatch.setattr(sim_vehicle.SimVehicle, "emit_telemetry", emit)
+    _wait(fleet, fleet.all_disarmed, 30.0, "every vehicle landed")
+    assert not fleet.physics_stopped and fleet.faults.first.thread == PHYSICS
+    for i in range(N):
+        assert "Land complete, disarming" in _events(fleet, i)
+    assert (fleet.snapshot().p[:, 2] == 0.0).all()
+
+
 def test_a_physics_that_cannot_step_stops_every_motor(own_fleets, station_factory, monkeypatch):
     """Every step fails and simulated time no longer moves: no landing can be simulated, so
     every vehicle is disarmed where it is and the physics thread ends."""
