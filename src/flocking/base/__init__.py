@@ -1,4 +1,5 @@
-"""The ground floor: errors, atomic files, output folders, the clock, the version.
+"""The ground floor: errors, atomic files, output folders, the clock, threads' faults, the
+version.
 
 Nothing here imports any other floor of the package."""
 
@@ -10,6 +11,8 @@ _WHERE = {
     "error_line": "flocking.base.errors",
     "one_line": "flocking.base.errors",
     "warn": "flocking.base.errors",
+    "ThreadFault": "flocking.base.errors",
+    "Faults": "flocking.base.faults",
     "atomic_write": "flocking.base.atomic",
     "write_bytes": "flocking.base.atomic",
     "write_text": "flocking.base.atomic",
