@@ -22,7 +22,9 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
             "Connect to the mission's [[vehicle]]s, check them (failsafe, ids, position, "
             "radio budget), take off, fly the formation mission, land, and write a run folder "
             "(trajectory.npz, metrics.json, flight.png, flight.tlog). Ctrl-C lands every "
-            "vehicle. Try it on `flocking sitl --count 6` with the built-in mission six-sitl."
+            "vehicle; so does a fault in one of the station's own threads (exit 1, one line "
+            "naming the thread; fault.json in the folder). Try it on "
+            "`flocking sitl --count 6` with the built-in mission six-sitl."
         ),
     )
     p.add_argument("mission", nargs="?", help="a mission file or a built-in name (--list)")
@@ -45,7 +47,8 @@ def run(args) -> int:
     -------
     int
         The exit code: 0, 1 (the flight failed or a vehicle was lost); bad input raises a user
-        error, which the CLI turns into exit 2.
+        error, which the CLI turns into exit 2; a station thread's fault raises
+        :class:`~flocking.base.errors.ThreadFault` after the landing (exit 1).
     """
     from flocking.base.errors import UsageError, error_line
 
