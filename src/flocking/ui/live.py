@@ -121,7 +121,7 @@ class LiveFeed:
         self.fleet, self.plan = fleet, plan
         self.telemetry_hz = float(mission.station.telemetry_hz)
         self._station_thread = threading.current_thread()
-        self._thread = fleet._clock.start_thread(self._run, "ui feed")
+        self._thread = fleet._clock.start_thread(_guarded(fleet, self._run, FEED), FEED)
         return MissionFleet(fleet, self)
 
     def stopped(self) -> None:
@@ -258,7 +258,8 @@ class LiveFeed:
             if handle is None:
                 raise ValueError(f"land: no vehicle {sysid}")
             fleet._event(t, handle.sysid, "page: Land")
-            fleet._clock.start_thread(lambda: _land_one(fleet, handle), f"page land {sysid}")
+            name = f"page land {sysid}"
+            fleet._clock.start_thread(_guarded(fleet, lambda: _land_one(fleet, handle), name), name)
             return f"Land vehicle {sysid}"
         raise ValueError(f"unknown command {name!r} (land_all, hold, land)")
 
@@ -304,3 +305,15 @@ def _land_one(fleet, handle) -> None:
         handle.land()
     except (TimeoutError, RuntimeError) as exc:
         fleet._event(fleet.clock(), handle.sysid, f"LAND not confirmed: {exc}")
+
+
+#: the name of the thread that hands the page its frames
+FEED = "ui feed"
+
+
+def _guarded(fleet, target, name: str):
+    """``target`` for a thread of the page named ``name``: with the station's fault record
+    (``fleet.faults``), an exception it raises is a fault of the station's (it lands every
+    vehicle and ends the flight with one line), as in the station's own threads."""
+    faults = getattr(fleet, "faults", None)
+    return target if faults is None else faults.guard(target, name)
