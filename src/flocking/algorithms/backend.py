@@ -115,7 +115,7 @@ class NumbaBackend:
         kernels.beta_obstacles(
             q, p, agent, sphere, obstacles.centers, obstacles.radii, obstacles.wall_points,
             obstacles.wall_normals, prm.r_prime, prm.eps, prm.d_beta, prm.h_beta, prm.c1_beta,
-            c2, out,
+            c2, out, np.zeros(0),
         )  # fmt: skip
         return out
 

@@ -25,7 +25,13 @@ import numpy as np
 from numba import njit
 
 from flocking.algorithms.kernels.fmoa_kernel import fmoa_decide
-from flocking.algorithms.kernels.pairs import _bump, alpha_pairs, beta_obstacles, formed_pairs
+from flocking.algorithms.kernels.geometry import centre_dist, row_norm, sq_dist, wall_height
+from flocking.algorithms.kernels.pairs import (
+    alpha_pairs,
+    beta_obstacles,
+    formed_pairs,
+    gamma_all,
+)
 from flocking.algorithms.kernels.parallel_kernel import (
     alpha_and_damping,
     any_pair_within_csr,
@@ -37,6 +43,7 @@ from flocking.algorithms.kernels.safety_kernel import (
     any_pair_within,
     any_sphere_within,
     any_wall_within,
+    max_speed,
 )
 from flocking.core.compiled import JIT
 from flocking.core.kernels import max_sq_displacement
@@ -116,23 +123,17 @@ N_ACC = 8
 @njit(**JIT)
 def _obstacle_monitor(q, sa, sk, centers, radii, wall_points, wall_normals, reach, clear, inside):
     """``ObstacleMonitor.before_step`` (``near_clearance`` from the sphere candidates)."""
-    n, dim = q.shape
+    n = q.shape[0]
     c = np.full(n, np.inf)
     for t in range(sa.shape[0]):
         a = sa[t]
         k = sk[t]
-        s2 = 0.0
-        for d in range(dim):
-            x = q[a, d] - centers[k, d]
-            s2 += x * x
-        gap = math.sqrt(s2) - radii[k]
+        gap = centre_dist(q, a, centers, k) - radii[k]
         if gap < reach and gap < c[a]:
             c[a] = gap
     for w in range(wall_points.shape[0]):
         for a in range(n):
-            h = 0.0
-            for d in range(dim):
-                h += (q[a, d] - wall_points[w, d]) * wall_normals[w, d]
+            h = wall_height(q, a, wall_points, wall_normals, w)
             if h < c[a]:
                 c[a] = h
     for a in range(n):
@@ -143,25 +144,26 @@ def _obstacle_monitor(q, sa, sk, centers, radii, wall_points, wall_normals, reac
 
 
 @njit(**JIT)
-def _collision_monitor(q, i, j, d_safe, radius, acc):
-    """``CollisionMonitor.before_step`` over the listed pairs."""
-    m = i.shape[0]
-    if m == 0:
-        return
-    ds2 = d_safe * d_safe
+def _pair_minimum(q, i, j, ds2):
+    """:func:`~flocking.algorithms.kernels.parallel_kernel.pair_minimum` over the pair list: the
+    smallest squared pair distance [m^2] and the number of pairs below ``ds2``."""
     count = 0
     best = np.inf
-    for t in range(m):
-        s2 = 0.0
-        for d in range(q.shape[1]):
-            x = q[i[t], d] - q[j[t], d]
-            s2 += x * x
+    for t in range(i.shape[0]):
+        s2 = sq_dist(q, i[t], j[t])
         if s2 < ds2:
             count += 1
         if s2 < best:
             best = s2
-    acc[A_COLLISIONS] += count
-    dist = math.sqrt(best)
+    return best, count
+
+
+@njit(**JIT)
+def _collision_monitor(low, total, radius, acc):
+    """``CollisionMonitor.before_step`` from the listed pairs' smallest squared distance ``low``
+    [m^2] and the number ``total`` of them closer than ``d_safe``."""
+    acc[A_COLLISIONS] += total
+    dist = math.sqrt(low)
     if dist <= radius and dist < acc[A_MIN_DISTANCE]:
         acc[A_MIN_DISTANCE] = dist
 
@@ -195,60 +197,6 @@ def _motion_monitor(p, p_prev, dt, acc):
 
 
 @njit(**JIT)
-def _gamma(q, p, q_r, p_r, c1, c2, out):
-    """``gamma_all`` with one goal ``q_r``, ``p_r`` (dim,) for every agent."""
-    n, dim = q.shape
-    for ii in range(n):
-        s2 = 0.0
-        for d in range(dim):
-            s2 += (q[ii, d] - q_r[d]) ** 2
-        root = math.sqrt(1.0 + s2)
-        for d in range(dim):
-            out[ii, d] += -c1 * ((q[ii, d] - q_r[d]) / root) - c2 * (p[ii, d] - p_r[d])
-
-
-@njit(**JIT)
-def _beta_damping(q, sa, sk, centers, radii, wall_points, wall_normals, r_prime, eps, d_beta, h):
-    """``sum_k b_ik`` (n,) of ``terms.beta_damping`` before its factor ``c2``."""
-    n, dim = q.shape
-    out = np.zeros(n)
-    for t in range(sa.shape[0]):
-        a = sa[t]
-        k = sk[t]
-        s2 = 0.0
-        for d in range(dim):
-            s2 += (q[a, d] - centers[k, d]) ** 2
-        dist = math.sqrt(s2)
-        if not dist - radii[k] < r_prime:
-            continue
-        mu = radii[k] / dist
-        z2 = 0.0
-        for d in range(dim):
-            x = (mu * q[a, d] + (1.0 - mu) * centers[k, d]) - q[a, d]
-            z2 += x * x
-        z = (math.sqrt(1.0 + eps * z2) - 1.0) / eps
-        out[a] += _bump(z / d_beta, h)
-    for w in range(wall_normals.shape[0]):
-        ny = 0.0
-        for d in range(dim):
-            ny += wall_normals[w, d] * wall_points[w, d]
-        for a in range(n):
-            nq = 0.0
-            for d in range(dim):
-                nq += wall_normals[w, d] * q[a, d]
-            sd = nq - ny
-            if not abs(sd) < r_prime:
-                continue
-            z2 = 0.0
-            for d in range(dim):
-                x = (q[a, d] - wall_normals[w, d] * sd) - q[a, d]
-                z2 += x * x
-            z = (math.sqrt(1.0 + eps * z2) - 1.0) / eps
-            out[a] += _bump(z / d_beta, h)
-    return out
-
-
-@njit(**JIT)
 def _danger_pairs(q, sa, sk, centers, radii, r_safe, r):
     """``fmoa_geometry.danger_pairs`` from the sphere candidates: agent, unit, rho, D, alpha."""
     dim = q.shape[1]
@@ -260,11 +208,7 @@ def _danger_pairs(q, sa, sk, centers, radii, r_safe, r):
     for t in range(m):
         a = sa[t]
         k = sk[t]
-        s2 = 0.0
-        for d in range(dim):
-            x = q[a, d] - centers[k, d]
-            s2 += x * x
-        dist = math.sqrt(s2)
+        dist = centre_dist(q, a, centers, k)
         rho_all[t] = dist
         if dist - radii[k] <= reach and dist - (radii[k] + r_safe) <= r:
             keep[t] = True
@@ -294,14 +238,6 @@ def _danger_pairs(q, sa, sk, centers, radii, r_safe, r):
 
 
 @njit(**JIT)
-def _norm_row(x, a):
-    s = 0.0
-    for d in range(x.shape[1]):
-        s += x[a, d] * x[a, d]
-    return math.sqrt(s)
-
-
-@njit(**JIT)
 def _fmoa_redirect(
     q, p, p_next, i, j, start, nb, sa, sk, centers, radii, fp, ip, q_r, p_r, goal_full
 ):
@@ -322,7 +258,7 @@ def _fmoa_redirect(
     any_stalled = False
     if ip[I_STALL_PULL] != 0 and has_target and n > 0:
         for a in range(n):
-            if _norm_row(p_next, a) < fp[F_STALL_SPEED]:
+            if row_norm(p_next, a) < fp[F_STALL_SPEED]:
                 stalled[a] = True
                 any_stalled = True
         if any_stalled:
@@ -359,7 +295,7 @@ def _fmoa_redirect(
     for a in range(n):
         if not turned[a]:
             continue
-        speed = _norm_row(judged, a)
+        speed = row_norm(judged, a)
         if mag == MAG_WORK:
             along = 0.0
             b2 = 0.0
@@ -368,9 +304,9 @@ def _fmoa_redirect(
                 b2 += p[a, d] * p[a, d]
             speed = min(speed, math.sqrt(b2) + max(along, 0.0))
             if any_stalled and stalled[a]:
-                speed = max(speed, _norm_row(judged, a))  # the stalled agent's floor
+                speed = max(speed, row_norm(judged, a))  # the stalled agent's floor
         elif mag == MAG_SIGMA:
-            v_len = _norm_row(raw, a)
+            v_len = row_norm(raw, a)
             sig_v = (math.sqrt(1.0 + eps * v_len * v_len) - 1.0) / eps
             if sig_v > 0:
                 sig_s = (math.sqrt(1.0 + eps * speed * speed) - 1.0) / eps
@@ -393,14 +329,7 @@ def _screen(
     """``safety.max_speed_of`` and ``safety.might_bind``: True when the filter must run (or a
     velocity is not finite, which the reference filter refuses)."""
     n, dim = p.shape
-    best = 0.0
-    for a in range(n):
-        s = 0.0
-        for d in range(dim):
-            s += p[a, d] * p[a, d]
-        if s > best:
-            best = s
-    vmax = math.sqrt(best)
+    vmax = max_speed(p)
     if not math.isfinite(vmax):
         return True
     for a in range(n):  # a NaN row is not caught by the max above
@@ -445,14 +374,10 @@ def _candidates(q, vmax, i, j, sa, sk, centers, radii, wall_points, wall_normals
     step = vmax * dt
     reach = d_safe * (1.0 + SAFETY_TOL) + 2.0 * step
     r2 = reach * reach
-    m = 0
+    pair_in = np.empty(i.shape[0], dtype=np.bool_)
     for t in range(i.shape[0]):
-        s2 = 0.0
-        for d in range(dim):
-            x = q[i[t], d] - q[j[t], d]
-            s2 += x * x
-        if s2 < r2:
-            m += 1
+        pair_in[t] = sq_dist(q, i[t], j[t]) < r2
+    m = np.count_nonzero(pair_in)
     ci = np.empty(m, dtype=np.intp)
     cj = np.empty(m, dtype=np.intp)
     dist = np.empty(m)
@@ -460,11 +385,7 @@ def _candidates(q, vmax, i, j, sa, sk, centers, radii, wall_points, wall_normals
     v = np.empty(dim)
     u = 0
     for t in range(i.shape[0]):
-        s2 = 0.0
-        for d in range(dim):
-            x = q[i[t], d] - q[j[t], d]
-            s2 += x * x
-        if s2 < r2:
+        if pair_in[t]:
             ci[u] = i[t]
             cj[u] = j[t]
             for d in range(dim):
@@ -474,50 +395,35 @@ def _candidates(q, vmax, i, j, sa, sk, centers, radii, wall_points, wall_normals
     margin = 0.5 * d_safe
     obs_reach = step + SAFETY_TOL * d_safe
     n_s = centers.shape[0]
-    n_rows = 0
+    n_w = wall_points.shape[0]
+    gap = np.empty(sa.shape[0])  # surface gap, [m]
     for t in range(sa.shape[0]):
-        s2 = 0.0
-        for d in range(dim):
-            x = q[sa[t], d] - centers[sk[t], d]
-            s2 += x * x
-        if math.sqrt(s2) - radii[sk[t]] < margin + obs_reach:
-            n_rows += 1
-    for w in range(wall_points.shape[0]):
+        gap[t] = centre_dist(q, sa[t], centers, sk[t]) - radii[sk[t]]
+    height = np.empty((n_w, n))  # height over the wall less the margin, [m]
+    for w in range(n_w):
         for a in range(n):
-            h = 0.0
-            for d in range(dim):
-                h += (q[a, d] - wall_points[w, d]) * wall_normals[w, d]
-            if h - margin < obs_reach:
-                n_rows += 1
+            height[w, a] = wall_height(q, a, wall_points, wall_normals, w) - margin
+    n_rows = np.count_nonzero(gap < margin + obs_reach) + np.count_nonzero(height < obs_reach)
     agent = np.empty(n_rows, dtype=np.intp)
     obstacle = np.empty(n_rows, dtype=np.intp)
     hs = np.empty(n_rows)
     n_obs = np.empty((n_rows, dim))
     u = 0
     for t in range(sa.shape[0]):
-        s2 = 0.0
-        for d in range(dim):
-            x = q[sa[t], d] - centers[sk[t], d]
-            s2 += x * x
-        dd = math.sqrt(s2)
-        if dd - radii[sk[t]] < margin + obs_reach:
+        if gap[t] < margin + obs_reach:
             agent[u] = sa[t]
             obstacle[u] = sk[t]
             for d in range(dim):
                 v[d] = q[sa[t], d] - centers[sk[t], d]
             _unit_or_axis(v, u, n_obs[u])
-            hs[u] = dd - radii[sk[t]] - margin
+            hs[u] = gap[t] - margin
             u += 1
-    for w in range(wall_points.shape[0]):
+    for w in range(n_w):
         for a in range(n):
-            h = 0.0
-            for d in range(dim):
-                h += (q[a, d] - wall_points[w, d]) * wall_normals[w, d]
-            h = h - margin
-            if h < obs_reach:
+            if height[w, a] < obs_reach:
                 agent[u] = a
                 obstacle[u] = n_s + w
-                hs[u] = h
+                hs[u] = height[w, a]
                 for d in range(dim):
                     n_obs[u, d] = wall_normals[w, d]
                 u += 1
@@ -525,15 +431,13 @@ def _candidates(q, vmax, i, j, sa, sk, centers, radii, wall_points, wall_normals
 
 
 @njit(**JIT)
-def _max_speed(p):
-    best = 0.0
-    for a in range(p.shape[0]):
-        s = 0.0
-        for d in range(p.shape[1]):
-            s += p[a, d] * p[a, d]
-        if s > best:
-            best = s
-    return math.sqrt(best)
+def _lists_cover(vmax, dt, d_safe, fp, n_spheres):
+    """Whether the Verlet lists hold every candidate of ``safety.candidates`` at the speed
+    ``vmax`` [m/s] (the pairs within ``r``, the spheres within the sphere reach)."""
+    if d_safe * (1.0 + SAFETY_TOL) + 2.0 * vmax * dt > fp[F_R]:
+        return False
+    obs_reach = 0.5 * d_safe + vmax * dt + SAFETY_TOL * d_safe
+    return not (n_spheres > 0 and obs_reach > fp[F_SPHERE_REACH])
 
 
 @njit(**JIT)
@@ -542,10 +446,8 @@ def _filter(q, p_next, i, j, sa, sk, centers, radii, wall_points, wall_normals, 
     False when the Verlet lists do not cover the candidates (the reference then searches a tree)."""
     n, dim = q.shape
     d_safe = fp[F_D_SAFE_FILTER]
-    vmax = _max_speed(p_next)
-    if d_safe * (1.0 + SAFETY_TOL) + 2.0 * vmax * dt > fp[F_R]:
-        return False, p_next, 0, 0
-    if 0.5 * d_safe + vmax * dt + SAFETY_TOL * d_safe > fp[F_SPHERE_REACH] and centers.shape[0]:
+    vmax = max_speed(p_next)
+    if not _lists_cover(vmax, dt, d_safe, fp, centers.shape[0]):
         return False, p_next, 0, 0
     ci, cj, dist, nrm, agent, obstacle, hs, n_obs = _candidates(
         q, vmax, i, j, sa, sk, centers, radii, wall_points, wall_normals, dt, d_safe
@@ -624,14 +526,9 @@ def _filter(q, p_next, i, j, sa, sk, centers, radii, wall_points, wall_normals, 
                     f = cap / max(sp, 1e-300)
                     for d in range(dim):
                         p[a, d] = p[a, d] * f
-    vmax2 = _max_speed(p)
+    vmax2 = max_speed(p)
     if vmax2 > vmax:  # the projections sped someone up: widen the exact check
-        if d_safe * (1.0 + SAFETY_TOL) + 2.0 * vmax2 * dt > fp[F_R]:
-            return False, p_next, 0, 0
-        if (
-            0.5 * d_safe + vmax2 * dt + SAFETY_TOL * d_safe > fp[F_SPHERE_REACH]
-            and centers.shape[0]
-        ):
+        if not _lists_cover(vmax2, dt, d_safe, fp, centers.shape[0]):
             return False, p_next, 0, 0
         ci, cj, dist, nrm, agent, obstacle, hs, n_obs = _candidates(
             q, vmax2, i, j, sa, sk, centers, radii, wall_points, wall_normals, dt, d_safe
@@ -726,9 +623,16 @@ def run_steps(
     parallel = ip[I_PARALLEL] != 0
     skin = fp[F_SKIN]
     threshold = (0.5 * skin) ** 2
+    navigation = ip[I_NAVIGATION] != 0
     q_r = np.zeros(dim)
     p_r = np.zeros(dim)
-    goal_full = np.zeros((n, dim)) if law == LAW_FMOA else np.zeros((0, dim))
+    # every agent's goal (n, dim): gamma_all's and FMOA's decision's
+    goal_q = np.zeros((n, dim)) if law == LAW_FMOA or navigation else np.zeros((0, dim))
+    goal_p = np.zeros((n, dim)) if navigation else np.zeros((0, dim))
+    if has_target:
+        for a in range(goal_p.shape[0]):
+            for d in range(dim):
+                goal_p[a, d] = target_v[d]
     for s in range(n_steps):
         k = k0 + s
         t = t0 + k * dt if k > 0 else t0
@@ -746,20 +650,21 @@ def run_steps(
                 q, sa, sk, centers, radii, wall_points, wall_normals, fp[F_MONITOR_REACH], clear,
                 inside,
             )  # fmt: skip
-        if parallel:
-            if i.shape[0] > 0:
-                low, total = pair_minimum(q, start, nb, fp[F_D_SAFE] * fp[F_D_SAFE])
-                acc[A_COLLISIONS] += total
-                dist = math.sqrt(low)
-                if dist <= fp[F_R] and dist < acc[A_MIN_DISTANCE]:
-                    acc[A_MIN_DISTANCE] = dist
-        else:
-            _collision_monitor(q, i, j, fp[F_D_SAFE], fp[F_R], acc)
+        if i.shape[0] > 0:
+            ds2 = fp[F_D_SAFE] * fp[F_D_SAFE]
+            if parallel:
+                low, total = pair_minimum(q, start, nb, ds2)
+            else:
+                low, total = _pair_minimum(q, i, j, ds2)
+            _collision_monitor(low, total, fp[F_R], acc)
         _motion_monitor(p, p_prev, dt, acc)
         if has_target:
             for d in range(dim):
                 q_r[d] = target_q[d] + target_v[d] * t
                 p_r[d] = target_v[d]
+            for a in range(goal_q.shape[0]):
+                for d in range(dim):
+                    goal_q[a, d] = q_r[d]
         # the law's control
         u = np.zeros((n, dim))
         w_alpha = np.zeros(n)
@@ -777,18 +682,21 @@ def run_steps(
         beta_in_control = beta_in_control or (law == LAW_FMOA and ip[I_BETA_AFTER] == 0)
         has_obstacles = centers.shape[0] + wall_points.shape[0] > 0
         c2_beta = fp[F_C2B] if law == LAW_OS else 0.0
+        # sum_k b_ik (n,) for the implicit damping of Olfati-Saber's beta term, else empty
+        damp_beta = implicit and law == LAW_OS and ip[I_OBSTACLE_TERM] != 0 and fp[F_C2B] != 0
+        bd = np.zeros(n if damp_beta and has_obstacles else 0)
         if beta_in_control and has_obstacles:
             ub = np.zeros((n, dim))
             beta_obstacles(
                 q, p, sa, sk, centers, radii, wall_points, wall_normals, fp[F_R_PRIME],
-                fp[F_EPS], fp[F_D_BETA], fp[F_H_BETA], fp[F_C1B], c2_beta, ub,
+                fp[F_EPS], fp[F_D_BETA], fp[F_H_BETA], fp[F_C1B], c2_beta, ub, bd,
             )  # fmt: skip
             for a in range(n):
                 for d in range(dim):
                     u[a, d] += ub[a, d]
-        if ip[I_NAVIGATION] != 0:
+        if navigation:
             ug = np.zeros((n, dim))
-            _gamma(q, p, q_r, p_r, fp[F_C1G], fp[F_C2G], ug)
+            gamma_all(q, p, goal_q, goal_p, fp[F_C1G], fp[F_C2G], ug)
             for a in range(n):
                 for d in range(dim):
                     u[a, d] += ug[a, d]
@@ -803,14 +711,9 @@ def run_steps(
                 )  # fmt: skip
             for a in range(n):
                 w[a] = fp[F_C2A] * w[a]
-            if law == LAW_OS and ip[I_OBSTACLE_TERM] != 0 and fp[F_C2B] != 0 and has_obstacles:
-                bd = _beta_damping(
-                    q, sa, sk, centers, radii, wall_points, wall_normals, fp[F_R_PRIME],
-                    fp[F_EPS], fp[F_D_BETA], fp[F_H_BETA],
-                )  # fmt: skip
-                for a in range(n):
-                    w[a] += fp[F_C2B] * bd[a]
-            if ip[I_NAVIGATION] != 0:
+            for a in range(bd.shape[0]):
+                w[a] += fp[F_C2B] * bd[a]
+            if navigation:
                 for a in range(n):
                     w[a] += fp[F_C2G]
         p_next = np.empty((n, dim))
@@ -824,14 +727,9 @@ def run_steps(
                     p_next[a, d] = p[a, d] + u[a, d] * dt
         # FMOA's rule, then its beta term after it
         if law == LAW_FMOA:
-            if has_target:
-                for a in range(n):
-                    for d in range(dim):
-                        goal_full[a, d] = q_r[d]
             p_next, case = _fmoa_redirect(
-                q, p, p_next, i, j, start, nb, sa, sk, centers, radii, fp, ip, q_r, p_r,
-                goal_full,
-            )  # fmt: skip
+                q, p, p_next, i, j, start, nb, sa, sk, centers, radii, fp, ip, q_r, p_r, goal_q
+            )
             for a in range(n):
                 labels[a] = case[a]
             if ip[I_BETA_AFTER] != 0:
@@ -839,7 +737,7 @@ def run_steps(
                 if has_obstacles:
                     beta_obstacles(
                         q, p, sa, sk, centers, radii, wall_points, wall_normals, fp[F_R_PRIME],
-                        fp[F_EPS], fp[F_D_BETA], fp[F_H_BETA], fp[F_C1B], 0.0, after,
+                        fp[F_EPS], fp[F_D_BETA], fp[F_H_BETA], fp[F_C1B], 0.0, after, np.zeros(0),
                     )  # fmt: skip
                 for a in range(n):
                     for d in range(dim):
@@ -862,7 +760,7 @@ def run_steps(
         if fp[F_MAX_SPEED] > 0:
             cap = fp[F_MAX_SPEED]
             for a in range(n):
-                speed = _norm_row(p_next, a)
+                speed = row_norm(p_next, a)
                 if speed > cap:
                     f = cap / max(speed, 1e-300)
                     for d in range(dim):
@@ -876,7 +774,7 @@ def run_steps(
                 done, p_f, corrected, frozen = _filter(
                     q, p_next, i, j, sa, sk, centers, radii, wall_points, wall_normals, dt, fp
                 )
-                if not done or not math.isfinite(_max_speed(p_next)):
+                if not done or not math.isfinite(max_speed(p_next)):
                     for a in range(n):
                         for d in range(dim):
                             p_next_out[a, d] = p_next[a, d]

@@ -13,6 +13,7 @@ import math
 import numpy as np
 from numba import njit
 
+from flocking.algorithms.kernels.geometry import centre_dist, sq_dist
 from flocking.core.compiled import JIT
 
 
@@ -67,8 +68,9 @@ def alpha_pairs(q, p, i, j, r, eps, r_alpha, d_alpha, h, a, b, c1, c2, out):
 
 
 @njit(**JIT)
-def _beta_one(q, p, ii, qh, ph, eps, d_beta, h_beta, c1, c2, out):
-    """Add one beta-agent's ``c1 phi_beta(z) n_ik + c2 b_ik (p_hat - p_i)`` to ``out[ii]``."""
+def _beta_one(q, p, ii, qh, ph, eps, d_beta, h_beta, c1, c2, out) -> float:
+    """Add one beta-agent's ``c1 phi_beta(z) n_ik + c2 b_ik (p_hat - p_i)`` to ``out[ii]``;
+    returns ``b_ik = rho_h(z / d_beta)``."""
     dim = q.shape[1]
     s2 = 0.0
     for d in range(dim):
@@ -82,6 +84,7 @@ def _beta_one(q, p, ii, qh, ph, eps, d_beta, h_beta, c1, c2, out):
         out[ii, d] += g * (qh[d] - q[ii, d])
         if c2 != 0.0:
             out[ii, d] += m * (ph[d] - p[ii, d])
+    return rho
 
 
 @njit(**JIT)
@@ -101,8 +104,11 @@ def beta_obstacles(
     c1,
     c2,
     out,
+    w_out,
 ):
-    """Add ``u_beta`` into ``out`` (n, dim); :func:`terms.beta_term` with :func:`beta_agents`.
+    """Add ``u_beta`` into ``out`` (n, dim) (:func:`terms.beta_term` with :func:`beta_agents`)
+    and, when ``w_out`` is (n,) rather than empty (0,), ``sum_k b_ik`` into it
+    (:func:`terms.beta_damping` before its factor ``c2``).
 
     Spheres: candidate pairs ``(agent, sphere)``, kept when ``||q_i - y_k|| - R_k < r'``;
     ``mu = R / ||q_i - y||``, ``a = (q_i - y) / ||q_i - y||``, ``q_hat = mu q_i + (1 - mu) y``,
@@ -113,13 +119,11 @@ def beta_obstacles(
     qh = np.empty(dim)
     ph = np.empty(dim)
     av = np.empty(dim)
+    damp = w_out.shape[0] > 0
     for k in range(agent.shape[0]):
         ii = agent[k]
         s = sphere[k]
-        s2 = 0.0
-        for d in range(dim):
-            s2 += (q[ii, d] - centers[s, d]) ** 2
-        dist = math.sqrt(s2)
+        dist = centre_dist(q, ii, centers, s)
         if not dist - radii[s] < r_prime:
             continue
         mu = radii[s] / dist
@@ -130,7 +134,9 @@ def beta_obstacles(
         for d in range(dim):
             qh[d] = mu * q[ii, d] + (1.0 - mu) * centers[s, d]
             ph[d] = mu * (p[ii, d] - av[d] * ap)
-        _beta_one(q, p, ii, qh, ph, eps, d_beta, h_beta, c1, c2, out)
+        b = _beta_one(q, p, ii, qh, ph, eps, d_beta, h_beta, c1, c2, out)
+        if damp:
+            w_out[ii] += b
     for w in range(wall_normals.shape[0]):
         ny = 0.0
         for d in range(dim):
@@ -147,7 +153,9 @@ def beta_obstacles(
             for d in range(dim):
                 qh[d] = q[ii, d] - wall_normals[w, d] * sd
                 ph[d] = p[ii, d] - wall_normals[w, d] * npv
-            _beta_one(q, p, ii, qh, ph, eps, d_beta, h_beta, c1, c2, out)
+            b = _beta_one(q, p, ii, qh, ph, eps, d_beta, h_beta, c1, c2, out)
+            if damp:
+                w_out[ii] += b
 
 
 @njit(**JIT)
@@ -166,21 +174,24 @@ def gamma_all(q, p, q_r, p_r, c1, c2, out):
 
 
 @njit(**JIT)
+def formed_pair(q, p, ii, jj, radius, d_lat, delta_d, delta_v) -> bool:
+    """Whether agents ``ii`` and ``jj`` are within ``radius`` [m] at ``d +- delta_d`` with
+    velocities within ``delta_v`` [m/s] of each other (``settle.formed_agents``'s test)."""
+    dist = math.sqrt(sq_dist(q, jj, ii))
+    return (
+        dist <= radius and abs(dist - d_lat) <= delta_d and math.sqrt(sq_dist(p, jj, ii)) <= delta_v
+    )
+
+
+@njit(**JIT)
 def formed_pairs(q, p, i, j, radius, d_lat, delta_d, delta_v, out):
     """Mark ``out[i] = out[j] = True`` for pairs within ``radius`` with ``| ||q_j - q_i|| - d |
     <= delta_d`` and ``||p_j - p_i|| <= delta_v``; :func:`flocking.model.settle.formed_agents`."""
-    dim = q.shape[1]
     for k in range(i.shape[0]):
         ii = i[k]
         jj = j[k]
         if out[ii] and out[jj]:
             continue
-        s2 = 0.0
-        v2 = 0.0
-        for d in range(dim):
-            s2 += (q[jj, d] - q[ii, d]) ** 2
-            v2 += (p[jj, d] - p[ii, d]) ** 2
-        dist = math.sqrt(s2)
-        if dist <= radius and abs(dist - d_lat) <= delta_d and math.sqrt(v2) <= delta_v:
+        if formed_pair(q, p, ii, jj, radius, d_lat, delta_d, delta_v):
             out[ii] = True
             out[jj] = True

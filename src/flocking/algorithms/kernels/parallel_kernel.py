@@ -15,7 +15,8 @@ import math
 import numpy as np
 from numba import njit, prange
 
-from flocking.algorithms.kernels.pairs import _bump, _sigma_1
+from flocking.algorithms.kernels.geometry import sq_dist
+from flocking.algorithms.kernels.pairs import _bump, _sigma_1, formed_pair
 from flocking.core.compiled import JIT
 
 PJIT = {**JIT, "parallel": True}
@@ -77,17 +78,10 @@ def alpha_and_damping(q, p, start, nb, r, eps, r_alpha, d_alpha, h, a, b, c1, c2
 def formed_csr(q, p, start, nb, radius, d_lat, delta_d, delta_v, out):
     """``pairs.formed_pairs`` per agent: ``out[a]`` when some neighbour is within ``radius`` at
     ``d +- delta_d`` with a velocity within ``delta_v``."""
-    n, dim = q.shape
+    n = q.shape[0]
     for ii in prange(n):
         for s in range(start[ii], start[ii + 1]):
-            jj = nb[s]
-            s2 = 0.0
-            v2 = 0.0
-            for d in range(dim):
-                s2 += (q[jj, d] - q[ii, d]) ** 2
-                v2 += (p[jj, d] - p[ii, d]) ** 2
-            dist = math.sqrt(s2)
-            if dist <= radius and abs(dist - d_lat) <= delta_d and math.sqrt(v2) <= delta_v:
+            if formed_pair(q, p, ii, nb[s], radius, d_lat, delta_d, delta_v):
                 out[ii] = True
                 break
 
@@ -95,7 +89,7 @@ def formed_csr(q, p, start, nb, radius, d_lat, delta_d, delta_v, out):
 @njit(**PJIT)
 def pair_minimum(q, start, nb, ds2):
     """Smallest squared pair distance and the number of pairs below ``ds2`` (each pair once)."""
-    n, dim = q.shape
+    n = q.shape[0]
     best = np.full(n, np.inf)
     count = np.zeros(n, dtype=np.int64)
     for ii in prange(n):
@@ -103,10 +97,7 @@ def pair_minimum(q, start, nb, ds2):
             jj = nb[s]
             if jj <= ii:
                 continue
-            s2 = 0.0
-            for d in range(dim):
-                x = q[ii, d] - q[jj, d]
-                s2 += x * x
+            s2 = sq_dist(q, ii, jj)
             if s2 < ds2:
                 count[ii] += 1
             if s2 < best[ii]:
@@ -123,7 +114,7 @@ def pair_minimum(q, start, nb, ds2):
 @njit(**PJIT)
 def any_pair_within_csr(q, start, nb, reach):
     """``safety_kernel.any_pair_within`` over the neighbour lists."""
-    n, dim = q.shape
+    n = q.shape[0]
     r2 = reach * reach
     hit = np.zeros(n, dtype=np.bool_)
     for ii in prange(n):
@@ -131,11 +122,7 @@ def any_pair_within_csr(q, start, nb, reach):
             jj = nb[s]
             if jj <= ii:
                 continue
-            s2 = 0.0
-            for d in range(dim):
-                x = q[ii, d] - q[jj, d]
-                s2 += x * x
-            if s2 < r2:
+            if sq_dist(q, ii, jj) < r2:
                 hit[ii] = True
                 break
     return hit.any()

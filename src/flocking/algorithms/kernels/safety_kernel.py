@@ -3,8 +3,7 @@ and of the implicit integrator's damping.
 
 Most steps of most runs have no pair near ``d_safe``; these loops answer that in one pass so the
 filter can return at once. Each mirrors the numpy test in :mod:`flocking.engine.safety` (named in
-its
-docstring) with a threshold at least as large, so a "no" here is a "no" there. Importing this
+its docstring) with a threshold at least as large, so a "no" here is a "no" there. Importing this
 module requires numba.
 """
 
@@ -14,6 +13,7 @@ import math
 
 from numba import njit
 
+from flocking.algorithms.kernels.geometry import centre_dist, sq_dist, wall_height
 from flocking.algorithms.kernels.pairs import _bump
 from flocking.core.compiled import JIT
 
@@ -35,12 +35,8 @@ def max_speed(p) -> float:
 def any_pair_within(q, i, j, reach) -> bool:
     """Whether some listed pair is closer than ``reach`` [m] (``safety.close_pairs``)."""
     r2 = reach * reach
-    for k in range(i.shape[0]):
-        s = 0.0
-        for d in range(q.shape[1]):
-            x = q[i[k], d] - q[j[k], d]
-            s += x * x
-        if s < r2:
+    for k in range(i.shape[0]):  # noqa: SIM110 (a loop, not any() of a generator: numba)
+        if sq_dist(q, i[k], j[k]) < r2:
             return True
     return False
 
@@ -50,11 +46,7 @@ def any_sphere_within(q, agent, sphere, centers, radii, reach) -> bool:
     """Whether some listed agent-sphere pair has a surface gap below ``reach`` [m]
     (``obstacles.sphere_pairs``)."""
     for k in range(agent.shape[0]):
-        s = 0.0
-        for d in range(q.shape[1]):
-            x = q[agent[k], d] - centers[sphere[k], d]
-            s += x * x
-        if math.sqrt(s) - radii[sphere[k]] < reach:
+        if centre_dist(q, agent[k], centers, sphere[k]) - radii[sphere[k]] < reach:
             return True
     return False
 
@@ -64,10 +56,7 @@ def any_wall_within(q, points, normals, reach) -> bool:
     """Whether some agent is closer than ``reach`` [m] to a wall's plane, or behind it."""
     for w in range(points.shape[0]):
         for a in range(q.shape[0]):
-            h = 0.0
-            for d in range(q.shape[1]):
-                h += (q[a, d] - points[w, d]) * normals[w, d]
-            if h < reach:
+            if wall_height(q, a, points, normals, w) < reach:
                 return True
     return False
 
@@ -79,10 +68,7 @@ def alpha_damping_pairs(q, i, j, r, eps, r_alpha, h, out):
     pairs are skipped."""
     r2 = r * r
     for k in range(i.shape[0]):
-        s2 = 0.0
-        for d in range(q.shape[1]):
-            x = q[j[k], d] - q[i[k], d]
-            s2 += x * x
+        s2 = sq_dist(q, j[k], i[k])
         if s2 > r2:
             continue
         z = (math.sqrt(1.0 + eps * s2) - 1.0) / eps
