@@ -2,8 +2,10 @@
 starts with.
 
 Each sums over the coordinates in index order, as the loops that call them did inline, so a
-kernel that calls them gives the same numbers to the last bit. Importing this module requires
-numba.
+kernel that calls them gives the same numbers to the last bit. They are inlined into their
+callers by numba (``inline="always"``): called as functions, each call would pass its arrays
+with their reference counts, and a pair loop through them ran several times slower. Importing
+this module requires numba.
 """
 
 from __future__ import annotations
@@ -14,8 +16,11 @@ from numba import njit
 
 from flocking.core.compiled import JIT
 
+#: numba's options for the small helpers called in pair loops: inlined where they are called
+INLINE = {**JIT, "inline": "always"}
 
-@njit(**JIT)
+
+@njit(**INLINE)
 def sq_dist(x, a, b) -> float:
     """``||x_a - x_b||^2`` of two rows of ``x`` (n, dim) (e.g. [m^2] for positions)."""
     s2 = 0.0
@@ -25,7 +30,7 @@ def sq_dist(x, a, b) -> float:
     return s2
 
 
-@njit(**JIT)
+@njit(**INLINE)
 def centre_dist(q, a, centers, k) -> float:
     """``||q_a - y_k||`` [m]: agent ``a`` of ``q`` (n, dim) to the centre ``y_k`` of sphere ``k``
     of ``centers`` (m, dim)."""
@@ -36,7 +41,7 @@ def centre_dist(q, a, centers, k) -> float:
     return math.sqrt(s2)
 
 
-@njit(**JIT)
+@njit(**INLINE)
 def wall_height(q, a, points, normals, w) -> float:
     """``(q_a - y_w) . a_w`` [m]: agent ``a``'s signed height over the plane of wall ``w``
     (point ``points[w]``, unit normal ``normals[w]``, both (m, dim)); negative behind it."""
@@ -46,7 +51,7 @@ def wall_height(q, a, points, normals, w) -> float:
     return h
 
 
-@njit(**JIT)
+@njit(**INLINE)
 def row_norm(x, a) -> float:
     """``||x_a||`` of row ``a`` of ``x`` (n, dim)."""
     s = 0.0

@@ -13,7 +13,7 @@ import math
 import numpy as np
 from numba import njit
 
-from flocking.algorithms.kernels.geometry import centre_dist, sq_dist
+from flocking.algorithms.kernels.geometry import INLINE, centre_dist, sq_dist
 from flocking.core.compiled import JIT
 
 
@@ -173,7 +173,7 @@ def gamma_all(q, p, q_r, p_r, c1, c2, out):
             out[ii, d] += -c1 * ((q[ii, d] - q_r[ii, d]) / root) - c2 * (p[ii, d] - p_r[ii, d])
 
 
-@njit(**JIT)
+@njit(**INLINE)
 def formed_pair(q, p, ii, jj, radius, d_lat, delta_d, delta_v) -> bool:
     """Whether agents ``ii`` and ``jj`` are within ``radius`` [m] at ``d +- delta_d`` with
     velocities within ``delta_v`` [m/s] of each other (``settle.formed_agents``'s test)."""
