@@ -41,20 +41,67 @@ class VehicleReadout:
 class VehiclePlant(Protocol):
     """A batch of vehicles: start them, advance them, hold some at rest on the ground.
 
-    Implemented by :class:`PointMassPlant` and :class:`flocking.sitl.quad_plant.QuadPlant`.
+    Implemented by :class:`PointMassPlant` and :class:`flocking.sitl.quad_plant.QuadPlant`;
+    their methods document only what they add to the ones here. ``state`` is the plant's own
+    (immutable) state of n vehicles.
     """
 
     def initial(self, p: np.ndarray, yaw: np.ndarray):
-        """State of vehicles at rest at room positions ``p`` (n, 3) with headings ``yaw`` (n,)."""
+        """The state of vehicles still (hovering or standing) at ``p``, at ``t = 0``.
+
+        Parameters
+        ----------
+        p : (n, 3) array_like, room [m]
+        yaw : (n,) array_like, [rad]
+            Room headings.
+
+        Returns
+        -------
+        state
+        """
 
     def advance(self, state, setpoint: Setpoint, duration: float):
-        """Advance every vehicle by ``duration`` [s] towards ``setpoint``."""
+        """The state ``duration`` [s] later under ``setpoint`` held.
+
+        Parameters
+        ----------
+        state
+        setpoint : Setpoint
+            Room-frame targets, (n, 3) [m], [m/s], [m/s^2], and headings (n,) [rad].
+        duration : float, [s]
+
+        Returns
+        -------
+        state
+        """
 
     def rest(self, state, mask: np.ndarray):
-        """Put the vehicles where ``mask`` (n,) is true at rest on the ground below them."""
+        """Set the vehicles of ``mask`` on the ground below them, still and level.
+
+        Parameters
+        ----------
+        state
+        mask : (n,) array_like of bool
+
+        Returns
+        -------
+        state
+            ``z = 0`` and at rest where ``mask``; the others unchanged.
+        """
 
     def observe(self, state) -> VehicleReadout:
-        """The autopilot's view of ``state``."""
+        """The autopilot's view of ``state``.
+
+        Parameters
+        ----------
+        state
+
+        Returns
+        -------
+        VehicleReadout
+            Room positions (n, 3) [m] and velocities (n, 3) [m/s], roll, pitch and room
+            heading (n, 3) [rad], body rates (n, 3) [rad/s].
+        """
 
 
 @dataclass(frozen=True)
@@ -104,18 +151,7 @@ class PointMassPlant:
     dt: float = 0.005
 
     def initial(self, p, yaw):
-        """Vehicles at rest at ``t = 0``.
-
-        Parameters
-        ----------
-        p : (n, 3) array_like, room [m]
-        yaw : (n,) array_like, [rad]
-            Room headings.
-
-        Returns
-        -------
-        PointMassState
-        """
+        """:meth:`VehiclePlant.initial`: a :class:`PointMassState`, still and level."""
         p = np.asarray(p, dtype=float).copy()
         n = len(p)
         return PointMassState(
@@ -132,19 +168,7 @@ class PointMassPlant:
         return np.column_stack([a_h, a_z])
 
     def advance(self, state, setpoint, duration):
-        """The state ``duration`` [s] later under ``setpoint`` held (steps of at most ``dt``).
-
-        Parameters
-        ----------
-        state : PointMassState
-        setpoint : Setpoint
-            Room-frame targets, (n, 3) [m], [m/s], [m/s^2], and headings (n,) [rad].
-        duration : float, [s]
-
-        Returns
-        -------
-        PointMassState
-        """
+        """:meth:`VehiclePlant.advance` in steps of at most ``dt``."""
         steps = max(1, int(round(duration / self.dt)))
         h = duration / steps
         p, v, yaw = state.p, state.v, state.yaw
@@ -163,18 +187,7 @@ class PointMassPlant:
         return PointMassState(state.t + duration, p, v, yaw, tilt)
 
     def rest(self, state, mask):
-        """Set the vehicles of ``mask`` on the ground below them, still and level.
-
-        Parameters
-        ----------
-        state : PointMassState
-        mask : (n,) array_like of bool
-
-        Returns
-        -------
-        PointMassState
-            ``z = 0``, zero velocity and tilt where ``mask``; the others unchanged.
-        """
+        """:meth:`VehiclePlant.rest`: zero velocity and tilt where ``mask``."""
         mask = np.asarray(mask, dtype=bool)
         if not mask.any():
             return state
@@ -187,18 +200,8 @@ class PointMassPlant:
         return replace(state, p=p, v=v, tilt=tilt)
 
     def observe(self, state) -> VehicleReadout:
-        """The autopilot's view of ``state``.
-
-        Parameters
-        ----------
-        state : PointMassState
-
-        Returns
-        -------
-        VehicleReadout
-            Room positions (n, 3) [m] and velocities (n, 3) [m/s], Euler angles (n, 3) [rad]
-            from the tilt and heading, zero body rates.
-        """
+        """:meth:`VehiclePlant.observe`: the Euler angles from the tilt and heading, zero body
+        rates."""
         n = len(state.p)
         euler = np.column_stack([state.tilt, state.yaw])
         return VehicleReadout(state.t, state.p, state.v, euler, np.zeros((n, 3)))

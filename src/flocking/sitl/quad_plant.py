@@ -71,50 +71,18 @@ class QuadPlant:
         self.fleet = QuadFleet(params, **fleet_kwargs)
 
     def initial(self, p, yaw) -> FleetState:
-        """Vehicles hovering level, rotors at hover speed.
-
-        Parameters
-        ----------
-        p : (n, 3) array_like, room [m]
-        yaw : (n,) array_like, [rad]
-            Room headings.
-
-        Returns
-        -------
-        FleetState
-        """
+        """:meth:`~flocking.quad.vehicle_plant.VehiclePlant.initial`: a
+        :class:`~flocking.quad.fleet.FleetState` hovering level, rotors at hover speed."""
         return self.fleet.hover(np.asarray(p, dtype=float), np.asarray(yaw, dtype=float))
 
     def advance(self, state: FleetState, setpoint: Setpoint, duration: float) -> FleetState:
-        """The fleet ``duration`` [s] later under ``setpoint`` held (rounded to physics ticks).
-
-        Parameters
-        ----------
-        state : FleetState
-        setpoint : Setpoint
-            Room-frame targets, (n, 3) [m], [m/s], [m/s^2], and headings (n,) [rad].
-        duration : float, [s]
-
-        Returns
-        -------
-        FleetState
-        """
+        """:meth:`~flocking.quad.vehicle_plant.VehiclePlant.advance`, ``duration`` rounded to
+        physics ticks."""
         return self.fleet.advance(state, setpoint, duration)
 
     def rest(self, state: FleetState, mask) -> FleetState:
-        """Set the vehicles of ``mask`` level on the ground below them, their controllers reset.
-
-        Parameters
-        ----------
-        state : FleetState
-        mask : (n,) array_like of bool
-
-        Returns
-        -------
-        FleetState
-            Where ``mask``: at ``z = 0``, at rest, rotors at hover speed, fresh controller
-            memory; the others unchanged.
-        """
+        """:meth:`~flocking.quad.vehicle_plant.VehiclePlant.rest`: where ``mask``, rotors at hover
+        speed and fresh controller memory too."""
         mask = np.asarray(mask, dtype=bool)
         if not mask.any():
             return state
@@ -128,18 +96,8 @@ class QuadPlant:
         return FleetState(vehicles, control, state.tick)
 
     def observe(self, state: FleetState) -> VehicleReadout:
-        """The autopilot's view of ``state`` (see the module docstring for the frames).
-
-        Parameters
-        ----------
-        state : FleetState
-
-        Returns
-        -------
-        VehicleReadout
-            Room positions (n, 3) [m] and velocities (n, 3) [m/s], roll, pitch (FRD) and room
-            heading (n, 3) [rad], body rates (p, q, r) FRD (n, 3) [rad/s].
-        """
+        """:meth:`~flocking.quad.vehicle_plant.VehiclePlant.observe`: roll and pitch in the FRD
+        sense and the body rates (p, q, r) FRD (the module docstring has the frames)."""
         v = state.vehicles
         w = np.asarray(v.omega)
         rates = np.column_stack([w[:, 0], -w[:, 1], -w[:, 2]])
