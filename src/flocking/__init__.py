@@ -18,8 +18,10 @@ from flocking.base.lazy import lazy_names
 from flocking.base.plugins import provide
 from flocking.base.version import __version__ as __version__
 
-# the scenario build asks for global guidance by name (flocking.base.plugins)
+# the scenario build asks for global guidance by name, the commands for the kinds of run
+# (flocking.base.plugins)
 provide("guidance", "flocking.navigation.wiring")
+provide("run-kind:formation", "flocking.formation.run_kind")
 
 _WHERE = {
     # the engine

@@ -4,8 +4,10 @@ The flocking engine's runs are the default. A wing whose scenarios are of anothe
 formation wing: :mod:`flocking.formation.compare`) registers a :class:`RunKind` when it is
 imported, so that ``flocking compare``, ``sweep`` and ``animate`` can hand its scenarios to it
 without the lower floors importing the wing (the import rule of ``docs/design/layout.md``).
-The command line imports every wing before it dispatches; a library caller that compares
-formation scenarios imports :mod:`flocking.formation` first.
+
+The kinds are kept in the package's one registry, :mod:`flocking.base.plugins`, as
+``"run-kind:<name>"``; the top floor (``flocking/__init__.py``) names the module that registers
+each, so a kind is found on first use also where its wing was never imported.
 """
 
 from __future__ import annotations
@@ -14,6 +16,8 @@ from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
+
+from flocking.base import plugins
 
 
 @dataclass(frozen=True)
@@ -44,23 +48,24 @@ class RunKind:
     load_run: Callable[[Path], tuple[Any, Any, float, float]]
 
 
-_KINDS: dict[str, RunKind] = {}
+#: the prefix of the run kinds' names in :mod:`flocking.base.plugins`
+PREFIX = "run-kind:"
 
 
 def register(kind: RunKind) -> RunKind:
     """Add (or replace) the run kind ``kind.name``."""
-    _KINDS[kind.name] = kind
+    plugins.register(PREFIX + kind.name, kind)
     return kind
 
 
 def registered() -> tuple[RunKind, ...]:
-    """Every registered kind, in registration order."""
-    return tuple(_KINDS.values())
+    """Every registered kind (its provider imported first), in registration order."""
+    return tuple(plugins.registered(PREFIX).values())
 
 
 def kind_of(spec: str) -> RunKind | None:
     """The registered kind that claims ``spec``, or None for a flocking scenario."""
-    return next((k for k in _KINDS.values() if k.claims(spec)), None)
+    return next((k for k in registered() if k.claims(spec)), None)
 
 
 def kinds_of(specs: Sequence[str]) -> set[str | None]:
