@@ -11,6 +11,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
+import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
@@ -204,7 +205,15 @@ def test_fmoa_redirect_is_translation_invariant(seed, n, shift, target, each_bac
 
 # --- rotation ------------------------------------------------------------------------------------
 
+#: what each rotation example turns: the law, then spheres and walls in the world
+ROTATIONS = {
+    "olfati-saber-control": ("olfati-saber", False, False),
+    "olfati-saber-control-obstacles": ("olfati-saber", True, True),
+    "fmoa-redirect": ("fmoa", True, False),
+}
 
+
+@pytest.mark.parametrize("kind", sorted(ROTATIONS))
 @SETTINGS
 @given(
     seed=seeds,
@@ -213,64 +222,20 @@ def test_fmoa_redirect_is_translation_invariant(seed, n, shift, target, each_bac
     angles=st.tuples(angle, angle, angle),
     target=st.booleans(),
 )
-def test_olfati_saber_control_is_rotation_equivariant_without_obstacles(
-    seed, n, dim, angles, target, each_backend
-):
-    law = OlfatiSaber(OlfatiSaberParams(), backend=each_backend)
-    state, world, _ = make_setup(seed, n, dim, spheres=False, walls=False, target=target)
+def test_law_is_rotation_equivariant(kind, seed, n, dim, angles, target, each_backend):
+    """Olfati-Saber's control, FMOA's redirected velocities and its case labels turn with the
+    world (2D: the first angle only)."""
+    law_name, spheres, walls = ROTATIONS[kind]
+    law = build_law(law_name, each_backend)
+    state, world, p_next = make_setup(seed, n, dim, spheres=spheres, walls=walls, target=target)
     rot = rotation(dim, angles)
-    u = control(law, state, world)
     turned = SwarmState(state.t, state.q @ rot.T, state.p @ rot.T)
-    u_rot = control(law, turned, transform_world(world, rot, np.zeros(dim)))
-    np.testing.assert_allclose(u_rot, u @ rot.T, rtol=1e-8, atol=1e-8)
-
-
-@SETTINGS
-@given(
-    seed=seeds,
-    n=st.integers(1, 30),
-    dim=st.sampled_from([2, 3]),
-    angles=st.tuples(angle, angle, angle),
-)
-def test_olfati_saber_control_is_rotation_equivariant_with_obstacles(
-    seed, n, dim, angles, each_backend
-):
-    law = OlfatiSaber(OlfatiSaberParams(), backend=each_backend)
-    state, world, _ = make_setup(seed, n, dim, spheres=True, walls=True, target=True)
-    rot = rotation(dim, angles)
-    u = control(law, state, world)
-    turned = SwarmState(state.t, state.q @ rot.T, state.p @ rot.T)
-    u_rot = control(law, turned, transform_world(world, rot, np.zeros(dim)))
-    np.testing.assert_allclose(u_rot, u @ rot.T, rtol=1e-8, atol=1e-8)
-
-
-@SETTINGS
-@given(seed=seeds, n=st.integers(1, 30), a=angle, target=st.booleans())
-def test_fmoa_redirect_is_rotation_equivariant_2d(seed, n, a, target, each_backend):
-    law = FMOA(FMOAParams(), backend=each_backend)
-    state, world, p_next = make_setup(seed, n, 2, spheres=True, walls=False, target=target)
-    rot = rotation(2, (a, 0.0, 0.0))
-    v, case = redirect(law, state, world, p_next)
-    turned = SwarmState(state.t, state.q @ rot.T, state.p @ rot.T)
-    v_rot, case_rot = redirect(
-        law, turned, transform_world(world, rot, np.zeros(2)), p_next @ rot.T
-    )
-    np.testing.assert_array_equal(case_rot, case)
-    np.testing.assert_allclose(v_rot, v @ rot.T, rtol=1e-8, atol=1e-8)
-
-
-@SETTINGS
-@given(
-    seed=seeds, n=st.integers(1, 30), angles=st.tuples(angle, angle, angle), target=st.booleans()
-)
-def test_fmoa_redirect_is_rotation_equivariant_3d(seed, n, angles, target, each_backend):
-    law = FMOA(FMOAParams(), backend=each_backend)
-    state, world, p_next = make_setup(seed, n, 3, spheres=True, walls=False, target=target)
-    rot = rotation(3, angles)
-    v, case = redirect(law, state, world, p_next)
-    turned = SwarmState(state.t, state.q @ rot.T, state.p @ rot.T)
-    v_rot, case_rot = redirect(
-        law, turned, transform_world(world, rot, np.zeros(3)), p_next @ rot.T
-    )
-    np.testing.assert_array_equal(case_rot, case)
+    turned_world = transform_world(world, rot, np.zeros(dim))
+    if law_name == "fmoa":
+        v, case = redirect(law, state, world, p_next)
+        v_rot, case_rot = redirect(law, turned, turned_world, p_next @ rot.T)
+        np.testing.assert_array_equal(case_rot, case)
+    else:
+        v = control(law, state, world)
+        v_rot = control(law, turned, turned_world)
     np.testing.assert_allclose(v_rot, v @ rot.T, rtol=1e-8, atol=1e-8)
