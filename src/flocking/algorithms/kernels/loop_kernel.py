@@ -624,6 +624,8 @@ def run_steps(
     skin = fp[F_SKIN]
     threshold = (0.5 * skin) ** 2
     navigation = ip[I_NAVIGATION] != 0
+    damp_beta = implicit and law == LAW_OS and ip[I_OBSTACLE_TERM] != 0 and fp[F_C2B] != 0
+    no_sum = np.zeros(0)  # beta_obstacles' w_out where its damping sum is not wanted
     q_r = np.zeros(dim)
     p_r = np.zeros(dim)
     # every agent's goal (n, dim): gamma_all's and FMOA's decision's
@@ -683,8 +685,7 @@ def run_steps(
         has_obstacles = centers.shape[0] + wall_points.shape[0] > 0
         c2_beta = fp[F_C2B] if law == LAW_OS else 0.0
         # sum_k b_ik (n,) for the implicit damping of Olfati-Saber's beta term, else empty
-        damp_beta = implicit and law == LAW_OS and ip[I_OBSTACLE_TERM] != 0 and fp[F_C2B] != 0
-        bd = np.zeros(n if damp_beta and has_obstacles else 0)
+        bd = np.zeros(n) if damp_beta and has_obstacles else no_sum
         if beta_in_control and has_obstacles:
             ub = np.zeros((n, dim))
             beta_obstacles(
@@ -737,7 +738,7 @@ def run_steps(
                 if has_obstacles:
                     beta_obstacles(
                         q, p, sa, sk, centers, radii, wall_points, wall_normals, fp[F_R_PRIME],
-                        fp[F_EPS], fp[F_D_BETA], fp[F_H_BETA], fp[F_C1B], 0.0, after, np.zeros(0),
+                        fp[F_EPS], fp[F_D_BETA], fp[F_H_BETA], fp[F_C1B], 0.0, after, no_sum,
                     )  # fmt: skip
                 for a in range(n):
                     for d in range(dim):
