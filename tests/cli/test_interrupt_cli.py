@@ -114,16 +114,31 @@ def test_interrupted_compare_resumes(tmp_path, sig, delay):
     assert_whole(out)
 
 
+def _wait_locked(folder, proc, timeout: float = 120.0) -> bool:
+    """Until ``proc`` holds ``folder``'s lock (flocking.base.outdir.folder_lock's flock, as
+    /proc/locks lists it: probing by taking the lock could refuse ``proc`` its own)."""
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline and proc.poll() is None:
+        if folder.is_dir():
+            inode = f":{os.stat(folder).st_ino} "
+            with open("/proc/locks") as locks:
+                if any("FLOCK" in line and inode in line for line in locks):
+                    return True
+        time.sleep(0.02)
+    return False
+
+
 def test_two_compares_on_one_out_the_second_is_refused(tmp_path):
     _two(tmp_path)
     first = _start(COMPARE, tmp_path)
     try:
-        deadline = time.monotonic() + 60
-        while not (tmp_path / "c").exists() and time.monotonic() < deadline:
-            time.sleep(0.02)
-        time.sleep(0.3)  # the folder is locked right after it is created
-        res = cli(*COMPARE, cwd=tmp_path)
-        assert first.poll() is None, "the first comparison ended before the second started"
+        assert _wait_locked(tmp_path / "c", first), "the first comparison never locked c/"
+        # held still while the second one runs, so that it is still writing whatever the load
+        os.kill(first.pid, signal.SIGSTOP)  # the main process (holding the lock), not its pool
+        try:
+            res = cli(*COMPARE, cwd=tmp_path)
+        finally:
+            os.kill(first.pid, signal.SIGCONT)
         assert res.returncode == 2, res.stderr
         assert "another flocking process is writing into this folder" in res.stderr
     finally:
