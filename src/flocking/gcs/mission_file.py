@@ -15,6 +15,7 @@ Example::
     [[vehicle]]
     sysid = 1
     url = "udpin:127.0.0.1:14550"     # several vehicles may share one URL
+    video = "127.0.0.1:15600"          # with [perception] camera = "on": where its frames arrive
 
     [station]
     sysid = 255                        # SYSID_MYGCS on every vehicle must equal this
@@ -25,6 +26,13 @@ Example::
     on_loss = "hold"                   # or "land", or "reassign" (the others take new slots)
     takeoff_altitude = 1.5             # [m]
     signing_key_file = "fleet.key"     # or "off" (a warning)
+    video_timeout = 1.0                # [s] a vehicle without a frame this long holds
+    video_link_rate = 1250000.0        # [B/s] what one vehicle's video link carries
+
+With ``[perception] camera = "on"`` the guidance avoids only the spheres the vehicles'
+cameras report over their video links (:mod:`flocking.gcs.video_link`); every vehicle needs
+its own ``video`` address (HOST:PORT the station listens on; ``flocking sitl --camera``
+sends there), and ``[obstacles]`` are the truth the flight is judged on.
 """
 
 from __future__ import annotations
@@ -39,6 +47,7 @@ from flocking.formation.link_loss import ON_LOSS
 from flocking.formation.plan import MissionPlan
 from flocking.formation.scenario import FormationScenario, formation_from_dict
 from flocking.mavlink.urls import parse_url
+from flocking.mavlink.video import parse_address
 from flocking.scenarios.overrides import apply_overrides
 from flocking.scenarios.schema import ScenarioError, TableReader
 from flocking.scenarios.toml_io import read_toml
@@ -64,6 +73,8 @@ STATION_MAX = {
     "command_timeout": 60.0,
     "discover_timeout": 3600.0,
     "status_every": 3600.0,
+    "video_timeout": 3600.0,
+    "video_link_rate": 1e10,
 }
 
 
@@ -80,11 +91,15 @@ class VehicleEntry:
         serial device (``/dev/ttyUSB0``) with ``baud``; PORT in 1..65535.
     baud : int
         1..12000000.
+    video : str or None
+        ``HOST:PORT`` where the station listens for this vehicle's camera frames (UDP,
+        :mod:`flocking.mavlink.video`); needed with ``[perception] camera = "on"``.
     """
 
     sysid: int
     url: str
     baud: int = 57600
+    video: str | None = None
 
 
 @dataclass(frozen=True)
@@ -147,6 +162,13 @@ class StationConfig:
         How long the station listens for every vehicle's heartbeat, in (0, 3600]; a vehicle
         not heard by then ends the command with exit code 1, nothing written.
     status_every : float, [s] wall between status blocks (0: none), in [0, 3600]
+    video_timeout : float, [s]
+        With cameras: a vehicle none of whose frames was processed for this long (mission
+        time) holds position until its video is back (:mod:`flocking.gcs.camera_fleet`); in
+        (0, 3600].
+    video_link_rate : float, [B/s]
+        What one vehicle's video link carries, in (0, 1e10]; preflight refuses a camera
+        whose byte rate (:func:`flocking.mavlink.video.byte_rate`) is above it.
     """
 
     sysid: int = 255
@@ -170,6 +192,8 @@ class StationConfig:
     command_timeout: float = 1.0
     discover_timeout: float = 15.0
     status_every: float = 1.0
+    video_timeout: float = 1.0
+    video_link_rate: float = 1.25e6
 
 
 @dataclass(frozen=True)
@@ -224,7 +248,7 @@ def mission_from_dict(d: dict[str, Any], source: str, folder: Path | None = None
     vehicles = []
     for k, v in enumerate(raw_vehicles):
         path = f"vehicle[{k}]"
-        rd.table(v, path, {"sysid", "url", "baud"})
+        rd.table(v, path, {"sysid", "url", "baud", "video"})
         sysid = rd.integer(v, "sysid", f"{path}.sysid", minimum=1)
         if sysid > 255:
             raise rd.fail(f"{path}.sysid", f"must be <= 255, got {sysid}")
@@ -236,7 +260,14 @@ def mission_from_dict(d: dict[str, Any], source: str, folder: Path | None = None
         baud = rd.integer(v, "baud", f"{path}.baud", 57600, minimum=1)
         if baud > MAX_BAUD:
             raise rd.fail(f"{path}.baud", f"must be <= {MAX_BAUD}, got {baud}")
-        vehicles.append(VehicleEntry(sysid, url, baud))
+        video_at = None
+        if "video" in v:
+            video_at = rd.string(v, "video", f"{path}.video")
+            try:
+                parse_address(video_at, f"{path}.video")
+            except UsageError as exc:
+                raise rd.fail(f"{path}.video", exc.problem) from None
+        vehicles.append(VehicleEntry(sysid, url, baud, video_at))
     station = _station(rd, raw_station)
     if "faults" in d:
         raise rd.fail(
@@ -247,7 +278,29 @@ def mission_from_dict(d: dict[str, Any], source: str, folder: Path | None = None
     vt["count"] = len(vehicles)
     d["vehicles"] = vt
     scenario = formation_from_dict(d, source)
+    if scenario.perception.camera == "on":
+        _check_video(rd, vehicles)
     return GcsMission(scenario, tuple(vehicles), station, source, folder or Path.cwd())
+
+
+def _check_video(rd: TableReader, vehicles: list[VehicleEntry]) -> None:
+    """Cameras on: every vehicle has a ``video`` address of its own."""
+    seen: dict[tuple[str, int], int] = {}
+    for k, v in enumerate(vehicles):
+        if v.video is None:
+            raise rd.fail(
+                f"vehicle[{k}].video",
+                'perception.camera = "on" needs where each vehicle\'s video arrives '
+                '(video = "HOST:PORT", one port per vehicle)',
+            )
+        addr = parse_address(v.video, f"vehicle[{k}].video")
+        if addr in seen:
+            raise rd.fail(
+                f"vehicle[{k}].video",
+                f"{v.video} is vehicle[{seen[addr]}]'s too; each vehicle's video needs its "
+                "own port",
+            )
+        seen[addr] = k
 
 
 def _station(rd: TableReader, s: Any) -> StationConfig:
@@ -316,6 +369,12 @@ def _station(rd: TableReader, s: Any) -> StationConfig:
         ),
         status_every=rd.number(
             s, "status_every", "station.status_every", d.status_every, nonneg=True
+        ),
+        video_timeout=rd.number(
+            s, "video_timeout", "station.video_timeout", d.video_timeout, positive=True
+        ),
+        video_link_rate=rd.number(
+            s, "video_link_rate", "station.video_link_rate", d.video_link_rate, positive=True
         ),
     )
     for name, top in STATION_MAX.items():

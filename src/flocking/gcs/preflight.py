@@ -30,7 +30,7 @@ from flocking.gcs.vehicle_handle import (
     VehicleHandle,
 )
 from flocking.localization import builtin_layout, crlb_rmse
-from flocking.mavlink import wsn_ranges
+from flocking.mavlink import video, wsn_ranges
 from flocking.mavlink.mav import mavlink
 
 M = mavlink
@@ -95,8 +95,24 @@ def budgets(mission, signed: bool) -> list[LinkBudget]:
     ]
 
 
+def video_budgets(mission) -> list[LinkBudget]:
+    """With ``[perception] camera = "on"``: each vehicle's video link, named ``video
+    HOST:PORT``, at the camera's byte rate (:func:`flocking.mavlink.video.byte_rate`; all
+    downlink)."""
+    pt = mission.scenario.perception
+    if pt.camera != "on":
+        return []
+    s = pt.spec
+    rate = video.byte_rate(s.width, s.height, s.fps)
+    return [
+        LinkBudget(f"video {v.video}", 1, RadioBudget(1, 0.0, rate, {"video frames": rate}))
+        for v in mission.vehicles
+    ]
+
+
 def check_budget(mission, signed: bool) -> list[LinkBudget]:
-    """The radio budget of every link; refuse one above ``station.link_rate``.
+    """The radio budget of every link; refuse one above ``station.link_rate``, and a video
+    link (:func:`video_budgets`) above ``station.video_link_rate``.
 
     Raises
     ------
@@ -111,6 +127,16 @@ def check_budget(mission, signed: bool) -> list[LinkBudget]:
                 f"exceeds station.link_rate {mission.station.link_rate:.0f} B/s (lower "
                 "station.setpoint_hz or telemetry_hz, or give vehicles their own links)"
             )
+    for b in video_budgets(mission):
+        top = mission.station.video_link_rate
+        if b.budget.total > top:
+            s = mission.scenario.perception.spec
+            raise PreflightError(
+                f"{b.url}: {b.budget.total:.0f} B/s ({s.width} x {s.height} at {s.fps:g} fps) "
+                f"exceeds station.video_link_rate {top:.0f} B/s (lower perception.width, "
+                "height or fps)"
+            )
+        out.append(b)
     return out
 
 

@@ -28,7 +28,7 @@ from flocking.formation.metrics import (
 from flocking.formation.mission import MissionLog, MissionPlan, fly_formation, make_guidance
 from flocking.formation.run import FormationResult
 from flocking.formation.scenario_plan import mission_plan
-from flocking.gcs import preflight
+from flocking.gcs import preflight, station_video
 from flocking.gcs.link import Link, StationLinks
 from flocking.gcs.mavlink_fleet import MavlinkFleet
 from flocking.gcs.mission_file import GcsMission
@@ -292,7 +292,13 @@ def _fly(
     check_out_dir(out)
     check_not_busy(out)
     tlog = TlogWriter(None)
-    station = StationLinks(open_links(mission, tlog, key, clock), clock).start()
+    video = station_video.open_video(mission, clock)  # a port in use: refused, nothing open
+    try:
+        station = StationLinks(open_links(mission, tlog, key, clock), clock).start()
+    except BaseException:
+        if video is not None:
+            video.stop()
+        raise
     fleet = printer = None
     nav = wsn_navigator(mission, clock)
     try:
@@ -303,6 +309,9 @@ def _fly(
         if nav is not None:
             preflight.warn_tolerance(mission, plan.slots, nav.layout)
         warm_up(plan)
+        if video is not None:  # every vehicle's first frame, before anything is written
+            frames = vehicle_frames(mission, origins)
+            station_video.attach_video(video, mission, handles, frames, clock)
         folder.enter_context(writing_folder(out))  # lock, stale temporaries, no complete.json
         tlog.open(out / TLOG)
         room = vehicle_frames(mission, origins)
@@ -311,10 +320,11 @@ def _fly(
             return make_guidance(plan, q0, t0)[1].goals(plan.slots)
 
         fleet = MavlinkFleet(handles, room, clock, st.setpoint_hz, st.lost_timeout, goals_of, nav)
+        eyed = station_video.camera_fleet(fleet, video, mission)
         if nav is not None:  # the reported height jitters with the fixes: allow 3 sd more
             fleet.takeoff_tolerance += 3.0 * max(nav.height_sd(i) for i in range(nav.n))
         printer = StatusPrinter(fleet, st.status_every, status_stream, clock).start()
-        flown = fleet if observer is None else observer.flying(fleet, plan, mission)
+        flown = eyed if observer is None else observer.flying(eyed, plan, mission)
         t_takeoff = fleet.clock()
         try:
             log = fly_formation(flown, plan)
@@ -330,6 +340,7 @@ def _fly(
         station_metrics = _station_metrics(fleet, log, budgets, t_takeoff, t_end_mission, t_down)
         if nav is not None:
             station_metrics["wsn"] = _wsn_metrics(fleet, nav, log)
+        station_video.add_video_metrics(result, station_metrics, eyed, video, log, plan)
         result.metrics["station"] = station_metrics
         from flocking.formation.io import save_formation_run
 
@@ -344,6 +355,8 @@ def _fly(
             fleet.stop()
         if nav is not None:
             nav.stop()
+        if video is not None:
+            video.stop()
         station.stop()
         tlog.close()
     run.tlog_messages = tlog.count

@@ -93,6 +93,44 @@ class _Queued:
     active: np.ndarray
 
 
+def merge_confirmed(
+    tracks: list, floor: float, margin: float, inflate: float
+) -> tuple[np.ndarray, np.ndarray]:
+    """The confirmed tracks of all vehicles merged into spheres for the guidance (module
+    docstring: most certain first, a track within the larger radius of a merged sphere joins
+    it, inverse-variance means; radius + ``margin`` + ``inflate`` sigma of the centre).
+
+    Parameters
+    ----------
+    tracks : list of Track
+        Anything with ``center`` (3,) [m], ``radius``, ``sigma_center``, ``sigma_radius`` [m].
+    floor : float, [m]
+        Least sigma counted.
+
+    Returns
+    -------
+    centers : (k, 3) ndarray, [m]
+    radii : (k,) ndarray, [m]
+    """
+    tracks = sorted(tracks, key=lambda tr: tr.sigma_center)
+    groups: list[list] = []  # [centre, radius, w_centre, w_radius]
+    for tr in tracks:
+        wc = 1.0 / max(tr.sigma_center, floor) ** 2
+        wr = 1.0 / max(tr.sigma_radius, floor) ** 2
+        for g in groups:
+            if np.linalg.norm(g[0] - tr.center) <= max(g[1], tr.radius):
+                g[0] = (g[0] * g[2] + tr.center * wc) / (g[2] + wc)
+                g[1] = (g[1] * g[3] + tr.radius * wr) / (g[3] + wr)
+                g[2] += wc
+                g[3] += wr
+                break
+        else:
+            groups.append([np.array(tr.center, float), float(tr.radius), wc, wr])
+    centers = np.array([g[0] for g in groups]).reshape(-1, 3)
+    radii = np.array([g[1] + margin + inflate / math.sqrt(g[2]) for g in groups])
+    return centers, radii
+
+
 class CameraFleet:
     """A camera, a :class:`SphereDetector` and a :class:`SphereTracker` on each of ``n``
     vehicles (module docstring).
@@ -217,22 +255,7 @@ class CameraFleet:
 
     def _merge(self, now: float) -> None:
         tracks = [tr for trk in self.trackers for tr in trk.confirmed()]
-        tracks.sort(key=lambda tr: tr.sigma_center)
-        groups: list[list] = []  # [centre, radius, w_centre, w_radius]
-        for tr in tracks:
-            wc = 1.0 / max(tr.sigma_center, self.floor) ** 2
-            wr = 1.0 / max(tr.sigma_radius, self.floor) ** 2
-            for g in groups:
-                if np.linalg.norm(g[0] - tr.center) <= max(g[1], tr.radius):
-                    g[0] = (g[0] * g[2] + tr.center * wc) / (g[2] + wc)
-                    g[1] = (g[1] * g[3] + tr.radius * wr) / (g[3] + wr)
-                    g[2] += wc
-                    g[3] += wr
-                    break
-            else:
-                groups.append([np.array(tr.center, float), float(tr.radius), wc, wr])
-        centers = np.array([g[0] for g in groups]).reshape(-1, 3)
-        radii = np.array([g[1] + self.margin + self.inflate / math.sqrt(g[2]) for g in groups])
+        centers, radii = merge_confirmed(tracks, self.floor, self.margin, self.inflate)
         new = Obstacles.from_lists(
             3, [(list(c), float(r)) for c, r in zip(centers, radii, strict=True)]
         )
@@ -245,4 +268,4 @@ class CameraFleet:
         return self._obstacles
 
 
-__all__ = ["CameraFleet", "PerceptionLog"]
+__all__ = ["CameraFleet", "PerceptionLog", "merge_confirmed"]

@@ -189,6 +189,9 @@ class SimFleet:
     clock : Clock or None
         The time the physics runs on (its I/O threads too); simulated time ``now()`` is the
         clock's time since :meth:`start`.
+    video : SimVideo or None
+        A camera and a video transmitter on every vehicle (:mod:`flocking.sitl.video`),
+        given the true state after every physics step; closed by :meth:`stop`.
     """
 
     def __init__(
@@ -206,7 +209,9 @@ class SimFleet:
         key: signing.SecretKey | None = None,
         wsn: WsnConfig | None = None,
         clock: Clock | None = None,
+        video=None,
     ):
+        self.video = video
         urls = [urls] * count if isinstance(urls, str) else list(urls)
         if len(urls) != count:
             raise ValueError("give one URL for all vehicles or one per vehicle")
@@ -269,6 +274,8 @@ class SimFleet:
             self.clock.join(self._thread, self.clock.now() + self.clock.from_wall(5.0))
         for v in self.vehicles:
             v.endpoint.stop()
+        if self.video is not None:
+            self.video.close()
 
     def __enter__(self) -> SimFleet:
         return self.start()
@@ -315,6 +322,9 @@ class SimFleet:
                 self.state = self.plant.rest(state, rest | below)
             self.t = t
             self._observe()
+            if self.video is not None:
+                obs = self.plant.observe(self.state)
+                self.video.tick(t, obs.p, obs.euler)
             for v in self.vehicles:
                 v.emit_telemetry(t)
 

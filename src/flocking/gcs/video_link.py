@@ -1,0 +1,425 @@
+"""The station's side of the video links (issue 19): one UDP port per vehicle, where its
+camera frames arrive (:mod:`flocking.mavlink.video`), and on each the detector and tracker of
+:mod:`flocking.perception` run as in the simulator.
+
+Per vehicle (:class:`VideoReceiver`), in one I/O loop paced by the station's clock:
+
+1. datagrams are read and assembled (:class:`~flocking.mavlink.video.FrameAssembler`:
+   corrupt, foreign, late and lost ones are counted and dropped); a frame whose size or field
+   of view is not the mission's camera (``[perception]``) is dropped (``mismatched``);
+2. a frame is matched with the vehicle's telemetry by ``time_boot_ms``: its attitude (ATTITUDE,
+   as a room-frame quaternion) and its position and velocity (LOCAL_POSITION_NED, room frame),
+   each interpolated linearly between the two samples around the frame's time (the
+   quaternion normalised: at 10 Hz telemetry the rotation between samples is small). A frame
+   waits for the sample after it for at most :data:`MATCH_WAIT` s of mission time, then is
+   dropped (``unmatched``), as is a frame older than every sample kept;
+3. the matched frame goes to the vehicle's :class:`~flocking.perception.detector.SphereDetector`
+   (it knows the room's planes only) and :class:`~flocking.perception.tracker.SphereTracker`.
+
+:meth:`VideoLinks.obstacles` merges every vehicle's confirmed tracks as the simulator does
+(:func:`~flocking.perception.fleet.merge_confirmed`, with the scenario's ``margin``).
+:meth:`VideoLinks.silent_for` is how long each vehicle's video has been silent (no frame
+processed): the stall policy (:mod:`flocking.gcs.camera_fleet`) acts on it.
+
+The telemetry is read from the vehicle's :class:`~flocking.gcs.vehicle_handle.VehicleHandle`
+(``latest``), polled by the loop at every round: on a lockstep clock every message delivered
+makes every I/O loop poll again before mission time moves, so no sample is missed.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import copy
+import errno
+import select
+import socket
+import threading
+from collections import deque
+
+import numpy as np
+
+from flocking.base.clock import INF, Clock
+from flocking.base.errors import UsageError
+from flocking.mavlink import video
+from flocking.mavlink.frames import RoomFrame
+from flocking.model.obstacles import Obstacles
+from flocking.perception.camera import CameraSpec
+from flocking.perception.detector import SphereDetector
+from flocking.perception.fleet import PerceptionLog, merge_confirmed
+from flocking.perception.scene import Scene
+from flocking.perception.tracker import SphereTracker
+from flocking.quad import rotation
+
+#: [s] mission time a frame waits for the telemetry sample after it
+MATCH_WAIT = 0.5
+#: telemetry samples kept per stream (10 s at 20 Hz)
+HISTORY = 200
+POLL = 0.005  # [s] wall: longest wait for a datagram on a wall clock
+
+
+def _room_quaternion(roll: float, pitch: float, heading: float) -> np.ndarray:
+    """FLU body -> room quaternion from ArduPilot's roll, pitch (FRD) and the room heading
+    [rad]: ``yaw(heading) pitch(y, -pitch) roll(x, roll)``."""
+    q = rotation.multiply(
+        rotation.from_axis_angle(np.array([[0.0, 1.0, 0.0]]), np.array([-pitch])),
+        rotation.from_axis_angle(np.array([[1.0, 0.0, 0.0]]), np.array([roll])),
+    )
+    return rotation.multiply(rotation.from_yaw(np.array([heading])), q)[0]
+
+
+class TelemetryHistory:
+    """One vehicle's recent ATTITUDE and LOCAL_POSITION_NED, room frame, by ``time_boot_ms``.
+
+    Parameters
+    ----------
+    handle : VehicleHandle
+    room : RoomFrame
+        The vehicle's NED frame in the room.
+    """
+
+    def __init__(self, handle, room: RoomFrame) -> None:
+        self.handle = handle
+        self.room = room
+        self.att: deque[tuple[int, np.ndarray]] = deque(maxlen=HISTORY)
+        self.pos: deque[tuple[int, np.ndarray]] = deque(maxlen=HISTORY)  # (q, v) stacked (6,)
+
+    def poll(self) -> bool:
+        """Take the handle's newest samples; True if one was new."""
+        new = False
+        a = self.handle.latest.get("ATTITUDE")
+        if a is not None and (not self.att or a.time_boot_ms > self.att[-1][0]):
+            heading = float(self.room.yaw_to_room(a.yaw))
+            self.att.append((int(a.time_boot_ms), _room_quaternion(a.roll, a.pitch, heading)))
+            new = True
+        lp = self.handle.latest.get("LOCAL_POSITION_NED")
+        if lp is not None and (not self.pos or lp.time_boot_ms > self.pos[-1][0]):
+            q = self.room.pos_to_room((lp.x, lp.y, lp.z))
+            v = self.room.vec_to_room((lp.vx, lp.vy, lp.vz))
+            self.pos.append((int(lp.time_boot_ms), np.concatenate([q, v])))
+            new = True
+        return new
+
+    @staticmethod
+    def _at(samples: deque, tms: int):
+        """The sample interpolated at ``tms``: an array, "wait" (none after it yet) or "gone"
+        (older than every sample)."""
+        if not samples or samples[-1][0] < tms:
+            return "wait"
+        if samples[0][0] > tms:
+            return "gone"
+        for (t0, x0), (t1, x1) in zip(samples, list(samples)[1:], strict=False):
+            if t0 <= tms <= t1:
+                w = 0.0 if t1 == t0 else (tms - t0) / (t1 - t0)
+                return (1.0 - w) * x0 + w * x1
+        return samples[-1][1]  # tms equals the only sample's time
+
+    def at(self, tms: int):
+        """``(q (3,), v (3,), att (4,))`` at vehicle time ``tms`` [ms], or "wait" / "gone"."""
+        att = self._at(self.att, tms)
+        pv = self._at(self.pos, tms)
+        for x in (att, pv):
+            if isinstance(x, str):
+                return x
+        if np.dot(att, att) == 0:
+            return "gone"
+        return pv[:3], pv[3:], att / np.linalg.norm(att)
+
+
+class VideoReceiver:
+    """One vehicle's video port, its frames matched and detected (module docstring).
+
+    The UDP socket is bound when made (a port in use is a one-line
+    :class:`~flocking.base.errors.UsageError` naming ``source``, before anything flies);
+    :meth:`attach` gives it the vehicle's telemetry, :meth:`start` its I/O loop.
+
+    Parameters
+    ----------
+    sysid : int
+        The vehicle whose frames are taken.
+    address : (host, port)
+    spec : CameraSpec
+        The mission's camera.
+    room : Scene
+        The known planes.
+    clock : Clock
+    source : str
+        Names the mission key in errors (``mission.toml: vehicle[0].video``).
+    """
+
+    def __init__(
+        self,
+        sysid: int,
+        address: tuple[str, int],
+        spec: CameraSpec,
+        room: Scene,
+        clock: Clock,
+        source: str = "video",
+    ) -> None:
+        self.sysid = int(sysid)
+        self.address = address
+        self.spec = spec
+        self.clock = clock
+        self.assembler = video.FrameAssembler(sysid)
+        self.detector = SphereDetector(spec, room.planes_only())
+        self.tracker = SphereTracker(spec)
+        self.history: TelemetryHistory | None = None
+        self.log = PerceptionLog(frames=[0])
+        self.mismatched = 0
+        self.unmatched = 0
+        self.processed = 0
+        self.last_frame: float | None = None  # clock time of the last frame processed
+        self.first_datagram: float | None = None
+        self.arrivals: list[tuple[float, int]] = []  # (clock time, bytes so far) per frame
+        self._pending: deque[tuple[video.VideoFrame, float]] = deque()
+        self._confirmed: list = []
+        self._lock = threading.Lock()
+        self._stop = threading.Event()
+        self._thread: threading.Thread | None = None
+        self._io = None
+        self.error: BaseException | None = None
+        self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        try:
+            self.sock.bind(address)
+        except OSError as exc:
+            self.sock.close()
+            host, port = address
+            if exc.errno == errno.EADDRINUSE:
+                why = f"port {port} on {host} is in use; stop what holds it or choose another"
+            else:
+                why = f"cannot listen on {host}:{port}: {exc.strerror or exc}"
+            raise UsageError(source, why) from None
+        self.sock.setblocking(False)
+
+    @property
+    def text(self) -> str:
+        """``HOST:PORT``."""
+        return f"{self.address[0]}:{self.address[1]}"
+
+    def attach(self, handle, room: RoomFrame) -> None:
+        """Match frames with this vehicle's telemetry from now on."""
+        with self._lock:
+            self.history = TelemetryHistory(handle, room)
+        self.clock.notify()
+
+    def start(self) -> VideoReceiver:
+        """Start the I/O loop; returns the receiver."""
+        self._io = self.clock.io(f"video {self.sysid}", POLL)
+        self._thread = threading.Thread(target=self._run, name=f"video {self.sysid}", daemon=True)
+        self._thread.start()
+        return self
+
+    def stop(self) -> None:
+        """Stop the loop and close the socket."""
+        self._stop.set()
+        if self._io is not None:
+            self._io.close()
+        if self._thread is not None and self._thread.is_alive():
+            self._thread.join(2.0)
+        with contextlib.suppress(OSError):
+            self.sock.close()
+
+    def confirmed(self) -> list:
+        """Copies of the tracker's confirmed tracks after the last frame processed."""
+        with self._lock:
+            return list(self._confirmed)
+
+    # ------------------------------------------------------------------ the I/O loop
+    def _read(self, timeout: float) -> bool:
+        got = False
+        try:
+            ready, _, _ = select.select([self.sock], [], [], timeout)
+            while ready:
+                data = self.sock.recv(65536)
+                got = True
+                if self.first_datagram is None:
+                    self.first_datagram = self.clock.now()
+                frame = self.assembler.push(data)
+                if frame is not None:
+                    self.arrivals.append((self.clock.now(), self.assembler.counts.bytes))
+                    self._take(frame)
+                ready, _, _ = select.select([self.sock], [], [], 0.0)
+        except (BlockingIOError, InterruptedError):
+            pass
+        return got
+
+    def _take(self, frame: video.VideoFrame) -> None:
+        s = self.spec
+        if frame.image.shape != (s.height, s.width) or abs(frame.hfov_deg - s.hfov_deg) > 0.01:
+            self.mismatched += 1
+            return
+        self._pending.append((frame, self.clock.now()))
+
+    def _process(self) -> bool:
+        """Match and detect every pending frame that can be; True if any was handled."""
+        hist = self.history
+        done = False
+        now = self.clock.now()
+        while self._pending:
+            frame, arrived = self._pending[0]
+            got = "wait" if hist is None else hist.at(frame.time_boot_ms)
+            if got == "wait" and now - arrived < MATCH_WAIT:
+                break
+            self._pending.popleft()
+            done = True
+            if isinstance(got, str):
+                self.unmatched += 1
+                continue
+            q, v, att = got
+            t = frame.time_boot_ms / 1000.0
+            est = self.detector.update(t, frame.image, q, att, v)
+            conf = self.tracker.update(t, est, q, att)
+            with self._lock:
+                self._confirmed = [copy.deepcopy(tr) for tr in conf]
+                self.processed += 1
+                self.last_frame = now
+                lg = self.log
+                lg.frames[0] += 1
+                for tr in conf:
+                    lg.t.append(now)
+                    lg.t_seen.append(now)
+                    lg.vehicle.append(0)
+                    lg.ident.append(tr.ident)
+                    lg.center.append(np.array(tr.center))
+                    lg.radius.append(float(tr.radius))
+                    lg.sigma.append(float(tr.sigma_center))
+                    lg.q_true.append(np.array(q))  # reported: the station knows no truth
+                    lg.p_true.append(np.array(v))
+        return done
+
+    def _run(self) -> None:
+        io = self._io
+        try:
+            while not self._stop.is_set():
+                token = io.begin()
+                busy = self._read(io.read_timeout)
+                if self.history is not None:
+                    busy = self.history.poll() or busy
+                busy = self._process() or busy
+                wake = self._pending[0][1] + MATCH_WAIT if self._pending else INF
+                io.end(token, busy, wake)
+        except Exception as exc:  # the loop must not die silently
+            self.error = exc
+        finally:
+            io.close()
+
+
+class VideoLinks:
+    """Every vehicle's :class:`VideoReceiver` and the obstacles they confirmed.
+
+    Parameters
+    ----------
+    receivers : list of VideoReceiver
+        In the mission's vehicle order.
+    margin : float, [m]
+        Added to every merged radius (the scenario's ``perception.margin``).
+    inflate : float
+        Sigmas of the centre added too (as the simulator's ``CameraFleet``).
+    """
+
+    def __init__(self, receivers: list[VideoReceiver], margin: float, inflate: float = 1.0):
+        self.receivers = list(receivers)
+        self.margin = float(margin)
+        self.inflate = float(inflate)
+        self.floor = self.receivers[0].tracker.params.floor if self.receivers else 0.05
+        self.clock = self.receivers[0].clock if self.receivers else None
+        self.merged: list[tuple[float, np.ndarray, np.ndarray]] = []
+        self._obstacles = Obstacles.none(3)
+
+    @classmethod
+    def open(cls, mission, clock: Clock) -> VideoLinks:
+        """Bind every vehicle's video port of ``mission`` (``[[vehicle]] video``); a port that
+        cannot be bound closes the others and raises its one-line UsageError."""
+        pt = mission.scenario.perception
+        room = Scene.room()
+        made: list[VideoReceiver] = []
+        try:
+            for k, v in enumerate(mission.vehicles):
+                src = f"{mission.source}: vehicle[{k}].video"
+                addr = video.parse_address(v.video, src)
+                made.append(VideoReceiver(v.sysid, addr, pt.spec, room, clock, src))
+        except BaseException:
+            for r in made:
+                r.stop()
+            raise
+        return cls(made, pt.margin)
+
+    def start(self) -> VideoLinks:
+        """Start every receiver's loop."""
+        for r in self.receivers:
+            r.start()
+        return self
+
+    def stop(self) -> None:
+        """Stop every receiver."""
+        for r in self.receivers:
+            r.stop()
+
+    def attach(self, handles, rooms: list[RoomFrame]) -> None:
+        """Match each vehicle's frames with its telemetry (handles and frames in mission order)."""
+        for r, h, room in zip(self.receivers, handles, rooms, strict=True):
+            r.attach(h, room)
+
+    def wait_first_frames(self, timeout: float) -> list[int]:
+        """Wait up to ``timeout`` [s mission] for a processed frame from every vehicle; the
+        system ids still without one."""
+        c = self.receivers[0].clock
+        c.wait_for(lambda: all(r.processed for r in self.receivers), c.now() + timeout)
+        return [r.sysid for r in self.receivers if not r.processed]
+
+    def silent_for(self) -> np.ndarray:
+        """[s mission] since each vehicle's last frame processed (inf: none yet)."""
+        now = self.clock.now() if self.clock is not None else 0.0
+        return np.array(
+            [np.inf if r.last_frame is None else now - r.last_frame for r in self.receivers]
+        )
+
+    def obstacles(self) -> Obstacles:
+        """The merged confirmed spheres of every vehicle, for the guidance."""
+        tracks = [tr for r in self.receivers for tr in r.confirmed()]
+        centers, radii = merge_confirmed(tracks, self.floor, self.margin, self.inflate)
+        new = Obstacles.from_lists(
+            3, [(list(c), float(r)) for c, r in zip(centers, radii, strict=True)]
+        )
+        if not new.same_as(self._obstacles):
+            self._obstacles = new
+            now = self.clock.now() if self.clock is not None else 0.0
+            self.merged.append((now, centers, radii))
+        return self._obstacles
+
+    def perception_log(self, t0: float) -> PerceptionLog:
+        """Every receiver's rows as one :class:`PerceptionLog`, times from clock time ``t0``."""
+        out = PerceptionLog(frames=[r.log.frames[0] for r in self.receivers])
+        for i, r in enumerate(self.receivers):
+            lg = r.log
+            out.t += [t - t0 for t in lg.t]
+            out.t_seen += [t - t0 for t in lg.t_seen]
+            out.vehicle += [i] * len(lg.t)
+            out.ident += lg.ident
+            out.center += lg.center
+            out.radius += lg.radius
+            out.sigma += lg.sigma
+            out.q_true += lg.q_true
+            out.p_true += lg.p_true
+        out.merged = [(t - t0, c, r) for t, c, r in self.merged]
+        return out
+
+    def metrics(self, t_start: float, t_end: float) -> list[dict]:
+        """Per vehicle: its address, the assembler's counts, frames processed, dropped ones,
+        and the bytes per second [B/s] received between clock times ``t_start`` and
+        ``t_end`` (the whole link's count over that span)."""
+        span = max(t_end - t_start, 1e-9)
+        out = []
+        for r in self.receivers:
+            c = r.assembler.counts.as_dict()
+            rate = None
+            if len(r.arrivals) > 1:
+                t, b = np.array(r.arrivals, dtype=float).T
+                rate = float(np.interp(t_end, t, b) - np.interp(t_start, t, b)) / span
+            out.append({
+                "sysid": r.sysid, "address": r.text, **c, "processed": r.processed,
+                "mismatched": r.mismatched, "unmatched": r.unmatched, "bytes_per_s": rate,
+            })  # fmt: skip
+        return out
+
+
+__all__ = ["MATCH_WAIT", "TelemetryHistory", "VideoLinks", "VideoReceiver"]
