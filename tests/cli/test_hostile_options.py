@@ -180,6 +180,27 @@ CASES: dict[str, dict[str, list]] = {
             "FOO", "=1", "NOPE=1", "FS_GCS_ENABLE=300", "FS_GCS_ENABLE=1.5", "GUID_TIMEOUT=nan",
             "SYSID_MYGCS=abc")],
         "--signing-key-file": _files("--signing-key-file", KEYS),
+        "--camera": _flag("--camera"),
+        "--video-to": [(["--camera", "--video-to", v], ["--video-to"]) for v in (
+            "", "nohost", ":15600", "127.0.0.1:0", "127.0.0.1:99999", "127.0.0.1:x")]
+        + [(["--camera", "--video-to", "127.0.0.1:65535", "--count", "2"],
+            ["--video-to", "65535"]),
+           (["--video-to", "127.0.0.1:15700"], ["--video-to", "needs --camera"])],
+        "--world": [(["--camera", "--world", n], ["--world", n]) for n in SPECIAL]
+        + [(["--camera", "--world", "nope"], ["--world nope", "built-in"]),
+           (["--camera", "--world", "bad-sphere.toml"], ["obstacles.spheres[0].radius"]),
+           (["--world", "formation-camera"], ["--world", "needs --camera"])],
+        "--camera-size": [(["--camera", "--camera-size", v], ["--camera-size", "WxH"])
+                          for v in ("0x120", "160x0", "-160x120", "160", "axb", "5000x10", "")],
+        "--camera-fov": [(["--camera", "--camera-fov", v], ["--camera-fov", "(0, 180)"])
+                         for v in ("0", "180", "270.5", "-1", "nan", "inf", "x")],
+        "--camera-fps": [(["--camera", "--camera-fps", v], ["--camera-fps"])
+                         for v in ("0", "-30", "nan", "inf", "1e9")],
+        "--camera-noise": [(["--camera", "--camera-noise", v], ["--camera-noise"])
+                           for v in ("-0.1", "nan", "inf", "1e9")],
+        "--camera-seed": [(["--camera", "--camera-seed", v], ["--camera-seed"])
+                          for v in ("-1", "x", str(2**64))]
+        + [(["--camera-seed", "3"], ["--camera-seed", "needs --camera"])],
         "--plant": [(["--plant", "nope"], ["--plant"])],
         "--duration": [(["--duration", v], ["--duration"]) for v in ("0", "-1", "nan", "inf")],
         "--status-every": [(["--status-every", v], ["--status-every"])
@@ -199,6 +220,16 @@ CASES: dict[str, dict[str, list]] = {
             (["--set", "station.discover_timeout=1e12"], ["station.discover_timeout"]),
             (["--set", "station.room_yaw_deg=1e9"], ["station.room_yaw_deg"]),
             (["--set", "station.link_rate=7200"], ["radio budget", "7200"]),
+            # issue 19's bad cameras and video links, before anything is opened
+            (["--set", "perception.width=0"], ["perception.width", "> 0"]),
+            (["--set", "perception.height=-120"], ["perception.height", "> 0"]),
+            (["--set", "perception.hfov_deg=180"], ["perception.hfov_deg", "(0, 180)"]),
+            (["--set", "perception.fps=0"], ["perception.fps", "> 0"]),
+            (["--set", "perception.noise_sigma=-0.1"], ["perception.noise_sigma", ">= 0"]),
+            (["--set", "perception.camera=on"], ["vehicle[0].video", "HOST:PORT"]),
+            (["--set", "station.video_timeout=0"], ["station.video_timeout"]),
+            (["--set", "station.video_timeout=1e9"], ["station.video_timeout", "3600"]),
+            (["--set", "station.video_link_rate=-1"], ["station.video_link_rate"]),
             (["--set", "nonsense"], ["--set nonsense"]),
         ] + [(["--set", f"station.signing_key_file={n}"], ["station.signing_key_file"])
              for n in KEYS],
@@ -317,6 +348,9 @@ def workspace(tmp_path_factory):
     with open(root / "huge.toml", "wb") as fh:
         fh.truncate(17 * 2**20)
     (root / "mission.toml").write_text(_mission(free_udp_port()))
+    (root / "bad-sphere.toml").write_text(
+        "[[obstacles.spheres]]\ncenter = [1.0, 2.0, 3.0]\nradius = -1.0\n"
+    )
     return root
 
 
@@ -468,3 +502,60 @@ def test_sitl_physics_fault_stops_with_one_line():
     )  # fmt: skip
     line = _failed(res, "physics", "ZeroDivisionError")
     assert "stopped" in line
+
+
+# --- issue 19: the station's video links ----------------------------------------------------
+def _camera_mission(port: int, video_ports: list[int], **station) -> str:
+    from flocking.scenarios.toml_io import dumps
+
+    d = {
+        "name": "hostile-camera",
+        "simulation": {"duration": 5.0},
+        "perception": {"camera": "on"},
+        "vehicle": [{"sysid": i + 1, "url": f"udpin:127.0.0.1:{port}",
+                     "video": f"127.0.0.1:{v}"} for i, v in enumerate(video_ports)],
+        "station": {"time_scale": 1.0, "link_rate": 1e6, "set_params": {"FS_GCS_ENABLE": 5},
+                    "discover_timeout": 0.5, **station},
+    }  # fmt: skip
+    return dumps(d)
+
+
+def test_gcs_video_port_in_use_is_refused_before_anything_opens(warm, tmp_path, taken_udp_port):
+    pytest.importorskip("cv2")
+    ports = [free_udp_port() for _ in range(5)] + [taken_udp_port]
+    (tmp_path / "m.toml").write_text(_camera_mission(free_udp_port(), ports))
+    before = tree(tmp_path)
+    res = warm("gcs", "m.toml", "--out", "o", cwd=tmp_path, timeout=TIMEOUT)
+    assert_refused(res, "vehicle[5].video", f"port {taken_udp_port}", "in use")
+    assert tree(tmp_path) == before
+
+
+def test_gcs_two_vehicles_on_one_video_port_are_refused(warm, tmp_path):
+    pytest.importorskip("cv2")
+    p = free_udp_port()
+    (tmp_path / "m.toml").write_text(_camera_mission(free_udp_port(), [p + 1, p, 9, 10, 11, p]))
+    res = warm("gcs", "m.toml", "--out", "o", cwd=tmp_path, timeout=TIMEOUT)
+    assert_refused(res, "vehicle[5].video", "vehicle[1]", "own port")
+
+
+def test_gcs_video_above_its_link_rate_is_refused(warm, tmp_path):
+    pytest.importorskip("cv2")
+    ports = [free_udp_port() for _ in range(6)]
+    text = _camera_mission(free_udp_port(), ports, video_link_rate=100000.0)
+    (tmp_path / "m.toml").write_text(text)
+    res = warm("gcs", "m.toml", "--out", "o", cwd=tmp_path, timeout=TIMEOUT)
+    assert_refused(res, "video 127.0.0.1", "587760 B/s", "station.video_link_rate")
+
+
+def test_gcs_camera_without_the_vision_extra_names_the_extra(tmp_path):
+    """OpenCV hidden from the interpreter (``sys.modules["cv2"] = None``)."""
+    code = ("import sys; sys.modules['cv2'] = None; from flocking.cli import main; "
+            "sys.exit(main(sys.argv[1:]))")  # fmt: skip
+    ports = [free_udp_port() for _ in range(6)]
+    (tmp_path / "m.toml").write_text(_camera_mission(free_udp_port(), ports))
+    res = subprocess.run([sys.executable, "-c", code, "gcs", "m.toml", "--out", "o"],
+                         capture_output=True, text=True, cwd=tmp_path, env=env(),
+                         timeout=120)  # fmt: skip
+    line = assert_refused(res, "perception.camera", "vision")
+    assert "flocking[vision]" in line
+    assert not (tmp_path / "o").exists()

@@ -340,7 +340,7 @@ def _fly(
         station_metrics = _station_metrics(fleet, log, budgets, t_takeoff, t_end_mission, t_down)
         if nav is not None:
             station_metrics["wsn"] = _wsn_metrics(fleet, nav, log)
-        station_video.add_video_metrics(result, station_metrics, eyed, video, log, plan)
+        result = station_video.add_video_metrics(result, station_metrics, eyed, video, log, plan)
         result.metrics["station"] = station_metrics
         from flocking.formation.io import save_formation_run
 

@@ -7,6 +7,7 @@ run's metrics.
 
 from __future__ import annotations
 
+from dataclasses import replace
 from typing import Any
 
 from flocking.base.clock import Clock
@@ -54,12 +55,13 @@ def camera_fleet(fleet, video: VideoLinks | None, mission):
     return CameraFleet(fleet, video, mission.station.video_timeout)
 
 
-def add_video_metrics(result, station_metrics: dict[str, Any], flown, video, log, plan) -> None:
+def add_video_metrics(result, station_metrics: dict[str, Any], flown, video, log, plan):
     """The video links' counts and byte rates (``station.video``), the stalls
     (``station.video_stalls``) and the perception figures of the simulator's closed loop
-    (judged on the mission's ``[obstacles]``), and the perceived spheres for the figure."""
+    (judged on the mission's ``[obstacles]``) added to ``result``; the result with the
+    perceived spheres for the figure (``result`` itself without cameras)."""
     if video is None:
-        return
+        return result
     from flocking.perception.loop_metrics import perception_metrics
 
     fleet = flown.fleet if isinstance(flown, CameraFleet) else flown
@@ -70,7 +72,7 @@ def add_video_metrics(result, station_metrics: dict[str, Any], flown, video, log
     plog = video.perception_log(fleet.clock_time_of(0.0))
     result.metrics.update(perception_metrics(plog, plan.obstacles, log.t_start))
     result.metrics["perception_camera"] = "on"
-    result.perception = plog
+    return replace(result, perception=plog)
 
 
 __all__ = ["add_video_metrics", "attach_video", "camera_fleet", "open_video"]

@@ -55,6 +55,7 @@ MATCH_WAIT = 0.5
 #: telemetry samples kept per stream (10 s at 20 Hz)
 HISTORY = 200
 POLL = 0.005  # [s] wall: longest wait for a datagram on a wall clock
+RCVBUF = 4 * 2**20  # [B] receive buffer asked for: 7 s of a 160 x 120 camera at 30 fps
 
 
 def _room_quaternion(roll: float, pitch: float, heading: float) -> np.ndarray:
@@ -178,6 +179,8 @@ class VideoReceiver:
         self._io = None
         self.error: BaseException | None = None
         self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        with contextlib.suppress(OSError):  # room for bursts (the kernel may cap it)
+            self.sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, RCVBUF)
         try:
             self.sock.bind(address)
         except OSError as exc:
@@ -257,7 +260,7 @@ class VideoReceiver:
         while self._pending:
             frame, arrived = self._pending[0]
             got = "wait" if hist is None else hist.at(frame.time_boot_ms)
-            if got == "wait" and now - arrived < MATCH_WAIT:
+            if got == "wait" and now < arrived + MATCH_WAIT:  # (as the wake below)
                 break
             self._pending.popleft()
             done = True

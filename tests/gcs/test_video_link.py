@@ -1,0 +1,209 @@
+"""The station's video receivers and its stall policy, without a flight: datagrams that are
+not frames, frames of another vehicle or another camera, frames without telemetry, the
+telemetry matched by time_boot_ms, and the hold of a vehicle whose video stalled."""
+
+from __future__ import annotations
+
+import socket
+from types import SimpleNamespace
+
+import numpy as np
+import pytest
+
+from flocking.base.errors import UsageError
+from flocking.gcs.camera_fleet import CameraFleet, hold_rows
+from flocking.gcs.video_link import MATCH_WAIT, TelemetryHistory, VideoReceiver
+from flocking.mavlink import video
+from flocking.mavlink.frames import RoomFrame
+from flocking.perception.camera import CameraSpec
+from flocking.perception.scene import Scene
+from flocking.quad.setpoint import Setpoint
+
+pytest.importorskip("cv2")
+
+
+class FakeHandle:
+    """What a receiver reads of a VehicleHandle: ``latest`` ATTITUDE and LOCAL_POSITION_NED."""
+
+    def __init__(self):
+        self.latest = {}
+
+    def send_state(self, tms, ned=(0.0, 0.0, -2.0), v_ned=(0.0, 1.0, 0.0), yaw=np.pi / 2):
+        self.latest["ATTITUDE"] = SimpleNamespace(time_boot_ms=tms, roll=0.0, pitch=0.0, yaw=yaw)
+        self.latest["LOCAL_POSITION_NED"] = SimpleNamespace(
+            time_boot_ms=tms, x=ned[0], y=ned[1], z=ned[2], vx=v_ned[0], vy=v_ned[1], vz=v_ned[2]
+        )
+
+
+def _receiver(clock, sysid=1):
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+        s.bind(("127.0.0.1", 0))
+        port = s.getsockname()[1]
+    return VideoReceiver(sysid, ("127.0.0.1", port), CameraSpec(), Scene.room(), clock).start()
+
+
+def _send(rx, grams):
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+        for g in grams:
+            s.sendto(g, rx.address)
+
+
+def _frame(sysid, fid, tms, w=160, h=120, fov=90.0):
+    img = np.random.default_rng(fid).integers(0, 256, size=(h, w), dtype=np.uint8)
+    return video.encode_frame(img, sysid, fid, tms, fov)
+
+
+def _settle(clock, rx, predicate, wait=1.0):
+    assert clock.wait_for(predicate, clock.now() + wait), rx.assembler.counts
+
+
+def test_bad_datagrams_and_other_vehicles_frames_are_dropped_not_raised(clock):
+    rx = _receiver(clock, sysid=2)
+    h = FakeHandle()
+    rx.attach(h, RoomFrame())
+    try:
+        garbage = [b"", b"FV", b"x" * 5000, b"\x00" * 28, bytes(range(256)) * 4]
+        flipped = bytearray(_frame(2, 0, 0)[3])
+        flipped[-1] ^= 0xFF
+        _send(rx, garbage + [bytes(flipped)])
+        _send(rx, _frame(7, 1, 100))  # another vehicle's frame on this port
+        _send(rx, _frame(2, 2, 200, w=320, h=240))  # another camera's size
+        _send(rx, _frame(2, 3, 300, fov=60.0))  # another field of view
+        n = len(garbage) + 1 + 14 + 55 + 14
+        _settle(clock, rx, lambda: rx.assembler.counts.datagrams == n)
+        c = rx.assembler.counts
+        assert c.corrupt == len(garbage) + 1
+        assert c.foreign == 14
+        assert rx.mismatched == 2 and rx.processed == 0 and rx.error is None
+        # a good frame still goes through once its telemetry brackets it
+        h.send_state(350)
+        _send(rx, _frame(2, 4, 400))
+        clock.sleep_until(clock.now() + 0.1)
+        h.send_state(450)
+        clock.notify()
+        _settle(clock, rx, lambda: rx.processed == 1)
+        assert rx.error is None
+    finally:
+        rx.stop()
+
+
+def test_a_frame_without_telemetry_after_it_is_dropped_after_the_wait(clock):
+    rx = _receiver(clock)
+    h = FakeHandle()
+    rx.attach(h, RoomFrame())
+    try:
+        h.send_state(1000)
+        _send(rx, _frame(1, 0, 1500))  # after the newest sample: waits for the next one
+        _settle(clock, rx, lambda: rx.assembler.counts.frames == 1)
+        t0 = clock.now()
+        assert clock.wait_for(lambda: rx.unmatched == 1, t0 + 2 * MATCH_WAIT)
+        assert clock.now() - t0 == pytest.approx(MATCH_WAIT, abs=0.01)
+        _send(rx, _frame(1, 1, 500))  # before every sample kept: dropped at once
+        t0 = clock.now()
+        _settle(clock, rx, lambda: rx.unmatched == 2)
+        assert clock.now() == t0 and rx.processed == 0
+    finally:
+        rx.stop()
+
+
+def test_a_video_port_in_use_is_one_line(clock):
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+        s.bind(("127.0.0.1", 0))
+        port = s.getsockname()[1]
+        with pytest.raises(UsageError, match=f"vehicle\\[0\\].video: port {port} .* in use"):
+            VideoReceiver(1, ("127.0.0.1", port), CameraSpec(), Scene.room(), clock,
+                          "vehicle[0].video")  # fmt: skip
+
+
+def test_telemetry_is_interpolated_at_the_frame_time():
+    h = FakeHandle()
+    hist = TelemetryHistory(h, RoomFrame())
+    h.send_state(1000, ned=(0.0, 0.0, -2.0), yaw=np.pi / 2)
+    hist.poll()
+    assert hist.at(1100) == "wait"
+    h.send_state(1200, ned=(2.0, 4.0, -2.0), yaw=np.pi / 2 - 0.2)
+    assert hist.poll() and not hist.poll()
+    q, v, att = hist.at(1050)
+    # NED (n, e, d) = (0.5, 1, -2) is room (x = e, y = n, z = -d) = (1, 0.5, 2)
+    assert np.allclose(q, [1.0, 0.5, 2.0])
+    assert np.allclose(v, [1.0, 0.0, 0.0])  # v_ned (0, 1, 0): east
+    from flocking.quad.rotation import yaw_of
+
+    assert yaw_of(att[None])[0] == pytest.approx(0.05, abs=1e-3)  # room heading 0 -> 0.2
+    assert hist.at(999) == "gone"
+
+
+# --- the stall policy -------------------------------------------------------------------------
+class FakeFleet:
+    def __init__(self, n=3):
+        self.n = n
+        self.handles = [SimpleNamespace(sysid=i + 1) for i in range(n)]
+        self.t = 0.0
+        self.q = np.arange(3 * n, dtype=float).reshape(n, 3)
+        self.sent: list[Setpoint] = []
+
+    def clock(self):
+        return self.t
+
+    def observe(self):
+        return SimpleNamespace(t=self.t, q=self.q.copy())
+
+    def command(self, sp):
+        self.sent.append(sp)
+
+    def land(self, timeout):
+        return "landed"
+
+
+class FakeVideo:
+    def __init__(self, n=3):
+        self.silent = np.zeros(n)
+
+    def silent_for(self):
+        return self.silent.copy()
+
+    def obstacles(self):
+        return "spheres"
+
+
+def _guided(n=3):
+    return Setpoint(position=np.full((n, 3), 9.0), velocity=np.ones((n, 3)),
+                    acceleration=np.ones((n, 3)), yaw=np.zeros(n))  # fmt: skip
+
+
+def test_a_stalled_vehicle_holds_where_it_was_until_its_video_is_back():
+    fleet, vid = FakeFleet(), FakeVideo()
+    cf = CameraFleet(fleet, vid, timeout=1.0)
+    assert cf.perceived_obstacles() == "spheres" and cf.land(1.0) == "landed"
+    cf.observe()
+    cf.command(_guided())
+    assert np.array_equal(fleet.sent[-1].position, np.full((3, 3), 9.0))  # all fly on
+    vid.silent[1] = 1.0  # at the timeout: still flying on its last obstacles
+    cf.command(_guided())
+    assert np.isfinite(fleet.sent[-1].velocity).all()
+    held = fleet.q[1].copy()
+    vid.silent[1] = 1.05
+    fleet.t = 5.0
+    cf.command(_guided())
+    fleet.q[1] += 0.3  # it drifts a little: the hold point stays where it was declared
+    cf.observe()
+    cf.command(_guided())
+    sp = fleet.sent[-1]
+    assert np.array_equal(sp.position[1], held)
+    assert np.isnan(sp.velocity[1]).all() and np.isnan(sp.acceleration[1]).all()
+    assert np.isnan(sp.yaw[1])
+    assert np.isfinite(sp.velocity[[0, 2]]).all() and (sp.position[[0, 2]] == 9.0).all()
+    vid.silent[1] = 0.0
+    fleet.t = 7.0
+    cf.command(_guided())
+    assert np.isfinite(fleet.sent[-1].velocity).all()
+    assert [(e["t"], e["sysid"], e["what"]) for e in cf.stalls] == [
+        (5.0, 2, "video stalled"), (7.0, 2, "video back")]  # fmt: skip
+
+
+def test_a_hold_row_in_a_velocity_only_setpoint():
+    sp = Setpoint(position=None, velocity=np.ones((2, 3)), acceleration=None, yaw=None)
+    out = hold_rows(sp, np.array([True, False]), np.array([[1.0, 2.0, 3.0], [0, 0, 0]]), 2)
+    assert np.array_equal(out.position[0], [1, 2, 3]) and np.isnan(out.position[1]).all()
+    assert np.isnan(out.velocity[0]).all() and (out.velocity[1] == 1).all()
+    assert out.acceleration is None and out.yaw is None
