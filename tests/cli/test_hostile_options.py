@@ -187,11 +187,11 @@ CASES: dict[str, dict[str, list]] = {
             ["--video-to", "65535"]),
            (["--video-to", "127.0.0.1:15700"], ["--video-to", "needs --camera"])],
         "--world": [(["--camera", "--world", n], ["--world", n]) for n in SPECIAL]
-        + [(["--camera", "--world", "nope"], ["--world nope", "built-in"]),
+        + [(["--camera", "--world", "nope"], ["--world", "nope", "built-in"]),
            (["--camera", "--world", "bad-sphere.toml"], ["obstacles.spheres[0].radius"]),
            (["--world", "formation-camera"], ["--world", "needs --camera"])],
         "--camera-size": [(["--camera", "--camera-size", v], ["--camera-size", "WxH"])
-                          for v in ("0x120", "160x0", "-160x120", "160", "axb", "5000x10", "")],
+                          for v in ("0x120", "160x0", "0x0", "160", "axb", "5000x10", "")],
         "--camera-fov": [(["--camera", "--camera-fov", v], ["--camera-fov", "(0, 180)"])
                          for v in ("0", "180", "270.5", "-1", "nan", "inf", "x")],
         "--camera-fps": [(["--camera", "--camera-fps", v], ["--camera-fps"])

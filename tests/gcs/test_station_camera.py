@@ -106,18 +106,20 @@ def test_a_stalled_video_link_holds_its_vehicle_until_the_video_is_back(clock, f
     bg = Background(lambda: fly_mission(mission, tmp_path / "flight", clock=clock), clock)
     wait_transit(fleet, moved=0.5, timeout=60.0)
     t_cut = clock.now()
-    cam.sending[2] = False  # vehicle 3's transmitter stops
-    clock.sleep_until(t_cut + 2.0)
-    p2 = fleet.snapshot().p
-    clock.sleep_until(t_cut + 3.0)
-    p3 = fleet.snapshot().p
+    cam.sending[2] = False  # vehicle 3's transmitter stops for 4 s
+    clock.sleep_until(t_cut + 4.0)
     cam.sending[2] = True
     run = bg.result(120.0)
-    moved = np.linalg.norm(p3 - p2, axis=1)
-    assert moved[2] < 0.05, moved  # held
-    assert moved[0] > 0.3, moved  # the others fly on
     events = [(e["sysid"], e["what"]) for e in run.station["video_stalls"]]
     assert events == [(3, "video stalled"), (3, "video back")], run.station["video_stalls"]
     stalled, back = run.station["video_stalls"]
-    assert stalled["silence"] > 1.0 and 2.0 < back["t"] - stalled["t"] < 3.0
+    assert 1.0 < stalled["silence"] < 1.2  # declared at the first guidance step past 1 s
+    assert 2.5 < back["t"] - stalled["t"] < 3.5
+    traj = run.result.trajectory
+    during = (traj.t >= stalled["t"] + 1.5) & (traj.t <= back["t"])
+    q = traj.q[during]
+    assert during.sum() > 5
+    off = np.linalg.norm(q[:, 2] - np.asarray(stalled["at"]), axis=1)
+    assert off.max() < 0.3, off  # held where it was when the stall was declared
+    assert np.linalg.norm(q[-1, 0] - q[0, 0]) > 0.3  # vehicle 1 flew on meanwhile
     assert _true_clearance(run.result) > 0.0

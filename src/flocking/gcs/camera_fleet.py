@@ -14,7 +14,8 @@ guidance step (``[perception] camera = "on"``: the guidance knows no obstacle bu
   velocity or acceleration feed-forward) until its frames come again, when it takes the
   guidance's targets again; its confirmed obstacles are kept meanwhile, and the other
   vehicles fly on. A stall and its end are events in ``metrics.json``
-  (``station.video_stalls``).
+  (``station.video_stalls``: mission time ``t``, ``sysid``, ``what``, the ``silence`` [s]
+  and, for a stall, the hold point ``at`` [m]).
 
 Before the flight, preflight waits for a processed frame from every vehicle.
 """
@@ -73,7 +74,8 @@ class CameraFleet:
             if now_stalled[i]:
                 self.held_at[i] = q[i] if q is not None else np.nan
                 self.stalls.append({"t": t, "sysid": sysid, "what": "video stalled",
-                                    "silence": float(silent[i])})  # fmt: skip
+                                    "silence": float(silent[i]),
+                                    "at": [float(x) for x in self.held_at[i]]})  # fmt: skip
             else:
                 self.held_at[i] = np.nan
                 self.stalls.append({"t": t, "sysid": sysid, "what": "video back",

@@ -286,7 +286,7 @@ def camera_video(args, sysids: list[int]):
             "--video-to",
             f"ports {port}..{port + len(sysids) - 1} pass 65535 (lower the port or --count)",
         )
-    spheres = [] if args.world is None else world_spheres(args.world, f"--world {args.world}")
+    spheres = [] if args.world is None else world_spheres(args.world, "--world")
     w, h = args.camera_size
     spec = CameraSpec(w, h, args.camera_fov, args.camera_fps, args.camera_noise)
     targets = [(host, port + i) for i in range(len(sysids))]

@@ -53,9 +53,13 @@ def world_spheres(spec: str, source: str) -> list[tuple[tuple[float, float, floa
     path = Path(spec)
     if not path.exists() and not path.is_symlink():
         raise ScenarioError(
-            f"{source}: neither a file nor a built-in formation ({', '.join(builtin_formations())})"
+            f"{source}: {spec}: neither a file nor a built-in formation "
+            f"({', '.join(builtin_formations())})"
         )
-    d = read_toml(path)
+    try:
+        d = read_toml(path)
+    except ScenarioError as exc:
+        raise ScenarioError(f"{source}: {exc}") from None
     rd = TableReader(source)
     o = d.get("obstacles", {})
     if not isinstance(o, dict):
