@@ -9,6 +9,7 @@ _WHERE = {
     "builtin_missions": "flocking.gcs.mission_file",
     "StationRun": "flocking.gcs.station",
     "fly_mission": "flocking.gcs.station",
+    "VideoLinks": "flocking.gcs.video_link",
 }
 
 __all__ = sorted(_WHERE)

@@ -12,6 +12,7 @@ _WHERE = {
     "MavEndpoint": "flocking.mavlink.endpoint",
     "RoomFrame": "flocking.mavlink.frames",
     "TlogWriter": "flocking.mavlink.tlog",
+    "FrameAssembler": "flocking.mavlink.video",
 }
 
 __all__ = sorted(_WHERE)

@@ -5,6 +5,7 @@ from flocking.base.lazy import lazy_names
 _WHERE = {
     "SimFleet": "flocking.sitl.sim_vehicle",
     "SimVehicle": "flocking.sitl.sim_vehicle",
+    "SimVideo": "flocking.sitl.video",
 }
 
 __all__ = sorted(_WHERE)
