@@ -88,3 +88,19 @@ def test_bad_addresses_are_one_line(text):
 
 def test_an_address():
     assert video.parse_address("127.0.0.1:15600", "x") == ("127.0.0.1", 15600)
+
+
+def test_a_sender_that_starts_again_is_followed_after_a_few_frames():
+    rng = np.random.default_rng(4)
+    rx = video.FrameAssembler(1)
+    for g in video.encode_frame(_image(rng), 1, 5000, 0, 90.0):
+        rx.push(g)
+    got = []
+    for fid in range(video.RESTART_AFTER + 2):  # frame ids from 0 again
+        for g in video.encode_frame(_image(rng), 1, fid, 10 * fid, 90.0):
+            fr = rx.push(g)
+            if fr is not None:
+                got.append(fr.frame_id)
+    # RESTART_AFTER frames' worth dropped as late, then the next datagram is taken
+    assert got == [video.RESTART_AFTER, video.RESTART_AFTER + 1]
+    assert rx.counts.late == video.RESTART_AFTER * 14 + 1

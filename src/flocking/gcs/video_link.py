@@ -14,7 +14,9 @@ Per vehicle (:class:`VideoReceiver`), in one I/O loop paced by the station's clo
    waits for the sample after it for at most :data:`MATCH_WAIT` s of mission time, then is
    dropped (``unmatched``), as is a frame older than every sample kept;
 3. the matched frame goes to the vehicle's :class:`~flocking.perception.detector.SphereDetector`
-   (it knows the room's planes only) and :class:`~flocking.perception.tracker.SphereTracker`.
+   (it knows the room's planes only) and :class:`~flocking.perception.tracker.SphereTracker`;
+   after a gap of more than :data:`GAP_RESET` s between frames the detector forgets its past
+   frames (no flow is measured across a gap), the tracker keeps its tracks.
 
 :meth:`VideoLinks.obstacles` merges every vehicle's confirmed tracks as the simulator does
 (:func:`~flocking.perception.fleet.merge_confirmed`, with the scenario's ``margin``).
@@ -52,6 +54,8 @@ from flocking.quad import rotation
 
 #: [s] mission time a frame waits for the telemetry sample after it
 MATCH_WAIT = 0.5
+#: [s] vehicle time between two frames processed after which the detector starts afresh
+GAP_RESET = 0.5
 #: telemetry samples kept per stream (10 s at 20 Hz)
 HISTORY = 200
 POLL = 0.005  # [s] wall: longest wait for a datagram on a wall clock
@@ -171,6 +175,7 @@ class VideoReceiver:
         self.last_frame: float | None = None  # clock time of the last frame processed
         self.first_datagram: float | None = None
         self.arrivals: list[tuple[float, int]] = []  # (clock time, bytes so far) per frame
+        self._last_t: float | None = None  # vehicle time of the last frame processed [s]
         self._pending: deque[tuple[video.VideoFrame, float]] = deque()
         self._confirmed: list = []
         self._lock = threading.Lock()
@@ -269,6 +274,9 @@ class VideoReceiver:
                 continue
             q, v, att = got
             t = frame.time_boot_ms / 1000.0
+            if self._last_t is not None and t - self._last_t > GAP_RESET:
+                self.detector.reset()  # no flow across a gap in the video
+            self._last_t = t
             est = self.detector.update(t, frame.image, q, att, v)
             conf = self.tracker.update(t, est, q, att)
             with self._lock:

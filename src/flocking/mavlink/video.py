@@ -38,7 +38,9 @@ A receiver (:class:`FrameAssembler`) drops and counts: a datagram that is not on
 short, another magic or version, a size that disagrees with its header, a bad CRC:
 ``corrupt``), one from another vehicle (``foreign``), chunks of a frame older than the
 newest one completed (``late``), and frames left incomplete when a newer one completes
-(``lost``: a lost datagram loses its frame).
+(``lost``: a lost datagram loses its frame). More than :data:`RESTART_AFTER` frames' worth of
+late datagrams in a row mean the sender started again (frame ids from 0): they are taken
+from then on.
 """
 
 from __future__ import annotations
@@ -64,6 +66,9 @@ CHUNK = 1400
 MAX_DATAGRAM = HEADER_BYTES + CHUNK
 #: frames being assembled at once (older incomplete ones are lost)
 IN_FLIGHT = 4
+#: frames' worth of datagrams in a row older than the newest frame after which the sender is
+#: taken to have started again (its frame ids from 0)
+RESTART_AFTER = 4
 
 
 def parse_address(text: object, source: str) -> tuple[str, int]:
@@ -192,6 +197,7 @@ class FrameAssembler:
         self.counts = VideoCounts()
         self._partial: dict[int, _Partial] = {}
         self._last: int | None = None  # frame id of the newest frame completed
+        self._late_run = 0  # datagrams in a row older than it
 
     def push(self, datagram: bytes) -> VideoFrame | None:
         """Take one datagram; the frame it completes, or None. Never raises on bad input."""
@@ -222,7 +228,12 @@ class FrameAssembler:
             return None
         if self._last is not None and not _newer(fid, self._last):
             c.late += 1
-            return None
+            self._late_run += 1
+            if self._late_run <= RESTART_AFTER * n:
+                return None
+            self._last = None  # a whole run of "old" frames: the sender started again
+            self._partial.clear()
+        self._late_run = 0
         part = self._partial.get(fid)
         if part is None or (part.width, part.height, part.chunks) != (w, h, n):
             part = self._partial[fid] = _Partial(tms, w, h, hfov, n)
