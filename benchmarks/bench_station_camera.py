@@ -113,6 +113,7 @@ def fly(seed: int, camera: bool) -> dict:
         "rate_min": min(rates, default=None),
         "rate_max": max(rates, default=None),
         "dropped": sum(v["corrupt"] + v["lost"] + v["late"] + v["unmatched"] for v in video),
+        "processed": sum(v["processed"] for v in video),
         "stalls": len(st.get("video_stalls", [])),
         "wall": time.perf_counter() - t0,
     }
@@ -127,8 +128,8 @@ def table(rows: list[dict]) -> str:
     lines = [
         "| seed | least body clearance [m] | inside steps | path [m] | path known [m] | ratio "
         "| final RMS [m] | spheres detected | false alarms / 100 frames | video [B/s] per "
-        "vehicle (min-max) | frames dropped | stalls | wall [s] |",
-        "|---|---|---|---|---|---|---|---|---|---|---|---|---|",
+        "vehicle (min-max) | frames processed | frames dropped | stalls | wall [s] |",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     for r in rows:
         if not r["camera"]:
@@ -140,7 +141,7 @@ def table(rows: list[dict]) -> str:
             f"{r['path']:.2f} | {_f(k and k['path'])} | {_f(ratio, '.3f')} | "
             f"{_f(r['rms_final'], '.3f')} | {_f(r['detected'], 'd')} | "
             f"{_f(r['false_per_100'])} | {_f(r['rate_min'], '.0f')}-{_f(r['rate_max'], '.0f')} "
-            f"| {r['dropped']} | {r['stalls']} | {r['wall']:.0f} |"
+            f"| {r['processed']} | {r['dropped']} | {r['stalls']} | {r['wall']:.0f} |"
         )
     return "\n".join(lines)
 
@@ -177,7 +178,10 @@ def write(out: str, rows: list[dict], commit: str, total: int) -> None:
         "and tracker, and the FMOA guidance avoids only the merged confirmed spheres. The "
         "same seed flown with the spheres known is the path's reference. One process, one "
         "lockstep clock. The video rate documented for this camera is "
-        f"{byte_rate(160, 120, 30.0):.0f} B/s (`flocking.mavlink.video.byte_rate`).",
+        f"{byte_rate(160, 120, 30.0):.0f} B/s (`flocking.mavlink.video.byte_rate`). Frames "
+        "dropped: lost, late, corrupt or unmatched with the telemetry, over all six links "
+        "(the frames of preflight, before the station has found the vehicles, are not "
+        "counted). Wall time on this shared two-core machine.",
         "",
         f"Flights with a body inside a true sphere: {inside} of {len(cams)}; largest path / "
         f"known: {_f(max(ratios, default=None), '.3f')} (bound {BOUND}).",

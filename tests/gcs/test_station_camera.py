@@ -72,34 +72,12 @@ def _true_clearance(result) -> float:
 
 
 @pytest.mark.slow
-def test_the_station_sees_the_sphere_over_the_video_link_and_keeps_clear(clock, fleets, tmp_path):
-    fleet, cam, mission = _setup(fleets, tmp_path)
-    run = fly_mission(mission, tmp_path / "flight", clock=fleet.clock)
-    result, st = run.result, run.station
-    # the sphere was seen: a confirmed estimate near the true one reached the guidance
-    m = result.metrics
-    assert m["perception_camera"] == "on"
-    known = m["perception_sphere_known_at"]
-    assert known[0] is not None, m
-    assert _true_clearance(result) > 0.0
-    assert m["collision_steps"] == 0
-    # the frames came over the video link, every vehicle's on its own port, none dropped
-    for i, v in enumerate(st["video"]):
-        assert v["sysid"] == i + 1
-        assert v["processed"] > 0.9 * cam.frames_sent[i] - 30  # all but the first frames
-        assert v["corrupt"] == v["foreign"] == v["mismatched"] == 0
-        assert v["bytes_per_s"] == pytest.approx(30 * (160 * 120 + 28 * 14), rel=0.05)
-    assert st["video_stalls"] == []
-    # the budget counted each video link
-    links = {b["url"]: b["bytes_per_s"] for b in st["radio_budget"]}
-    for v in mission.vehicles:
-        assert links[f"video {v.video}"] == pytest.approx(30 * (160 * 120 + 28 * 14))
-    saved = json.loads((tmp_path / "flight" / "metrics.json").read_text())
-    assert saved["station"]["video"][0]["frames"] > 0
-
-
-@pytest.mark.slow
-def test_a_stalled_video_link_holds_its_vehicle_until_the_video_is_back(clock, fleets, tmp_path):
+def test_the_station_sees_the_sphere_and_holds_a_vehicle_whose_video_stalls(
+    clock, fleets, tmp_path
+):
+    """One flight (the cameras cost seconds of CPU per simulated second): the middle vehicle's
+    path crosses the sphere, which only the cameras report; vehicle 3's transmitter stops for
+    4 s of the transit."""
     from stationtest import Background, wait_transit
 
     fleet, cam, mission = _setup(fleets, tmp_path, video_timeout=1.0)
@@ -110,16 +88,40 @@ def test_a_stalled_video_link_holds_its_vehicle_until_the_video_is_back(clock, f
     clock.sleep_until(t_cut + 4.0)
     cam.sending[2] = True
     run = bg.result(120.0)
-    events = [(e["sysid"], e["what"]) for e in run.station["video_stalls"]]
-    assert events == [(3, "video stalled"), (3, "video back")], run.station["video_stalls"]
-    stalled, back = run.station["video_stalls"]
+    result, st = run.result, run.station
+    # the sphere was seen: a confirmed estimate near the true one reached the guidance, and
+    # every body kept clear of the true sphere
+    m = result.metrics
+    assert m["perception_camera"] == "on"
+    assert m["perception_sphere_known_at"][0] is not None, m
+    assert _true_clearance(result) > 0.0
+    assert m["collision_steps"] == 0
+    # the frames came over the video links, each vehicle's on its own port, none corrupt
+    for i, v in enumerate(st["video"]):
+        assert v["sysid"] == i + 1
+        assert v["corrupt"] == v["foreign"] == v["mismatched"] == v["lost"] == 0
+        # every frame processed but those of preflight (before the vehicle was found) and
+        # at most the last few (waiting for telemetry when the station stopped)
+        assert v["early"] > 0 and v["unmatched"] <= 2
+        assert 0 <= v["frames"] - v["early"] - v["unmatched"] - v["processed"] <= 2
+    for i in (0, 1):  # the links that never stopped carried the documented rate
+        assert st["video"][i]["bytes_per_s"] == pytest.approx(30 * (160 * 120 + 28 * 14),
+                                                              rel=0.05)  # fmt: skip
+    links = {b["url"]: b["bytes_per_s"] for b in st["radio_budget"]}
+    for v in mission.vehicles:  # the budget counted each video link
+        assert links[f"video {v.video}"] == pytest.approx(30 * (160 * 120 + 28 * 14))
+    # the stall: declared after video_timeout, vehicle 3 held where it was, the others flew on
+    events = [(e["sysid"], e["what"]) for e in st["video_stalls"]]
+    assert events == [(3, "video stalled"), (3, "video back")], st["video_stalls"]
+    stalled, back = st["video_stalls"]
     assert 1.0 < stalled["silence"] < 1.2  # declared at the first guidance step past 1 s
     assert 2.5 < back["t"] - stalled["t"] < 3.5
-    traj = run.result.trajectory
+    traj = result.trajectory
     during = (traj.t >= stalled["t"] + 1.5) & (traj.t <= back["t"])
     q = traj.q[during]
     assert during.sum() > 5
     off = np.linalg.norm(q[:, 2] - np.asarray(stalled["at"]), axis=1)
     assert off.max() < 0.3, off  # held where it was when the stall was declared
     assert np.linalg.norm(q[-1, 0] - q[0, 0]) > 0.3  # vehicle 1 flew on meanwhile
-    assert _true_clearance(run.result) > 0.0
+    saved = json.loads((tmp_path / "flight" / "metrics.json").read_text())
+    assert saved["station"]["video_stalls"][0]["sysid"] == 3

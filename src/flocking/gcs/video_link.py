@@ -12,7 +12,8 @@ Per vehicle (:class:`VideoReceiver`), in one I/O loop paced by the station's clo
    each interpolated linearly between the two samples around the frame's time (the
    quaternion normalised: at 10 Hz telemetry the rotation between samples is small). A frame
    waits for the sample after it for at most :data:`MATCH_WAIT` s of mission time, then is
-   dropped (``unmatched``), as is a frame older than every sample kept;
+   dropped (``unmatched``), as is a frame older than every sample kept; frames that come
+   before the vehicle is found (preflight) are dropped too (``early``, not a loss);
 3. the matched frame goes to the vehicle's :class:`~flocking.perception.detector.SphereDetector`
    (it knows the room's planes only) and :class:`~flocking.perception.tracker.SphereTracker`;
    after a gap of more than :data:`GAP_RESET` s between frames the detector forgets its past
@@ -171,6 +172,7 @@ class VideoReceiver:
         self.log = PerceptionLog(frames=[0])
         self.mismatched = 0
         self.unmatched = 0
+        self.early = 0  # frames that came before :meth:`attach`
         self.processed = 0
         self.last_frame: float | None = None  # clock time of the last frame processed
         self.first_datagram: float | None = None
@@ -269,6 +271,9 @@ class VideoReceiver:
                 break
             self._pending.popleft()
             done = True
+            if hist is None:
+                self.early += 1  # before the vehicle was found: not a loss
+                continue
             if isinstance(got, str):
                 self.unmatched += 1
                 continue
@@ -428,7 +433,8 @@ class VideoLinks:
                 rate = float(np.interp(t_end, t, b) - np.interp(t_start, t, b)) / span
             out.append({
                 "sysid": r.sysid, "address": r.text, **c, "processed": r.processed,
-                "mismatched": r.mismatched, "unmatched": r.unmatched, "bytes_per_s": rate,
+                "mismatched": r.mismatched, "unmatched": r.unmatched, "early": r.early,
+                "bytes_per_s": rate,
             })  # fmt: skip
         return out
 
