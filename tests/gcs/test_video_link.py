@@ -87,6 +87,23 @@ def test_bad_datagrams_and_other_vehicles_frames_are_dropped_not_raised(clock):
         rx.stop()
 
 
+def test_frames_before_the_vehicle_is_found_are_early_not_lost(clock):
+    rx = _receiver(clock)
+    try:
+        _send(rx, _frame(1, 0, 100))  # not attached yet (preflight)
+        _settle(clock, rx, lambda: rx.assembler.counts.frames == 1)
+        t0 = clock.now()
+        assert clock.wait_for(lambda: rx.early == 1, t0 + 2 * MATCH_WAIT)
+        h = FakeHandle()
+        rx.attach(h, RoomFrame())
+        h.send_state(1000)
+        _send(rx, _frame(1, 1, 900))  # before the first sample the station has: early too
+        _settle(clock, rx, lambda: rx.early == 2)
+        assert rx.unmatched == rx.processed == 0
+    finally:
+        rx.stop()
+
+
 def test_a_frame_without_telemetry_after_it_is_dropped_after_the_wait(clock):
     rx = _receiver(clock)
     h = FakeHandle()
@@ -98,10 +115,13 @@ def test_a_frame_without_telemetry_after_it_is_dropped_after_the_wait(clock):
         t0 = clock.now()
         assert clock.wait_for(lambda: rx.unmatched == 1, t0 + 2 * MATCH_WAIT)
         assert clock.now() - t0 == pytest.approx(MATCH_WAIT, abs=0.01)
-        _send(rx, _frame(1, 1, 500))  # before every sample kept: dropped at once
+        h.send_state(1600)
+        _send(rx, _frame(1, 1, 1550))  # between two samples: processed
+        _settle(clock, rx, lambda: rx.processed == 1)
+        _send(rx, _frame(1, 2, 500))  # before every sample kept: dropped at once
         t0 = clock.now()
         _settle(clock, rx, lambda: rx.unmatched == 2)
-        assert clock.now() == t0 and rx.processed == 0
+        assert clock.now() == t0 and rx.processed == 1 and rx.early == 0
     finally:
         rx.stop()
 

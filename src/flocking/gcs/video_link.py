@@ -13,7 +13,8 @@ Per vehicle (:class:`VideoReceiver`), in one I/O loop paced by the station's clo
    quaternion normalised: at 10 Hz telemetry the rotation between samples is small). A frame
    waits for the sample after it for at most :data:`MATCH_WAIT` s of mission time, then is
    dropped (``unmatched``), as is a frame older than every sample kept; frames that come
-   before the vehicle is found (preflight) are dropped too (``early``, not a loss);
+   before the vehicle is found (preflight), or before its first telemetry sample, are
+   dropped too (``early``, not a loss);
 3. the matched frame goes to the vehicle's :class:`~flocking.perception.detector.SphereDetector`
    (it knows the room's planes only) and :class:`~flocking.perception.tracker.SphereTracker`;
    after a gap of more than :data:`GAP_RESET` s between frames the detector forgets its past
@@ -271,8 +272,8 @@ class VideoReceiver:
                 break
             self._pending.popleft()
             done = True
-            if hist is None:
-                self.early += 1  # before the vehicle was found: not a loss
+            if hist is None or (got == "gone" and self.processed == 0):
+                self.early += 1  # before the vehicle was found, or its first sample: no loss
                 continue
             if isinstance(got, str):
                 self.unmatched += 1
