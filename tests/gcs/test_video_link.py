@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 
 from flocking.base.errors import UsageError
-from flocking.gcs.camera_fleet import CameraFleet, hold_rows
+from flocking.gcs.video_fleet import VideoFleet, hold_rows
 from flocking.gcs.video_link import MATCH_WAIT, TelemetryHistory, VideoReceiver
 from flocking.mavlink import video
 from flocking.mavlink.frames import RoomFrame
@@ -193,7 +193,7 @@ def _guided(n=3):
 
 def test_a_stalled_vehicle_holds_where_it_was_until_its_video_is_back():
     fleet, vid = FakeFleet(), FakeVideo()
-    cf = CameraFleet(fleet, vid, timeout=1.0)
+    cf = VideoFleet(fleet, vid, timeout=1.0)
     assert cf.perceived_obstacles() == "spheres" and cf.land(1.0) == "landed"
     cf.observe()
     cf.command(_guided())

@@ -164,7 +164,7 @@ class StationConfig:
     status_every : float, [s] wall between status blocks (0: none), in [0, 3600]
     video_timeout : float, [s]
         With cameras: a vehicle none of whose frames was processed for this long (mission
-        time) holds position until its video is back (:mod:`flocking.gcs.camera_fleet`); in
+        time) holds position until its video is back (:mod:`flocking.gcs.video_fleet`); in
         (0, 3600].
     video_link_rate : float, [B/s]
         What one vehicle's video link carries, in (0, 1e10]; preflight refuses a camera

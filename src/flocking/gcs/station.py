@@ -320,7 +320,7 @@ def _fly(
             return make_guidance(plan, q0, t0)[1].goals(plan.slots)
 
         fleet = MavlinkFleet(handles, room, clock, st.setpoint_hz, st.lost_timeout, goals_of, nav)
-        eyed = station_video.camera_fleet(fleet, video, mission)
+        eyed = station_video.video_fleet(fleet, video, mission)
         if nav is not None:  # the reported height jitters with the fixes: allow 3 sd more
             fleet.takeoff_tolerance += 3.0 * max(nav.height_sd(i) for i in range(nav.n))
         printer = StatusPrinter(fleet, st.status_every, status_stream, clock).start()

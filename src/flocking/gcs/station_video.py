@@ -1,7 +1,7 @@
 """The station's steps for a mission with cameras (``[perception] camera = "on"``), called
 by :mod:`flocking.gcs.station`: bind the video ports before anything else opens, match them
 with the vehicles once they are found, wait for every vehicle's first frame in preflight,
-fly the :class:`~flocking.gcs.camera_fleet.CameraFleet`, and add the video figures to the
+fly the :class:`~flocking.gcs.video_fleet.VideoFleet`, and add the video figures to the
 run's metrics.
 """
 
@@ -11,8 +11,8 @@ from dataclasses import replace
 from typing import Any
 
 from flocking.base.clock import Clock
-from flocking.gcs.camera_fleet import CameraFleet
 from flocking.gcs.preflight import PreflightError
+from flocking.gcs.video_fleet import VideoFleet
 from flocking.gcs.video_link import VideoLinks
 
 
@@ -48,11 +48,11 @@ def attach_video(video: VideoLinks, mission, handles, rooms, clock: Clock) -> No
         )
 
 
-def camera_fleet(fleet, video: VideoLinks | None, mission):
+def video_fleet(fleet, video: VideoLinks | None, mission):
     """The fleet the mission flies: ``fleet`` itself without cameras."""
     if video is None:
         return fleet
-    return CameraFleet(fleet, video, mission.station.video_timeout)
+    return VideoFleet(fleet, video, mission.station.video_timeout)
 
 
 def add_video_metrics(result, station_metrics: dict[str, Any], flown, video, log, plan):
@@ -64,7 +64,7 @@ def add_video_metrics(result, station_metrics: dict[str, Any], flown, video, log
         return result
     from flocking.perception.loop_metrics import perception_metrics
 
-    fleet = flown.fleet if isinstance(flown, CameraFleet) else flown
+    fleet = flown.fleet if isinstance(flown, VideoFleet) else flown
     t0, t1 = fleet.clock_time_of(log.t_start), fleet.clock_time_of(log.t[-1])
     station_metrics["video"] = video.metrics(t0, t1)
     station_metrics["video_timeout"] = getattr(flown, "timeout", None)
@@ -75,4 +75,4 @@ def add_video_metrics(result, station_metrics: dict[str, Any], flown, video, log
     return replace(result, perception=plog)
 
 
-__all__ = ["add_video_metrics", "attach_video", "camera_fleet", "open_video"]
+__all__ = ["add_video_metrics", "attach_video", "video_fleet", "open_video"]

@@ -23,7 +23,7 @@ Per vehicle (:class:`VideoReceiver`), in one I/O loop paced by the station's clo
 :meth:`VideoLinks.obstacles` merges every vehicle's confirmed tracks as the simulator does
 (:func:`~flocking.perception.fleet.merge_confirmed`, with the scenario's ``margin``).
 :meth:`VideoLinks.silent_for` is how long each vehicle's video has been silent (no frame
-processed): the stall policy (:mod:`flocking.gcs.camera_fleet`) acts on it.
+processed): the stall policy (:mod:`flocking.gcs.video_fleet`) acts on it.
 
 The telemetry is read from the vehicle's :class:`~flocking.gcs.vehicle_handle.VehicleHandle`
 (``latest``), polled by the loop at every round: on a lockstep clock every message delivered
@@ -330,7 +330,7 @@ class VideoLinks:
     margin : float, [m]
         Added to every merged radius (the scenario's ``perception.margin``).
     inflate : float
-        Sigmas of the centre added too (as the simulator's ``CameraFleet``).
+        Sigmas of the centre added too (as the simulator's ``perception.fleet.CameraFleet``).
     """
 
     def __init__(self, receivers: list[VideoReceiver], margin: float, inflate: float = 1.0):

@@ -31,7 +31,7 @@ from flocking.model.obstacles import Obstacles
 from flocking.quad.setpoint import Setpoint
 
 
-class CameraFleet:
+class VideoFleet:
     """A fleet (``MavlinkFleet``) with the video links' obstacles and the stall policy (module
     docstring); every other attribute is the fleet's.
 
@@ -119,4 +119,4 @@ def hold_rows(setpoint: Setpoint, rows: np.ndarray, at: np.ndarray, n: int) -> S
                     acceleration=out["acceleration"], yaw=yaw)  # fmt: skip
 
 
-__all__ = ["CameraFleet", "hold_rows"]
+__all__ = ["VideoFleet", "hold_rows"]
