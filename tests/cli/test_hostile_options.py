@@ -166,6 +166,8 @@ CASES: dict[str, dict[str, list]] = {
         "--spacing": [(["--spacing", v], ["--spacing"]) for v in ("0", "-1", "nan", "1e300")],
         "--grid-at": [(["--grid-at", v], ["--grid-at", "X,Y"])
                       for v in ("nan,nan", "1", "1,2,3", "a,b", "1e300,0")],
+        "--grid-columns": [(["--grid-columns", v], ["--grid-columns", "1..255"])
+                           for v in ("0", "-1", "256", "1.5", "x")],
         "--wsn": _files("--wsn", SPECIAL) + [(["--wsn", "floor-2d"], ["--wsn", "3D"]),
                                              (["--wsn", "nope"], ["--wsn", "nope"])],
         "--wsn-sigma": [(["--wsn", "box", "--wsn-sigma", v], ["--wsn-sigma"])

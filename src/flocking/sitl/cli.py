@@ -89,6 +89,14 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
         f"[-{MAX_LENGTH:g}, {MAX_LENGTH:g}] (default 0,0)",
     )
     p.add_argument(
+        "--grid-columns",
+        type=integer(1, MAX_SYSID),
+        default=3,
+        metavar="N",
+        help=f"vehicles per row of the ground grid (along x; rows along y), 1..{MAX_SYSID} "
+        "(default 3; 1: one line along y)",
+    )
+    p.add_argument(
         "--wsn",
         metavar="LAYOUT",
         help="a room WSN (a built-in 3D layout: paper-room, box; or a layout .toml, a regular "
@@ -475,7 +483,7 @@ def run(args) -> int:
         urls,
         count=args.count,
         sysids=range(args.sysid, args.sysid + args.count),
-        positions=grid_positions(args.count, args.spacing) + [gx, gy, 0.0],
+        positions=grid_positions(args.count, args.spacing, args.grid_columns) + [gx, gy, 0.0],
         plant=plant,
         clock=WallClock(args.time_scale),  # a station in another process: the wall clock
         room=RoomFrame(yaw=math.radians(args.room_yaw)),
