@@ -125,3 +125,18 @@ def test_the_station_sees_the_sphere_and_holds_a_vehicle_whose_video_stalls(
     assert np.linalg.norm(q[-1, 0] - q[0, 0]) > 0.3  # vehicle 1 flew on meanwhile
     saved = json.loads((tmp_path / "flight" / "metrics.json").read_text())
     assert saved["station"]["video_stalls"][0]["sysid"] == 3
+
+
+def test_vehicles_without_video_are_refused_in_preflight(clock, fleets, tmp_path):
+    from flocking.gcs.preflight import PreflightError
+
+    ports = [free_udp_port() for _ in range(N)]
+    vports = [free_udp_port() for _ in range(N)]
+    fleets([f"udpout:127.0.0.1:{p}" for p in ports], count=N, positions=STARTS,
+           plant=PointMassPlant(), time_scale=CLOCK_SCALE)  # fmt: skip
+    mission = mission_from_dict(
+        camera_mission(ports, vports, discover_timeout=1.0), "camera test", tmp_path
+    )
+    with pytest.raises(PreflightError, match=r"no video from vehicles \[1, 2, 3\] on 127"):
+        fly_mission(mission, tmp_path / "flight", clock=clock)
+    assert not (tmp_path / "flight").exists()  # refused before anything was written
