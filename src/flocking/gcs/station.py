@@ -29,7 +29,7 @@ from flocking.formation.metrics import (
 from flocking.formation.mission import MissionLog, MissionPlan, fly_formation, make_guidance
 from flocking.formation.run import FormationResult
 from flocking.formation.scenario_plan import mission_plan
-from flocking.gcs import preflight
+from flocking.gcs import preflight, station_video
 from flocking.gcs.link import Link, StationLinks
 from flocking.gcs.mavlink_fleet import MavlinkFleet
 from flocking.gcs.mission_file import GcsMission
@@ -311,7 +311,13 @@ def _fly(
     check_not_busy(out)
     faults = Faults(clock.notify, clock.now)  # every station thread records its fault here
     tlog = TlogWriter(None)
-    station = StationLinks(open_links(mission, tlog, key, clock, faults), clock).start()
+    video = station_video.open_video(mission, clock)  # a port in use: refused, nothing open
+    try:
+        station = StationLinks(open_links(mission, tlog, key, clock, faults), clock).start()
+    except BaseException:
+        if video is not None:
+            video.stop()
+        raise
     fleet = printer = None
     nav = wsn_navigator(mission, clock, faults)
     try:
@@ -329,6 +335,9 @@ def _fly(
         if nav is not None:
             preflight.warn_tolerance(mission, plan.slots, nav.layout)
         warm_up(plan)
+        if video is not None:  # every vehicle's first frame, before anything is written
+            frames = vehicle_frames(mission, origins)
+            station_video.attach_video(video, mission, handles, frames, clock)
         folder.enter_context(writing_folder(out))  # lock, stale temporaries, no complete.json
         tlog.open(out / TLOG)
         room = vehicle_frames(mission, origins)
@@ -340,10 +349,11 @@ def _fly(
             handles, room, clock, st.setpoint_hz, st.lost_timeout, goals_of, nav, faults
         )
         faults.now = fleet.clock  # faults are stamped in the mission's time from now on
+        eyed = station_video.video_fleet(fleet, video, mission)
         if nav is not None:  # the reported height jitters with the fixes: allow 3 sd more
             fleet.takeoff_tolerance += 3.0 * max(nav.height_sd(i) for i in range(nav.n))
         printer = StatusPrinter(fleet, st.status_every, status_stream, clock, faults).start()
-        flown = fleet if observer is None else observer.flying(fleet, plan, mission)
+        flown = eyed if observer is None else observer.flying(eyed, plan, mission)
         if faults.first is not None:
             raise _fault_written(out, _settled(faults.first, "nothing had taken off"))
         t_takeoff = fleet.clock()
@@ -380,6 +390,7 @@ def _fly(
         if fault is not None:
             fault.outcome = _landing_outcome(fleet) + f"; {out} is complete"
             station_metrics["fault"] = fault.record()
+        result = station_video.add_video_metrics(result, station_metrics, eyed, video, log, plan)
         result.metrics["station"] = station_metrics
         from flocking.formation.io import save_formation_run
 
@@ -396,6 +407,8 @@ def _fly(
             fleet.stop()
         if nav is not None:
             nav.stop()
+        if video is not None:
+            video.stop()
         station.stop()
         tlog.close()
     run.tlog_messages = tlog.count

@@ -208,6 +208,9 @@ class SimFleet:
         still move time (a fault that stops time stops the physics and the motors with it).
     error : BaseException or None
         The physics thread's first exception.
+    video : SimVideo or None
+        A camera and a video transmitter on every vehicle (:mod:`flocking.sitl.video`),
+        given the true state after every physics step; closed by :meth:`stop`.
     """
 
     def __init__(
@@ -225,7 +228,9 @@ class SimFleet:
         key: signing.SecretKey | None = None,
         wsn: WsnConfig | None = None,
         clock: Clock | None = None,
+        video=None,
     ):
+        self.video = video
         urls = [urls] * count if isinstance(urls, str) else list(urls)
         if len(urls) != count:
             raise ValueError("give one URL for all vehicles or one per vehicle")
@@ -290,6 +295,8 @@ class SimFleet:
             self.clock.join(self._thread, self.clock.now() + self.clock.from_wall(5.0))
         for v in self.vehicles:
             v.endpoint.stop()
+        if self.video is not None:
+            self.video.close()
 
     def __enter__(self) -> SimFleet:
         return self.start()
@@ -390,6 +397,9 @@ class SimFleet:
                 self.state = self.plant.rest(state, rest | below)
             self.t = t
             self._observe()
+            if self.video is not None:
+                obs = self.plant.observe(self.state)
+                self.video.tick(t, obs.p, obs.euler)
             for v in self.vehicles:
                 v.emit_telemetry(t)
 
