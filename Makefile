@@ -28,9 +28,9 @@ test: $(STAMP)
 	$(VENV)/bin/ruff check src tests benchmarks docs/conf.py docs/_ext
 	$(VENV)/bin/ruff format --check src tests benchmarks docs/conf.py docs/_ext
 	$(VENV)/bin/mypy
-	# in-process tests on every core (lockstep clocks: load-independent), then the few on the
+	# in-process tests on every core (lockstep clocks: load-independent; the 20 slowest listed), then the few on the
 	# wall clock (other processes, MAVSDK, MAVProxy) alone; exit code 5 (none selected) is fine
-	$(PY) -m pytest -q -n auto -m 'not realtime' || [ $$? -eq 5 ]
+	$(PY) -m pytest -q -n auto -m 'not realtime' --durations=20 || [ $$? -eq 5 ]
 	$(PY) -m pytest -q -p no:xdist -m 'realtime and not ardupilot' || [ $$? -eq 5 ]
 	# ArduPilot SITL last: its fleets live for the whole session and would load the others.
 	$(PY) -m pytest -q -p no:xdist -m ardupilot || [ $$? -eq 5 ]
