@@ -9,7 +9,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 pytest.importorskip("pymavlink")
-from flocking.sitl.autopilot import shape_towards  # noqa: E402
+from flocking.sitl.target_shaping import shape_towards  # noqa: E402
 
 coord = st.floats(-20.0, 20.0, allow_nan=False)
 LIMITS = (10.0, 2.5, 2.5, 1.5, 1.0)  # ArduCopter defaults: WPNAV_SPEED/ACCEL/_UP/_DN/ACCEL_Z

@@ -28,6 +28,7 @@ from flocking.quad.setpoint import Setpoint
 from flocking.quad.vehicle_plant import PointMassPlant, VehiclePlant
 from flocking.sitl.autopilot import LAND_DETECT_TIME, CopterAutopilot
 from flocking.sitl.param_store import ParamStore
+from flocking.sitl.signing_setup import SigningSetup
 
 log = logging.getLogger(__name__)
 PHYSICS = "sim physics"  # the physics thread's name
@@ -56,8 +57,9 @@ def default_vehicle_plant() -> VehiclePlant:
     return QuadPlant()
 
 
-class SimVehicle:
-    """One simulated vehicle's MAVLink side: its endpoint, its autopilot, its signing.
+class SimVehicle(SigningSetup):
+    """One simulated vehicle's MAVLink side: its endpoint, its autopilot, its signing
+    (:mod:`flocking.sitl.signing_setup`).
 
     Parameters
     ----------
@@ -89,14 +91,7 @@ class SimVehicle:
             clock=fleet.clock,
             on_fault=self._on_fault,
         )
-        self.signed = False
-        self.rejected_signing_setups = 0
-        if key is not None:
-            self._enable_signing(key, signing.timestamp_now())
-
-    def _enable_signing(self, key: signing.SecretKey, stamp: int) -> None:
-        signing.enable(self.endpoint.conn, key, initial_timestamp=stamp)
-        self.signed = True
+        self._init_signing(key)
 
     def _on_fault(self, thread: str, error: BaseException) -> None:
         """The vehicle's I/O thread stopped on ``error``: nothing reaches it or leaves it any
@@ -110,21 +105,6 @@ class SimVehicle:
             return
         for reply in self.autopilot.handle(msg, self.fleet.now()):
             ep.send(reply)
-
-    def _on_setup_signing(self, msg) -> None:
-        if msg.target_system != self.sysid:
-            return
-        if self.autopilot.armed:  # a key is not changed in flight
-            self.rejected_signing_setups += 1
-            return
-        key = bytes(msg.secret_key)
-        if msg.initial_timestamp == 0 and not any(key):
-            signing.disable(self.endpoint.conn)
-            self.signed = False
-            log.info("vehicle %d: signing disabled", self.sysid)
-            return
-        self._enable_signing(signing.SecretKey(key), int(msg.initial_timestamp))
-        log.info("vehicle %d: signing enabled", self.sysid)  # never the key
 
     def emit_telemetry(self, now: float) -> None:
         """Queue the telemetry due at simulated time ``now`` (called by the physics loop, so
