@@ -181,7 +181,8 @@ def test_flocking_sitl_lands_every_vehicle_and_exits_1(clock, station_factory, m
     argv = ["sitl", "--count", str(N), "--connect", f"udpout:127.0.0.1:{port}"]
     argv += ["--plant", "point", "--status-every", "0", "--duration", "300"]
     out: dict = {}
-    # not a participant of the clock: the command's loop sleeps on the wall clock
+    # the command's own thread: it waits in the clock while it runs (--duration 300 is mission
+    # seconds, far past the flight: the fault ends it)
     thread = threading.Thread(target=lambda: out.setdefault("rc", main(argv)), daemon=True)
     thread.start()
     _wait_wall(clock, lambda: bool(made) and made[0].vehicles[-1].endpoint.alive)

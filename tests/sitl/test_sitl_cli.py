@@ -1,11 +1,12 @@
 """`flocking sitl` as a user runs it: vehicles appear on the station's port(s), then stop.
 
-The command builds its fleet on the wall clock (its station is another process; it takes no
-clock), so the two tests that fly it are ``realtime``: their margins are wall seconds at x5
-(``--duration`` 2 and 1.5 s wall; 10 s wall to hear the vehicles; 3 and 5 s for one parameter
-round trip), each several times what an idle machine needs, and the rate check counts
-simulated timestamps, which the load does not move. The plain station runs on a wall clock at
-the same x5."""
+The command builds its fleet on the wall clock unless given a clock (its station is another
+process), so the two tests that fly it with a station are ``realtime``: their margins are wall
+seconds at x5 (``--duration`` 10 and 7.5 mission s, that is 2 and 1.5 s wall; 10 s wall to
+hear the vehicles; 3 and 5 s for one parameter round trip), each several times what an idle
+machine needs, and the rate check counts simulated timestamps, which the load does not move.
+The plain station runs on a wall clock at the same x5. ``--duration`` itself is tested on a
+lockstep clock."""
 
 from __future__ import annotations
 
@@ -64,7 +65,7 @@ def test_sitl_vehicles_reach_the_station(port_each, capsys):
             "--time-scale",
             "5",
             "--duration",
-            "2",
+            "10",  # mission seconds: 2 s wall at x5
             "--plant",
             "point",
             "--param",
@@ -89,6 +90,28 @@ def test_sitl_vehicles_reach_the_station(port_each, capsys):
     out = capsys.readouterr().out
     assert "3 simulated ArduCopter(s), sysid 11..13" in out
     assert "sysid  12  STABILIZE" in out
+
+
+def test_sitl_duration_is_mission_seconds_on_its_clock(capsys):
+    """``--duration`` counts mission seconds on the fleet's clock: on a lockstep clock (nominal
+    x5) the command stops when mission time reaches 3 s, however long that takes on the wall;
+    the status lines come every ``from_wall(--status-every)`` = 1 s of it. Counted in wall
+    seconds, mission time would run on unchecked (lockstep time moves as fast as the fleet can
+    step) and stop far past 3 s."""
+    import re
+
+    from flocking.base.clock import LockstepClock
+
+    clock = LockstepClock(time_scale=5.0)
+    argv = ["--count", "2", "--connect", f"udpout:127.0.0.1:{free_udp_port()}", "--time-scale",
+            "5", "--duration", "3", "--status-every", "0.2", "--plant", "point"]  # fmt: skip
+    assert sitl_cli.run(parse(argv), clock=clock) == 0
+    assert clock.now() == pytest.approx(3.0, abs=0.05)
+    out = capsys.readouterr().out
+    stamps = [float(t) for t in re.findall(r"^t = +([0-9.]+) s \(simulated\)$", out, re.M)]
+    assert stamps == pytest.approx([0.0, 1.0, 2.0], abs=0.03)
+    (stopped,) = re.findall(r"stopped at t = ([0-9.]+) s simulated", out)
+    assert float(stopped) == pytest.approx(3.0, abs=0.05)
 
 
 def test_sitl_rejects_a_bad_param(capsys):
@@ -119,7 +142,7 @@ def test_sitl_wsn_sends_every_vehicles_ranges(capsys):
     port = free_udp_port()
     st = PlainStation([f"udpin:127.0.0.1:{port}"], scale=5.0)
     argv = ["--count", "2", "--connect", f"udpout:127.0.0.1:{port}", "--time-scale", "5",
-            "--duration", "1.5", "--plant", "point", "--status-every", "0", "--wsn", "box",
+            "--duration", "7.5", "--plant", "point", "--status-every", "0", "--wsn", "box",
             "--wsn-sigma", "0.001", "--wsn-rate", "20", "--grid-at", "3,2"]  # fmt: skip
     try:
         t, result = run_in_thread(parse(argv))

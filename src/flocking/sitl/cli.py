@@ -11,14 +11,15 @@ import math
 import time
 
 from flocking.base.cli_args import integer, number, numbers
-from flocking.base.clock import WallClock
+from flocking.base.clock import Clock, WallClock
 from flocking.mavlink.urls import CONNECT_TIMEOUT
 
 #: bounds of the options (the help states them; a value outside is refused, exit 2)
 MAX_SYSID = 255  # MAVLink system ids are one byte; 0 is broadcast
 MAX_TIME_SCALE = 100.0  # simulated seconds per wall second: beyond it the physics slips
 MAX_LENGTH = 1e6  # [m] spacing, grid position
-MAX_WALL = 1e9  # [s] wall: --duration, --status-every
+MAX_DURATION = 1e9  # [s] mission: --duration
+MAX_WALL = 1e9  # [s] wall: --status-every
 MAX_WSN_RATE = 1000.0  # [Hz]
 MAX_WSN_SIGMA = 100.0  # [m]
 PARAM_RANGE = {  # MAV_PARAM_TYPE -> the values a parameter of that type can hold
@@ -170,9 +171,11 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
     )
     p.add_argument(
         "--duration",
-        type=number(0.0, MAX_WALL, lo_open=True),
+        type=number(0.0, MAX_DURATION, lo_open=True),
         default=None,
-        help=f"stop after this many wall seconds, in (0, {MAX_WALL:g}] (default: until Ctrl-C)",
+        help=f"stop after this many mission seconds, in (0, {MAX_DURATION:g}] (default: until "
+        "Ctrl-C); mission time runs at --time-scale: --duration 60 --time-scale 5 stops after "
+        "12 wall seconds",
     )
     p.add_argument(
         "--status-every",
@@ -453,14 +456,24 @@ def _wsn_words(wsn) -> str:
     )
 
 
-def run(args) -> int:
-    """Run ``flocking sitl``: start the simulated fleet, print its status, stop on Ctrl-C.
+def run(args, clock: Clock | None = None) -> int:
+    """Run ``flocking sitl``: start the simulated fleet, print its status, stop on Ctrl-C or
+    after ``--duration`` mission seconds.
 
     Every option is checked before anything starts (a bad one raises a user error: exit 2;
     a URL that cannot be opened raises :class:`~flocking.base.errors.Unavailable`: exit 1).
     A fault in a vehicle's thread (physics or I/O): that vehicle lands (or disarms on the
     ground) at once, every other one after it, then the fleet stops and the fault is raised
     (:class:`~flocking.base.errors.ThreadFault`: one line, exit 1).
+
+    Parameters
+    ----------
+    args : argparse.Namespace
+        The parsed options.
+    clock : Clock or None
+        The mission clock of the fleet and of ``--duration`` (the status lines come every
+        ``clock.from_wall(--status-every)`` of it); a :class:`~flocking.base.clock.WallClock`
+        at ``--time-scale`` when None (the station is another process).
 
     Returns
     -------
@@ -480,13 +493,15 @@ def run(args) -> int:
     video = camera_video(args, list(range(args.sysid, args.sysid + args.count)))
     plant, plant_name = make_plant(args.plant)
     gx, gy = args.grid_at
+    if clock is None:
+        clock = WallClock(args.time_scale)  # a station in another process: the wall clock
     fleet = SimFleet(
         urls,
         count=args.count,
         sysids=range(args.sysid, args.sysid + args.count),
         positions=grid_positions(args.count, args.spacing, args.grid_columns) + [gx, gy, 0.0],
         plant=plant,
-        clock=WallClock(args.time_scale),  # a station in another process: the wall clock
+        clock=clock,
         room=RoomFrame(yaw=math.radians(args.room_yaw)),
         origin=args.origin,
         params=dict(args.param),
@@ -503,35 +518,49 @@ def run(args) -> int:
         f"connecting to {where}",
         flush=True,
     )
-    fleet.start()
-    t0 = time.monotonic()
-    next_status = t0
-    fault = None
-    try:
-        while args.duration is None or time.monotonic() - t0 < args.duration:
-            fault = fleet.faults.first
+    with clock.participant("flocking sitl"):
+        fleet.start()
+        wall0 = time.monotonic()
+        fault = None
+        try:
+            fault = _serve(fleet, clock, args.duration, args.status_every)
+        except KeyboardInterrupt:
+            pass
+        finally:
             if fault is not None:
-                break
-            if args.status_every and time.monotonic() >= next_status:
-                print(f"t = {fleet.now():7.1f} s (simulated)", flush=True)
-                print("\n".join(vehicle_status_lines(fleet)), flush=True)
-                next_status += args.status_every
-            time.sleep(0.05)
-    except KeyboardInterrupt:
-        pass
-    finally:
-        if fault is not None:
-            fault.outcome = land_after_fault(fleet)
-        fleet.stop()
-        wall = time.monotonic() - t0
-        print(
-            f"flocking sitl: stopped at t = {fleet.now():.1f} s simulated after {wall:.1f} s "
-            f"wall (x{fleet.now() / max(wall, 1e-9):.1f} achieved)",
-            flush=True,
-        )
+                fault.outcome = land_after_fault(fleet)
+            fleet.stop()
+            wall = time.monotonic() - wall0
+            print(
+                f"flocking sitl: stopped at t = {fleet.now():.1f} s simulated after {wall:.1f} s "
+                f"wall (x{fleet.now() / max(wall, 1e-9):.1f} achieved)",
+                flush=True,
+            )
     if fault is not None:
         raise fault  # one line, exit 1 (flocking.cli)
     return 0
+
+
+def _serve(fleet, clock: Clock, duration: float | None, status_every: float):
+    """Print the status every ``clock.from_wall(status_every)`` [s mission] until
+    ``duration`` [s mission] has passed on ``clock`` (None: until Ctrl-C) or a thread of the
+    fleet has faulted; returns the fault (:attr:`SimFleet.faults`' first), or None."""
+    t0 = clock.now()
+    end = math.inf if duration is None else t0 + duration
+    every = clock.from_wall(status_every)
+    next_status = t0 if status_every else math.inf
+    poll = clock.from_wall(0.05)  # [s mission] the longest wait between two checks
+    while clock.now() < end:
+        fault = fleet.faults.first
+        if fault is not None:
+            return fault
+        if clock.now() >= next_status:
+            print(f"t = {fleet.now():7.1f} s (simulated)", flush=True)
+            print("\n".join(vehicle_status_lines(fleet)), flush=True)
+            next_status += every
+        wake = min(end, next_status, clock.now() + poll)
+        clock.wait_for(lambda: fleet.faults.first is not None, wake)
+    return None
 
 
 def land_after_fault(fleet) -> str:
