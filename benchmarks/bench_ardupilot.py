@@ -78,7 +78,7 @@ def serve_sitl(ports: list[int], speedup: float, truth_path: str) -> None:
     while not stop.is_set():
         t.append(fleet.now())
         wall.append(time.monotonic())
-        q.append([fleet.room.pos_to_room(ap.p_true) for ap in fleet.autopilots])
+        q.append([fleet.room.pos_to_room(ap.q_true) for ap in fleet.autopilots])
         stop.wait(0.1 / speedup)
     fleet.stop()
     np.savez(truth_path, t=np.array(t), wall=np.array(wall), q=np.array(q))

@@ -102,11 +102,11 @@ def fly_and_cut_a_radio(mission, port: int, out: str, clock, vehicle: int = 2):
     state = {"start": None}
 
     def transit_begun() -> bool:
-        p = fleet.snapshot().p
-        if state["start"] is None and (p[:, 2] > 1.45).all():
-            state["start"] = p[:, :2].copy()
+        q = fleet.snapshot().q
+        if state["start"] is None and (q[:, 2] > 1.45).all():
+            state["start"] = q[:, :2].copy()
         start = state["start"]
-        return start is not None and np.linalg.norm(p[:, :2] - start, axis=1).max() > 0.3
+        return start is not None and np.linalg.norm(q[:, :2] - start, axis=1).max() > 0.3
 
     try:
         with clock.participant("benchmark"):  # mission time holds until the radio is cut

@@ -83,9 +83,9 @@ def main() -> None:
     m, wsn = run.result.metrics, run.station["wsn"]
     goals = run.result.log.goals
     last = [s for s in samples if s.mode == ("GUIDED",) * 6][-1]  # just before LAND
-    true_rms = float(np.sqrt(np.mean(np.sum((last.p - goals) ** 2, axis=1))))
-    flying = [s for s in samples if s.mode == ("GUIDED",) * 6 and (s.p[:, 2] > 1.0).all()]
-    ekf = np.sqrt(np.mean([np.sum((s.p_nav - s.p) ** 2, axis=1) for s in flying]))
+    true_rms = float(np.sqrt(np.mean(np.sum((last.q - goals) ** 2, axis=1))))
+    flying = [s for s in samples if s.mode == ("GUIDED",) * 6 and (s.q[:, 2] > 1.0).all()]
+    ekf = np.sqrt(np.mean([np.sum((s.q_nav - s.q) ** 2, axis=1) for s in flying]))
     bound = float(np.sqrt(np.mean(crlb_rmse(layout.anchors, goals, 0.1) ** 2)))
     print(f"plant {args.plant}, time x{args.scale:g}, {wall:.1f} s wall")
     print(f"time to formation (station, tolerance 0.2 m): {m['time_to_formation']:.2f} s")

@@ -110,19 +110,19 @@ def wait_flying(fleet, altitude=1.45, timeout=30.0) -> None:
 
     def flying():
         snap = fleet.snapshot()
-        return all(m == "GUIDED" for m in snap.mode) and (snap.p[:, 2] > altitude).all()
+        return all(m == "GUIDED" for m in snap.mode) and (snap.q[:, 2] > altitude).all()
 
     if not wait_on(fleet, flying, timeout):
         snap = fleet.snapshot()
-        raise AssertionError(f"vehicles not flying: {snap.mode} {snap.p[:, 2]}")
+        raise AssertionError(f"vehicles not flying: {snap.mode} {snap.q[:, 2]}")
 
 
 def wait_transit(fleet, moved=0.3, timeout=30.0) -> None:
     """Until some vehicle has moved ``moved`` [m] horizontally from where it took off."""
-    start = fleet.snapshot().p[:, :2]
+    start = fleet.snapshot().q[:, :2]
 
     def moving():
-        return np.linalg.norm(fleet.snapshot().p[:, :2] - start, axis=1).max() >= moved
+        return np.linalg.norm(fleet.snapshot().q[:, :2] - start, axis=1).max() >= moved
 
     assert wait_on(fleet, moving, timeout), "the transit did not start"
 

@@ -320,7 +320,7 @@ def test_a_killed_station_lands_every_vehicle(fleets, stations, link, clock):
     landed = clock.wait_for(lambda: not fleet.snapshot().armed.any(), clock.now() + 40)
     assert landed, "vehicles still armed"
     snap = fleet.snapshot()
-    assert snap.mode == ("LAND",) * 3 and (snap.p[:, 2] == 0).all()
+    assert snap.mode == ("LAND",) * 3 and (snap.q[:, 2] == 0).all()
     for ap in fleet.autopilots:  # FS_GCS_TIMEOUT after the last heartbeat it heard
         when = [t for t, text in ap.events if text == "GCS Failsafe"]
         assert len(when) == 1

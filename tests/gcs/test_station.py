@@ -68,7 +68,7 @@ def test_six_vehicles_fly_the_formation_and_land(clock, fleets, tmp_path, topolo
     assert result.metrics["collision_steps"] == 0
     snap = fleet.snapshot()
     assert not snap.armed.any() and snap.mode == ("LAND",) * N
-    assert (snap.p[:, 2] < 0.05).all()
+    assert (snap.q[:, 2] < 0.05).all()
     # the vehicles are where the mission's goals are (room frame), within the tolerance
     goals = result.log.goals
     assert mf.goals is not None and np.allclose(mf.goals, goals)

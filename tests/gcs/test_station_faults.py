@@ -43,7 +43,7 @@ def _port_each(fleets, n=N):
 
 def flying(fleet, height=1.0) -> bool:
     """Every simulated vehicle above ``height`` [m] (their truth): the mission is under way."""
-    return bool((fleet.snapshot().p[:, 2] > height).all())
+    return bool((fleet.snapshot().q[:, 2] > height).all())
 
 
 def fails_in_flight(fleet, orig, thread: str | None = None):
@@ -75,7 +75,7 @@ def _assert_down(fleet, station_landed):
     ``station_landed`` by the station (no GCS failsafe), the others by their failsafe."""
     wait_all_disarmed(fleet, timeout=20)
     snap = fleet.snapshot()
-    assert not snap.armed.any() and (snap.p[:, 2] < 0.05).all()
+    assert not snap.armed.any() and (snap.q[:, 2] < 0.05).all()
     assert snap.mode == ("LAND",) * fleet.snapshot().armed.size
     assert [not f for f in _failsafes(fleet)] == station_landed
 

@@ -142,20 +142,20 @@ def test_six_vehicles_fly_the_formation_on_wsn_estimates(clock, fleets, tmp_path
     assert result.log.t_reached is not None and not result.log.lost
     # landed and disarmed
     snap = fleet.snapshot()
-    assert not snap.armed.any() and (snap.p[:, 2] < 0.05).all()
+    assert not snap.armed.any() and (snap.q[:, 2] < 0.05).all()
     # the held formation, in truth: the last frames before LAND (hold 2 s)
     s = truth.samples
     t_land = next(x.t for x in s if "LAND" in x.mode)
     held = [x for x in s if t_land - 1.5 <= x.t < t_land and x.mode == ("GUIDED",) * N]
     assert len(held) > 10
-    p = np.array([x.p for x in held])  # (T, n, 3) true
-    nav = np.array([x.p_nav for x in held])  # the vehicles' EKF positions
+    q = np.array([x.q for x in held])  # (T, n, 3) true
+    nav = np.array([x.q_nav for x in held])  # the vehicles' EKF positions
     rmse = crlb_rmse(mission_layout().anchors, goals, 0.1)  # the NLS estimator's RMSE per slot
-    err = np.linalg.norm(p - goals, axis=2)
+    err = np.linalg.norm(q - goals, axis=2)
     assert (err[-1] < 4.0 * rmse + 0.05).all(), (err[-1], rmse)  # each vehicle, at the end
     assert np.sqrt(np.mean(err**2)) < 2.0 * np.sqrt(np.mean(rmse**2)) + 0.05
     # the vehicles fly on the estimates, not on the truth: their EKF is off by about the RMSE
-    ekf = np.sqrt(np.mean(np.sum((nav - p) ** 2, axis=2)))
+    ekf = np.sqrt(np.mean(np.sum((nav - q) ** 2, axis=2)))
     assert 0.5 * rmse.mean() < ekf < 2.5 * rmse.mean(), (ekf, rmse)
     # VISION_POSITION_ESTIMATE (vehicle time, in flight) at most at the rate the ranges came,
     # and never faster than the localization rate. One fix per broadcast when the station

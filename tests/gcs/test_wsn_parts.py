@@ -124,10 +124,10 @@ def test_viso_type_0_drops_the_fixes_until_a_reboot_and_baro_height_is_kept():
     ap.handle(fix, 1.0)
     ap.observe(1.0, np.array([0.9, 2.1, -0.4]), np.zeros(3), np.zeros(3), np.zeros(3))
     assert ap.has_position
-    np.testing.assert_allclose(ap.p, [1.0, 2.0, -0.5])  # the fix, all three axes
+    np.testing.assert_allclose(ap.q, [1.0, 2.0, -0.5])  # the fix, all three axes
     ap.params.set("EK3_SRC1_POSZ", 1)  # height from the barometer (here: the true height)
     ap.observe(1.0, np.array([0.9, 2.1, -0.4]), np.zeros(3), np.zeros(3), np.zeros(3))
-    np.testing.assert_allclose(ap.p, [1.0, 2.0, -0.4])
+    np.testing.assert_allclose(ap.q, [1.0, 2.0, -0.4])
 
 
 def test_the_station_estimates_as_the_simulator_does():

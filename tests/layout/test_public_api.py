@@ -67,3 +67,21 @@ def test_an_old_path_still_imports_with_a_deprecation_warning(old):
         mod = importlib.import_module(old)
     assert mod is importlib.import_module(MOVED[old])
     assert any(issubclass(w.category, DeprecationWarning) and old in str(w.message) for w in caught)
+
+
+def test_a_renamed_attribute_reads_and_writes_the_new_one_with_a_warning():
+    from flocking.base.moved import renamed
+
+    class Thing:
+        p = renamed("q")
+
+        def __init__(self):
+            self.q = 1.0
+
+    t = Thing()
+    with pytest.warns(DeprecationWarning, match=r"Thing\.p is now \.q"):
+        assert t.p == 1.0
+    with pytest.warns(DeprecationWarning):
+        t.p = 2.0
+    assert t.q == 2.0 and "p" not in vars(t)
+    assert isinstance(Thing.p, renamed)

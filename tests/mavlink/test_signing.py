@@ -49,7 +49,7 @@ def attempts(sysid):
 
 def settled(fleet, room_p, tol=0.05):
     s = fleet.snapshot()
-    return np.linalg.norm(s.p[0] - room_p) < tol and np.linalg.norm(s.v[0]) < 0.05
+    return np.linalg.norm(s.q[0] - room_p) < tol and np.linalg.norm(s.v[0]) < 0.05
 
 
 @pytest.fixture

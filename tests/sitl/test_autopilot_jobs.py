@@ -69,3 +69,25 @@ def test_the_old_names_still_import_from_the_autopilot_module():
     for name in autopilot.__all__:
         assert getattr(autopilot, name) is not None
     assert autopilot.GUIDED == 4 and callable(autopilot.shape_towards)
+
+
+def test_the_old_position_names_still_work_with_a_warning():
+    """``p`` is velocity in the engine; here positions are ``q`` (issue 17), and the old names
+    stand for the new ones until 0.3."""
+    import numpy as np
+
+    from flocking.sitl.sim_vehicle import FleetSnapshot
+
+    ap = CopterAutopilot(1, home_ned=(1.0, 2.0, 0.0))
+    for old, new in [("p", "q"), ("p_true", "q_true"), ("cmd_p", "cmd_q")]:
+        with pytest.warns(DeprecationWarning, match=f"CopterAutopilot.{old} is now .{new}"):
+            assert getattr(ap, old) is getattr(ap, new)
+    with pytest.warns(DeprecationWarning):
+        ap.extnav_p = np.ones(3)
+    np.testing.assert_array_equal(ap.extnav_q, np.ones(3))
+    q = np.zeros((2, 3))
+    snap = FleetSnapshot(0.0, q, q, np.zeros(2, bool), np.zeros(2, bool), ("X", "X"), q + 1)
+    with pytest.warns(DeprecationWarning, match="FleetSnapshot.p_nav is now .q_nav"):
+        assert snap.p_nav is snap.q_nav
+    with pytest.warns(DeprecationWarning):
+        assert snap.p is snap.q

@@ -20,8 +20,8 @@ def extnav_streamer(st, fleet, bias_ned=(0.0, 0.0, 0.0)):
     def send():
         if not state["on"] or 1 not in st.route:
             return False
-        p = fleet.room.pos_to_ned(fleet.snapshot().p[0]) + np.asarray(bias_ned)
-        st.mav(1).vision_position_estimate_send(int(fleet.now() * 1e6), *p, 0.0, 0.0, 0.0)
+        q = fleet.room.pos_to_ned(fleet.snapshot().q[0]) + np.asarray(bias_ned)
+        st.mav(1).vision_position_estimate_send(int(fleet.now() * 1e6), *q, 0.0, 0.0, 0.0)
         return True
 
     st.stream(send, 1.0 / RATE)  # mission time, in the station's I/O loop
@@ -64,7 +64,7 @@ def test_a_biased_fix_moves_the_real_vehicle(indoor):
     st.position_target(1, (2.0, 0.0, -2.0))
     st.pump(15, lambda: settled_at(st, 1, (2.0, 0.0, -2.0), 0.05), "target (estimate)")
     # in truth it stands 0.5 m short: room y (North) 1.5
-    np.testing.assert_allclose(fleet.snapshot().p[0], [0.0, 1.5, 2.0], atol=0.06)
+    np.testing.assert_allclose(fleet.snapshot().q[0], [0.0, 1.5, 2.0], atol=0.06)
     assert st.set_mode(1, "LAND") == 0
     st.pump(15, lambda: not st.armed(1), "landed")
 
@@ -78,7 +78,7 @@ def test_losing_the_fixes_in_flight_lands(indoor):
     stream["on"] = False
     st.pump(5, lambda: st.mode(1) == "LAND", "EKF failsafe LAND")
     st.pump(20, lambda: not st.armed(1), "landed and disarmed")
-    assert fleet.snapshot().p[0, 2] == 0.0
+    assert fleet.snapshot().q[0, 2] == 0.0
     ap = fleet.autopilots[0]
     when = [t for t, text in ap.events if "EKF Failsafe" in text]
     assert len(when) == 1  # EKF_FAILSAFE_TIME after the last fix it received

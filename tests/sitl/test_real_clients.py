@@ -39,12 +39,12 @@ def wait(pred, seconds, what):
 
 def hovering_at(fleet, alt, tol=0.05):
     s = fleet.snapshot()
-    return abs(s.p[0, 2] - alt) <= tol and np.linalg.norm(s.v[0]) < 0.05
+    return abs(s.q[0, 2] - alt) <= tol and np.linalg.norm(s.v[0]) < 0.05
 
 
 def landed_disarmed(fleet):
     s = fleet.snapshot()
-    return not s.armed[0] and s.p[0, 2] == 0.0
+    return not s.armed[0] and s.q[0, 2] == 0.0
 
 
 def test_mavsdk_arms_takes_off_and_lands(fleets):

@@ -92,11 +92,11 @@ def test_a_vehicle_whose_link_thread_fails_lands(own_fleets, station_factory):
     assert fault is not None and fault.thread == "sim vehicle 2 I/O"
     assert isinstance(fault.error, Injected) and not fleet.vehicles[1].endpoint.alive
     snap = fleet.snapshot()
-    assert snap.mode[1] == "LAND" and snap.p[1, 2] == 0.0  # on the ground, below where it was
+    assert snap.mode[1] == "LAND" and snap.q[1, 2] == 0.0  # on the ground, below where it was
     assert "Internal Error Failsafe: its link stopped" in _events(fleet, 1)
     assert not any("GCS Failsafe" in text for text in _events(fleet, 1))  # not its GCS one
     # the other vehicle flies on, as it was told
-    assert snap.armed[0] and snap.mode[0] == "GUIDED" and snap.p[0, 2] > ALT - 0.1
+    assert snap.armed[0] and snap.mode[0] == "GUIDED" and snap.q[0, 2] > ALT - 0.1
     assert fleet.error is None and fleet.vehicles[0].endpoint.alive
 
 
@@ -111,7 +111,7 @@ def test_a_physics_step_that_fails_once_lands_every_vehicle(
     _wait(fleet, fleet.all_disarmed, 30.0, "every vehicle landed")
     assert isinstance(fleet.error, Injected) and fleet.faults.first.thread == PHYSICS
     snap = fleet.snapshot()
-    assert snap.mode == ("LAND",) * N and (snap.p[:, 2] == 0.0).all()
+    assert snap.mode == ("LAND",) * N and (snap.q[:, 2] == 0.0).all()
     for i in range(N):
         assert "Internal Error Failsafe: physics fault" in _events(fleet, i)
         assert "Land complete, disarming" in _events(fleet, i)
@@ -140,7 +140,7 @@ def test_a_physics_step_that_keeps_failing_but_moves_time_lands_every_vehicle(
     assert not fleet.physics_stopped and fleet.faults.first.thread == PHYSICS
     for i in range(N):
         assert "Land complete, disarming" in _events(fleet, i)
-    assert (fleet.snapshot().p[:, 2] == 0.0).all()
+    assert (fleet.snapshot().q[:, 2] == 0.0).all()
 
 
 def test_a_physics_that_cannot_step_stops_every_motor(own_fleets, station_factory, monkeypatch):
@@ -200,7 +200,7 @@ def test_flocking_sitl_lands_every_vehicle_and_exits_1(clock, station_factory, m
     assert lines[0].startswith("flocking: error: sim vehicle 2 I/O thread failed at t = ")
     assert lines[0].endswith("Injected: injected fault; every vehicle landed and disarmed")
     snap = fleet.snapshot()
-    assert not snap.armed.any() and np.all(snap.p[:, 2] == 0.0) and snap.mode == ("LAND",) * N
+    assert not snap.armed.any() and np.all(snap.q[:, 2] == 0.0) and snap.mode == ("LAND",) * N
     assert "Internal Error Failsafe: flocking sitl stops" in _events(fleet, 0)
 
 

@@ -54,9 +54,9 @@ def test_one_vehicle_guided_takeoff_goto_land(fleets, station_factory):
     st.pump(20, lambda: settled_at(st, 1, target, 0.05), "position target")
     land_and_disarm(st, [1])
     snap = fleet.snapshot()
-    assert snap.p[0, 2] == pytest.approx(0.0, abs=1e-9)
+    assert snap.q[0, 2] == pytest.approx(0.0, abs=1e-9)
     # landed below where it was flying (room x = East = NED y)
-    np.testing.assert_allclose(snap.p[0, :2], [target[1], target[0]], atol=0.1)
+    np.testing.assert_allclose(snap.q[0, :2], [target[1], target[0]], atol=0.1)
     gp = st.latest[(1, "GLOBAL_POSITION_INT")]
     assert gp.lat == pytest.approx(
         ORIGIN[0] * 1e7 + target[0] / 6378137 * 180 / np.pi * 1e7, abs=200
@@ -107,13 +107,13 @@ def test_setpoint_for_another_system_moves_nothing(fleets, station_factory):
     st.wait_vehicles([1, 2])
     take_off(st, 1)
     st.pump(15, lambda: settled_at(st, 1, (0, 0, -ALT), 0.005), "takeoff")
-    before = fleet.snapshot().p[0].copy()
+    before = fleet.snapshot().q[0].copy()
     for _ in range(10):  # sent through vehicle 1's link, addressed to vehicle 2 and 7
         st.position_target(1, (5.0, 5.0, -3.0), target=2)
         st.position_target(1, (5.0, 5.0, -3.0), target=7)
         st.pump(0.02)
     st.pump(1.0)
-    np.testing.assert_allclose(fleet.snapshot().p[0], before, atol=0.01)
+    np.testing.assert_allclose(fleet.snapshot().q[0], before, atol=0.01)
     assert fleet.autopilots[0].setpoints_accepted == 0
     land_and_disarm(st, [1])
 
@@ -215,9 +215,9 @@ def test_velocity_target_stops_after_guid_timeout_position_target_does_not(fleet
     t0 = fleet.now()
     st.position_target(1, (0, 0, 0), mask=3527, vel=(1.0, 0.0, 0.0))  # 1 m/s North, once
     st.pump(10, lambda: fleet.now() > t0 + 8.0)
-    p = fleet.snapshot().p[0]
+    q = fleet.snapshot().q[0]
     # moved about GUID_TIMEOUT (3 s) x 1 m/s North (room y), then stopped
-    assert 2.0 < p[1] < 4.5
+    assert 2.0 < q[1] < 4.5
     assert np.linalg.norm(fleet.snapshot().v[0]) < 0.05
     st.position_target(1, (-3.0, 0.0, -ALT))  # a position target is held indefinitely
     st.pump(20, lambda: settled_at(st, 1, (-3.0, 0.0, -ALT), 0.05), "position target")
@@ -237,14 +237,14 @@ def test_brake_stops_and_rtl_comes_home_and_lands(fleets, station_factory):
     take_off(st, 1)
     st.pump(15, lambda: settled_at(st, 1, (0, 0, -ALT), 0.05), "takeoff")
     st.position_target(1, (0, 0, 0), mask=3527, vel=(0.0, 2.0, 0.0))
-    st.pump(5, lambda: fleet.snapshot().p[0, 0] > 1.0, "moving East")
+    st.pump(5, lambda: fleet.snapshot().q[0, 0] > 1.0, "moving East")
     assert st.set_mode(1, "BRAKE") == M.MAV_RESULT_ACCEPTED
     st.pump(5, lambda: np.linalg.norm(fleet.snapshot().v[0]) < 0.02, "stopped")
-    assert fleet.snapshot().p[0, 0] < 2.5
+    assert fleet.snapshot().q[0, 0] < 2.5
     assert st.set_mode(1, "RTL") == M.MAV_RESULT_ACCEPTED
-    st.pump(5, lambda: fleet.snapshot().p[0, 2] > 2.9, "RTL climb to RTL_ALT")
+    st.pump(5, lambda: fleet.snapshot().q[0, 2] > 2.9, "RTL climb to RTL_ALT")
     st.pump(30, lambda: not st.armed(1), "RTL landed and disarmed")
-    np.testing.assert_allclose(fleet.snapshot().p[0], [0.0, 0.0, 0.0], atol=0.1)
+    np.testing.assert_allclose(fleet.snapshot().q[0], [0.0, 0.0, 0.0], atol=0.1)
 
 
 def test_gcs_failsafe_lands_when_the_station_goes_quiet(fleets, station_factory):
@@ -268,7 +268,7 @@ def test_gcs_failsafe_lands_when_the_station_goes_quiet(fleets, station_factory)
     assert 5.0 < when - ap.last_gcs_heartbeat <= 5.0 + 2 * fleet.dt  # FS_GCS_TIMEOUT
     assert ap.last_gcs_heartbeat <= t0  # the last one from the station, not from system 200
     st.pump(20, lambda: not st.armed(1), "landed and disarmed")
-    assert fleet.snapshot().p[0, 2] == 0.0
+    assert fleet.snapshot().q[0, 2] == 0.0
     assert any("GCS Failsafe" in text for _, text in fleet.autopilots[0].events)
 
 
@@ -350,7 +350,7 @@ def test_a_turned_room_reports_ned_through_the_one_conversion(fleets, station_fa
     take_off(st, 1)
     st.position_target(1, (0.0, 2.0, -2.0))
     st.pump(20, lambda: settled_at(st, 1, (0.0, 2.0, -2.0), 0.05), "target")
-    np.testing.assert_allclose(fleet.snapshot().p[0], [0.0, -2.0, 2.0], atol=0.06)
+    np.testing.assert_allclose(fleet.snapshot().q[0], [0.0, -2.0, 2.0], atol=0.06)
     # facing the room's x-axis (North) is NED yaw 0
     assert abs(st.latest[(1, "ATTITUDE")].yaw) < 1e-6
     land_and_disarm(st, [1])

@@ -254,7 +254,7 @@ def test_live_page_of_a_flight(browser, servers, clock, sim_fleet, tmp_path):
     # its sphere bounds where it can be (the mission's bound; full size already: the silence
     # exceeds the lost coast, GUID_TIMEOUT): the vehicle's true position is inside
     sphere = last["lost_spheres"][0]
-    truth = fleet.snapshot().p[2]
+    truth = fleet.snapshot().q[2]
     assert np.linalg.norm(truth - np.array(sphere["c"])) < sphere["r"], (truth, sphere)
     lost_events = [e for e in last["events"] if e["what"] == "lost"]
     assert [e["sysid"] for e in lost_events] == [3]

@@ -35,7 +35,7 @@ class FailingServer:
         self.fleet, self.frames = fleet, 0
 
     def publish(self, text: str) -> None:
-        if (self.fleet.snapshot().p[:, 2] > 1.0).all():
+        if (self.fleet.snapshot().q[:, 2] > 1.0).all():
             raise Injected("the page's feed broke")
         self.frames += 1
 
@@ -53,5 +53,5 @@ def test_a_failed_page_feed_lands_every_vehicle(clock, fleets, tmp_path):
     assert "\n" not in str(err.value) and server.frames > 0
     wait_all_disarmed(fleet, timeout=20)
     snap = fleet.snapshot()
-    assert not snap.armed.any() and (snap.p[:, 2] < 0.05).all()
+    assert not snap.armed.any() and (snap.q[:, 2] < 0.05).all()
     assert not (tmp_path / "flight" / "complete.json").exists()

@@ -511,7 +511,7 @@ class MavlinkFleet:
         mask = type_mask(pos is not None, vel is not None, acc is not None, yaw is not None)
         zero = np.zeros(3)
         room = self.rooms[i]
-        p_ned = room.pos_to_ned(pos) if pos is not None else zero
+        q_ned = room.pos_to_ned(pos) if pos is not None else zero
         v_ned = room.vec_to_ned(vel) if vel is not None else zero
         a_ned = room.vec_to_ned(acc) if acc is not None else zero
         yaw_ned = float(room.yaw_to_ned(yaw)) if yaw is not None else 0.0
@@ -519,7 +519,7 @@ class MavlinkFleet:
         h.send(
             M.MAVLink_set_position_target_local_ned_message(
                 int(self.clock() * 1000) & 0xFFFFFFFF, h.sysid, h.compid, M.MAV_FRAME_LOCAL_NED,
-                mask, *map(float, p_ned), *map(float, v_ned), *map(float, a_ned), yaw_ned, 0.0,
+                mask, *map(float, q_ned), *map(float, v_ned), *map(float, a_ned), yaw_ned, 0.0,
             )
         )  # fmt: skip
         self.sent[i] += 1

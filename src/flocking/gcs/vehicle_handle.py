@@ -496,13 +496,13 @@ class VehicleHandle:
         return self.params[name]
 
     def set_position_target(
-        self, p_ned, v_ned=None, yaw: float | None = None, time_boot_ms: int = 0
+        self, q_ned, v_ned=None, yaw: float | None = None, time_boot_ms: int = 0
     ) -> None:
         """Stream one SET_POSITION_TARGET_LOCAL_NED (no ACK in MAVLink; send at a rate).
 
         Parameters
         ----------
-        p_ned : (3,) [m] local NED position
+        q_ned : (3,) [m] local NED position
         v_ned : (3,) [m/s] or None, velocity feed-forward
         yaw : float [rad] NED heading, or None to leave it
         """
@@ -529,7 +529,7 @@ class VehicleHandle:
                 self.compid,
                 M.MAV_FRAME_LOCAL_NED,
                 mask,
-                *map(float, p_ned),
+                *map(float, q_ned),
                 *map(float, v_ned),
                 0.0,
                 0.0,

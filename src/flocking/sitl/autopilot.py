@@ -28,6 +28,7 @@ import threading
 
 import numpy as np
 
+from flocking.base.moved import renamed
 from flocking.mavlink.mav import mavlink
 from flocking.sitl.commanded_state import CommandedState
 from flocking.sitl.commands import Commands
@@ -85,7 +86,24 @@ class CopterAutopilot(*JOBS):
         A configured EKF origin (as with GPS); indoors None until SET_GPS_GLOBAL_ORIGIN.
     yaw_ned : float, [rad]
         Its heading on the ground, NED.
+
+    Attributes
+    ----------
+    q, v : (3,) ndarray, NED [m], [m/s]
+        Where the vehicle believes it is (its EKF estimate) and its velocity.
+    q_true : (3,) ndarray, NED [m]
+        Where the plant really is.
+    cmd_q : (3,) ndarray, NED [m]
+        The commanded position (:mod:`~flocking.sitl.commanded_state`).
+    p, p_true, cmd_p, extnav_p
+        The old names of ``q``, ``q_true``, ``cmd_q``, ``extnav_q`` (``p`` is velocity in
+        the engine); they work, with a ``DeprecationWarning``, until 0.3.
     """
+
+    p = renamed("q")
+    p_true = renamed("q_true")
+    cmd_p = renamed("cmd_q")
+    extnav_p = renamed("extnav_q")
 
     def __init__(
         self,
@@ -103,11 +121,11 @@ class CopterAutopilot(*JOBS):
         self.ground_d = float(home_ned[2])
         self.home = np.asarray(home_ned, dtype=float).copy()
         # the latest observation (NED) from the physics thread
-        self.p = self.home.copy()
+        self.q = self.home.copy()
         self.v = np.zeros(3)
         self.euler = np.array([0.0, 0.0, yaw_ned])
         self.rates = np.zeros(3)
-        self.p_true = self.p.copy()  # where the plant really is; self.p is the estimate
+        self.q_true = self.q.copy()  # where the plant really is; self.q is the estimate
         self.pending: list = []  # messages to send at the next telemetry call
         self.events: list[tuple[float, str]] = []
         self._now = 0.0
@@ -138,11 +156,11 @@ class CopterAutopilot(*JOBS):
             self.pending.clear()
             return out
 
-    def observe(self, now: float, p_ned, v_ned, euler_ned, rates) -> None:
+    def observe(self, now: float, q_ned, v_ned, euler_ned, rates) -> None:
         """Take the plant's latest state (NED) and run failsafes, timeouts and touchdown."""
         with self.lock:
             self._now = now
-            self.p_true = np.asarray(p_ned, dtype=float)
+            self.q_true = np.asarray(q_ned, dtype=float)
             self.v = np.asarray(v_ned, dtype=float)
             self._estimate_position(now)
             self.euler = np.asarray(euler_ned, dtype=float)

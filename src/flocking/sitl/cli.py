@@ -421,7 +421,7 @@ def vehicle_status_lines(fleet) -> list[str]:
     snap = fleet.snapshot()
     lines = []
     for i, ap in enumerate(fleet.autopilots):
-        x, y, z = snap.p[i]
+        x, y, z = snap.q[i]
         armed = "ARMED   " if snap.armed[i] else "disarmed"
         lines.append(
             f"  sysid {ap.sysid:3d}  {snap.mode[i]:9s} {armed}"

@@ -22,7 +22,7 @@ class CommandedState:
 
     def _init_commanded_state(self, yaw_ned: float) -> None:
         # the commanded state handed to the plant (NED) and the target it moves to
-        self.cmd_p = self.home.copy()
+        self.cmd_q = self.home.copy()
         self.cmd_v = np.zeros(3)
         self.cmd_a = np.zeros(3)
         self.cmd_yaw = yaw_ned
@@ -42,13 +42,14 @@ class CommandedState:
         -------
         rest : bool
             True when the vehicle sits on the ground (disarmed or not taken off).
-        p, v, a : (3,) ndarray, NED [m, m/s, m/s^2]
+        q, v, a : (3,) ndarray, NED [m, m/s, m/s^2]
+            Position, velocity and acceleration.
         yaw : float, NED [rad]
         """
         with self.lock:
             self._now = now
             if not self.armed or not self.airborne:
-                return True, self.p_true.copy(), np.zeros(3), np.zeros(3), float(self.euler[2])
+                return True, self.q_true.copy(), np.zeros(3), np.zeros(3), float(self.euler[2])
             P = self.params
             limits = (
                 P["WPNAV_SPEED"] / 100.0,
@@ -66,13 +67,13 @@ class CommandedState:
                     self.cmd_a = np.zeros(3)
                 if kind == "acc":
                     self.cmd_v = self.cmd_v + self.cmd_a * dt
-                self.cmd_p = self.cmd_p + self.cmd_v * dt
+                self.cmd_q = self.cmd_q + self.cmd_v * dt
                 out_v, out_a = self.cmd_v.copy(), self.cmd_a.copy()
             elif kind == "posvel":
                 # ArduCopter's pos-vel-accel target times out too (GUIDED_POSVEL_TIMEOUT_MS,
                 # GUID_TIMEOUT): the target stops where it had got to, nothing flies on
                 age = min(now - self.goal_t, self.params["GUID_TIMEOUT"])
-                self.cmd_p = self.goal + self.goal_v * age + 0.5 * self.goal_a * age**2
+                self.cmd_q = self.goal + self.goal_v * age + 0.5 * self.goal_a * age**2
                 out_v, out_a = self.goal_v + self.goal_a * age, self.goal_a.copy()
                 if now - self.goal_t > self.params["GUID_TIMEOUT"]:
                     out_v, out_a = np.zeros(3), np.zeros(3)
@@ -85,14 +86,14 @@ class CommandedState:
                     ) / 100.0
                     # descend at the landing speed, horizontal target held; the target keeps
                     # sinking below ground until touchdown is detected
-                    goal = np.array([self.cmd_p[0], self.cmd_p[1], self.ground_d + 1.0])
+                    goal = np.array([self.cmd_q[0], self.cmd_q[1], self.ground_d + 1.0])
                     land_limits = limits[:3] + (speed,) + limits[4:]
                     self._shape(goal, land_limits, dt)
                 elif kind == "rtl":
                     self._rtl_step(limits, dt, now)
                 else:  # hold, pos, takeoff
                     self._shape(self.goal, limits, dt)
-                    if kind == "takeoff" and np.allclose(self.cmd_p, self.goal):
+                    if kind == "takeoff" and np.allclose(self.cmd_q, self.goal):
                         self.kind = "pos"
                 out_v, out_a = self.cmd_v.copy(), self.cmd_a.copy()
             if self.cmd_yaw_rate:
@@ -100,20 +101,20 @@ class CommandedState:
                     (self.cmd_yaw + self.cmd_yaw_rate * dt + np.pi) % (2 * np.pi) - np.pi
                 )
             # the plant flies in truth what the autopilot commands in its estimated frame
-            return False, self.cmd_p + self.nav_offset, out_v, out_a, self.cmd_yaw
+            return False, self.cmd_q + self.nav_offset, out_v, out_a, self.cmd_yaw
 
     def _shape(self, goal: np.ndarray, limits: tuple, dt: float) -> None:
-        self.cmd_p, self.cmd_v, self.cmd_a = shape_towards(self.cmd_p, self.cmd_v, goal, limits, dt)
+        self.cmd_q, self.cmd_v, self.cmd_a = shape_towards(self.cmd_q, self.cmd_v, goal, limits, dt)
 
     def _rtl_step(self, limits: tuple, dt: float, now: float) -> None:
         """RTL: climb to RTL_ALT (if lower), fly home, loiter RTL_LOIT_TIME, then land."""
         rtl_d = self.home[2] - self.params["RTL_ALT"] / 100.0
         if self.rtl_phase == "climb":
-            goal = np.array([self.cmd_p[0], self.cmd_p[1], min(rtl_d, self.cmd_p[2])])
+            goal = np.array([self.cmd_q[0], self.cmd_q[1], min(rtl_d, self.cmd_q[2])])
         else:
-            goal = np.array([self.home[0], self.home[1], self.cmd_p[2]])
+            goal = np.array([self.home[0], self.home[1], self.cmd_q[2]])
         self._shape(goal, limits, dt)
-        arrived = np.allclose(self.cmd_p, goal) and np.linalg.norm(self.p - goal) < 0.2
+        arrived = np.allclose(self.cmd_q, goal) and np.linalg.norm(self.q - goal) < 0.2
         if self.rtl_phase == "climb" and arrived:
             self.rtl_phase = "return"
         elif self.rtl_phase == "return" and arrived:

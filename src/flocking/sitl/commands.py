@@ -67,7 +67,7 @@ class Commands:
             return M.MAV_RESULT_ACCEPTED
         if cmd == M.MAV_CMD_DO_SET_HOME:
             if p[0] > 0.5:
-                self.home = self.p.copy()
+                self.home = self.q.copy()
             elif self.origin is not None:
                 self.home = self._ned_of(p[4], p[5], p[6])
             else:

@@ -47,7 +47,7 @@ class FlightModes:
         return M.MAV_RESULT_ACCEPTED
 
     def _enter_mode(self, now: float) -> None:
-        self.cmd_p = self.p.copy() if self.airborne else self.cmd_p
+        self.cmd_q = self.q.copy() if self.airborne else self.cmd_q
         self.cmd_v = self.v.copy() if self.airborne else np.zeros(3)
         self.cmd_a = np.zeros(3)
         self.cmd_yaw = float(self.euler[2])
@@ -58,7 +58,7 @@ class FlightModes:
             self.kind, self.rtl_phase = "rtl", "climb"
         else:
             self.kind = "hold"
-            self.goal = self.cmd_p.copy()
+            self.goal = self.cmd_q.copy()
 
     def _arm(self, arm: bool, force: bool, now: float) -> int:
         if arm:
@@ -74,9 +74,9 @@ class FlightModes:
             self.armed = True
             self.airborne = False
             self.ekf_failsafe = False
-            self.home = self.p.copy()
-            self.cmd_p = self.p.copy()
-            self.goal = self.p.copy()
+            self.home = self.q.copy()
+            self.cmd_q = self.q.copy()
+            self.goal = self.q.copy()
             self.kind = "hold"
             self.ground_since = now
             self.pending.append(self._home_position())
@@ -94,8 +94,8 @@ class FlightModes:
         self.armed = False
         self.airborne = False
         self.kind = "hold"
-        self.cmd_p = self.p.copy()
-        self.cmd_p[2] = self.ground_d
+        self.cmd_q = self.q.copy()
+        self.cmd_q[2] = self.ground_d
         self.ground_since = None
         self._event(now, why)
 
@@ -105,10 +105,10 @@ class FlightModes:
         self.airborne = True
         self.ground_since = None
         self.kind = "takeoff"
-        self.cmd_p = self.p.copy()
+        self.cmd_q = self.q.copy()
         self.cmd_v = np.zeros(3)
         self.cmd_a = np.zeros(3)
-        self.goal = np.array([self.p[0], self.p[1], self.home[2] - alt])
+        self.goal = np.array([self.q[0], self.q[1], self.home[2] - alt])
         self.last_target_t = now
         return M.MAV_RESULT_ACCEPTED
 

@@ -40,10 +40,10 @@ class GuidedTargets:
             self.setpoints_ignored += 1
             return []
         mask = msg.type_mask
-        use_p = not (mask & mav.MASK_POS)
+        use_q = not (mask & mav.MASK_POS)
         use_v = not (mask & mav.MASK_VEL)
         use_a = not (mask & mav.MASK_ACC) and not (mask & mav.MASK_FORCE)
-        if not (use_p or use_v or use_a):
+        if not (use_q or use_v or use_a):
             self.setpoints_ignored += 1
             return []
         frame = msg.coordinate_frame
@@ -54,11 +54,11 @@ class GuidedTargets:
         if frame == M.MAV_FRAME_LOCAL_NED:
             pass
         elif frame == M.MAV_FRAME_LOCAL_OFFSET_NED:
-            pos = self.p + pos
+            pos = self.q + pos
         elif frame == M.MAV_FRAME_BODY_NED:
             vel, acc = _rot_yaw(yaw, vel), _rot_yaw(yaw, acc)
         elif frame == M.MAV_FRAME_BODY_OFFSET_NED:
-            pos = self.p + _rot_yaw(yaw, pos)
+            pos = self.q + _rot_yaw(yaw, pos)
             vel, acc = _rot_yaw(yaw, vel), _rot_yaw(yaw, acc)
         else:
             self.setpoints_ignored += 1
@@ -71,14 +71,14 @@ class GuidedTargets:
             self.cmd_yaw_rate = 0.0
         elif not mask & mav.MASK_YAW_RATE:
             self.cmd_yaw_rate = float(msg.yaw_rate)
-        if use_p:
+        if use_q:
             self.goal = pos
             self.goal_t = now
             self.goal_v = vel if use_v else np.zeros(3)
             self.goal_a = acc if use_a else np.zeros(3)
             self.kind = "pos" if not (use_v or use_a) else "posvel"
         else:
-            self.cmd_p = self.p.copy() if self.kind not in ("vel", "acc") else self.cmd_p
+            self.cmd_q = self.q.copy() if self.kind not in ("vel", "acc") else self.cmd_q
             self.cmd_v = vel if use_v else (self.cmd_v if self.kind in ("vel", "acc") else self.v)
             self.cmd_a = acc if use_a else np.zeros(3)
             self.kind = "vel" if not use_a else "acc"

@@ -43,5 +43,5 @@ class LandDetector:
 
     def _touched_down(self) -> bool:
         # the land detector feels the ground (thrust, accelerations), not the estimate
-        height = self.ground_d - float(self.p_true[2])
+        height = self.ground_d - float(self.q_true[2])
         return height <= LANDED_ALT and abs(float(self.v[2])) < LANDED_VZ

@@ -29,13 +29,13 @@ EXTNAV_TIMEOUT = 0.5  # [s] an external fix older than this is no position estim
 
 
 class PositionEstimate:
-    """The EKF origin, the external fixes, and the estimate ``p`` made of them."""
+    """The EKF origin, the external fixes, and the estimate ``q`` made of them."""
 
     def _init_position_estimate(self, origin: tuple[float, float, float] | None) -> None:
         self.origin = origin
         self.gps = origin is not None  # a configured origin stands for a GPS with a 3D fix
-        self.nav_offset = np.zeros(3)  # p_true - p, carried into the plant's setpoints
-        self.extnav_p: np.ndarray | None = None
+        self.nav_offset = np.zeros(3)  # q_true - q, carried into the plant's setpoints
+        self.extnav_q: np.ndarray | None = None
         self.extnav_t: float | None = None
 
     @property
@@ -56,18 +56,18 @@ class PositionEstimate:
     @property
     def altitude(self) -> float:
         """Height above the ground [m]."""
-        return self.ground_d - float(self.p[2])
+        return self.ground_d - float(self.q[2])
 
     def _estimate_position(self, now: float) -> None:
-        """The estimate ``p`` at ``now`` from the truth ``p_true`` and the external fixes."""
+        """The estimate ``q`` at ``now`` from the truth ``q_true`` and the external fixes."""
         if self.uses_extnav and self.extnav_t is not None:
             # the last external fix, carried forward with the velocity (the EKF's IMU)
-            self.p = self.extnav_p + self.v * (now - self.extnav_t)
+            self.q = self.extnav_q + self.v * (now - self.extnav_t)
             if int(self.params["EK3_SRC1_POSZ"]) != SOURCE_EXTNAV:
-                self.p[2] = self.p_true[2]  # the barometer's height
+                self.q[2] = self.q_true[2]  # the barometer's height
         else:
-            self.p = self.p_true
-        self.nav_offset = self.p_true - self.p
+            self.q = self.q_true
+        self.nav_offset = self.q_true - self.q
 
     def _on_set_gps_global_origin(self, msg, now):
         if msg.target_system not in (0, self.sysid):
@@ -80,7 +80,7 @@ class PositionEstimate:
     def _extnav_fix(self, ned, now) -> list:
         if int(self.boot_params["VISO_TYPE"]) == 0:
             return []  # no visual-odometry backend (chosen at boot): ArduPilot drops it
-        self.extnav_p = np.asarray(ned, dtype=float)
+        self.extnav_q = np.asarray(ned, dtype=float)
         self.extnav_t = now
         return []
 

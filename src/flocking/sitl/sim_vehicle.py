@@ -19,6 +19,7 @@ import numpy as np
 
 from flocking.base.clock import Clock, ClockThread, WallClock
 from flocking.base.faults import Faults
+from flocking.base.moved import renamed
 from flocking.mavlink import signing
 from flocking.mavlink.endpoint import MavEndpoint
 from flocking.mavlink.frames import RoomFrame
@@ -125,21 +126,28 @@ class FleetSnapshot:
     Attributes
     ----------
     t : float, [s]
-    p : (n, 3) ndarray, room [m]
+    q : (n, 3) ndarray, room [m]
+        Where the vehicles are.
     v : (n, 3) ndarray, room [m/s]
     armed, airborne : (n,) bool ndarray
     mode : tuple of str
-    p_nav : (n, 3) ndarray, room [m]
+    q_nav : (n, 3) ndarray, room [m]
         Where each autopilot believes it is (its EKF: the truth, or the external fixes).
+    p, p_nav
+        The old names of ``q`` and ``q_nav`` (``p`` is velocity in the engine); they work,
+        with a ``DeprecationWarning``, until 0.3.
     """
 
     t: float
-    p: np.ndarray
+    q: np.ndarray
     v: np.ndarray
     armed: np.ndarray
     airborne: np.ndarray
     mode: tuple
-    p_nav: np.ndarray | None = None
+    q_nav: np.ndarray | None = None
+
+    p = renamed("q")
+    p_nav = renamed("q_nav")
 
 
 class SimFleet:
@@ -226,11 +234,11 @@ class SimFleet:
         self.clock = clock if clock is not None else WallClock(time_scale)
         self.time_scale = self.clock.time_scale
         self.dt = float(dt)
-        p0 = grid_positions(count) if positions is None else np.asarray(positions, float)
+        q0 = grid_positions(count) if positions is None else np.asarray(positions, float)
         yaw0 = np.zeros(count)
-        self.state = self.plant.initial(p0, yaw0)
+        self.state = self.plant.initial(q0, yaw0)
         self.t = 0.0
-        home_ned = self.room.pos_to_ned(p0)
+        home_ned = self.room.pos_to_ned(q0)
         yaw_ned = self.room.yaw_to_ned(yaw0)
         params = dict(params or {})
         if wsn is not None:
@@ -385,12 +393,12 @@ class SimFleet:
 
     def _observe(self) -> None:
         obs = self.plant.observe(self.state)
-        p = self.room.pos_to_ned(obs.p)
+        q = self.room.pos_to_ned(obs.p)  # VehicleReadout.p is the position
         v = self.room.vec_to_ned(obs.v)
         yaw = self.room.yaw_to_ned(obs.euler[:, 2])
         for i, ap in enumerate(self.autopilots):
             euler = np.array([obs.euler[i, 0], obs.euler[i, 1], yaw[i]])
-            ap.observe(self.t, p[i], v[i], euler, obs.rates[i])
+            ap.observe(self.t, q[i], v[i], euler, obs.rates[i])
 
     def snapshot(self) -> FleetSnapshot:
         """The fleet's room-frame state now (taken under the physics lock)."""
@@ -398,10 +406,10 @@ class SimFleet:
             obs = self.plant.observe(self.state)
             return FleetSnapshot(
                 t=self.t,
-                p=obs.p.copy(),
+                q=obs.p.copy(),
                 v=obs.v.copy(),
                 armed=np.array([ap.armed for ap in self.autopilots]),
                 airborne=np.array([ap.airborne for ap in self.autopilots]),
                 mode=tuple(COPTER_MODE_NAMES.get(ap.mode, str(ap.mode)) for ap in self.autopilots),
-                p_nav=self.room.pos_to_room(np.array([ap.p for ap in self.autopilots])),
+                q_nav=self.room.pos_to_room(np.array([ap.q for ap in self.autopilots])),
             )

@@ -17,7 +17,7 @@ def _shaped_speed(dist: float, v_max: float, accel: float, dt: float) -> float:
 
 
 def shape_towards(
-    p: np.ndarray, v: np.ndarray, goal: np.ndarray, limits: tuple, dt: float
+    q: np.ndarray, v: np.ndarray, goal: np.ndarray, limits: tuple, dt: float
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """One step of a kinematic target moving to ``goal`` (NED) under ArduCopter-like limits.
 
@@ -26,7 +26,7 @@ def shape_towards(
 
     Parameters
     ----------
-    p, v : (3,) ndarray, NED [m], [m/s]
+    q, v : (3,) ndarray, NED [m], [m/s]
         The target's position and velocity.
     goal : (3,) ndarray, NED [m]
     limits : (v_xy, a_xy, v_up, v_down, a_z), [m/s], [m/s^2]
@@ -34,10 +34,10 @@ def shape_towards(
 
     Returns
     -------
-    p, v, a : (3,) ndarray, the target's new position, velocity and acceleration
+    q, v, a : (3,) ndarray, the target's new position, velocity and acceleration
     """
     v_xy, a_xy, v_up, v_dn, a_z = limits
-    d = goal - p
+    d = goal - q
     dist_h = float(np.hypot(d[0], d[1]))
     want = np.zeros(3)
     if dist_h > 1e-9:
@@ -51,12 +51,12 @@ def shape_towards(
         dv_h = dv_h * (a_xy * dt / n)
     dv_z = float(np.clip(dv[2], -a_z * dt, a_z * dt))
     v_new = v + np.array([dv_h[0], dv_h[1], dv_z])
-    p_new = p + v_new * dt
+    q_new = q + v_new * dt
     # never past the goal: a step that would cross it (horizontally or vertically) ends on it
-    if np.dot(goal[:2] - p_new[:2], d[:2]) < 0.0:
-        p_new[:2], v_new[:2] = goal[:2], 0.0
-    if (goal[2] - p_new[2]) * d[2] < 0.0:
-        p_new[2], v_new[2] = goal[2], 0.0
-    if np.linalg.norm(goal - p_new) < 1e-4 and np.linalg.norm(v_new) < a_z * dt:
+    if np.dot(goal[:2] - q_new[:2], d[:2]) < 0.0:
+        q_new[:2], v_new[:2] = goal[:2], 0.0
+    if (goal[2] - q_new[2]) * d[2] < 0.0:
+        q_new[2], v_new[2] = goal[2], 0.0
+    if np.linalg.norm(goal - q_new) < 1e-4 and np.linalg.norm(v_new) < a_z * dt:
         return goal.copy(), np.zeros(3), (np.zeros(3) - v) / dt
-    return p_new, v_new, (v_new - v) / dt
+    return q_new, v_new, (v_new - v) / dt

@@ -88,7 +88,7 @@ class TelemetryMessages:
     def _gps_raw(self, now: float):
         """GPS_RAW_INT: a 3D fix where the origin stands for GPS, NO_GPS indoors."""
         if self.gps and self.origin is not None:
-            lat, lon, alt = self._geodetic(self.p)
+            lat, lon, alt = self._geodetic(self.q)
             speed = int(round(float(np.hypot(self.v[0], self.v[1])) * 100))
             return M.MAVLink_gps_raw_int_message(
                 int(now * 1e6), M.GPS_FIX_TYPE_3D_FIX, lat, lon, alt, 80, 120, speed, 65535, 12
@@ -126,7 +126,7 @@ class TelemetryMessages:
         if mid == M.MAVLINK_MSG_ID_GPS_RAW_INT:
             return self._gps_raw(now)
         if mid == M.MAVLINK_MSG_ID_DEBUG_FLOAT_ARRAY:
-            return None if self.wsn is None else ranges_message(now, self.wsn(self.p_true))
+            return None if self.wsn is None else ranges_message(now, self.wsn(self.q_true))
         if mid in (
             M.MAVLINK_MSG_ID_LOCAL_POSITION_NED,
             M.MAVLINK_MSG_ID_GLOBAL_POSITION_INT,
@@ -137,15 +137,15 @@ class TelemetryMessages:
                 return False  # known, but not available without a position estimate
             if mid == M.MAVLINK_MSG_ID_LOCAL_POSITION_NED:
                 return M.MAVLink_local_position_ned_message(
-                    t, *map(float, self.p), *map(float, self.v)
+                    t, *map(float, self.q), *map(float, self.v)
                 )
             if mid == M.MAVLINK_MSG_ID_HOME_POSITION:
                 return self._home_position()
             if mid == M.MAVLINK_MSG_ID_GPS_GLOBAL_ORIGIN:
                 return self._gps_origin()
-            lat, lon, alt = self._geodetic(self.p)
+            lat, lon, alt = self._geodetic(self.q)
             hdg = int(round(math.degrees(self.euler[2]) * 100)) % 36000
             vx, vy, vz = (int(round(c * 100)) for c in self.v)
-            rel = int(round((self.home[2] - self.p[2]) * 1000))
+            rel = int(round((self.home[2] - self.q[2]) * 1000))
             return M.MAVLink_global_position_int_message(t, lat, lon, alt, rel, vx, vy, vz, hdg)
         return None
