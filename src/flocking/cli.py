@@ -175,11 +175,12 @@ def _interrupt_from_a_callback(unraisable) -> None:
     It is delivered from another thread, after this hook has returned: a KeyboardInterrupt
     raised inside the hook would itself be swallowed (with a traceback) by the interpreter.
     """
-    if issubclass(unraisable.exc_type, KeyboardInterrupt):
-        try:
+    try:
+        if issubclass(unraisable.exc_type, KeyboardInterrupt):
             _deliver_interrupt_later()
-        except KeyboardInterrupt:  # the delivery came early, still inside the hook: again
-            _deliver_interrupt_later()
+            return
+    except KeyboardInterrupt:  # an earlier delivery landed here, inside the hook: again
+        _deliver_interrupt_later()
         return
     sys.__unraisablehook__(unraisable)
 

@@ -15,7 +15,7 @@ class Swallowed:
         raise KeyboardInterrupt
 
 try:
-    for _ in range(200):
+    for _ in range(200):  # a Ctrl-C swallowed in a C callback, as numba's compiler does
         Swallowed()
         time.sleep(0.01)
 except KeyboardInterrupt:
