@@ -123,3 +123,38 @@ def test_every_kernel_of_the_package_is_under_the_lock():
                     f"{mod_name}.{attr} is compiled without flocking.core.compiled.kernel"
                 )
     assert found > 30
+
+
+CHILD = """
+import sys, pathlib
+sys.path.insert(0, sys.argv[1])
+import kernels_alone
+pathlib.Path(sys.argv[2], "calling").touch()
+kernels_alone.twice_plus_one(2.5)  # compiles: waits for the lock
+pathlib.Path(sys.argv[2], "compiled").touch()
+"""
+
+
+def test_a_process_waits_to_compile_while_another_compiles(tmp_path):
+    import fcntl
+    import os
+    import subprocess
+    import time
+
+    (tmp_path / "kernels_alone.py").write_text(SOURCE)
+    cache = tmp_path / "cache"
+    cache.mkdir()
+    env = {**os.environ, "NUMBA_CACHE_DIR": str(cache)}
+    fd = os.open(cache / "flocking-compile.lock", os.O_WRONLY | os.O_CREAT)
+    fcntl.flock(fd, fcntl.LOCK_EX)  # as a process compiling
+    child = subprocess.Popen([sys.executable, "-c", CHILD, str(tmp_path), str(tmp_path)], env=env)
+    try:
+        deadline = time.monotonic() + 120
+        while not (tmp_path / "calling").exists() and time.monotonic() < deadline:
+            time.sleep(0.05)
+        assert (tmp_path / "calling").exists() and child.poll() is None
+        time.sleep(3.0)  # a compilation of this function takes well under that
+        assert not (tmp_path / "compiled").exists(), "it compiled while another process did"
+    finally:
+        os.close(fd)  # the other compilation ends
+    assert child.wait(120) == 0 and (tmp_path / "compiled").exists()

@@ -15,7 +15,8 @@ from __future__ import annotations
 
 import importlib.util
 import os
-from contextlib import contextmanager
+import threading
+from contextlib import contextmanager, suppress
 from functools import cache, wraps
 from typing import Any
 
@@ -110,7 +111,84 @@ def lock_cache(dispatcher: Any) -> Any:
     cache_file.save = under_lock(cache_file.save)
     cache_file.load = under_lock(cache_file.load)
     cache_file._flocking_locked = True
+    compile_one = dispatcher.compile
+
+    @wraps(compile_one)
+    def compile_alone(sig):
+        with _compiling(fcntl):
+            return compile_one(sig)
+
+    dispatcher.compile = compile_alone  # numba calls self.compile, for nested kernels too
     return dispatcher
+
+
+_COMPILE_DEPTH = threading.local()
+_COMPILE_GUARD = threading.RLock()
+
+
+@contextmanager
+def _compiling(fcntl: Any):
+    """One compilation of flocking's kernels at a time across all processes (a lock file
+    beside numba's cache, else in the temporary folder), re-entrant for the kernels a kernel
+    calls. A process waiting here then finds in the cache what the other one compiled: caches
+    made by processes compiling at once were seen to crash later runs even with each
+    index write locked."""
+    depth = getattr(_COMPILE_DEPTH, "n", 0)
+    if depth:
+        _COMPILE_DEPTH.n = depth + 1
+        try:
+            yield
+        finally:
+            _COMPILE_DEPTH.n = depth
+        return
+    with _COMPILE_GUARD:
+        fd = _compile_lock_fd()
+        try:
+            if fd is not None:
+                fcntl.flock(fd, fcntl.LOCK_EX)
+            _HELD[:] = [] if fd is None else [fd]
+            _COMPILE_DEPTH.n = 1
+            yield
+        finally:
+            _COMPILE_DEPTH.n = 0
+            _HELD[:] = []
+            if fd is not None:
+                os.close(fd)  # closing releases the lock
+
+
+#: the lock file held by this process's compilation, if one is under way
+_HELD: list[int] = []
+
+
+def _close_held_in_child() -> None:
+    # a child forked while another thread compiled: its copy of the file would hold the lock
+    # for good, and the guard would stay taken by a thread the child does not have
+    global _COMPILE_GUARD
+    for fd in _HELD:
+        with suppress(OSError):
+            os.close(fd)
+    _HELD[:] = []
+    _COMPILE_GUARD = threading.RLock()
+    _COMPILE_DEPTH.n = 0
+
+
+os.register_at_fork(after_in_child=_close_held_in_child)
+
+
+def _compile_lock_fd() -> int | None:
+    import tempfile
+
+    folders = [os.environ.get("NUMBA_CACHE_DIR"), os.path.join(os.path.dirname(__file__),
+               "__pycache__"), tempfile.gettempdir()]  # fmt: skip
+    for folder in folders:
+        if not folder:
+            continue
+        try:
+            os.makedirs(folder, exist_ok=True)
+            return os.open(os.path.join(folder, "flocking-compile.lock"), os.O_WRONLY | os.O_CREAT)
+        except OSError:
+            continue
+    return None
 
 
 def kernel(func: Any = None, **options: Any) -> Any:
