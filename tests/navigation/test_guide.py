@@ -1,5 +1,6 @@
-"""Guidance through ``World.guide``: the carrot waits for the rearmost agent, separated or stalled
-agents get their own downhill goal, a moving destination is re-planned, and off changes nothing."""
+"""Guidance through ``World.guide``: the carrot waits for the rearmost agent, per-agent targets
+are each agent's own path in line of sight, a moving destination is re-planned, and off changes
+nothing."""
 
 from __future__ import annotations
 
@@ -8,7 +9,7 @@ import pytest
 
 from flocking.model.obstacles import Obstacles
 from flocking.model.world import SwarmState, Target
-from flocking.navigation.field import Grid, Planner
+from flocking.navigation.field import Grid, Planner, segment_clearance
 from flocking.navigation.guide import GuidanceSettings, PathGuide
 from flocking.scenarios import ScenarioError, build_run, load_scenario
 
@@ -49,22 +50,42 @@ def test_the_carrot_goes_round_the_wall_and_ends_at_the_destination():
     assert np.allclose(q, GOAL) and np.allclose(p, 0.0)
 
 
-def test_per_agent_goals_for_separated_and_stalled_agents():
-    g = _guide("per-agent", separation=30.0)
+def test_per_agent_each_agent_steers_at_its_own_path_in_sight():
+    g = _guide("per-agent", velocity=(0.0, 0.0))
     f = g.plan_at(0.0).field
-    flock = [[60.0, 30.0], [62.0, 32.0], [64.0, 28.0], [40.0, 0.0]]  # last: behind the wall
-    q, _ = g.steer(_state(flock, [[1.0, 0.0]] * 3 + [[0.0, 0.0]]))
-    d = f.value(np.asarray(flock))
-    assert np.allclose(q[0], q[1]) and np.allclose(q[1], q[2])  # the flock's carrot
-    assert not np.allclose(q[3], q[0])
-    assert f.value(q[3:])[0] < d[3]  # its own goal is downhill
-    assert np.linalg.norm(q[3] - flock[3]) < 15.0  # a few cells down its own path
-    # the same agent making progress downhill keeps the carrot when it is not separated
-    near = [[60.0, 30.0], [62.0, 32.0], [56.0, 24.0]]
-    own = f.grid.centre_of(g.plan_at(0.0).own[f.lookup(np.asarray(near))])
-    fast = (own - near) / np.linalg.norm(own - near, axis=1, keepdims=True)
-    q_fast, _ = g.steer(_state(near, fast))
-    assert np.allclose(q_fast[2], q_fast[0])
+    behind = [40.0, 2.0]  # the wall between it and the destination
+    open_ = [60.0, 30.0]  # past the wall's end: the destination in sight
+    q, p = g.steer(_state([behind, open_]))
+    assert np.allclose(q[1], GOAL) and np.allclose(p, 0.0)  # as without guidance
+    # the one behind the wall: a point round the wall's end, in sight, down its own path
+    assert abs(q[0, 1]) > 20.0 + 3.0 and q[0, 0] < 60.0
+    assert segment_clearance(np.array([behind]), q[:1], WALL)[0] > 3.0
+    assert f.value(q[:1])[0] < f.value(np.array([behind]))[0] - 10.0
+    # the farthest such point: the next cell down the path is not in sight from the agent's cell
+    cell = f.lookup(np.array([behind]))
+    nxt = f.grid.centre_of(f.successor[f.lookup(q[:1])])
+    sight = g.plan_at(0.0).sight
+    assert segment_clearance(f.grid.centre_of(cell), nxt, WALL)[0] <= sight.clearance
+    # answers are pure: the same state, the same targets
+    assert np.array_equal(g.steer(_state([behind, open_]))[0], q)
+
+
+def test_per_agent_goes_straight_where_the_grid_path_bends():
+    # no obstacle in the way: the 8-neighbour path from (0, 40) to (90, 0) runs diagonally then
+    # along the axis; the target is the destination, straight ahead
+    grid = Grid.covering([-20.0, -50.0], [110.0, 50.0], 1.0)
+    far = Obstacles.from_lists(2, [([0.0, -45.0], 2.0)])
+    g = PathGuide(
+        Planner(grid, far, 3.0), Target(GOAL.copy(), np.zeros(2)), np.array([[0.0, 40.0]]),
+        GuidanceSettings("per-agent"),
+    )  # fmt: skip
+    path = g.path
+    u = (GOAL - [0.0, 40.0]) / np.linalg.norm(GOAL - [0.0, 40.0])
+    rel = path - [0.0, 40.0]
+    line = np.abs(rel[:, 0] * u[1] - rel[:, 1] * u[0])  # distance from the straight line
+    assert line.max() > 5.0  # the grid path bends away from the straight line
+    q, _ = g.steer(_state([[0.0, 40.0]]))
+    assert np.allclose(q[0], GOAL)
 
 
 def test_a_moving_destination_is_re_planned_at_its_rate_and_answers_are_pure():

@@ -38,7 +38,7 @@ from flocking.engine.safety import SafetyFilter
 from flocking.engine.stepper import Stepper
 from flocking.formation.capt import CaptPlan
 from flocking.model.obstacles import Obstacles
-from flocking.model.world import SwarmState, Target, World
+from flocking.model.world import GoalProvider, SwarmState, Target, World
 from flocking.quad.setpoint import Setpoint
 
 FloatArray = NDArray[np.float64]
@@ -93,6 +93,9 @@ class LawGuidance:
     d_safe : float or None, [m]
         The safety layer on the reference (:mod:`flocking.engine.safety`): no two reference agents
         closer than ``d_safe``, none closer than ``d_safe / 2`` to an obstacle; None: off.
+    guide : GoalProvider or None
+        Global guidance (``World.guide``): each reference agent's navigation target instead of
+        its slot (:class:`~flocking.navigation.own_paths.OwnPathGuide`); None: the slots.
     """
 
     def __init__(
@@ -105,10 +108,12 @@ class LawGuidance:
         leash: float = LEASH,
         max_accel: float | None = None,
         d_safe: float | None = None,
+        guide: GoalProvider | None = None,
     ) -> None:
         self.law = law
         self.goals = np.asarray(goals, dtype=float)
-        self.world = World(obstacles, Target(self.goals, np.zeros_like(self.goals)))
+        self.guide = guide
+        self.world = World(obstacles, Target(self.goals, np.zeros_like(self.goals)), guide)
         self.dt = float(dt)
         safety = None if d_safe is None else SafetyFilter(d_safe=d_safe, max_speed=max_speed)
         self.plant = DoubleIntegrator(
@@ -128,7 +133,7 @@ class LawGuidance:
         nothing (the neighbour lists stay valid)."""
         if obstacles.same_as(self.world.obstacles):
             return
-        self.world = World(obstacles, self.world.target)
+        self.world = World(obstacles, self.world.target, self.guide)
         if self.stepper is not None:
             self.stepper.replace_world(self.world)
 

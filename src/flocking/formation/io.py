@@ -55,6 +55,7 @@ def save_formation_run(
             f"seed {s.seed}" + (f", on_loss = {result.plan.on_loss}" if result.log.lost else ""),
             lost=result.log.lost_sphere_list(),
             perceived=None if result.perception is None else result.perception.last_estimates(),
+            paths=list(result.log.paths),
         )  # fmt: skip
         save_figure(fig, out / FIGURE)
         written.append(out / FIGURE)

@@ -43,7 +43,8 @@ def reassign_guidance(
     )
     clear = slot_clearance(plan.slots, spheres, keep_off)
     slot_of, chosen = remaining_slots(q, plan.slots, plan.layers, plan.assignment, clear)
-    return law_guidance(plan, plan.slots[slot_of], after_loss_law(plan)), slot_of, chosen
+    guidance = law_guidance(plan, plan.slots[slot_of], after_loss_law(plan), starts=q)
+    return guidance, slot_of, chosen
 
 
 def spheres_of(

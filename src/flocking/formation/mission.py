@@ -114,6 +114,14 @@ class MissionLog:
         localization is on).
     body_radius : float, [m]
         The plan's ``body_radius``: the lost-sphere clearances are the other vehicles' bodies'.
+    planning_s : float, [s]
+        Wall time spent planning global guidance (grids, graphs, one search per slot, every
+        plan of the mission); 0 with ``global_guidance = "off"``.
+    plans : int
+        Plans made: one at the assignment and one more at each re-assignment (0: off).
+    paths : tuple of (k, 3) ndarray, [m]
+        The first plan's path of each vehicle from where it was assigned to its slot (empty:
+        off).
 
     The last row of ``t``, ``q`` (and ``labels``, ``lost_radius``) is the observation at the
     end of the mission's last guidance period (``t_start + duration`` when the mission runs
@@ -134,6 +142,13 @@ class MissionLog:
     lost_radius: FloatArray | None = None
     q_assigned: FloatArray | None = None
     body_radius: float = 0.0
+    planning_s: float = 0.0
+    plans: int = 0
+    paths: tuple[FloatArray, ...] = ()
+
+    def planning_metrics(self) -> dict[str, float | int]:
+        """``planning_s`` and ``replans`` (plans after the first) of global guidance."""
+        return {"planning_s": self.planning_s, "replans": max(self.plans - 1, 0)}
 
     def goals_at(self, t: FloatArray) -> FloatArray:
         """Each vehicle's goal at times ``t`` (T,) [s], (T, n, 3) [m]."""
@@ -227,6 +242,7 @@ def fly_formation(fleet: Fleet, plan: MissionPlan) -> MissionLog:
         # the guidance knows no obstacle but what the cameras report, step by step
         plan = replace(plan, obstacles=Obstacles.none(3))
     guidance, chosen = make_guidance(plan, obs.q, obs.t)
+    guides = [getattr(guidance, "guide", None)]  # global guidance of every plan, for the log
     q_assigned = np.array(obs.q, dtype=float)
     goals = chosen.goals(plan.slots)
     changes = [(obs.t, goals.copy())]
@@ -279,6 +295,7 @@ def fly_formation(fleet: Fleet, plan: MissionPlan) -> MissionLog:
                         last_step = k + int(round(plan.loss_hold * plan.guidance_hz))
                 else:
                     guidance, slot_of, chosen_now = reassign_guidance(plan, obs.q[rows], spheres)
+                    guides.append(guidance.guide)
                     goals[rows] = plan.slots[slot_of]
                     reassigned.append(Reassignment(obs.t, rows, slot_of, chosen_now))
                     t_reached = None
@@ -324,6 +341,9 @@ def fly_formation(fleet: Fleet, plan: MissionPlan) -> MissionLog:
         np.array(ts), np.stack(qs), goals, _labels(labels), chosen, t_start, t_reached,
         tuple(lost), tuple(lost_at), tuple(reassigned), tuple(changes),
         np.stack(radii) if lost else None, q_assigned, truth.body_radius,
+        sum(g.stats.planning_s for g in guides if g is not None),
+        sum(g is not None for g in guides),
+        tuple(guides[0].paths_from(q_assigned)) if guides[0] is not None else (),
     )  # fmt: skip
 
 

@@ -22,6 +22,7 @@ from flocking.formation.guidance import (
     formation_law,
 )
 from flocking.formation.link_loss import check_on_loss
+from flocking.formation.nav import GLOBAL_MODES, nav_clearance, own_path_guide
 from flocking.formation.slots import lattice_report
 from flocking.model.obstacles import Obstacles
 
@@ -89,6 +90,13 @@ class MissionPlan:
         The guidance avoids only the obstacles the fleet's cameras report
         (``fleet.perceived_obstacles()``, read at every guidance step); ``obstacles`` are then
         the truth the flight is judged on, never given to the guidance.
+    global_guidance : {"off", "per-agent"}
+        ``"per-agent"``: each vehicle's law steers at its own path to its slot, planned in 3D
+        round ``obstacles`` (:mod:`flocking.formation.nav`); ``"off"``: straight at the slot.
+    nav_resolution : float, [m]
+        Cell side of that plan's grid.
+    nav_margin : float, [m]
+        The grid reaches this far beyond the starts, the slots and the spheres.
     """
 
     slots: FloatArray
@@ -117,9 +125,26 @@ class MissionPlan:
     lost_coast: float = 0.0
     body_radius: float = 0.0
     perceive: bool = False
+    global_guidance: str = "off"
+    nav_resolution: float = 0.2
+    nav_margin: float = 1.0
 
     def __post_init__(self) -> None:
         check_on_loss(self.on_loss, "on_loss")
+        if self.global_guidance not in GLOBAL_MODES:
+            raise FormationError(
+                f"global_guidance: must be one of {', '.join(GLOBAL_MODES)}, "
+                f"got {self.global_guidance!r}"
+            )
+        if self.global_guidance != "off" and self.perceive:
+            raise FormationError(
+                "global_guidance: plans round the obstacles it is given; with perceive the "
+                "guidance is given none at the start (use one or the other)"
+            )
+        for name in ("nav_resolution", "nav_margin"):
+            v = getattr(self, name)
+            if not (np.isfinite(v) and (v > 0 if name == "nav_resolution" else v >= 0)):
+                raise FormationError(f"{name}: must be a finite length > 0 [m], got {v!r}")
         for name in ("loss_hold", "lost_travel_cap", "lost_coast"):
             v = getattr(self, name)
             if v is not None and not (np.isfinite(v) and v >= 0):
@@ -129,19 +154,32 @@ class MissionPlan:
 
 
 def law_guidance(
-    plan: MissionPlan, goals: FloatArray, law: str, lattice: bool = True, overrides=None
+    plan: MissionPlan,
+    goals: FloatArray,
+    law: str,
+    lattice: bool = True,
+    overrides=None,
+    starts: FloatArray | None = None,
 ) -> LawGuidance:
     """The guidance of law ``law`` towards ``goals`` (m, 3) [m], with the plan's bounds.
 
     ``lattice`` False turns off the lattice test of the slots (the hold after a loss);
-    ``overrides`` go over the plan's ``law_params``.
+    ``overrides`` go over the plan's ``law_params``. With ``plan.global_guidance`` on and the
+    vehicles' ``starts`` (m, 3) [m] given, each vehicle follows its own planned path to its
+    goal (:func:`flocking.formation.nav.own_path_guide`).
     """
     report = lattice_report(plan.slots)
     params = {**plan.law_params, **(overrides or {})}
     built = formation_law(law, report.spacing, lattice and report.is_lattice, params)
+    guide = None
+    if plan.global_guidance != "off" and starts is not None:
+        clear = nav_clearance(plan.body_radius, params, plan.d_safe)
+        guide = own_path_guide(
+            starts, goals, plan.obstacles, clear, plan.nav_resolution, plan.nav_margin
+        )
     return LawGuidance(
         built, goals, plan.obstacles, 1.0 / plan.guidance_hz, plan.max_speed, plan.leash,
-        plan.max_accel, plan.d_safe,
+        plan.max_accel, plan.d_safe, guide,
     )  # fmt: skip
 
 
@@ -153,7 +191,7 @@ def make_guidance(plan: MissionPlan, q0: FloatArray, t0: float) -> tuple[Guidanc
         )
         return CaptGuidance(capt), capt.assignment
     chosen = assign(q0, plan.slots, plan.assignment, plan.layers)
-    return law_guidance(plan, chosen.goals(plan.slots), plan.guidance), chosen
+    return law_guidance(plan, chosen.goals(plan.slots), plan.guidance, starts=q0), chosen
 
 
 def _capt_objective(plan: MissionPlan) -> str:

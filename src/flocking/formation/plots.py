@@ -34,6 +34,7 @@ def flight_figure(
     title: str = "",
     lost: list[tuple[FloatArray, float]] | None = None,
     perceived: list[tuple[FloatArray, float]] | None = None,
+    paths: list[FloatArray] | None = None,
 ):
     """Four panels: 3D paths with slots and obstacles, the top view, altitudes, formation RMS.
 
@@ -55,6 +56,9 @@ def flight_figure(
     perceived : list of (centre (3,), radius) or None, [m]
         Spheres the cameras reported (each track's last confirmed estimate), drawn as blue
         dashed circles on the top view and blue wire spheres in 3D; the true ones are red.
+    paths : list of (k, 3) ndarray or None, [m]
+        Each vehicle's planned path (global guidance), dashed in its colour in 3D and on the
+        top view.
     """
     import matplotlib
     from matplotlib.figure import Figure
@@ -83,6 +87,10 @@ def flight_figure(
         else:
             k = int(np.argmax(~np.all(np.isfinite(series[:, i]), axis=1)))
             top.plot(*q[k, i, :2], "x", color=c, ms=10, mew=2)
+    for i, path in enumerate(paths or []):
+        c = colors[i % len(colors)]
+        ax3.plot(path[:, 0], path[:, 1], path[:, 2], color=c, ls="--", lw=0.8)
+        top.plot(path[:, 0], path[:, 1], color=c, ls="--", lw=0.8)
     for center, radius in zip(obstacles.centers, obstacles.radii, strict=True):
         ax3.plot_surface(*_sphere_mesh(center, radius), color="tab:red", alpha=0.35, lw=0)
         top.add_patch(Circle(center[:2], radius, color="tab:red", alpha=0.35))
@@ -92,7 +100,12 @@ def flight_figure(
         top.add_patch(Circle(center[:2], radius, fill=False, ls="--", lw=0.8, color="tab:blue"))
     for center, radius in lost or []:
         top.add_patch(Circle(center[:2], radius, fill=False, ls="--", color="tab:red"))
-    ax3.set(xlabel="x [m]", ylabel="y [m]", zlabel="z [m]", title="paths (o start, * slot)")
+    ax3.set(
+        xlabel="x [m]",
+        ylabel="y [m]",
+        zlabel="z [m]",
+        title="paths (o start, * slot" + (", dashed: planned)" if paths else ")"),
+    )
     top.set(xlabel="x (east) [m]", ylabel="y (north) [m]",
             title="top view" + (" (x lost, dashed: its sphere)" if lost else "")
             + ("\nred: true obstacles, blue dashed: perceived" if perceived else ""))  # fmt: skip

@@ -102,6 +102,8 @@ def run_formation(scenario: FormationScenario, observer=None) -> FormationResult
         "on_loss": plan.on_loss,
         **log.loss_metrics(rec["t"], rec["q"], plan.tolerance),
         "perception_camera": scenario.perception.camera,
+        "global_guidance": plan.global_guidance,
+        **log.planning_metrics(),
     }
     if cameras is not None:
         from flocking.perception.loop_metrics import perception_metrics

@@ -18,6 +18,7 @@ from flocking.engine.safety import SAFETY_MODES
 from flocking.formation.errors import FormationError
 from flocking.formation.guidance import LAWS
 from flocking.formation.link_loss import ON_LOSS
+from flocking.formation.nav import GLOBAL_MODES
 from flocking.formation.plan import MissionPlan
 from flocking.formation.slots import TABLES, FormationSpec
 from flocking.localization import METHODS
@@ -27,6 +28,7 @@ from flocking.quad.params import PRESETS
 from flocking.scenarios.schema import ScenarioError, TableReader
 
 OBJECTIVES = ("paper", "sum", "sumsq", "bottleneck")
+
 ROOM_LAYOUTS = ("paper-room", "box")  # the 3D layouts of flocking.localization
 TOP_KEYS = {
     "name", "description", "seed", "formation", "vehicles", "guidance", "assignment",
@@ -130,6 +132,15 @@ class GuidanceTable:
         Largest growth of a lost vehicle's sphere; 0: last speed^2 / (2 max_accel) + leash.
     params : table name -> number
         Any parameter of the law (``d`` and ``r`` are set from the slots).
+    global_ : {"off", "per-agent"}
+        The TOML key ``global`` (as a flocking scenario's ``[guidance] global``): "per-agent"
+        steers each vehicle along its own path to its slot, planned in 3D round the spheres
+        (:mod:`flocking.formation.nav`); not with ``law = "capt"`` nor the camera on.
+    resolution : float, [m]
+        Cell side of that plan's grid, > 0.
+    margin : float, [m]
+        The grid reaches this far beyond the starts, the slots and the spheres (and stops at
+        the floor).
     """
 
     law: str = MissionPlan.guidance
@@ -141,6 +152,9 @@ class GuidanceTable:
     d_safe: float = 0.0  # 0: the preset's diameter + 0.3 m
     lost_travel_cap: float = 0.0  # 0: last speed^2 / (2 max_accel) + leash
     params: dict[str, float] = field(default_factory=dict)
+    global_: str = MissionPlan.global_guidance
+    resolution: float = MissionPlan.nav_resolution
+    margin: float = MissionPlan.nav_margin
 
     def safety_distance(self, diameter: float, allowance: float) -> float | None:
         """The plan's ``d_safe`` [m]: None with ``safety = "off"`` (the one place the file's
@@ -153,6 +167,9 @@ class GuidanceTable:
     def travel_cap(self) -> float | None:
         """The plan's ``lost_travel_cap`` [m]: None (the default cap) when the file's is 0."""
         return self.lost_travel_cap or None
+
+
+GUIDANCE_KEYS = {"global"} | {x.name for x in fields(GuidanceTable) if x.name != "global_"}
 
 
 @dataclass(frozen=True)
@@ -261,7 +278,7 @@ class FormationScenario:
             "seed": self.seed,
             "formation": _lists(asdict(self.formation)),
             "vehicles": _lists(asdict(self.vehicles)),
-            "guidance": _lists(asdict(self.guidance)),
+            "guidance": _guidance_dict(self.guidance),
             "assignment": {"objective": self.assignment},
             "localization": asdict(self.localization),
             "obstacles": {"spheres": [{"center": list(c), "radius": r} for c, r in self.spheres]},
@@ -272,6 +289,12 @@ class FormationScenario:
             },
             "perception": self.perception.to_dict(),
         }
+
+
+def _guidance_dict(g: GuidanceTable) -> dict[str, Any]:
+    d = _lists(asdict(g))
+    d["global"] = d.pop("global_")
+    return d
 
 
 def _lists(x: Any) -> Any:
@@ -343,7 +366,7 @@ def formation_from_dict(d: dict[str, Any], source: str) -> FormationScenario:
         ),
     )
 
-    g = rd.table(d.get("guidance", {}), "guidance", {x.name for x in fields(GuidanceTable)})
+    g = rd.table(d.get("guidance", {}), "guidance", GUIDANCE_KEYS)
     gd = GuidanceTable()
     params = rd.table(g.get("params", {}), "guidance.params", _law_param_names())
     gt = GuidanceTable(
@@ -358,6 +381,9 @@ def formation_from_dict(d: dict[str, Any], source: str) -> FormationScenario:
             g, "lost_travel_cap", "guidance.lost_travel_cap", gd.lost_travel_cap, nonneg=True
         ),
         params={k: rd.number(params, k, f"guidance.params.{k}") for k in params},
+        global_=rd.string(g, "global", "guidance.global", gd.global_, choices=GLOBAL_MODES),
+        resolution=rd.number(g, "resolution", "guidance.resolution", gd.resolution, positive=True),
+        margin=rd.number(g, "margin", "guidance.margin", gd.margin, nonneg=True),
     )
 
     a = rd.table(d.get("assignment", {}), "assignment", {"objective"})
@@ -414,6 +440,18 @@ def formation_from_dict(d: dict[str, Any], source: str) -> FormationScenario:
 
     faults = _faults(rd, d.get("faults", {}), vt.count)
     perception = read_perception(d.get("perception", {}), source)
+    if gt.global_ != "off" and gt.law == "capt":
+        raise rd.fail(
+            "guidance.global",
+            f'"{gt.global_}" needs a law (fmoa, olfati-saber, direct): capt '
+            "flies open-loop straight lines",
+        )
+    if gt.global_ != "off" and perception.camera == "on":
+        raise rd.fail(
+            "guidance.global",
+            f'"{gt.global_}" plans round the spheres it is given; with perception.camera = "on" '
+            'the guidance knows none at the start (set one of them "off")',
+        )
     if perception.camera == "on" and gt.law == "capt":
         raise rd.fail(
             "perception.camera",
@@ -439,7 +477,43 @@ def formation_from_dict(d: dict[str, Any], source: str) -> FormationScenario:
         except ParameterError as exc:
             raise rd.fail("guidance.params", str(exc)) from None
     _check_bodies(rd, scenario, slots)
+    _check_nav(rd, scenario, slots)
     return scenario
+
+
+def _check_nav(rd: TableReader, scenario: FormationScenario, slots: np.ndarray) -> None:
+    """Refuse global guidance that cannot plan, before anything flies: a grid that would not
+    fit in memory, or a slot in no free cell (within the guidance's clearance of a sphere)."""
+    from flocking.formation.nav import nav_clearance, room_grid, slot_in_no_free_cell
+    from flocking.formation.scenario_plan import mission_plan
+    from flocking.scenarios.validate import physical_memory_bytes
+
+    g = scenario.guidance
+    if g.global_ == "off":
+        return
+    plan = mission_plan(scenario)
+    grid = room_grid(
+        np.vstack([np.asarray(scenario.vehicles.region), slots]), plan.obstacles, g.resolution,
+        g.margin,
+    )  # fmt: skip
+    need = grid.memory_bytes() * (1 + len(slots) // 4)  # the graph, and one field per slot
+    budget = physical_memory_bytes()
+    if budget is not None and need > budget:
+        raise rd.fail(
+            "guidance.resolution",
+            f"a grid of {grid.size:.3g} cells ({' x '.join(map(str, grid.shape))}) at "
+            f"{grid.h:g} m needs about {need / 1e9:.3g} GB; this machine has "
+            f"{budget / 1e9:.3g} GB (raise guidance.resolution)",
+        )
+    clear = nav_clearance(plan.body_radius, plan.law_params, plan.d_safe)
+    bad = slot_in_no_free_cell(grid, slots, plan.obstacles, clear)
+    if bad is not None:
+        raise rd.fail(
+            "guidance.global",
+            f"slot {bad} at {np.round(slots[bad], 3).tolist()} is in no free cell of the "
+            f"{grid.h:g} m grid (within {clear:.3g} m of a sphere); move the sphere or lower "
+            "guidance.resolution",
+        )
 
 
 #: bounds on the work of one run, checked before it starts (as ``flocking run`` does)

@@ -88,6 +88,9 @@ def mission_plan(scenario: Any) -> MissionPlan:
         body_radius=body.body_radius,
         lost_travel_cap=g.travel_cap(),
         perceive=scenario.perception.camera == "on",
+        global_guidance=g.global_,
+        nav_resolution=g.resolution,
+        nav_margin=g.margin,
     )
 
 

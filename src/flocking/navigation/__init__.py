@@ -12,6 +12,8 @@ _WHERE = {
     "Planner": ".field",
     "plan": ".field",
     "GuidanceSettings": ".guide",
+    "OwnPathGuide": ".own_paths",
+    "Sight": ".sight",
     "PathGuide": ".guide",
     "PlanStats": ".guide",
     "guide_for": ".wiring",

@@ -87,8 +87,11 @@ class Grid:
         )
 
     def memory_bytes(self) -> int:
-        """Estimated peak memory of a plan on this grid, [bytes]."""
-        return self.size * (BYTES_PER_CELL + BYTES_PER_EDGE * (3**self.dim - 1))
+        """Estimated peak memory of a plan on this grid, [bytes]: the fields, the graph, and
+        the pointer-jumping tables of line of sight (one int64 per cell and power of two up to
+        the longest path, :mod:`flocking.navigation.sight`)."""
+        levels = int(np.ceil(np.log2(max(self.size, 2)))) + 1
+        return self.size * (BYTES_PER_CELL + BYTES_PER_EDGE * (3**self.dim - 1) + 8 * levels)
 
     def centres(self) -> FloatArray:
         """Cell centres, (size, dim), [m], in C order of ``shape``."""
@@ -194,6 +197,29 @@ class NavigationField:
         return self.grid.centre_of(np.array(cells))
 
 
+def segment_clearance(a: FloatArray, b: FloatArray, obstacles: Obstacles) -> FloatArray:
+    """Distance from each segment ``[a_i, b_i]`` ((n, dim) each, [m]) to the nearest obstacle
+    surface, (n,) [m] (0 when it enters one, inf with no obstacle).
+
+    Spheres: ``|c - (a + t (b - a))| - r`` at the nearest point ``t`` in [0, 1]; walls
+    (half-spaces, convex): the smaller signed distance of the two ends.
+    """
+    a = np.atleast_2d(np.asarray(a, float))
+    b = np.atleast_2d(np.asarray(b, float))
+    out = np.full(len(a), np.inf)
+    for point, normal in zip(obstacles.wall_points, obstacles.wall_normals, strict=True):
+        ends = np.minimum((a - point) @ normal, (b - point) @ normal)
+        out = np.minimum(out, np.maximum(ends, 0.0))
+    if len(obstacles.radii):
+        ab = b - a
+        length2 = np.maximum(np.einsum("ij,ij->i", ab, ab), 1e-300)
+        for c, r in zip(obstacles.centers, obstacles.radii, strict=True):
+            t = np.clip(np.einsum("ij,ij->i", c - a, ab) / length2, 0.0, 1.0)
+            gap = np.linalg.norm(a + t[:, None] * ab - c, axis=1) - r
+            out = np.minimum(out, np.maximum(gap, 0.0))
+    return out
+
+
 def point_clearance(x: FloatArray, obstacles: Obstacles) -> FloatArray:
     """Distance from each point of ``x`` (n, dim) [m] to the nearest obstacle surface, (n,) [m]
     (0 inside one, inf with no obstacle): the formula of :func:`obstacle_distance`."""
@@ -233,6 +259,7 @@ class Planner:
     ) -> None:
         t0 = time.perf_counter()
         self.grid = grid
+        self.obstacles = obstacles
         self.clearance = float(clearance)
         scale = max(clearance if cost_scale is None else cost_scale, grid.h)
         dist = obstacle_distance(grid, obstacles, reach=clearance + 8.0 * scale)
@@ -333,4 +360,5 @@ __all__ = [
     "obstacle_distance",
     "plan",
     "point_clearance",
+    "segment_clearance",
 ]

@@ -7,12 +7,15 @@ Two modes (``[guidance] global`` of a flocking scenario):
   the second term the radius of a lattice of the flock's size): it stays that far ahead of the
   rearmost agent and so waits for it. Once ``D_c <= 0`` the target is the
   destination itself, and the law settles there as it would without guidance.
-- ``"per-agent"``: the carrot waits for the rearmost agent of the flock (agents with
-  ``D_i <= median D + separation``); an agent that is separated (``D_i > median D + separation``)
-  or not making progress (downhill speed ``p_i . g_i`` below ``min_progress`` while more than
-  ``d`` behind the carrot) steers instead to its own goal, the cell ``own_steps`` successors down
-  its own shortest path, ``g_i`` the unit vector towards it: each agent's way out of a pocket is
-  downhill, since the field has no local minimum on its grid.
+- ``"per-agent"``: each agent steers at the farthest point of its own shortest path that is in
+  line of sight (:class:`~flocking.navigation.sight.Sight`), or at the destination itself once
+  that is in sight, with the destination's velocity: where the way is open each agent flies as
+  it would without guidance, straight at the destination; round an obstacle it flies straight
+  at the obstacle's grown edge on the side its own path takes; out of a pocket, downhill, since
+  the field has no local minimum on its grid. No agent is pulled across the flock to a common
+  point, as the carrot pulls them, and none follows the grid path's bends: on the open layouts
+  the paths are those without guidance (``docs/results/guidance-open.md``). Nothing waits for
+  the rearmost agent; the alpha term keeps the flock together as it does without guidance.
 
 A moving destination is re-planned every ``replan_period`` seconds of mission time: the target
 at ``t`` uses the plan of the destination at ``floor(t / T) T``, so the answer is a pure
@@ -32,6 +35,7 @@ from numpy.typing import NDArray
 
 from flocking.model.world import SwarmState, Target
 from flocking.navigation.field import NavigationField, Planner
+from flocking.navigation.sight import DESTINATION, Sight
 
 FloatArray = NDArray[np.float64]
 
@@ -47,14 +51,6 @@ class GuidanceSettings:
     mode : {"carrot", "per-agent"}
     lookahead : float, [m]
         ``L``: how far (in ``D``) the carrot leads the rearmost agent.
-    separation : float, [m]
-        An agent farther than this (in ``D``) behind the flock's median is separated.
-    min_progress : float, [m/s]
-        Below this downhill speed an agent behind the carrot is not making progress.
-    behind : float, [m]
-        How far behind the carrot (in ``D``) an agent must be to count as not making progress.
-    own_lookahead : float, [m]
-        How far down its own path an agent's own goal is.
     spacing : float, [m]
         The lattice distance ``d``: the carrot leads the rearmost agent by ``L`` plus the radius
         of a lattice of the flock's size, ``d sqrt(n) / 2``, so that it stays ahead of a flock
@@ -71,10 +67,6 @@ class GuidanceSettings:
 
     mode: str = "carrot"
     lookahead: float = 20.0
-    separation: float = 50.0
-    min_progress: float = 0.2
-    behind: float = 7.0
-    own_lookahead: float = 10.0
     replan_period: float = 1.0
     spacing: float = 0.0
     speed: float = 0.0
@@ -102,7 +94,7 @@ class _Plan:
     field: NavigationField
     path: FloatArray  # (k, dim) cell centres from the start to the destination
     path_d: FloatArray  # (k,) D along it, decreasing
-    own: NDArray[np.intp]  # (size,) own-goal cell of every cell
+    sight: Sight | None  # per-agent: line-of-sight targets down each cell's own path
 
 
 class PathGuide:
@@ -150,9 +142,11 @@ class PathGuide:
         far = np.where(np.isfinite(d0), d0, -np.inf)
         path = f.path_from(self.start[int(np.argmax(far))])
         path_d = f.value(path) if len(path) > 1 else np.array([np.inf])
-        steps = max(1, math.ceil(self.settings.own_lookahead / f.grid.h))
-        own = f.ahead(np.arange(f.grid.size), steps)
-        plan = _Plan(f, path, path_d, own)
+        sight = None
+        if self.settings.mode == "per-agent":
+            reach = self.planner.clearance + 0.5 * f.grid.h * math.sqrt(f.grid.dim)
+            sight = Sight(f, self.planner.obstacles, reach)
+        plan = _Plan(f, path, path_d, sight)
         if len(self._plans) > 2:  # a moving destination: keep the last few only
             self._plans.pop(min(self._plans))
         self._plans[k] = plan
@@ -166,7 +160,8 @@ class PathGuide:
         return self._plan(k)
 
     def steer(self, state: SwarmState) -> tuple[FloatArray, FloatArray]:
-        """``(q_r, p_r)`` each (n, dim) [m], [m/s]: the carrot, the destination or own goals."""
+        """``(q_r, p_r)`` each (n, dim) [m], [m/s]: the carrot, the destination or each agent's
+        sight target."""
         t0 = time.perf_counter()
         out = self._steer(state)
         self.stats.steering_s += time.perf_counter() - t0
@@ -176,7 +171,7 @@ class PathGuide:
         s = self.settings
         plan = self.plan_at(state.t)
         f = plan.field
-        q, p = state.q, state.p
+        q = state.q
         n, dim = q.shape
         q_t, p_t = self.target.at(state.t)
         goal_q = np.broadcast_to(q_t, (n, dim)).copy()
@@ -186,9 +181,12 @@ class PathGuide:
         reach = np.isfinite(d)
         if not reach.any():
             return goal_q, goal_p
-        flock = reach.copy()
-        if s.mode == "per-agent":
-            flock &= d <= np.median(d[reach]) + s.separation
+        if plan.sight is not None:
+            tc = plan.sight.targets(cell)
+            mine = reach & (tc != DESTINATION)
+            goal_q[mine] = f.grid.centre_of(tc[mine])
+            return goal_q, goal_p
+        flock = reach
         lead = s.lookahead + s.spacing * math.sqrt(int(flock.sum())) / 2.0
         d_c = float(d[flock].max()) - lead
         if d_c > 0 and np.isfinite(plan.path_d[0]):
@@ -205,16 +203,6 @@ class PathGuide:
             tangent /= max(float(np.linalg.norm(tangent)), 1e-12)
             goal_q[reach] = carrot
             goal_p[reach] = s.speed * tangent
-        if s.mode == "per-agent":
-            own = f.grid.centre_of(plan.own[cell])
-            g = own - q
-            g /= np.maximum(np.linalg.norm(g, axis=1, keepdims=True), 1e-12)
-            slow = np.einsum("ij,ij->i", p, g) < s.min_progress
-            alone = reach & ~flock
-            stuck = reach & slow & (d > max(d_c, 0.0) + s.behind)
-            mine = alone | stuck
-            goal_q[mine] = own[mine]
-            goal_p[mine] = s.speed * g[mine]
         return goal_q, goal_p
 
 

@@ -93,9 +93,6 @@ def settings_of(scenario: Scenario) -> GuidanceSettings:
     return GuidanceSettings(
         mode=g.global_,
         lookahead=g.lookahead,
-        separation=g.separation,
-        min_progress=g.min_progress,
-        behind=float(scenario_param(scenario, "d", 7.0)),
         spacing=float(scenario_param(scenario, "d", 7.0)),
         speed=float(scenario_param(scenario, "c1_gamma", 10.0))
         / float(scenario_param(scenario, "c2_gamma", 2.0 * 10.0**0.5)),
@@ -107,7 +104,11 @@ def guide_for(scenario: Scenario, world: World, initial: SwarmState) -> PathGuid
     """The guide of ``scenario`` in ``world``, its path starting at the agent of ``initial``
     farthest from the destination."""
     assert world.target is not None
-    planner = Planner(scenario_grid(scenario), world.obstacles, clearance_of(scenario))
+    grid = scenario_grid(scenario)
+    # the cost falls off within a cell of the grown obstacles: the clearance already keeps the
+    # law's distance, and a wider cost (s = d') took the paths 5-10 m wide of the paper layout's
+    # circles, longer than the law's own way round them
+    planner = Planner(grid, world.obstacles, clearance_of(scenario), cost_scale=grid.h)
     try:
         return PathGuide(planner, world.target, initial.q, settings_of(scenario))
     except PlanError as exc:

@@ -171,17 +171,14 @@ class GuidanceSpec:
     global_ : {"off", "carrot", "per-agent"}
         The TOML key ``global``. "off": the law's own gamma term steers to the destination;
         "carrot": one navigation target on the planned path, leading the rearmost agent;
-        "per-agent": the carrot, and each separated or stalled agent's own downhill goal.
+        "per-agent": each agent steers at the farthest point of its own path in line of
+        sight (the destination once that is in sight).
     resolution : float, [m]
         Cell side of the planning grid, > 0.
     margin : float, [m]
         The grid covers the start region, the obstacles and the destination plus this much.
     lookahead : float, [m]
         How far along the path the carrot leads the rearmost agent.
-    separation : float, [m]
-        Path distance behind the flock's median beyond which an agent is separated.
-    min_progress : float, [m/s]
-        Downhill speed below which an agent behind the carrot is stalled.
     replan_period : float, [s]
         Re-plan interval for a moving destination.
     """
@@ -190,8 +187,6 @@ class GuidanceSpec:
     resolution: float = 1.0
     margin: float = 30.0
     lookahead: float = 20.0
-    separation: float = 50.0
-    min_progress: float = 0.2
     replan_period: float = 1.0
 
     @property
@@ -591,7 +586,7 @@ def scenario_from_dict(d: dict[str, Any], source: str) -> Scenario:
     )
 
 
-_NONNEG_GUIDANCE = {"margin", "min_progress"}
+_NONNEG_GUIDANCE = {"margin"}
 
 
 def _array_of_tables(rd: TableReader, d: dict, key: str, path: str) -> list[dict]:

@@ -1,0 +1,110 @@
+"""The farthest point of each cell's own shortest path that is in line of sight: the grid path
+pulled taut.
+
+A shortest path on an 8- (26-) neighbour grid is not the straight line: from ``(0, 80)`` to
+``(260, 40)`` it may run diagonally to ``(40, 40)`` and then along the axis, 34 m off the line.
+Steering at a point a few cells down that path follows its bends. Steering instead at the
+*farthest* cell of the path whose segment from the cell's centre keeps more than ``clearance``
+from every obstacle (or at the destination itself when it is in sight) goes straight wherever
+the way is open, and round an obstacle's grown edge where it is not.
+
+The chain ``u, s(u), s(s(u)), ...`` of successors is walked by pointer jumping: ``jump[j][u]``
+is the cell ``2^j`` successors down, so the ``k``-th cell costs ``log2 k`` look-ups, and the
+farthest visible one is found by a binary search on ``k`` (taken as monotone: a path that has
+left the view of its start does not come back into it). Cells are computed the first time an
+agent is in them, in one vectorised batch per call, and kept.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numpy.typing import NDArray
+
+from flocking.model.obstacles import Obstacles
+from flocking.navigation.field import NavigationField, segment_clearance
+
+FloatArray = NDArray[np.float64]
+IntArray = NDArray[np.intp]
+
+#: the destination itself is in sight (a value of :attr:`Sight.target`)
+DESTINATION = -2
+_UNKNOWN = -1
+
+
+class Sight:
+    """Line-of-sight targets of one navigation function.
+
+    Parameters
+    ----------
+    field : NavigationField
+    obstacles : Obstacles
+        The obstacles the field was planned around.
+    clearance : float, [m]
+        A segment is in sight when it keeps more than this from every obstacle: the planner's
+        clearance plus half a cell diagonal, so that it also holds from any point of the cell.
+    min_steps : int
+        The target is at least this many cells down the path (or the destination), so that an
+        agent is never steered at its own cell.
+    """
+
+    def __init__(
+        self, field: NavigationField, obstacles: Obstacles, clearance: float, min_steps: int = 2
+    ) -> None:
+        self.field = field
+        self.obstacles = obstacles
+        self.clearance = float(clearance)
+        self.min_steps = int(min_steps)
+        own = np.arange(field.grid.size)
+        succ = np.where(field.successor >= 0, field.successor, own)  # unreachable: a root
+        # list ranking by pointer jumping: depth[u] = successors from u to the goal
+        depth = (succ != own).astype(np.int64)
+        ptr = succ
+        jumps = [succ]
+        while not np.array_equal(ptr[ptr], ptr):
+            depth = depth + depth[ptr]
+            ptr = ptr[ptr]
+            jumps.append(ptr)
+        self.jumps = jumps
+        self.depth = depth
+        self.target = np.full(field.grid.size, _UNKNOWN, dtype=np.intp)
+
+    def ahead(self, cell: IntArray, k: IntArray) -> IntArray:
+        """The cell ``k`` successors down from each of ``cell`` (the destination stays put)."""
+        out = np.asarray(cell, np.intp).copy()
+        k = np.asarray(k, np.int64)
+        for j, table in enumerate(self.jumps):
+            bit = ((k >> j) & 1).astype(bool)
+            out = np.where(bit, table[out], out)
+        return out
+
+    def targets(self, cell: IntArray) -> IntArray:
+        """The sight target of each of ``cell`` (free, reachable cells): a cell, or
+        :data:`DESTINATION`."""
+        cell = np.asarray(cell, np.intp)
+        todo = np.unique(cell[self.target[cell] == _UNKNOWN])
+        if len(todo):
+            self.target[todo] = self._compute(todo)
+        return self.target[cell]
+
+    def _compute(self, u: IntArray) -> IntArray:
+        f = self.field
+        x0 = f.grid.centre_of(u)
+        goal = np.broadcast_to(f.goal, x0.shape)
+        seen = segment_clearance(x0, goal, self.obstacles) > self.clearance
+        top = self.depth[u]
+        lo = np.minimum(self.min_steps, top)  # taken as seen: a few cells down its free path
+        hi = top + 1  # invariant: cell lo in sight, cell hi (past the goal) not
+        while True:
+            open_ = hi - lo > 1
+            if not open_.any():
+                break
+            mid = (lo + hi) // 2
+            c = self.ahead(u, mid)
+            vis = segment_clearance(x0, f.grid.centre_of(c), self.obstacles) > self.clearance
+            lo = np.where(open_ & vis, mid, lo)
+            hi = np.where(open_ & ~vis, mid, hi)
+        out = self.ahead(u, lo)
+        return np.where(seen, DESTINATION, out)
+
+
+__all__ = ["DESTINATION", "Sight"]
