@@ -398,6 +398,8 @@ def _result(mission: GcsMission, plan: MissionPlan, log: MissionLog, fleet: Mavl
         **metrics,
         "on_loss": plan.on_loss,
         **log.loss_metrics(t, q, plan.tolerance),
+        "global_guidance": plan.global_guidance,
+        **log.planning_metrics(),
     }
     channels = {}
     if s.localization.enabled:
