@@ -171,6 +171,17 @@ SPECIFIC = [
      ["guidance.global: must be one of off, carrot, per-agent"]),
     (["compare", "tiny.toml", "--set", 'guidance.global="carrot"', "--set",
       "target.position=[62.0, 22.0]", "--out", "o"], ["no free cell"]),
+    # issue 24: a formation's global guidance that cannot plan
+    (["formation", "formation-wall", "--set", 'guidance.global="per-agent"', "--set",
+      "guidance.resolution=0", "--out", "o"], ["guidance.resolution", "> 0"]),
+    (["formation", "formation-wall", "--set", 'guidance.global="per-agent"', "--set",
+      "guidance.resolution=0.0005", "--out", "o"], ["guidance.resolution", "GB"]),
+    (["formation", "formation-wall", "--set", 'guidance.global="per-agent"', "--set",
+      "guidance.resolution=1.0", "--set",
+      "obstacles.spheres=[{center = [9.5, 3.9, 2.0], radius = 0.3}]", "--out", "o"],
+     ["guidance.global", "slot 0", "no free cell"]),
+    (["formation", "formation-wall", "--set", 'guidance.global="carrot"', "--out", "o"],
+     ["guidance.global", "off, per-agent"]),
 ]  # fmt: skip
 
 

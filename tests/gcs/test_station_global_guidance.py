@@ -5,7 +5,6 @@ simulated vehicles over MAVLink round a wall to their slots (lockstep clock, in 
 from __future__ import annotations
 
 import matplotlib
-import numpy as np
 from stationtest import Background, mission_dict, wait_all_disarmed
 
 from flocking.formation.builtin_scenarios import load_formation
