@@ -35,6 +35,8 @@ IntArray = NDArray[np.intp]
 #: bytes of working memory per cell and neighbour offset while the graph is built (the edge
 #: arrays: two int64 ends, a float64 weight, and the CSR copy), besides :data:`BYTES_PER_CELL`
 BYTES_PER_EDGE = 40
+#: segment-sphere pairs of :func:`segment_clearance` per vectorised chunk (memory ~ 100 B each)
+_PAIRS_PER_CHUNK = 1 << 20
 #: bytes per cell of the fields kept (distances, successor, nearest free cell, masks)
 BYTES_PER_CELL = 64
 
@@ -211,13 +213,39 @@ def segment_clearance(a: FloatArray, b: FloatArray, obstacles: Obstacles) -> Flo
         ends = np.minimum((a - point) @ normal, (b - point) @ normal)
         out = np.minimum(out, np.maximum(ends, 0.0))
     if len(obstacles.radii):
-        ab = b - a
-        length2 = np.maximum(np.einsum("ij,ij->i", ab, ab), 1e-300)
-        for c, r in zip(obstacles.centers, obstacles.radii, strict=True):
-            t = np.clip(np.einsum("ij,ij->i", c - a, ab) / length2, 0.0, 1.0)
-            gap = np.linalg.norm(a + t[:, None] * ab - c, axis=1) - r
-            out = np.minimum(out, np.maximum(gap, 0.0))
+        c, r = obstacles.centers, obstacles.radii
+        rows = max(1, _PAIRS_PER_CHUNK // len(r))  # (rows, spheres) pairs at a time
+        for i in range(0, len(a), rows):
+            a_, ab = a[i : i + rows, None, :], (b - a)[i : i + rows, None, :]
+            length2 = np.maximum(np.einsum("ijk,ijk->ij", ab, ab), 1e-300)
+            t = np.clip(np.einsum("ijk,ijk->ij", c[None] - a_, ab) / length2, 0.0, 1.0)
+            gap = np.linalg.norm(a_ + t[..., None] * ab - c[None], axis=2) - r
+            out[i : i + rows] = np.minimum(out[i : i + rows], np.maximum(gap.min(axis=1), 0.0))
     return out
+
+
+def segment_clear(
+    a: FloatArray, b: FloatArray, obstacles: Obstacles, clearance: float
+) -> NDArray[np.bool_]:
+    """Whether each segment ``[a_i, b_i]`` ((n, dim) each, [m]) keeps more than ``clearance``
+    [m] from every obstacle: :func:`segment_clearance` ``> clearance``, on squared distances."""
+    a = np.atleast_2d(np.asarray(a, float))
+    b = np.atleast_2d(np.asarray(b, float))
+    ok = np.ones(len(a), dtype=bool)
+    for point, normal in zip(obstacles.wall_points, obstacles.wall_normals, strict=True):
+        ok &= np.minimum((a - point) @ normal, (b - point) @ normal) > clearance
+    if len(obstacles.radii):
+        c = obstacles.centers
+        reach2 = (obstacles.radii + clearance) ** 2
+        rows = max(1, _PAIRS_PER_CHUNK // len(reach2))
+        for i in range(0, len(a), rows):
+            a_, ab = a[i : i + rows, None, :], (b - a)[i : i + rows, None, :]
+            ca = c[None] - a_
+            length2 = np.maximum((ab * ab).sum(axis=2), 1e-300)
+            t = np.clip((ca * ab).sum(axis=2) / length2, 0.0, 1.0)
+            off = ca - t[..., None] * ab
+            ok[i : i + rows] &= ((off * off).sum(axis=2) > reach2).all(axis=1)
+    return ok
 
 
 def point_clearance(x: FloatArray, obstacles: Obstacles) -> FloatArray:
@@ -360,5 +388,6 @@ __all__ = [
     "obstacle_distance",
     "plan",
     "point_clearance",
+    "segment_clear",
     "segment_clearance",
 ]

@@ -21,7 +21,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from flocking.model.obstacles import Obstacles
-from flocking.navigation.field import NavigationField, segment_clearance
+from flocking.navigation.field import NavigationField, segment_clear
 
 FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.intp]
@@ -90,7 +90,7 @@ class Sight:
         f = self.field
         x0 = f.grid.centre_of(u)
         goal = np.broadcast_to(f.goal, x0.shape)
-        seen = segment_clearance(x0, goal, self.obstacles) > self.clearance
+        seen = segment_clear(x0, goal, self.obstacles, self.clearance)
         top = self.depth[u]
         lo = np.minimum(self.min_steps, top)  # taken as seen: a few cells down its free path
         hi = top + 1  # invariant: cell lo in sight, cell hi (past the goal) not
@@ -100,7 +100,7 @@ class Sight:
                 break
             mid = (lo + hi) // 2
             c = self.ahead(u, mid)
-            vis = segment_clearance(x0, f.grid.centre_of(c), self.obstacles) > self.clearance
+            vis = segment_clear(x0, f.grid.centre_of(c), self.obstacles, self.clearance)
             lo = np.where(open_ & vis, mid, lo)
             hi = np.where(open_ & ~vis, mid, hi)
         out = self.ahead(u, lo)
