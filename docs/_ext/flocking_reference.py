@@ -111,7 +111,7 @@ def _formats() -> dict[str, tuple[str, list[Table]]]:
         Table("", fs.FormationScenario, only=("name", "description", "seed")),
         Table("formation", fs.FormationTable),
         Table("vehicles", fs.VehiclesTable),
-        Table("guidance", fs.GuidanceTable),
+        Table("guidance", fs.GuidanceTable, rename=(("global_", "global"),)),
         Table(
             "assignment",
             fs.FormationScenario,
