@@ -132,11 +132,13 @@ def ratio_table(rows: list[dict], mode: str) -> list[str]:
             m: sum(bool(by[(k, m)]["settled"]) for k in seeds if (k, m) in by)
             for m in ("off", mode)
         }
+        # pairs where both runs settled (the flocking path length is NaN otherwise)
         ratios = [
             by[(k, mode)]["flocking_path_length"] / by[(k, "off")]["flocking_path_length"]
             for k in seeds
             if (k, "off") in by and (k, mode) in by
-            and by[(k, "off")]["flocking_path_length"] and by[(k, mode)]["flocking_path_length"]
+            and by[(k, "off")]["settled"] and by[(k, mode)]["settled"]
+            and by[(k, "off")]["flocking_path_length"] > 0
         ]  # fmt: skip
         mean = f"{np.mean(ratios):.3f}" if ratios else "—"
         out.append(
