@@ -120,3 +120,18 @@ def test_the_carrot_moves_along_the_path_at_the_given_speed():
     assert f.value(q[:1] + 3.0 * p[:1] / 1.5)[0] < f.value(q[:1])[0]
     q_end, p_end = g.steer(_state([[85.0, 0.0]]))
     assert np.allclose(q_end, GOAL) and np.allclose(p_end, 0.0)  # the destination's own
+
+
+def test_a_re_plan_searches_only_as_far_as_the_agents_and_answers_as_a_full_one():
+    g = _guide("per-agent", velocity=(0.5, 0.0), replan_period=1.0)
+    near = _state([[40.0, 2.0], [60.0, 30.0], [20.0, -10.0]], t=3.5)
+    q, _ = g.steer(near)
+    plan = g.plan_at(3.5, near.q)
+    assert plan.limit is not None and not np.isfinite(plan.field.distance).all()
+    full = _guide("per-agent", velocity=(0.5, 0.0), replan_period=1.0)
+    full._plans[3] = full._plan(3)  # the same destination, searched over the whole grid
+    assert full.plan_at(3.5).limit is None
+    assert np.array_equal(full.steer(near)[0], q)
+    # an agent beyond the searched part: searched again in full, the same answer as a full plan
+    wide = _state([[40.0, 2.0], [-19.0, -49.0]], t=3.5)
+    assert np.array_equal(g.steer(wide)[0], full.steer(wide)[0])

@@ -305,7 +305,9 @@ class Planner:
         #: wall time spent building the grid, the grown obstacles and the graph, [s]
         self.build_s = time.perf_counter() - t0
 
-    def field(self, goal: FloatArray, snap: bool = False) -> NavigationField:
+    def field(
+        self, goal: FloatArray, snap: bool = False, limit: float | None = None
+    ) -> NavigationField:
         """The navigation function of ``goal`` (dim,) [m].
 
         Parameters
@@ -314,6 +316,9 @@ class Planner:
         snap : bool
             Plan to the nearest free cell when the goal's own cell is not free (a moving
             destination passing an obstacle) instead of refusing.
+        limit : float or None, [m]
+            Search only the cells with ``D <= limit`` (exact there; ``inf`` and no successor
+            beyond): a re-plan for agents that are all nearer than that.
 
         Raises
         ------
@@ -332,7 +337,10 @@ class Planner:
                 )
             goal_cell = int(self.nearest_free[goal_cell])
         # both directions of every edge are in the graph: D from the goal is D to it
-        d, pred = dijkstra(self.graph, directed=True, indices=goal_cell, return_predecessors=True)
+        d, pred = dijkstra(
+            self.graph, directed=True, indices=goal_cell, return_predecessors=True,
+            limit=np.inf if limit is None else float(limit),
+        )  # fmt: skip
         # in the shortest-path tree from the goal, a cell's predecessor is its next cell towards it
         successor = np.where(pred >= 0, pred, -1).astype(np.intp)
         successor[goal_cell] = goal_cell

@@ -95,6 +95,7 @@ class _Plan:
     path: FloatArray  # (k, dim) cell centres from the start to the destination
     path_d: FloatArray  # (k,) D along it, decreasing
     sight: Sight | None  # per-agent: line-of-sight targets down each cell's own path
+    limit: float | None  # the search's limit in D (None: the whole grid)
 
 
 class PathGuide:
@@ -131,13 +132,22 @@ class PathGuide:
         """The first plan's path from the start to the destination, (k, dim) [m]."""
         return self._plans[min(self._plans)].path
 
-    def _plan(self, k: int) -> _Plan:
+    def _plan(self, k: int, q: FloatArray | None = None) -> _Plan:
         got = self._plans.get(k)
-        if got is not None:
+        if got is not None and (got.limit is None or q is None or _reached(got.field, q)):
             return got
         t0 = time.perf_counter()
         goal = self.target.at(k * self.settings.replan_period)[0]
-        f = self.planner.field(goal, snap=k > 0)
+        limit = None
+        if k > 0 and q is not None and got is None and self.settings.mode == "per-agent":
+            # a re-plan searches only as far as the agents are (twice their farthest straight
+            # distance, plus the lookahead); one of them beyond that: searched again in full
+            far = float(np.linalg.norm(np.asarray(q) - goal, axis=1).max())
+            limit = 2.0 * far + self.settings.lookahead
+        f = self.planner.field(goal, snap=k > 0, limit=limit)
+        if limit is not None and not _reached(f, q):
+            limit = None
+            f = self.planner.field(goal, snap=True)
         d0 = f.value(self.start)
         far = np.where(np.isfinite(d0), d0, -np.inf)
         path = f.path_from(self.start[int(np.argmax(far))])
@@ -146,18 +156,19 @@ class PathGuide:
         if self.settings.mode == "per-agent":
             reach = self.planner.clearance + 0.5 * f.grid.h * math.sqrt(f.grid.dim)
             sight = Sight(f, self.planner.obstacles, reach)
-        plan = _Plan(f, path, path_d, sight)
-        if len(self._plans) > 2:  # a moving destination: keep the last few only
+        plan = _Plan(f, path, path_d, sight, limit)
+        if len(self._plans) > 2 and k not in self._plans:  # a moving destination: the last few
             self._plans.pop(min(self._plans))
         self._plans[k] = plan
         self.stats.planning_s += time.perf_counter() - t0
         self.stats.plans += 1
         return plan
 
-    def plan_at(self, t: float) -> _Plan:
-        """The plan in force at mission time ``t`` [s]."""
+    def plan_at(self, t: float, q: FloatArray | None = None) -> _Plan:
+        """The plan in force at mission time ``t`` [s] (for agents at ``q`` (n, dim) [m]: a
+        re-plan may search only as far as they are)."""
         k = int(math.floor(t / self.settings.replan_period + 1e-9)) if self.moving else 0
-        return self._plan(k)
+        return self._plan(k, q)
 
     def steer(self, state: SwarmState) -> tuple[FloatArray, FloatArray]:
         """``(q_r, p_r)`` each (n, dim) [m], [m/s]: the carrot, the destination or each agent's
@@ -169,7 +180,7 @@ class PathGuide:
 
     def _steer(self, state: SwarmState) -> tuple[FloatArray, FloatArray]:
         s = self.settings
-        plan = self.plan_at(state.t)
+        plan = self.plan_at(state.t, state.q)
         f = plan.field
         q = state.q
         n, dim = q.shape
@@ -204,6 +215,11 @@ class PathGuide:
             goal_q[reach] = carrot
             goal_p[reach] = s.speed * tangent
         return goal_q, goal_p
+
+
+def _reached(f: NavigationField, q: FloatArray) -> bool:
+    """Whether the search of ``f`` reached the cell of every agent at ``q`` (n, dim) [m]."""
+    return bool(np.isfinite(f.distance[f.lookup(np.asarray(q))]).all())
 
 
 __all__ = ["MODES", "GuidanceSettings", "PathGuide", "PlanStats"]

@@ -54,8 +54,12 @@ class Sight:
         self.obstacles = obstacles
         self.clearance = float(clearance)
         self.min_steps = int(min_steps)
-        own = np.arange(field.grid.size)
-        succ = np.where(field.successor >= 0, field.successor, own)  # unreachable: a root
+        # the reached cells only (a search with a limit reaches part of the grid)
+        self._cells = np.flatnonzero(field.successor >= 0)
+        self._local = np.full(field.grid.size, -1, dtype=np.intp)
+        self._local[self._cells] = np.arange(len(self._cells))
+        succ = self._local[field.successor[self._cells]]
+        own = np.arange(len(self._cells))
         # list ranking by pointer jumping: depth[u] = successors from u to the goal
         depth = (succ != own).astype(np.int64)
         ptr = succ
@@ -65,17 +69,22 @@ class Sight:
             ptr = ptr[ptr]
             jumps.append(ptr)
         self.jumps = jumps
-        self.depth = depth
+        #: successors from each cell to the destination, (size,); 0 where not reached
+        self.depth = np.zeros(field.grid.size, dtype=np.int64)
+        self.depth[self._cells] = depth
         self.target = np.full(field.grid.size, _UNKNOWN, dtype=np.intp)
 
     def ahead(self, cell: IntArray, k: IntArray) -> IntArray:
-        """The cell ``k`` successors down from each of ``cell`` (the destination stays put)."""
-        out = np.asarray(cell, np.intp).copy()
+        """The cell ``k`` successors down from each of ``cell`` (the destination stays put; a
+        cell the search did not reach stays put too)."""
+        cell = np.asarray(cell, np.intp)
+        local = self._local[cell]
+        out = np.maximum(local, 0)
         k = np.asarray(k, np.int64)
         for j, table in enumerate(self.jumps):
             bit = ((k >> j) & 1).astype(bool)
             out = np.where(bit, table[out], out)
-        return out
+        return np.where(local >= 0, self._cells[out], cell)
 
     def targets(self, cell: IntArray) -> IntArray:
         """The sight target of each of ``cell`` (free, reachable cells): a cell, or
