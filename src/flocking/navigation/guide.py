@@ -63,11 +63,15 @@ class GuidanceSettings:
         cancel and the flock crawls); 0: a static carrot.
     replan_period : float, [s]
         Re-plan interval for a moving destination.
+    own_lookahead : float, [m]
+        ``"per-agent"``: an agent's target is at least this far down its own path, in sight or
+        not.
     """
 
     mode: str = "carrot"
     lookahead: float = 20.0
     replan_period: float = 1.0
+    own_lookahead: float = 10.0
     spacing: float = 0.0
     speed: float = 0.0
 
@@ -155,7 +159,11 @@ class PathGuide:
         sight = None
         if self.settings.mode == "per-agent":
             reach = self.planner.clearance + 0.5 * f.grid.h * math.sqrt(f.grid.dim)
-            sight = Sight(f, self.planner.obstacles, reach)
+            # at least own_lookahead down the path: an agent among obstacles, whose sight ends a
+            # cell or two ahead, is pulled on at full strength (a target that near left agents
+            # resting against the dense field's circles)
+            steps = max(2, math.ceil(self.settings.own_lookahead / f.grid.h))
+            sight = Sight(f, self.planner.obstacles, reach, min_steps=steps)
         plan = _Plan(f, path, path_d, sight, limit)
         if len(self._plans) > 2 and k not in self._plans:  # a moving destination: the last few
             self._plans.pop(min(self._plans))
