@@ -35,6 +35,8 @@ IntArray = NDArray[np.intp]
 #: bytes of working memory per cell and neighbour offset while the graph is built (the edge
 #: arrays: two int64 ends, a float64 weight, and the CSR copy), besides :data:`BYTES_PER_CELL`
 BYTES_PER_EDGE = 40
+#: segment-sphere pairs of :func:`segment_clearance` per vectorised chunk (memory ~ 100 B each)
+_PAIRS_PER_CHUNK = 1 << 20
 #: bytes per cell of the fields kept (distances, successor, nearest free cell, masks)
 BYTES_PER_CELL = 64
 
@@ -87,8 +89,11 @@ class Grid:
         )
 
     def memory_bytes(self) -> int:
-        """Estimated peak memory of a plan on this grid, [bytes]."""
-        return self.size * (BYTES_PER_CELL + BYTES_PER_EDGE * (3**self.dim - 1))
+        """Estimated peak memory of a plan on this grid, [bytes]: the fields, the graph, and
+        the pointer-jumping tables of line of sight (one int64 per cell and power of two up to
+        the longest path, :mod:`flocking.navigation.sight`)."""
+        levels = int(np.ceil(np.log2(max(self.size, 2)))) + 1
+        return self.size * (BYTES_PER_CELL + BYTES_PER_EDGE * (3**self.dim - 1) + 8 * levels)
 
     def centres(self) -> FloatArray:
         """Cell centres, (size, dim), [m], in C order of ``shape``."""
@@ -194,6 +199,55 @@ class NavigationField:
         return self.grid.centre_of(np.array(cells))
 
 
+def segment_clearance(a: FloatArray, b: FloatArray, obstacles: Obstacles) -> FloatArray:
+    """Distance from each segment ``[a_i, b_i]`` ((n, dim) each, [m]) to the nearest obstacle
+    surface, (n,) [m] (0 when it enters one, inf with no obstacle).
+
+    Spheres: ``|c - (a + t (b - a))| - r`` at the nearest point ``t`` in [0, 1]; walls
+    (half-spaces, convex): the smaller signed distance of the two ends.
+    """
+    a = np.atleast_2d(np.asarray(a, float))
+    b = np.atleast_2d(np.asarray(b, float))
+    out = np.full(len(a), np.inf)
+    for point, normal in zip(obstacles.wall_points, obstacles.wall_normals, strict=True):
+        ends = np.minimum((a - point) @ normal, (b - point) @ normal)
+        out = np.minimum(out, np.maximum(ends, 0.0))
+    if len(obstacles.radii):
+        c, r = obstacles.centers, obstacles.radii
+        rows = max(1, _PAIRS_PER_CHUNK // len(r))  # (rows, spheres) pairs at a time
+        for i in range(0, len(a), rows):
+            a_, ab = a[i : i + rows, None, :], (b - a)[i : i + rows, None, :]
+            length2 = np.maximum(np.einsum("ijk,ijk->ij", ab, ab), 1e-300)
+            t = np.clip(np.einsum("ijk,ijk->ij", c[None] - a_, ab) / length2, 0.0, 1.0)
+            gap = np.linalg.norm(a_ + t[..., None] * ab - c[None], axis=2) - r
+            out[i : i + rows] = np.minimum(out[i : i + rows], np.maximum(gap.min(axis=1), 0.0))
+    return out
+
+
+def segment_clear(
+    a: FloatArray, b: FloatArray, obstacles: Obstacles, clearance: float
+) -> NDArray[np.bool_]:
+    """Whether each segment ``[a_i, b_i]`` ((n, dim) each, [m]) keeps more than ``clearance``
+    [m] from every obstacle: :func:`segment_clearance` ``> clearance``, on squared distances."""
+    a = np.atleast_2d(np.asarray(a, float))
+    b = np.atleast_2d(np.asarray(b, float))
+    ok = np.ones(len(a), dtype=bool)
+    for point, normal in zip(obstacles.wall_points, obstacles.wall_normals, strict=True):
+        ok &= np.minimum((a - point) @ normal, (b - point) @ normal) > clearance
+    if len(obstacles.radii):
+        c = obstacles.centers
+        reach2 = (obstacles.radii + clearance) ** 2
+        rows = max(1, _PAIRS_PER_CHUNK // len(reach2))
+        for i in range(0, len(a), rows):
+            a_, ab = a[i : i + rows, None, :], (b - a)[i : i + rows, None, :]
+            ca = c[None] - a_
+            length2 = np.maximum((ab * ab).sum(axis=2), 1e-300)
+            t = np.clip((ca * ab).sum(axis=2) / length2, 0.0, 1.0)
+            off = ca - t[..., None] * ab
+            ok[i : i + rows] &= ((off * off).sum(axis=2) > reach2).all(axis=1)
+    return ok
+
+
 def point_clearance(x: FloatArray, obstacles: Obstacles) -> FloatArray:
     """Distance from each point of ``x`` (n, dim) [m] to the nearest obstacle surface, (n,) [m]
     (0 inside one, inf with no obstacle): the formula of :func:`obstacle_distance`."""
@@ -233,6 +287,7 @@ class Planner:
     ) -> None:
         t0 = time.perf_counter()
         self.grid = grid
+        self.obstacles = obstacles
         self.clearance = float(clearance)
         scale = max(clearance if cost_scale is None else cost_scale, grid.h)
         dist = obstacle_distance(grid, obstacles, reach=clearance + 8.0 * scale)
@@ -250,7 +305,9 @@ class Planner:
         #: wall time spent building the grid, the grown obstacles and the graph, [s]
         self.build_s = time.perf_counter() - t0
 
-    def field(self, goal: FloatArray, snap: bool = False) -> NavigationField:
+    def field(
+        self, goal: FloatArray, snap: bool = False, limit: float | None = None
+    ) -> NavigationField:
         """The navigation function of ``goal`` (dim,) [m].
 
         Parameters
@@ -259,6 +316,9 @@ class Planner:
         snap : bool
             Plan to the nearest free cell when the goal's own cell is not free (a moving
             destination passing an obstacle) instead of refusing.
+        limit : float or None, [m]
+            Search only the cells with ``D <= limit`` (exact there; ``inf`` and no successor
+            beyond): a re-plan for agents that are all nearer than that.
 
         Raises
         ------
@@ -277,7 +337,10 @@ class Planner:
                 )
             goal_cell = int(self.nearest_free[goal_cell])
         # both directions of every edge are in the graph: D from the goal is D to it
-        d, pred = dijkstra(self.graph, directed=True, indices=goal_cell, return_predecessors=True)
+        d, pred = dijkstra(
+            self.graph, directed=True, indices=goal_cell, return_predecessors=True,
+            limit=np.inf if limit is None else float(limit),
+        )  # fmt: skip
         # in the shortest-path tree from the goal, a cell's predecessor is its next cell towards it
         successor = np.where(pred >= 0, pred, -1).astype(np.intp)
         successor[goal_cell] = goal_cell
@@ -333,4 +396,6 @@ __all__ = [
     "obstacle_distance",
     "plan",
     "point_clearance",
+    "segment_clear",
+    "segment_clearance",
 ]
