@@ -29,12 +29,11 @@ EVENTS_SHOWN = 200
 PAGE = 0
 
 
-class MissionFleet:
-    """The fleet as the mission sees it: every call goes to ``fleet``; the page's Hold drops the
-    mission's later setpoints, its Land all raises ``KeyboardInterrupt`` in the mission's next
-    call."""
+class PhasedFleet:
+    """The fleet as the mission sees it: every call goes to ``fleet``; its phases (takeoff,
+    formation, hold, landing, landed) are noted on ``feed.phase``."""
 
-    def __init__(self, fleet, feed: LiveFeed):
+    def __init__(self, fleet, feed):
         object.__setattr__(self, "_fleet", fleet)
         object.__setattr__(self, "_feed", feed)
 
@@ -45,14 +44,33 @@ class MissionFleet:
         setattr(self._fleet, name, value)
 
     def _check(self) -> None:
-        self._feed.raise_if_landing()
+        """Between the fleet's calls: nothing here (the live page's Land all, below)."""
 
-    def takeoff(self, altitude, timeout: float) -> None:
+    def takeoff(self, altitude, timeout: float = 10.0) -> None:
         """The fleet's takeoff (phase ``takeoff``, then ``formation``)."""
         self._feed.phase = "takeoff"
         self._fleet.takeoff(altitude, timeout)
         self._check()
         self._feed.phase = "formation"
+
+    def hold(self) -> None:
+        """The fleet's hold (phase ``hold``)."""
+        self._feed.phase = "hold"
+        self._fleet.hold()
+
+    def land(self, timeout: float = 20.0) -> None:
+        """The fleet's landing (phase ``landing``, then ``landed``)."""
+        self._feed.phase = "landing"
+        self._fleet.land(timeout)
+        self._feed.phase = "landed"
+
+
+class MissionFleet(PhasedFleet):
+    """The fleet as a flown mission sees it: the page's Hold drops the mission's later
+    setpoints, its Land all raises ``KeyboardInterrupt`` in the mission's next call."""
+
+    def _check(self) -> None:
+        self._feed.raise_if_landing()
 
     def observe(self):
         """The fleet's observation."""
@@ -70,17 +88,6 @@ class MissionFleet:
         self._check()
         self._fleet.wait_until(t)
         self._check()
-
-    def hold(self) -> None:
-        """The fleet's hold (phase ``hold``)."""
-        self._feed.phase = "hold"
-        self._fleet.hold()
-
-    def land(self, timeout: float) -> None:
-        """The fleet's landing (phase ``landing``, then ``landed``)."""
-        self._feed.phase = "landing"
-        self._fleet.land(timeout)
-        self._feed.phase = "landed"
 
 
 class LiveFeed:

@@ -20,41 +20,10 @@ from typing import Any
 import numpy as np
 
 from flocking.quad import rotation
-from flocking.ui.live import EVENTS_SHOWN
+from flocking.ui.live import EVENTS_SHOWN, PhasedFleet
 
 #: Frames per simulated second (the page's rate; the flights' telemetry rate).
 RATE = 10.0
-
-
-class _Phases:
-    """The fleet as the mission sees it: every call goes to ``fleet``; the phases are noted."""
-
-    def __init__(self, fleet, feed: SimFeed):
-        object.__setattr__(self, "_fleet", fleet)
-        object.__setattr__(self, "_feed", feed)
-
-    def __getattr__(self, name: str):
-        return getattr(self._fleet, name)
-
-    def __setattr__(self, name: str, value) -> None:
-        setattr(self._fleet, name, value)
-
-    def takeoff(self, altitude, timeout: float = 10.0) -> None:
-        """The fleet's takeoff (phase ``takeoff``, then ``formation``)."""
-        self._feed.phase = "takeoff"
-        self._fleet.takeoff(altitude, timeout)
-        self._feed.phase = "formation"
-
-    def hold(self) -> None:
-        """The fleet's hold (phase ``hold``)."""
-        self._feed.phase = "hold"
-        self._fleet.hold()
-
-    def land(self, timeout: float = 20.0) -> None:
-        """The fleet's landing (phase ``landing``, then ``landed``)."""
-        self._feed.phase = "landing"
-        self._fleet.land(timeout)
-        self._feed.phase = "landed"
 
 
 class SimFeed:
@@ -94,7 +63,7 @@ class SimFeed:
         self.server = server
 
     # ---------------------------------------------------------------- the simulation's hooks
-    def flying(self, fleet, plan) -> _Phases:
+    def flying(self, fleet, plan) -> PhasedFleet:
         """:func:`~flocking.formation.run.run_formation`'s hook: watch ``fleet``; the fleet to
         fly."""
         self.fleet, self.plan = fleet, plan
@@ -113,7 +82,7 @@ class SimFeed:
 
         fleet.wait_until = wait_until
         self._publish()
-        return _Phases(fleet, self)
+        return PhasedFleet(fleet, self)
 
     def stopped(self) -> None:
         """The end of the simulation (phase ``ended`` unless it landed): the last frame."""
