@@ -19,21 +19,14 @@ import sys
 import tempfile
 import time
 
+from provenance import commit, load
+
 HERE = os.path.dirname(os.path.abspath(__file__))
 
 
 def flocking_cmd() -> list[str]:
     exe = os.path.join(os.path.dirname(sys.executable), "flocking")
     return [exe] if os.path.exists(exe) else [sys.executable, "-m", "flocking"]
-
-
-def commit() -> str:
-    out = subprocess.run(["git", "rev-parse", "--short", "HEAD"], capture_output=True, text=True)
-    return out.stdout.strip() or "unknown"
-
-
-def load() -> str:
-    return " ".join(f"{x:.2f}" for x in os.getloadavg())
 
 
 def timed_compare(loop: str, seeds: int, workers: int, extra: list[str]) -> tuple[float, int]:

@@ -23,13 +23,14 @@ from __future__ import annotations
 import argparse
 import datetime as dt
 import math
-import subprocess
 import sys
 import time
 from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 
 import numpy as np
+
+from provenance import commit as _commit
 
 KINDS = ("head-on", "lateral", "near-miss", "none")
 SPEEDS = (0.5, 1.0, 2.0)
@@ -215,17 +216,6 @@ def table(results: list[dict], size) -> str:
              "| metric | measured | issue's target |", "|---|---|---|"]  # fmt: skip
     lines += [f"| {a} | {b} | {c} |" for a, b, c in rows]
     return "\n".join(lines)
-
-
-def _commit() -> str:
-    try:
-        head = subprocess.run(["git", "rev-parse", "--short", "HEAD"], capture_output=True,
-                              text=True, check=True).stdout.strip()  # fmt: skip
-        status = ["git", "status", "--porcelain", "src", "benchmarks"]
-        dirty = subprocess.run(status, capture_output=True, text=True, check=True).stdout.strip()
-    except (OSError, subprocess.CalledProcessError):
-        return "unknown"
-    return head + (" (uncommitted changes)" if dirty else "")
 
 
 def main() -> None:

@@ -14,13 +14,14 @@ from __future__ import annotations
 
 import argparse
 import datetime as dt
-import subprocess
 import sys
 import time
 from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 
 import numpy as np
+
+from provenance import commit as _commit
 
 CASES = {
     "known": ["perception.camera=off"],
@@ -99,15 +100,6 @@ def table(rows: list[dict], seeds: list[int]) -> str:
     for case, (n, inside, clear, ratio) in summary.items():
         head.append(f"| {case} | {n} | {inside} | {_f(clear, '.3f')} | {_f(ratio, '.3f')} |")
     return "\n".join(head + ["", "Per seed:", ""] + lines)
-
-
-def _commit() -> str:
-    try:
-        out = subprocess.run(["git", "rev-parse", "--short", "HEAD"], capture_output=True,
-                             text=True, check=True)  # fmt: skip
-        return out.stdout.strip()
-    except (OSError, subprocess.CalledProcessError):
-        return "unknown"
 
 
 def main() -> None:

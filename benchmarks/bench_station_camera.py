@@ -21,7 +21,6 @@ from __future__ import annotations
 import argparse
 import datetime as dt
 import socket
-import subprocess
 import sys
 import tempfile
 import time
@@ -43,6 +42,7 @@ from flocking.perception.scene import Scene  # noqa: E402
 from flocking.scenarios.toml_io import read_toml  # noqa: E402
 from flocking.sitl.sim_vehicle import SimFleet  # noqa: E402
 from flocking.sitl.video import SimVideo  # noqa: E402
+from provenance import commit as _commit
 
 N = 6
 SCALE = 5.0
@@ -144,15 +144,6 @@ def table(rows: list[dict]) -> str:
             f"| {r['processed']} | {r['dropped']} | {r['stalls']} | {r['wall']:.0f} |"
         )
     return "\n".join(lines)
-
-
-def _commit() -> str:
-    try:
-        out = subprocess.run(["git", "rev-parse", "--short", "HEAD"], capture_output=True,
-                             text=True, check=True)  # fmt: skip
-        return out.stdout.strip()
-    except (OSError, subprocess.CalledProcessError):
-        return "unknown"
 
 
 def write(out: str, rows: list[dict], commit: str, total: int) -> None:

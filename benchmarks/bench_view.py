@@ -17,12 +17,13 @@ import datetime as dt
 import os
 import platform
 import shutil
-import subprocess
 import sys
 import tempfile
 from pathlib import Path
 
 import numpy as np
+
+from provenance import commit as _commit
 
 ROOT = Path(__file__).resolve().parents[1]
 OUT = ROOT / "docs" / "results" / "view.md"
@@ -48,19 +49,6 @@ def make_run(folder: Path, n: int, frames: int, dt_run: float, seed: int = 0) ->
     )  # fmt: skip
     save_run(folder, load_scenario("paper"), traj, {"seed": seed})
     return folder
-
-
-def _commit() -> str:
-    try:
-        head = subprocess.run(["git", "rev-parse", "--short", "HEAD"], capture_output=True,
-                              text=True, check=True, cwd=ROOT).stdout.strip()  # fmt: skip
-        status = ["git", "status", "--porcelain", "src", "benchmarks"]
-        dirty = subprocess.run(
-            status, capture_output=True, text=True, check=True, cwd=ROOT
-        ).stdout.strip()
-    except (OSError, subprocess.CalledProcessError):
-        return "unknown"
-    return head + (" (uncommitted changes)" if dirty else "")
 
 
 def measure(run_dir: Path, speed: str, chromium: str) -> dict:

@@ -25,6 +25,7 @@ from collections import defaultdict
 from pathlib import Path
 
 from flocking.experiments.stats import format_number, mean_ci
+from provenance import commit
 
 SCENARIOS = ("formation-same-height", "formation-obstacle", "formation-layers")
 LAWS = "fmoa,olfati-saber,direct,capt"
@@ -90,12 +91,6 @@ def body_table(rows: list[dict], wsn: bool) -> str:
             cells.append(f"{ci(est)} (least {format_number(min(est))})")
         lines.append("| " + " | ".join(cells) + " |")
     return "\n".join(lines)
-
-
-def commit() -> str:
-    done = subprocess.run(["git", "rev-parse", "--short", "HEAD"], capture_output=True, text=True)
-    dirty = subprocess.run(["git", "status", "--porcelain", "src"], capture_output=True, text=True)
-    return done.stdout.strip() + (" (with uncommitted changes in src/)" if dirty.stdout else "")
 
 
 def main() -> None:

@@ -23,6 +23,8 @@ import sys
 import time
 from pathlib import Path
 
+from provenance import commit as git_commit
+
 HERE = os.path.dirname(os.path.abspath(__file__))
 sys.path.insert(0, HERE)
 
@@ -103,16 +105,6 @@ def worker(n: int, steps: int) -> dict:
         "near": float(np.mean(st.labels != 0)) if st.labels is not None else 0.0,
         "rebuilds": st.cache.rebuilds,
     }
-
-
-def git_commit() -> str:
-    try:
-        out = subprocess.run(
-            ["git", "rev-parse", "--short", "HEAD"], capture_output=True, text=True, cwd=HERE
-        )
-        return out.stdout.strip() or "unknown"
-    except OSError:
-        return "unknown"
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -1,0 +1,31 @@
+"""What a results page says about where its numbers came from: the commit and the load.
+
+Imported by the scripts beside it (``python benchmarks/NAME.py`` puts this folder first on
+``sys.path``).
+"""
+
+from __future__ import annotations
+
+import os
+import subprocess
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def commit() -> str:
+    """The checkout's short commit, with " (uncommitted changes)" when ``src/`` or
+    ``benchmarks/`` differ from it; "unknown" outside a git checkout."""
+    try:
+        head = subprocess.run(["git", "rev-parse", "--short", "HEAD"], capture_output=True,
+                              text=True, check=True, cwd=ROOT).stdout.strip()  # fmt: skip
+        status = ["git", "status", "--porcelain", "src", "benchmarks"]
+        dirty = subprocess.run(status, capture_output=True, text=True, check=True, cwd=ROOT)
+    except (OSError, subprocess.CalledProcessError):
+        return "unknown"
+    return head + (" (uncommitted changes)" if dirty.stdout.strip() else "")
+
+
+def load() -> str:
+    """The load averages over 1, 5 and 15 minutes."""
+    return " ".join(f"{x:.2f}" for x in os.getloadavg())
