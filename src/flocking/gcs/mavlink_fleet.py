@@ -98,16 +98,9 @@ def prearm_passes_again(h: VehicleHandle, since: float) -> bool:
     :data:`PREARM_RECOVERY_WAIT` wall seconds: a refusal that was a moment's (indoors, a
     visual-odometry fix that came late: "PreArm: VisOdom: not healthy"). False for a vehicle
     that does not report the bit."""
-    bit = M.MAV_SYS_STATUS_PREARM_CHECK
 
     def passing(h) -> bool:
-        msg = h.latest.get("SYS_STATUS")
-        return (
-            msg is not None
-            and h.heard_at.get("SYS_STATUS", -float("inf")) > since
-            and bool(msg.onboard_control_sensors_present & bit)
-            and bool(msg.onboard_control_sensors_health & bit)
-        )
+        return h.heard_at.get("SYS_STATUS", -float("inf")) > since and bool(h.prearm_passing)
 
     return bool(h.wait(passing, h.clock.from_wall(PREARM_RECOVERY_WAIT)))
 

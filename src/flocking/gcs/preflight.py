@@ -292,7 +292,6 @@ def check_ready_to_arm(h: VehicleHandle, hz: float, timeout: float) -> None:
     health bit MAV_SYS_STATUS_PREARM_CHECK, which ArduPilot reports); refuse it with its own
     reason otherwise (MAV_CMD_RUN_PREARM_CHECKS makes ArduPilot say why, as "PreArm: ...").
     A vehicle that does not report the bit is not checked here (arming will tell)."""
-    bit = M.MAV_SYS_STATUS_PREARM_CHECK
     try:
         h.set_message_interval(M.MAVLINK_MSG_ID_SYS_STATUS, hz, retries=0)
     except (CommandRefused, CommandTimeout):
@@ -300,11 +299,9 @@ def check_ready_to_arm(h: VehicleHandle, hz: float, timeout: float) -> None:
     wall = h.clock.from_wall  # the waits here are a real vehicle's, in wall seconds
     if not h.wait(lambda h: "SYS_STATUS" in h.latest, wall(2.0 * h.timeout)):
         return
-    if not h.latest["SYS_STATUS"].onboard_control_sensors_present & bit:
+    if h.prearm_passing is None:
         return
-    healthy = h.wait(
-        lambda h: h.latest["SYS_STATUS"].onboard_control_sensors_health & bit, wall(timeout)
-    )
+    healthy = h.wait(lambda h: h.prearm_passing, wall(timeout))
     if healthy:
         return
     asked = h.clock.now()

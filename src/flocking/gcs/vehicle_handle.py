@@ -167,6 +167,17 @@ class VehicleHandle:
         return param_codec.encoding_of(self.heartbeat, self.latest.get("AUTOPILOT_VERSION"))
 
     @property
+    def prearm_passing(self) -> bool | None:
+        """Whether its newest SYS_STATUS says its pre-arm checks pass (the health bit
+        MAV_SYS_STATUS_PREARM_CHECK, which ArduPilot reports); None without a SYS_STATUS or
+        when it does not report that bit."""
+        msg = self.latest.get("SYS_STATUS")
+        bit = M.MAV_SYS_STATUS_PREARM_CHECK
+        if msg is None or not msg.onboard_control_sensors_present & bit:
+            return None
+        return bool(msg.onboard_control_sensors_health & bit)
+
+    @property
     def armed(self) -> bool:
         """Whether the latest heartbeat says armed."""
         hb = self.heartbeat
