@@ -5,7 +5,6 @@ first. The rig keeps the vehicle's messages with its own clock (``time_boot_ms``
 
 from __future__ import annotations
 
-import threading
 import time
 
 from arducopter_sitl import HOME, SPEEDUP, ArduCopterFleet, free_udp_port
@@ -47,9 +46,21 @@ class VehicleRig:
         self.handle.timeout, self.handle.retries = 1.0, 3
         self.history: list = []  # (vehicle time [s], message) of every LOCAL_POSITION_NED
         self.states: list = []  # (vehicle time [s], mode, armed) at every heartbeat
-        self._stop = threading.Event()
-        self._thread = threading.Thread(target=self._watch, daemon=True, name="rig watch")
-        self._thread.start()
+        # recorded in the link's I/O thread as each message is delivered: a watcher that polls
+        # ``latest`` misses messages, and dates them late, when the machine is loaded
+        deliver = self.handle.deliver
+
+        def recording(msg) -> None:
+            deliver(msg)
+            if msg.get_srcComponent() != self.handle.compid:
+                return
+            kind = msg.get_type()
+            if kind == "LOCAL_POSITION_NED":
+                self.history.append((msg.time_boot_ms * 1e-3, msg))
+            elif kind == "HEARTBEAT":
+                self.states.append((self.now(), self.handle.mode, self.handle.armed))
+
+        self.handle.deliver = recording
         if self.handle.param("FS_GCS_ENABLE") != 0:  # ArduCopter's default (a shared one)
             self.handle.set_param("FS_GCS_ENABLE", 0)
         for mid, hz in ((M.MAVLINK_MSG_ID_LOCAL_POSITION_NED, 10.0),
@@ -73,19 +84,6 @@ class VehicleRig:
                 return True
             time.sleep(0.01)
         return bool(predicate(self))
-
-    def _watch(self) -> None:
-        last_lp = last_hb = None
-        h = self.handle
-        while not self._stop.is_set():
-            lp, hb = h.latest.get("LOCAL_POSITION_NED"), h.heartbeat
-            if lp is not None and lp is not last_lp:
-                self.history.append((lp.time_boot_ms * 1e-3, lp))
-                last_lp = lp
-            if hb is not None and hb is not last_hb:
-                self.states.append((self.now(), h.mode, h.armed))
-                last_hb = hb
-            time.sleep(0.002)
 
     # ------------------------------------------------------------------ state
     @property
@@ -127,8 +125,6 @@ class VehicleRig:
         assert self.wait(lambda r: not r.handle.armed, 40.0), "not disarmed after LAND"
 
     def close(self) -> None:
-        self._stop.set()
-        self._thread.join(2.0)
         self.station.stop()
         if self.sitl is not None:
             self.sitl.stop()
