@@ -48,8 +48,26 @@ COMMANDS = (
     "flocking.formation.cli",  # formation
     "flocking.sitl.cli",  # sitl
     "flocking.gcs.cli",  # gcs
-    "flocking.ui.cli",  # view (and gcs --ui)
+    "flocking.ui.cli",  # view (and gcs --ui, formation --ui)
 )
+
+#: The modules of :data:`COMMANDS` that each subcommand's parser needs (its own, and any that
+#: add options to it). A command line naming one imports only these: the others' imports
+#: (scipy, the laws, the built-in scenarios) cost about a second of CPU per process, which a
+#: refusal need not pay. ``tests/cli/test_parser_subsets.py`` checks it against the full parser.
+MODULES_OF = {
+    "run": ("flocking.runs.cli",),
+    "scenarios": ("flocking.runs.cli",),
+    "animate": ("flocking.runs.cli",),
+    "compare": ("flocking.experiments.cli",),
+    "sweep": ("flocking.experiments.cli",),
+    "demo": ("flocking.demo",),
+    "localize": ("flocking.localization.cli",),
+    "formation": ("flocking.formation.cli", "flocking.ui.cli"),
+    "sitl": ("flocking.sitl.cli",),
+    "gcs": ("flocking.gcs.cli", "flocking.ui.cli"),
+    "view": ("flocking.ui.cli",),
+}
 
 TRACEBACK_ENV = "FLOCKING_TRACEBACK"
 
@@ -64,8 +82,16 @@ class Parser(argparse.ArgumentParser):
         sys.exit(EXIT_USAGE)
 
 
-def build_parser() -> argparse.ArgumentParser:
-    """The ``flocking`` parser, with the subcommands every module of :data:`COMMANDS` adds."""
+def build_parser(command: str | None = None) -> argparse.ArgumentParser:
+    """The ``flocking`` parser, with the subcommands every module of :data:`COMMANDS` adds.
+
+    Parameters
+    ----------
+    command : str, optional
+        A subcommand of :data:`MODULES_OF`: only the modules it needs register theirs (the
+        parser then knows that subcommand, and perhaps a few beside it). Otherwise, or for a
+        name that is not a subcommand, all of them.
+    """
     from flocking.base.version import __version__
 
     parser = Parser(
@@ -74,9 +100,17 @@ def build_parser() -> argparse.ArgumentParser:
     )
     parser.add_argument("--version", action="version", version=f"flocking {__version__}")
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
+    needed = MODULES_OF.get(command or "", COMMANDS)
     for name in COMMANDS:
-        importlib.import_module(name).add_parser(sub)
+        if name in needed:
+            importlib.import_module(name).add_parser(sub)
     return parser
+
+
+def command_of(argv: list[str]) -> str | None:
+    """The subcommand an argument list names: its first word that is not an option (only
+    ``--help`` and ``--version`` may come before it), or None."""
+    return next((a for a in argv if not a.startswith("-")), None)
 
 
 def subcommands() -> list[str]:
@@ -208,8 +242,10 @@ def main(argv: list[str] | None = None) -> int:
         (interrupted).
     """
     sys.unraisablehook = _interrupt_from_a_callback
+    if argv is None:
+        argv = sys.argv[1:]
     try:
-        parser = build_parser()
+        parser = build_parser(command_of(argv))
     except KeyboardInterrupt:  # Ctrl-C while the subcommands are still being imported
         print("flocking: interrupted", file=sys.stderr)
         return EXIT_INTERRUPTED
