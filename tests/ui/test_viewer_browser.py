@@ -44,6 +44,7 @@ def test_plays_two_runs_to_the_last_frame_and_draws_the_recorded_positions(
         np.testing.assert_allclose(drawn, q_last.astype(np.float32), rtol=0, atol=0)
         assert page.evaluate(f"window.__flocking_cases({k})") == case_last.tolist()
     page.screenshot(path=str(screenshot_dir() / "view-two-runs.png"))
+    _assert_dots_drawn_in_their_case_colours(page, 0, case_last_of(a))
     # scrubbing back to the start draws the first frame
     to_start = "s => { s.value = s.min; s.dispatchEvent(new Event('input')); }"
     page.eval_on_selector("#scrub", to_start)
@@ -53,6 +54,28 @@ def test_plays_two_runs_to_the_last_frame_and_draws_the_recorded_positions(
     drawn = np.array(page.evaluate("window.__flocking_positions(0)")).reshape(q0.shape)
     np.testing.assert_allclose(drawn, q0.astype(np.float32), rtol=0, atol=0)
     page.close()
+
+
+def case_last_of(folder):
+    with np.load(folder / "trajectory.npz") as z:
+        return z["case"][-1]
+
+
+def _assert_dots_drawn_in_their_case_colours(page, k, cases):
+    """Every agent whose dot no other dot covers shows its FMOA case's colour on the canvas."""
+    colours = page.evaluate("import('/static/draw.js').then(m => m.CASE_COLOURS)")
+    pixels = [page.evaluate(f"window.__flocking_pixel({k}, {i})") for i in range(len(cases))]
+    xy = np.array([p[:2] for p in pixels], dtype=float)
+    far = np.ones(len(cases), dtype=bool)
+    for i in range(len(cases)):
+        d = np.abs(xy - xy[i]).max(axis=1)
+        d[i] = np.inf
+        far[i] = d.min() > 8  # no other dot (at most 8 px wide) reaches this one's centre
+    assert far.sum() >= len(cases) // 2
+    for i in np.flatnonzero(far):
+        hexc = colours[int(cases[i]) % len(colours)]
+        rgb = [int(hexc[j : j + 2], 16) for j in (1, 3, 5)]
+        assert pixels[i][2:] == [*rgb, 255], (i, pixels[i], hexc)
 
 
 def test_a_large_run_draws_a_sample_and_says_so(browser, servers, tmp_path):

@@ -48,16 +48,38 @@ export function drawObstacles(ctx, view, obstacles) {
   }
 }
 
-// Dots at (xs[k], ys[k]) coloured colours[group[k]], one path per colour.
+// Dots at (xs[k], ys[k]) coloured colours[group[k]]: squares of `size` pixels written
+// straight into the canvas's pixels (over what is drawn already). One Path2D rect per agent
+// cost 10-43 ms a frame at 10,000 agents in software rendering (docs/results/view.md); the
+// pixels cost about a millisecond.
 export function drawDots(ctx, view, xs, ys, group, colours, size) {
-  const paths = colours.map(() => new Path2D());
+  const w = ctx.canvas.width, h = ctx.canvas.height;
+  if (!w || !h) return;
+  const img = ctx.getImageData(0, 0, w, h);
+  const px = new Uint32Array(img.data.buffer);
+  const rgba = colours.map(packColour);
+  const s = Math.max(1, Math.round(size)), half = s / 2;
   for (let k = 0; k < xs.length; k++) {
     if (!Number.isFinite(xs[k]) || !Number.isFinite(ys[k])) continue;
     const g = group ? group(k) : 0;
-    paths[((g % colours.length) + colours.length) % colours.length]
-      .rect(view.px(xs[k]) - size / 2, view.py(ys[k]) - size / 2, size, size);
+    const c = rgba[((g % rgba.length) + rgba.length) % rgba.length];
+    const x0 = Math.round(view.px(xs[k]) - half), y0 = Math.round(view.py(ys[k]) - half);
+    const xa = Math.max(x0, 0), xb = Math.min(x0 + s, w);
+    const ya = Math.max(y0, 0), yb = Math.min(y0 + s, h);
+    for (let y = ya; y < yb; y++) {
+      const row = y * w;
+      for (let x = xa; x < xb; x++) px[row + x] = c;
+    }
   }
-  paths.forEach((p, i) => { ctx.fillStyle = colours[i]; ctx.fill(p); });
+  ctx.putImageData(img, 0, 0);
+}
+
+// "#rrggbb" as one opaque pixel of a Uint32Array over ImageData (bytes R, G, B, A in memory).
+export function packColour(hex) {
+  const v = parseInt(hex.slice(1, 7), 16);
+  const r = (v >> 16) & 255, g = (v >> 8) & 255, b = v & 255;
+  const bytes = new Uint8Array([r, g, b, 255]);
+  return new Uint32Array(bytes.buffer)[0];
 }
 
 export function el(tag, attrs = {}, ...children) {

@@ -78,7 +78,7 @@ class Pane {
     const q = got.q.subarray(off * d, (off + m) * d);
     const cases = got.cases ? got.cases.subarray(off, off + m) : null;
     this.positions = q; this.cases = cases; this.frame = f; this.drawnFrame = f;
-    const ctx = this.canvas.getContext("2d");
+    const ctx = this.canvas.getContext("2d", { willReadFrequently: true });
     ctx.clearRect(0, 0, this.canvas.width, this.canvas.height);
     drawObstacles(ctx, this.view, this.run.obstacles);
     if (this.run.target) {
@@ -93,7 +93,7 @@ class Pane {
     const size = m > 2000 ? 2 : this.run.colour === "vehicle" ? 8 : 4;
     drawDots(ctx, this.view, xs, ys, group, colours, size);
     if (this.strip) {
-      const sctx = this.strip.getContext("2d");
+      const sctx = this.strip.getContext("2d", { willReadFrequently: true });
       sctx.clearRect(0, 0, this.strip.width, this.strip.height);
       const zmax = Math.max(3, ...zs.filter(Number.isFinite)) * 1.15;
       const zv = { s: 1, px: this.view.px, py: (z) => STRIP - 4 - (z / zmax) * (STRIP - 8) };
@@ -131,6 +131,12 @@ export async function startReplay(session, api) {
   S.panes = []; S.playing = false; S.tEnd = tEnd; S.draws = { count: 0, ms: 0, maxMs: 0 };
   window.__flocking_positions = (k) => Array.from(panes[k].positions || []);
   window.__flocking_cases = (k) => Array.from(panes[k].cases || []);
+  // the canvas pixel under agent i of pane k's drawn frame: [x, y, r, g, b, a] (the tests)
+  window.__flocking_pixel = (k, i) => {
+    const p = panes[k], d = p.run.dim;
+    const x = Math.round(p.view.px(p.positions[i * d])), y = Math.round(p.view.py(p.positions[i * d + 1]));
+    return [x, y, ...p.canvas.getContext("2d").getImageData(x, y, 1, 1).data];
+  };
 
   const setPlaying = (on) => { playing = on; last = null; play.textContent = on ? "Pause" : "Play"; S.playing = on; };
   play.onclick = () => { if (!playing && t >= tEnd) t = tStart; setPlaying(!playing); };
