@@ -123,7 +123,9 @@ def main() -> None:
         f"Command: `python benchmarks/bench_view.py {' '.join(sys.argv[1:])}`".rstrip() + "  ",
         f"Date: {dt.date.today().isoformat()}, commit {commit}  ",
         f"Browser: headless Chromium {rows[0]['browser']} (Playwright), "
-        f"{platform.machine()}, {os.cpu_count()} cores (shared with other work)",
+        f"{platform.machine()}, {os.cpu_count()} cores, load average "
+        + " / ".join(f"{x:.1f}" for x in os.getloadavg())
+        + " (1 / 5 / 15 min) at the end",
         "",
         f"A run of {args.agents:,} agents (2-D, coloured by FMOA case), {args.frames} frames "
         f"{dt_run:g} s apart, served by `flocking view` and played at speed 16 (more than one "
