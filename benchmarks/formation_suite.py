@@ -3,7 +3,7 @@
 
 Run from the repository root::
 
-    python benchmarks/formation_suite.py [OUT]        # OUT default out/formation-suite
+    python benchmarks/formation_suite.py [OUT] [--only wsn-off|wsn-on]   # OUT: out/formation-suite
 
 It runs ``flocking compare formation-same-height formation-obstacle formation-layers
 --algorithms fmoa,olfati-saber,direct,capt --seeds 5`` twice (into ``OUT/wsn-off`` and, with
@@ -13,10 +13,13 @@ date and commit, the comparison's summary (success = formed, no collision, no bo
 obstacle) and a table of the obstacle and assignment measures per scenario and law: the least
 body clearance over the seeds, the seeds whose bodies (and whose centres) entered an obstacle,
 the body-inside frames, and the assignment's loss (on the truth; on the estimates with WSN on).
+``--only`` runs (or resumes) one half and writes its page. The WSN-on page ends with the two
+halves side by side, seed for seed, when ``OUT/wsn-off`` holds the same flights.
 """
 
 from __future__ import annotations
 
+import argparse
 import datetime
 import json
 import subprocess
@@ -26,6 +29,7 @@ from pathlib import Path
 
 from flocking.experiments.stats import format_number, mean_ci
 from provenance import commit
+from provenance import load as load_avg
 
 SCENARIOS = ("formation-same-height", "formation-obstacle", "formation-layers")
 LAWS = "fmoa,olfati-saber,direct,capt"
@@ -93,21 +97,96 @@ def body_table(rows: list[dict], wsn: bool) -> str:
     return "\n".join(lines)
 
 
+def mean(values: list) -> str:
+    values = [v for v in values if v is not None]
+    return format_number(sum(values) / len(values)) if values else "—"
+
+
+def least(values: list) -> str:
+    values = [v for v in values if v is not None]
+    return format_number(min(values)) if values else "—"
+
+
+def versus_table(off: list[dict], on: list[dict]) -> str:
+    """WSN off against on, per scenario and law, over the seeds both halves flew (same seed,
+    same starts): successes, mean final RMS, mean time to formation (over the seeds that formed),
+    the least body clearance, the seeds with a body inside, the mean assignment loss on the
+    truth, and the estimator's mean RMSE."""
+    key = lambda r: (r["scenario"], r["algorithm"], r["seed"])  # noqa: E731
+    off_by = {key(r): r for r in off}
+    by: dict[tuple[str, str], list[tuple[dict, dict]]] = defaultdict(list)
+    for r in on:
+        if key(r) in off_by:
+            by[(r["scenario"], r["algorithm"])].append((off_by[key(r)], r))
+    head = ["scenario", "algorithm", "seeds", "successes", "final RMS [m]",
+            "time to formation [s]", "least body clearance [m]", "seeds with a body inside",
+            "assignment loss", "WSN RMSE [m]"]  # fmt: skip
+    lines = [
+        "| " + " | ".join(head) + " |",
+        "| --- | --- |" + " ---: |" * (len(head) - 2),
+    ]
+    order = {s: k for k, s in enumerate(SCENARIOS)}
+    laws = LAWS.split(",")
+
+    def pair(f, group: list[tuple[dict, dict]], name: str) -> str:
+        return f"{f([a[name] for a, _ in group])} / {f([b[name] for _, b in group])}"
+
+    def seeds(values: list) -> str:
+        return str(sum(bool(v) for v in values))
+
+    def entered(values: list) -> str:
+        return str(sum(v > 0 for v in values))
+
+    for (scen, law), group in sorted(
+        by.items(), key=lambda x: (order[x[0][0]], laws.index(x[0][1]))
+    ):
+        cells = [
+            scen, law, str(len(group)),
+            pair(seeds, group, "success"),
+            pair(mean, group, "formation_rms_final"),
+            pair(mean, group, "time_to_formation"),
+            pair(least, group, "min_clearance"),
+            pair(entered, group, "inside_steps"),
+            pair(mean, group, "assignment_loss"),
+            mean([b.get("localization_rmse") for _, b in group]),
+        ]  # fmt: skip
+        lines.append("| " + " | ".join(cells) + " |")
+    return "\n".join(lines)
+
+
+def count_done(folder: Path) -> int:
+    return len(load(folder)) if (folder / "runs.jsonl").exists() else 0
+
+
 def main() -> None:
-    out = Path(sys.argv[1] if len(sys.argv) > 1 else "out/formation-suite")
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("out", nargs="?", default="out/formation-suite", type=Path)
+    ap.add_argument("--only", choices=("wsn-off", "wsn-on"), help="run and write one half")
+    opts = ap.parse_args()
+    out = opts.out
     for wsn, name in ((False, "formation-suite.md"), (True, "formation-suite-wsn.md")):
         folder = out / ("wsn-on" if wsn else "wsn-off")
+        if opts.only and opts.only != folder.name:
+            continue
         args = compare_args(folder, wsn)
+        before = count_done(folder)
         started = datetime.datetime.now()
         subprocess.run([sys.executable, "-m", "flocking.cli", *args], check=True)
         wall = (datetime.datetime.now() - started).total_seconds()
         rows = load(folder)
+        resumed = (
+            f" (resumed: {before} of them were already in `{folder}`, so the wall time is "
+            "the rest's)"
+            if before
+            else ""
+        )
         summary = (folder / "summary.md").read_text().split("\n", 2)[2].strip()
         text = (
             f"# Formation suite, WSN positions {'on (NLS, sigma = 0.1 m, 10 Hz)' if wsn else 'off'}"
             f"\n\nWritten by `python benchmarks/formation_suite.py` on "
             f"{started:%Y-%m-%d %H:%M}, commit {commit()}, {len(rows)} flights, {wall:.0f} s "
-            f"wall (2 workers).\nCommand: `flocking {' '.join(args[:-2])}`.\n\n"
+            f"wall (2 workers, load {load_avg()}){resumed}.\n"
+            f"Command: `flocking {' '.join(args[:-2])}`.\n\n"
             "Every clearance, collision and inside count is the vehicles' bodies': a ball of the "
             "preset's `body_radius` (Iris: 0.384 m, the arm span plus a propeller) about each "
             "centre, in 3D. Success = formed (RMS below 0.1 m for good), no collision (centres "
@@ -120,6 +199,17 @@ def main() -> None:
             + body_table(rows, wsn)
             + "\n"
         )
+        off = out / "wsn-off"
+        if wsn and count_done(off):
+            text += (
+                "\n## Against WSN off\n\nEach cell is WSN off / WSN on, over the seeds both "
+                f"halves flew (the same starts), from `{off}/runs.jsonl` and "
+                f"`{folder}/runs.jsonl` (the off half: [its page](formation-suite.md)); final "
+                "RMS, assignment loss (on the truth) and RMSE (the WSN estimator's, WSN on only) "
+                "are means over the seeds, the time to formation over the seeds that formed:\n\n"
+                + versus_table(load(off), rows)
+                + "\n"
+            )
         (RESULTS / name).write_text(text)
         print(f"wrote {RESULTS / name}", file=sys.stderr)
 
