@@ -185,7 +185,7 @@ def main() -> None:
             f"# Formation suite, WSN positions {'on (NLS, sigma = 0.1 m, 10 Hz)' if wsn else 'off'}"
             f"\n\nWritten by `python benchmarks/formation_suite.py` on "
             f"{started:%Y-%m-%d %H:%M}, commit {commit()}, {len(rows)} flights, {wall:.0f} s "
-            f"wall (2 workers, load {load_avg()}){resumed}.\n"
+            f"wall (2 workers; load {load_avg()} when it ended){resumed}.\n"
             f"Command: `flocking {' '.join(args[:-2])}`.\n\n"
             "Every clearance, collision and inside count is the vehicles' bodies': a ball of the "
             "preset's `body_radius` (Iris: 0.384 m, the arm span plus a propeller) about each "
