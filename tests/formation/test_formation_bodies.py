@@ -250,3 +250,38 @@ def test_100_vehicles_fly_from_the_command_line(tmp_path):
     assert done.returncode == 0, done.stderr
     m = json.loads((out / "metrics.json").read_text())
     assert m["vehicles"] == 100 and m["collision_steps"] == 0
+
+
+def test_the_success_rule_is_the_bodies():
+    """``direct`` passes the sphere with its centres out and its bodies in (issue 25: success
+    1.0 when the centres were judged): the compare row is formed but not safe."""
+    from flocking.formation.compare import formation_row, formation_task
+
+    s = load_formation("formation-obstacle", ["guidance.law=direct", "simulation.duration=14"])
+    row = formation_row(formation_task(s.to_dict(), "formation-obstacle", "x").payload)
+    assert row["centre_inside_steps"] == 0 and row["min_centre_clearance"] > 0  # centres out
+    assert row["inside_steps"] > 0 and row["min_clearance"] < 0  # bodies in
+    assert row["formed"] and row["collision_steps"] == 0  # so only the bodies decide
+    assert not row["safe"] and not row["success"]
+
+
+def test_the_lost_sphere_clearance_is_the_bodies():
+    """Vehicle 0's centre 0.1 m outside the lost vehicle 1's sphere: its body is inside it."""
+    from flocking.formation.mission import MissionLog
+
+    k = 4
+    t = np.arange(k) * 0.05
+    q = np.zeros((k, 2, 3)) + [[1.1, 0.0, 2.0], [0.0, 0.0, 2.0]]
+    radius = np.full((k, 2), np.nan)
+    radius[:, 1] = 1.0
+    log = MissionLog(
+        t=t, q=q, goals=np.full((2, 3), np.nan), labels=None, assignment=None, t_start=0.0,
+        t_reached=None, lost=(1,), lost_at=(0.0,), lost_radius=radius, body_radius=R,
+    )  # fmt: skip
+    m = log.loss_metrics(t, q, 0.1)
+    assert m["lost_sphere_min_clearance"] == pytest.approx(0.1 - R)
+    assert m["lost_sphere_inside_steps"] == k
+    q[:, 0, 0] = 1.0 + R + 0.01  # the body 1 cm clear
+    m = log.loss_metrics(t, q, 0.1)
+    assert m["lost_sphere_min_clearance"] == pytest.approx(0.01)
+    assert m["lost_sphere_inside_steps"] == 0
