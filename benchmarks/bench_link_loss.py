@@ -227,11 +227,13 @@ def stations(runs: int) -> tuple[str, list[str]]:
 
 def figure(curves: dict, path: Path) -> None:
     fig, (ax0, ax1) = plt.subplots(1, 2, figsize=(11, 4), constrained_layout=True)
-    for c in curves["reassign"]:
-        ax0.semilogy(c["t"], c["rms"], lw=1)
+    for seed, c in enumerate(curves["reassign"]):
+        ax0.semilogy(c["t"], c["rms"], lw=1, label=f"seed {seed}")
     ax0.axhline(0.1, color="k", ls="--", lw=0.8, label="tolerance 0.1 m")
-    ax0.set(xlabel="time since the loss [s]", ylabel="RMS of the remaining five [m]",
-            title="reassign: the five re-form (seeds 0-4)", xlim=(-AT, None))  # fmt: skip
+    ax0.axvline(0.0, color="0.5", lw=0.8)
+    ax0.set(xlabel="time since the loss [s]",
+            ylabel="formation RMS [m] (six, then the remaining five)",
+            title="reassign: the five re-form", xlim=(-AT, None))  # fmt: skip
     ax0.legend()
     colours = {"reassign": "C0", "hold": "C1", "hold, cap 3 m": "C2"}
     for policy, cs in curves.items():
@@ -296,6 +298,11 @@ any of them moved from where it was at the loss.
 
 ![RMS and clearance after the loss]({figure_rel.as_posix()})
 
+Left: the formation's RMS from its slots (all six before the loss, the remaining five on their
+new slots after it), `reassign`, seeds 0-4. Right: the least clearance of any other vehicle's
+body from the lost vehicle's sphere at each guidance step, every policy and seed (below 0: a
+body inside). The wall column is this machine's, under the load above.
+
 ## Simulated, three scenarios, a loss at 2 s or 5 s
 
 Vehicle `seed` lost at 2 s or 5 s, seeds 0-2 (6 flights per row), `on_loss = "reassign"`,
@@ -309,7 +316,12 @@ Six simulated ArduCopters (point-mass plant, one shared port, time x{SCALE:g}), 
 0.5 m/s, FMOA, `on_loss = "reassign"`, `FS_GCS_ENABLE 5`; vehicle 3's radio stopped once the
 transit began (a vehicle 0.3 m from where it climbed to), `lost_timeout` 3 s; the paper
 formation with L = 2 m (slots 2.31 m apart) and 3.5 m (4.04 m), 40 s missions. The clearances
-are from the station's reported positions (point masses: the truth).
+are from the station's reported positions (point masses: the truth). Each row is one flight.
+The station and the six vehicles run on the wall clock, at x{SCALE:g}, on this shared machine:
+when the benchmark sees the transit begin and cuts the radio, when the station's loop declares
+the loss (after `lost_timeout` of silence), and so how fast the lost vehicle was flying and
+how large its sphere is when it appears, depend on the scheduling and the load; the rows are
+what happened on these flights, not a mean, and two flights of one mission can differ.
 
 {station_text}"""
     opts.out.write_text(text)
