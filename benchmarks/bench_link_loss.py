@@ -175,16 +175,23 @@ def station(out: str, L: float) -> list[str]:
     run = fly_and_cut_a_radio(mission, port, out, make_clock("wall", SCALE))
     wall = time.perf_counter() - t0
     m, log, tr = run.result.metrics, run.result.log, run.result.trajectory
-    c = lost_sphere_clearance(tr.t, tr.q, log.t, log.q, log.lost_radius) - log.body_radius
-    c = c[log.t >= log.reassignments[0].t]
-    lost = [e for e in run.station["events"] if e["what"] == "lost"][0]
-    return [
-        f"{L:g}", str(lost["sysid"]), f"{lost['silence']:.3f}", f"{m['reassigned_at'][0]:.2f}",
-        _num(m["time_to_reformation"]), _num(m["formation_rms_final"], 2, 100.0),
-        f"{max(r for _, r in log.lost_sphere_list()):.2f}", str(int((c[0] < 0).sum())),
-        _num(m["lost_sphere_min_clearance"], 3), f"{float(np.nanmin(c[-1])):.3f}",
-        str(m["collision_steps"]), f"{wall:.1f}",
-    ]  # fmt: skip
+    losses = [e for e in run.station["events"] if e["what"] == "lost"]
+    row = [f"{L:g}", ", ".join(str(v) for v in run.station["lost"]) or "none", str(len(losses)),
+           f"{losses[0]['silence']:.3f}" if losses else "—",
+           f"{m['reassigned_at'][0]:.2f}" if m["reassigned_at"] else "—",
+           _num(m["time_to_reformation"]), _num(m["formation_rms_final"], 2, 100.0)]  # fmt: skip
+    if log.lost_radius is not None and log.lost:
+        c = lost_sphere_clearance(tr.t, tr.q, log.t, log.q, log.lost_radius) - log.body_radius
+        rows = np.flatnonzero(np.isfinite(c).any(axis=(1, 2)))  # steps with a sphere and others
+        first, last = c[rows[0]], c[rows[-1]]
+        row += [
+            f"{max(r for _, r in log.lost_sphere_list()):.2f}", str(int((first < 0).sum())),
+            _num(m["lost_sphere_min_clearance"], 3), f"{float(np.nanmin(last)):.3f}"
+            + ("" if rows[-1] == len(log.t) - 1 else " (before every one was lost)"),
+        ]  # fmt: skip
+    else:
+        row += ["—"] * 4
+    return [*row, str(m["collision_steps"]), f"{wall:.1f}"]
 
 
 def _station_child(out: str, L: float, queue) -> None:
@@ -217,10 +224,12 @@ def stations(runs: int) -> tuple[str, list[str]]:
                     rows.append(got)
                 else:
                     failures.append(f"L = {L:g} m, flight {k + 1}: {got} (load {load()})")
-    head = ["L [m]", "lost sysid", "declared lost after [s of silence]",
+                    print(f"station flight failed: {failures[-1]}", file=sys.stderr)
+    head = ["L [m]", "lost to the mission (sysid, in order)", "loss events",
+            "first declared after [s of silence]",
             "re-assigned at [s]", "re-formed after [s]", "final RMS [cm]",
-            "lost sphere's largest radius [m]", "bodies inside it when it appeared",
-            "least body clearance from it [m]", "least body clearance at the end [m]",
+            "lost spheres' largest radius [m]", "bodies inside the first when it appeared",
+            "least body clearance from a lost sphere [m]", "the same at the end [m]",
             "collision frames", "wall [s]"]  # fmt: skip
     return (_table(head, rows) if rows else "(no flight finished)"), failures
 
@@ -269,8 +278,8 @@ def main() -> None:
         load_before = load()
         table, failures = stations(opts.station_runs)
         station_text = f"Load before these flights {load_before}, after {load()}.\n\n{table}\n" + (
-            "\nFlights that did not finish (the station flies on the wall clock at "
-            f"x{SCALE:g}; on a loaded machine its deadlines can slip):\n\n"
+            "\nFlights that gave no row (the error and the load when it came; a flight that "
+            f"fails before the transit is stopped after {TIMEOUT:g} s):\n\n"
             + "\n".join(f"- {f}" for f in failures)
             + "\n"
             if failures
@@ -321,7 +330,11 @@ The station and the six vehicles run on the wall clock, at x{SCALE:g}, on this s
 when the benchmark sees the transit begin and cuts the radio, when the station's loop declares
 the loss (after `lost_timeout` of silence), and so how fast the lost vehicle was flying and
 how large its sphere is when it appears, depend on the scheduling and the load; the rows are
-what happened on these flights, not a mean, and two flights of one mission can differ.
+what happened on these flights, not a mean, and two flights of one mission can differ. Only
+vehicle 3's radio is stopped: any other vehicle lost to the mission, and loss events beyond
+one (a vehicle declared lost, its link back, lost again), come from messages that reached the
+station more than `lost_timeout` of mission time apart (at x{SCALE:g}, 3 s of mission time is
+{3 / SCALE:g} s of wall time) while the processes waited for the CPU.
 
 {station_text}"""
     opts.out.write_text(text)
