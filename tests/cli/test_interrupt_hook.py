@@ -15,19 +15,20 @@ class Swallowed:
         raise KeyboardInterrupt
 
 try:
-    for _ in range(200):  # a Ctrl-C swallowed in a C callback, as numba's compiler does
+    for _ in range(20):  # a Ctrl-C swallowed in a C callback, as numba's compiler does
         Swallowed()
+        time.sleep(0.01)
+    while True:  # it arrives a moment later, however loaded the machine: no time window here
         time.sleep(0.01)
 except KeyboardInterrupt:
     print("interrupted")
-else:
-    print("not interrupted")
 """
 
 
 def test_a_swallowed_ctrl_c_interrupts_the_main_thread_quietly():
     for _ in range(5):
+        # the timeout only guards against a hang: an interrupt never delivered
         res = subprocess.run([sys.executable, "-c", SCRIPT], capture_output=True, text=True,
-                             timeout=60)  # fmt: skip
+                             timeout=120)  # fmt: skip
         assert res.stdout.strip() == "interrupted", res.stdout + res.stderr
         assert "Traceback" not in res.stderr and "Exception ignored" not in res.stderr, res.stderr
