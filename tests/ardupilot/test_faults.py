@@ -9,11 +9,11 @@ from __future__ import annotations
 import os
 import subprocess
 import sys
-import threading
 import time
 
+import numpy as np
 import pytest
-from arducopter_sitl import REPO, CutRelay, TrueTrack, wait_prearm, write_param
+from arducopter_sitl import HOME, REPO, CutRelay, TrueTrack, wait_prearm, write_param
 from missions import fleet_mission
 
 from flocking.gcs.mission_file import mission_from_dict
@@ -30,6 +30,12 @@ FS_SLACK = 0.5
 #: [s] of its clock: a message's boot time read here is that of the SYSTEM_TIME before it
 #: in the stream (TrueTrack's clock_hz, 25 Hz), at most this early
 CLOCK_READ = 0.04
+#: [m] the cut mission's formation centre from where the vehicles are (a transit to cut)
+TRANSIT = 4.0
+#: [s] of mission time into the transit at which the link is cut
+TRANSIT_CUT = 1.0
+#: [m] the cut vehicle's least distance from its slot then (in transit, not arrived)
+FAR_FROM_SLOT = 0.5
 
 
 def last_heard(track, sysid, before_wall):
@@ -65,6 +71,60 @@ def mission_dict(fleet, urls=None, **station) -> dict:
     return d
 
 
+def centre_away(track, fleet, distance: float, timeout: float = 10.0) -> list[float]:
+    """A formation centre (room x East, y North, 0) [m] ``distance`` m North of the vehicles'
+    centroid now (SITL's truth; the room's origin is vehicle 1's boot home, HOME). The
+    session's fleet is left where the last mission landed it, on the built-in mission's
+    slots: a mission to those slots again would have no transit."""
+    from flocking.mavlink.frames import ne_offset
+
+    end = time.monotonic() + timeout
+    while not all(track.samples[i.sysid] for i in fleet.instances):
+        assert time.monotonic() < end, "no SIM_STATE from every vehicle"
+        time.sleep(0.05)
+    latlon = np.array([track.samples[i.sysid][-1][1:3] for i in fleet.instances])
+    ne = ne_offset(np.asarray(HOME[:2], float)[None, :], latlon)
+    east, north = ne[:, 1].mean(), ne[:, 0].mean()
+    return [float(east), float(north + distance), 0.0]
+
+
+class CutInTransit:
+    """The station's observer (``fly_mission(..., observer=...)``): the mission flies a fleet
+    that cuts ``relay`` (vehicle ``index``'s link) ``after`` s of mission time into the
+    transit, counted from the mission's first command after the takeoff; :attr:`at_cut` is
+    (mission time, the vehicle's last reported room position (3,) [m], its goal (3,) [m]) then.
+    On the mission's own clock and its phase, not on the wall clock: on a loaded machine the
+    takeoff takes longer, the cut still lands in the transit."""
+
+    def __init__(self, relay, index: int, after: float):
+        self.relay, self.index, self.after = relay, index, after
+        self.t_first: float | None = None
+        self.at_cut: tuple[float, np.ndarray, np.ndarray] | None = None
+
+    def flying(self, fleet, plan, mission):
+        observer = self
+
+        class Cutting:
+            def __getattr__(self, name):
+                return getattr(fleet, name)
+
+            def command(self, setpoint) -> None:
+                fleet.command(setpoint)
+                t = fleet.clock()
+                if observer.t_first is None:
+                    observer.t_first = t
+                elif observer.at_cut is None and t - observer.t_first >= observer.after:
+                    i = observer.index
+                    q = np.array(fleet.frames.q[-1][i], dtype=float)
+                    observer.at_cut = (t, q, np.array(fleet.goals[i], dtype=float))
+                    observer.relay.cut_now()
+
+        return Cutting()
+
+    def stopped(self) -> None:
+        """The station's end-of-mission hook: nothing to stop."""
+
+
 def test_link_cut_mid_transit_vehicle_lands_by_its_failsafe_others_hold_then_land(
     three_arducopters, tmp_path
 ):
@@ -73,23 +133,19 @@ def test_link_cut_mid_transit_vehicle_lands_by_its_failsafe_others_hold_then_lan
     relay = CutRelay(cut.port)
     track = TrueTrack(fleet).start()
     d = mission_dict(fleet, {cut.sysid: relay.url}, on_loss="hold", loss_hold=3.0, retries=1)
+    d["formation"]["centre"] = centre_away(track, fleet, TRANSIT)
     mission = mission_from_dict(d, "cut test")
-    out: dict = {}
-    station = threading.Thread(
-        target=lambda: out.update(run=fly_mission(mission, tmp_path / "flight")), daemon=True
-    )
+    cutter = CutInTransit(relay, 1, after=TRANSIT_CUT)
     try:
-        station.start()
-        wait_airborne(track, [i.sysid for i in fleet.instances])
-        time.sleep(2.0 / fleet.speedup)  # 2 s of the mission: in transit
-        relay.cut_now()
-        station.join(180.0)
-        assert not station.is_alive()
+        run = fly_mission(mission, tmp_path / "flight", observer=cutter)
         time.sleep(15.0 / fleet.speedup)  # its failsafe's landing, watched on SERIAL1
     finally:
         relay.close()
         track.stop()
-    run = out["run"]
+    assert cutter.at_cut is not None, "the transit never lasted long enough to cut"
+    t_cut, q_cut, goal = cutter.at_cut
+    # mid-transit: the vehicle was still far from its slot when its link went
+    assert np.linalg.norm(q_cut - goal) > FAR_FROM_SLOT, (q_cut, goal)
     assert run.station["lost"] == [cut.sysid]
     lost = [e for e in run.station["events"] if e["what"] == "lost"]
     assert [e["sysid"] for e in lost] == [cut.sysid]

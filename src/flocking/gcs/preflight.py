@@ -245,6 +245,38 @@ def establish_origin(h: VehicleHandle, mission, timeout: float) -> tuple[float, 
         ) from None
 
 
+def confirm_origin(h: VehicleHandle, mission, timeout: float) -> tuple[float, float, float] | None:
+    """The vehicle's EKF origin once more, now that it has a position (:func:`establish_origin`
+    again: ``station.origin`` sent again, then asked for). ArduCopter's EKF3 takes an origin
+    sent in the moment before its filter starts (a vehicle without GPS booted seconds before
+    the station), echoes it, and drops it when the filter starts: it then answers no request
+    for it, has no global position (GLOBAL_POSITION_INT lat = lon = 0) and never a home. Sent
+    again once the filter runs, it is kept; one still held is answered at once. Only an
+    ArduPilot vehicle (its heartbeat's autopilot) is asked: other autopilots keep the
+    :func:`establish_origin` one (MAVSDK's server echoes an origin only when it changes).
+
+    Returns
+    -------
+    (lat, lon, alt) : [deg, deg, m], or ``None`` for another autopilot
+
+    Raises
+    ------
+    PreflightError
+        When no origin comes within ``timeout`` wall seconds.
+    """
+    hb = h.heartbeat
+    if hb is None or hb.autopilot != M.MAV_AUTOPILOT_ARDUPILOTMEGA:
+        return None
+    origin = mission.station.origin
+    try:
+        return h.request_origin(origin, timeout)
+    except CommandTimeout:
+        raise PreflightError(
+            f"vehicle {h.sysid}: its EKF origin was lost once its EKF started"
+            + (", and it takes station.origin no more" if origin is not None else "")
+        ) from None
+
+
 def check_shared_origin(mission, origins) -> None:
     """Localization on: every vehicle must fly in the station's frame (its EKF origin the
     mission's ``station.origin``), as the WSN fixes are sent in that one frame."""
@@ -276,10 +308,11 @@ def check_position(h: VehicleHandle, timeout: float) -> None:
 
 def set_origin_and_check_position(h: VehicleHandle, mission, timeout: float) -> None:
     """:func:`establish_origin`, :func:`set_rates` (ArduCopter streams nothing it was not
-    asked for), then :func:`check_position`."""
+    asked for), :func:`check_position`, then :func:`confirm_origin`."""
     establish_origin(h, mission, timeout)
     set_rates(h, mission.station.telemetry_hz)
     check_position(h, timeout)
+    confirm_origin(h, mission, timeout)
 
 
 #: ArduPilot's STATUSTEXT prefix for a failed pre-arm check

@@ -226,6 +226,8 @@ def connect_and_check(
         origins[h.sysid] = preflight.establish_origin(h, mission, st.origin_wait)
         preflight.set_rates(h, st.telemetry_hz)  # ArduCopter streams nothing unasked
         preflight.check_position(h, max(position_wait, clock.from_wall(st.origin_wait)))
+        # again, with the EKF running: ArduCopter drops one taken just before its EKF started
+        origins[h.sysid] = preflight.confirm_origin(h, mission, st.origin_wait) or origins[h.sysid]
         preflight.check_ready_to_arm(h, st.time_scale, st.origin_wait)
         preflight.check_home(h, st.origin_wait)
 
