@@ -11,8 +11,14 @@ from __future__ import annotations
 import pytest
 from arducopter_sitl import ArduCopterFleet, skip_reason
 
+#: the session's shared fleets, as their fixtures start them (stopped early by ``alone``)
+SHARED: list[ArduCopterFleet] = []
+
 
 def pytest_collection_modifyitems(config, items):
+    # the tests that fly alone (the ``alone`` fixture) go last, in their own order: the
+    # shared fleets are stopped for them and never started again
+    items.sort(key=lambda item: "alone" in getattr(item, "fixturenames", ()))
     reason = skip_reason()
     if reason is None:
         return
@@ -41,11 +47,24 @@ def arducopters():
         fleet.stop()
 
 
+@pytest.fixture
+def alone():
+    """Stops the session's shared fleets before the test: an idle ArduCopter at ``--speedup
+    3`` takes about 7 % of a core (three measured here), the nine shared ones more than half
+    of one of this machine's two. For a test whose vehicles must not fall behind: indoors,
+    ArduCopter's visual odometry is unhealthy 300 ms (its clock) after its last fix and
+    refuses to arm ("Arm: VisOdom: not healthy", seen with the shared fleets idling at a load
+    average of 13). Such tests are run last (:func:`pytest_collection_modifyitems`)."""
+    for fleet in SHARED:
+        fleet.stop()
+
+
 @pytest.fixture(scope="session")
 def outdoor_six():
     """Six ArduCopter instances outdoors (GPS), ready to arm, shared by the tests that fly the
     built-in mission on them (each leaves them landed, disarmed and unsigned)."""
     fleet = ArduCopterFleet(6)
+    SHARED.append(fleet)
     try:
         fleet.start()
         fleet.wait_ready()
@@ -60,6 +79,7 @@ def three_arducopters():
     (faults, signing, the behavioural suite's last instance): each test leaves them landed,
     disarmed, unsigned, with the parameters it changed set back."""
     fleet = ArduCopterFleet(3)
+    SHARED.append(fleet)
     try:
         fleet.start()
         fleet.wait_ready()

@@ -30,7 +30,7 @@ def said(h, text: str) -> list[float]:
 
 
 def test_an_origin_taken_before_the_ekf_started_is_dropped_and_preflight_sends_it_again(
-    arducopters,
+    alone, arducopters
 ):
     fleet = arducopters(1, ready=False, params=INDOOR, speedup=INDOOR_SPEEDUP)
     inst = fleet.instances[0]

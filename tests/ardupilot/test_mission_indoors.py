@@ -30,7 +30,7 @@ INDOOR = {
 HOMES = [(2.0 + 2.0 * (k % 3), 1.5 + 2.0 * (k // 3)) for k in range(N)]  # room (x, y) [m]
 
 
-def test_six_arducopters_fly_on_wsn_fixes_indoors(arducopters, tmp_path):
+def test_six_arducopters_fly_on_wsn_fixes_indoors(alone, arducopters, tmp_path):
     fleet = arducopters(  # not ready to arm until the fixes come
         N, ready=False, params=INDOOR, homes=HOMES, speedup=INDOOR_SPEEDUP
     )
