@@ -32,12 +32,8 @@ test: $(STAMP)
 	# wall clock (other processes, MAVSDK, MAVProxy) alone; exit code 5 (none selected) is fine
 	$(PY) -m pytest -q -n auto -m 'not realtime' --durations=20 || [ $$? -eq 5 ]
 	$(PY) -m pytest -q -p no:xdist -m 'realtime and not ardupilot' || [ $$? -eq 5 ]
-	# ArduPilot SITL last: its fleets live for the whole session and would load the others.
-	# NOT GATING (temporary, issue 18 stays open): on a quiet fresh clone 16 passed and 2 failed
-	# (the link cut came too late for the loss to be declared before the mission ended; an
-	# indoor vehicle had no home after 60 s). Fix those, then remove the `|| echo`.
-	$(PY) -m pytest -q -p no:xdist -m ardupilot || [ $$? -eq 5 ] \
-		|| echo 'WARNING: ArduPilot SITL tests FAILED (not gating: issue 18)'
+	# ArduPilot SITL last: its fleets live for the whole session and would load the others
+	$(PY) -m pytest -q -p no:xdist -m ardupilot || [ $$? -eq 5 ]
 	$(MAKE) docs SPHINXOPTS='-W --keep-going -q'
 
 # The documentation site -> docs/_build/html (the reference pages are generated from the code).
