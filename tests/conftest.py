@@ -4,8 +4,14 @@ tests/gcs, tests/sitl) the lockstep clock, simulated fleets and plain stations, 
 from __future__ import annotations
 
 import pytest
+from hypothesis import settings
 
 from flocking.core.compiled import numba_available
+
+# no wall-clock deadline on any property test: speed is measured in benchmarks/, never asserted
+# in a test (hypothesis' default of 200 ms per example failed a fresh clone at load 8-18)
+settings.register_profile("flocking", deadline=None)
+settings.load_profile("flocking")
 
 BACKENDS = ["numpy", pytest.param("numba", marks=pytest.mark.skipif(
     not numba_available(), reason="numba is not installed"))]  # fmt: skip

@@ -202,30 +202,64 @@ def _use_agg() -> None:
     matplotlib.use("Agg")
 
 
+#: a Ctrl-C swallowed in a C callback and not yet delivered to the main thread
+_OWED = [False]
+#: (pid, thread) of this process's delivery thread
+_DELIVERY: list = [None]
+_DELIVERY_PERIOD = 0.05  # [s, wall] how soon a swallowed Ctrl-C reaches the main thread
+
+
+def install_interrupt_delivery() -> None:
+    """Install :func:`_interrupt_from_a_callback` as ``sys.unraisablehook``, with the thread
+    that delivers what it records (one per process, started here: never from the hook)."""
+    if _DELIVERY[0] is None:  # the first time: a forked child (a worker) gets its own too
+        os.register_at_fork(after_in_child=_delivery_in_child)
+    _start_delivery()
+    sys.unraisablehook = _interrupt_from_a_callback
+
+
+def _start_delivery() -> None:
+    import threading
+
+    if _DELIVERY[0] is None or _DELIVERY[0][0] != os.getpid():
+        _OWED[0] = False
+        t = threading.Thread(target=_deliver_owed, daemon=True, name="flocking interrupt delivery")
+        t.start()
+        _DELIVERY[0] = (os.getpid(), t)
+
+
+def _delivery_in_child() -> None:
+    if sys.unraisablehook is _interrupt_from_a_callback:
+        _start_delivery()
+
+
+def _deliver_owed() -> None:
+    import time
+
+    while True:
+        time.sleep(_DELIVERY_PERIOD)
+        if _OWED[0]:
+            _OWED[0] = False
+            _thread.interrupt_main()
+
+
 def _interrupt_from_a_callback(unraisable) -> None:
     """``sys.unraisablehook``: a Ctrl-C that lands in a C callback (numba compiling a kernel)
     is swallowed there with a traceback; deliver it to the main thread instead, quietly.
 
-    It is delivered from another thread, after this hook has returned: a KeyboardInterrupt
-    raised inside the hook would itself be swallowed (with a traceback) by the interpreter.
+    The hook only records it: the delivery thread of :func:`install_interrupt_delivery` raises
+    it in the main thread a moment later. A KeyboardInterrupt raised inside the hook would
+    itself be swallowed by the interpreter (with a traceback), and a hook that started a thread
+    of its own was seen to be interrupted there, by the delivery before, on a loaded machine.
     """
     try:
-        if issubclass(unraisable.exc_type, KeyboardInterrupt):
-            _deliver_interrupt_later()
+        if unraisable.exc_type is not None and issubclass(unraisable.exc_type, KeyboardInterrupt):
+            _OWED[0] = True
             return
     except KeyboardInterrupt:  # an earlier delivery landed here, inside the hook: again
-        _deliver_interrupt_later()
+        _OWED[0] = True
         return
     sys.__unraisablehook__(unraisable)
-
-
-def _deliver_interrupt_later() -> None:
-    import threading
-
-    # a moment later: `start` waits for the thread to run, so at once would land in the hook
-    timer = threading.Timer(0.05, _thread.interrupt_main)
-    timer.daemon = True
-    timer.start()
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -241,7 +275,7 @@ def main(argv: list[str] | None = None) -> int:
         The exit code: 0, 1 (a run failed, or an unexpected error), 2 (bad input), 130
         (interrupted).
     """
-    sys.unraisablehook = _interrupt_from_a_callback
+    install_interrupt_delivery()
     if argv is None:
         argv = sys.argv[1:]
     try:

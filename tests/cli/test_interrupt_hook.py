@@ -8,7 +8,7 @@ import sys
 SCRIPT = """
 import sys, time
 from flocking import cli
-sys.unraisablehook = cli._interrupt_from_a_callback
+cli.install_interrupt_delivery()
 
 class Swallowed:
     def __del__(self):  # the interpreter hands this to sys.unraisablehook
