@@ -35,11 +35,12 @@ class FakeHandle:
         )
 
 
-def _receiver(clock, sysid=1):
+def _receiver(clock, sysid=1, delay=0.0):
     with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
         s.bind(("127.0.0.1", 0))
         port = s.getsockname()[1]
-    return VideoReceiver(sysid, ("127.0.0.1", port), CameraSpec(), Scene.room(), clock).start()
+    return VideoReceiver(sysid, ("127.0.0.1", port), CameraSpec(), Scene.room(), clock,
+                         delay=delay).start()  # fmt: skip
 
 
 def _send(rx, grams):
@@ -122,6 +123,27 @@ def test_a_frame_without_telemetry_after_it_is_dropped_after_the_wait(clock):
         t0 = clock.now()
         _settle(clock, rx, lambda: rx.unmatched == 2)
         assert clock.now() == t0 and rx.processed == 1 and rx.early == 0
+    finally:
+        rx.stop()
+
+
+@pytest.mark.parametrize("delay", [0.0, 0.1, 0.25])
+def test_the_added_video_delay_holds_each_frame_that_long_before_it_is_detected(clock, delay):
+    rx = _receiver(clock, delay=delay)
+    h = FakeHandle()
+    rx.attach(h, RoomFrame())
+    try:
+        h.send_state(1000)
+        clock.sleep_until(clock.now() + 0.05)
+        h.send_state(1200)  # the frame's telemetry is there before it: only the delay waits
+        clock.notify()
+        clock.sleep_until(clock.now() + 0.05)
+        _send(rx, _frame(1, 0, 1100))
+        _settle(clock, rx, lambda: rx.assembler.counts.frames == 1)
+        t0 = clock.now()
+        _settle(clock, rx, lambda: rx.processed == 1)
+        assert clock.now() - t0 == pytest.approx(delay, abs=0.01)
+        assert rx.unmatched == rx.early == 0
     finally:
         rx.stop()
 

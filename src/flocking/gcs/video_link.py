@@ -15,6 +15,10 @@ Per vehicle (:class:`VideoReceiver`), in one I/O loop paced by the station's clo
    dropped (``unmatched``), as is a frame older than every sample kept; frames that come
    before the vehicle is found (preflight), or before its first telemetry sample, are
    dropped too (``early``, not a loss);
+   with ``perception.delay`` > 0 (the issue's added video delay), a frame is held that long
+   of mission time after it arrived before it is matched and detected, as the simulator's
+   :class:`~flocking.perception.fleet.CameraFleet` holds it (the wait for its telemetry
+   counts from then);
 3. the matched frame goes to the vehicle's :class:`~flocking.perception.detector.SphereDetector`
    (it knows the room's planes only) and :class:`~flocking.perception.tracker.SphereTracker`;
    after a gap of more than :data:`GAP_RESET` s between frames the detector forgets its past
@@ -151,6 +155,8 @@ class VideoReceiver:
     clock : Clock
     source : str
         Names the mission key in errors (``mission.toml: vehicle[0].video``).
+    delay : float, [s mission]
+        Added video delay: a frame is held this long after it arrived (``perception.delay``).
     """
 
     def __init__(
@@ -161,7 +167,11 @@ class VideoReceiver:
         room: Scene,
         clock: Clock,
         source: str = "video",
+        delay: float = 0.0,
     ) -> None:
+        if not delay >= 0.0:
+            raise ValueError(f"delay: must be >= 0 s, got {delay!r}")
+        self.delay = float(delay)
         self.sysid = int(sysid)
         self.address = address
         self.spec = spec
@@ -179,7 +189,7 @@ class VideoReceiver:
         self.first_datagram: float | None = None
         self.arrivals: list[tuple[float, int]] = []  # (clock time, bytes so far) per frame
         self._last_t: float | None = None  # vehicle time of the last frame processed [s]
-        self._pending: deque[tuple[video.VideoFrame, float]] = deque()
+        self._pending: deque[tuple[video.VideoFrame, float]] = deque()  # (frame, due)
         self._confirmed: list = []
         self._lock = threading.Lock()
         self._stop = threading.Event()
@@ -258,7 +268,7 @@ class VideoReceiver:
         if frame.image.shape != (s.height, s.width) or abs(frame.hfov_deg - s.hfov_deg) > 0.01:
             self.mismatched += 1
             return
-        self._pending.append((frame, self.clock.now()))
+        self._pending.append((frame, self.clock.now() + self.delay))
 
     def _process(self) -> bool:
         """Match and detect every pending frame that can be; True if any was handled."""
@@ -266,9 +276,11 @@ class VideoReceiver:
         done = False
         now = self.clock.now()
         while self._pending:
-            frame, arrived = self._pending[0]
+            frame, due = self._pending[0]
+            if now < due:
+                break  # the added video delay (as the wake below)
             got = "wait" if hist is None else hist.at(frame.time_boot_ms)
-            if got == "wait" and now < arrived + MATCH_WAIT:  # (as the wake below)
+            if got == "wait" and now < due + MATCH_WAIT:  # (as the wake below)
                 break
             self._pending.popleft()
             done = True
@@ -303,6 +315,13 @@ class VideoReceiver:
                     lg.p_true.append(np.array(v))
         return done
 
+    def _wake(self) -> float:
+        """[s mission] when the oldest pending frame is due, or its wait for telemetry ends."""
+        if not self._pending:
+            return INF
+        due = self._pending[0][1]
+        return due if self.clock.now() < due else due + MATCH_WAIT
+
     def _run(self) -> None:
         io = self._io
         try:
@@ -312,7 +331,7 @@ class VideoReceiver:
                 if self.history is not None:
                     busy = self.history.poll() or busy
                 busy = self._process() or busy
-                wake = self._pending[0][1] + MATCH_WAIT if self._pending else INF
+                wake = self._wake()
                 io.end(token, busy, wake)
         except Exception as exc:  # the loop must not die silently
             self.error = exc
@@ -353,7 +372,7 @@ class VideoLinks:
             for k, v in enumerate(mission.vehicles):
                 src = f"{mission.source}: vehicle[{k}].video"
                 addr = video.parse_address(v.video, src)
-                made.append(VideoReceiver(v.sysid, addr, pt.spec, room, clock, src))
+                made.append(VideoReceiver(v.sysid, addr, pt.spec, room, clock, src, pt.delay))
         except BaseException:
             for r in made:
                 r.stop()
