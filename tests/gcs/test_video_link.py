@@ -12,7 +12,7 @@ import pytest
 
 from flocking.base.errors import UsageError
 from flocking.gcs.video_fleet import VideoFleet, hold_rows
-from flocking.gcs.video_link import MATCH_WAIT, TelemetryHistory, VideoReceiver
+from flocking.gcs.video_link import MATCH_WAIT, TelemetryHistory, VideoReceiver, attitude_between
 from flocking.mavlink import video
 from flocking.mavlink.frames import RoomFrame
 from flocking.perception.camera import CameraSpec
@@ -28,8 +28,13 @@ class FakeHandle:
     def __init__(self):
         self.latest = {}
 
-    def send_state(self, tms, ned=(0.0, 0.0, -2.0), v_ned=(0.0, 1.0, 0.0), yaw=np.pi / 2):
-        self.latest["ATTITUDE"] = SimpleNamespace(time_boot_ms=tms, roll=0.0, pitch=0.0, yaw=yaw)
+    def send_state(self, tms, ned=(0.0, 0.0, -2.0), v_ned=(0.0, 1.0, 0.0), yaw=np.pi / 2,
+                   euler=None, rates=None):  # fmt: skip
+        roll, pitch, yaw = (0.0, 0.0, yaw) if euler is None else euler
+        att = {"time_boot_ms": tms, "roll": roll, "pitch": pitch, "yaw": yaw}
+        if rates is not None:  # ATTITUDE's body rates, FRD
+            att.update(zip(("rollspeed", "pitchspeed", "yawspeed"), rates, strict=True))
+        self.latest["ATTITUDE"] = SimpleNamespace(**att)
         self.latest["LOCAL_POSITION_NED"] = SimpleNamespace(
             time_boot_ms=tms, x=ned[0], y=ned[1], z=ned[2], vx=v_ned[0], vy=v_ned[1], vz=v_ned[2]
         )
@@ -173,6 +178,84 @@ def test_telemetry_is_interpolated_at_the_frame_time():
 
     assert yaw_of(att[None])[0] == pytest.approx(0.05, abs=1e-3)  # room heading 0 -> 0.2
     assert hist.at(999) == "gone"
+
+
+def _spin(duration=1.0, dt=1e-4):
+    """A body turning at the rates ``w(t)`` (FLU, rad/s, changing as a quadrotor's do),
+    integrated finely: ``(t (k,), q (k, 4), w (k, 3))``."""
+    from flocking.quad import rotation
+
+    def w_of(t):
+        return np.array([1.5 * np.sin(7 * t), np.cos(5 * t), 0.8 * np.sin(3 * t + 1)])
+
+    ts = np.arange(0.0, duration + dt / 2, dt)
+    q = np.array([1.0, 0.0, 0.0, 0.0])
+    qs = []
+    for t in ts:
+        qs.append(q)
+        w = w_of(t + dt / 2) * dt
+        a = np.linalg.norm(w)
+        step = np.concatenate([[np.cos(a / 2)], np.sin(a / 2) * w / a])
+        q = rotation.normalize(rotation.multiply(q, step))
+    return ts, np.array(qs), np.array([w_of(t) for t in ts])
+
+
+def _angle_deg(a, b):
+    return np.degrees(2 * np.arccos(np.clip(abs(a @ b), 0.0, 1.0)))
+
+
+def test_the_attitude_between_samples_follows_the_body_rates():
+    ts, qs, ws = _spin()
+    k = 1000  # samples 0.1 s apart, as 10 Hz ATTITUDE
+    herm, lin = [], []
+    for k0 in range(0, len(ts) - k, k):
+        k1 = k0 + k
+        for j in range(k0, k1 + 1, 50):
+            q = attitude_between(ts[k0], qs[k0], ws[k0], ts[k1], qs[k1], ws[k1], ts[j])
+            herm.append(_angle_deg(q, qs[j]))
+            s = (ts[j] - ts[k0]) / (ts[k1] - ts[k0])
+            ql = (1 - s) * qs[k0] + s * qs[k1]
+            lin.append(_angle_deg(ql / np.linalg.norm(ql), qs[j]))
+    assert max(herm) < 0.05  # [deg] a tenth of a pixel at 160 x 120 (f = 80 px)
+    assert max(lin) > 10 * max(herm)  # the linear interpolation it replaced
+    # at the samples themselves, exactly the samples
+    assert _angle_deg(attitude_between(0.0, qs[0], ws[0], 0.1, qs[k], ws[k], 0.1), qs[k]) < 1e-6
+
+
+def test_a_constant_body_rate_is_followed_exactly():
+    from flocking.quad import rotation
+
+    w = np.array([0.3, -0.8, 1.1])
+    q0 = rotation.normalize(np.array([0.9, 0.1, -0.3, 0.2]))
+
+    def at(t):
+        a = np.linalg.norm(w) * t
+        return rotation.multiply(
+            q0, np.concatenate([[np.cos(a / 2)], np.sin(a / 2) * w / np.linalg.norm(w)])
+        )
+
+    for t in (0.0, 0.02, 0.05, 0.09, 0.1):
+        assert _angle_deg(attitude_between(0.0, q0, w, 0.1, at(0.1), w, t), at(t)) < 1e-6
+
+
+def test_the_history_interpolates_the_attitude_with_its_body_rates():
+    """ATTITUDE's rates (FRD) are used: a body yawing at a constant rate between two samples is
+    at the rate's angle in between, which the linear interpolation of the quaternion is not when
+    the two samples disagree with a straight path (here: the second sample yawed further, and
+    the rates say the yaw rate rose)."""
+    from flocking.quad.rotation import yaw_of
+
+    h = FakeHandle()
+    hist = TelemetryHistory(h, RoomFrame())
+    # room heading = pi/2 - NED yaw; NED yaw rate r (FRD, +r clockwise from above) is room -r
+    h.send_state(1000, euler=(0.0, 0.0, 0.0), rates=(0.0, 0.0, 0.0))
+    hist.poll()
+    h.send_state(1100, euler=(0.0, 0.0, 0.1), rates=(0.0, 0.0, 2.0))
+    hist.poll()
+    att = hist.at(1050)[2]
+    # yaw(t) with yaw rate rising linearly from 0 to 2 rad/s over 0.1 s: 0.1 rad at the end
+    # (10 t^2), 0.025 rad half-way; the linear interpolation would say 0.05
+    assert np.pi / 2 - yaw_of(att[None])[0] == pytest.approx(0.025, abs=1e-3)
 
 
 # --- the stall policy -------------------------------------------------------------------------

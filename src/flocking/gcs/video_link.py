@@ -9,8 +9,11 @@ Per vehicle (:class:`VideoReceiver`), in one I/O loop paced by the station's clo
    of view is not the mission's camera (``[perception]``) is dropped (``mismatched``);
 2. a frame is matched with the vehicle's telemetry by ``time_boot_ms``: its attitude (ATTITUDE,
    as a room-frame quaternion) and its position and velocity (LOCAL_POSITION_NED, room frame),
-   each interpolated linearly between the two samples around the frame's time (the
-   quaternion normalised: at 10 Hz telemetry the rotation between samples is small). A frame
+   each interpolated between the two samples around the frame's time: the position and
+   velocity linearly, the attitude by the cubic Hermite of :func:`attitude_between` on
+   ATTITUDE's body rates (linear interpolation of the quaternion between 10 Hz samples was
+   off by 0.4 deg at the 90th percentile and up to 2.8 deg in a formation flight, that is
+   0.5-4 px of false flow at 160 x 120, where the detector's threshold is 0.5 px). A frame
    waits for the sample after it for at most :data:`MATCH_WAIT` s of mission time, then is
    dropped (``unmatched``), as is a frame older than every sample kept; frames that come
    before the vehicle is found (preflight), or before its first telemetry sample, are
@@ -39,6 +42,7 @@ from __future__ import annotations
 import contextlib
 import copy
 import errno
+import math
 import select
 import socket
 import threading
@@ -78,6 +82,62 @@ def _room_quaternion(roll: float, pitch: float, heading: float) -> np.ndarray:
     return rotation.multiply(rotation.from_yaw(np.array([heading])), q)[0]
 
 
+def _rotvec_to_quaternion(r: np.ndarray) -> np.ndarray:
+    """``exp``: the rotation by ``|r|`` [rad] about ``r / |r|``, (4,)."""
+    a = float(np.linalg.norm(r))
+    if a < 1e-12:
+        return rotation.normalize(np.concatenate([[1.0], 0.5 * r]))
+    return np.concatenate([[math.cos(0.5 * a)], math.sin(0.5 * a) * r / a])
+
+
+def _quaternion_to_rotvec(q: np.ndarray) -> np.ndarray:
+    """``log``: the rotation vector (3,) [rad] of a unit quaternion (the shorter way)."""
+    q = q if q[0] >= 0 else -q
+    s = float(np.linalg.norm(q[1:]))
+    if s < 1e-12:
+        return 2.0 * q[1:]
+    return 2.0 * math.atan2(s, q[0]) * q[1:] / s
+
+
+def attitude_between(
+    t0: float, q0: np.ndarray, w0: np.ndarray, t1: float, q1: np.ndarray, w1: np.ndarray,
+    t: float,
+) -> np.ndarray:  # fmt: skip
+    """The attitude at ``t`` between two samples with their body rates.
+
+    The cubic Hermite in the tangent space at ``q0``,
+
+        q(t) = q0 exp(r(s)),   s = (t - t0) / T,   T = t1 - t0,
+        r(s) = h10(s) T w0 + h01(s) theta + h11(s) T R(d) w1,   d = q0^-1 q1,  theta = log d,
+
+    with ``h10 = s^3 - 2 s^2 + s``, ``h01 = -2 s^3 + 3 s^2``, ``h11 = s^3 - s^2``: it passes
+    through both samples with body rate ``w0`` at ``t0`` and ``w1`` at ``t1`` (``R(d) w1`` is
+    ``w1`` in ``q0``'s body axes), and is exact for a constant body rate.
+
+    Parameters
+    ----------
+    t0, t1, t : float, [s]
+    q0, q1 : (4,) ndarray
+        Body -> room quaternions (scalar first).
+    w0, w1 : (3,) ndarray, [rad/s]
+        Body rates (FLU) at ``t0`` and ``t1``.
+
+    Returns
+    -------
+    (4,) ndarray
+    """
+    big_t = t1 - t0
+    if big_t <= 0:
+        return q0
+    s = (t - t0) / big_t
+    d = rotation.multiply(rotation.conjugate(q0), q1)
+    theta = _quaternion_to_rotvec(d)
+    w1_0 = rotation.to_matrix(d) @ w1
+    r = ((s**3 - 2 * s**2 + s) * big_t * w0 + (-2 * s**3 + 3 * s**2) * theta
+         + (s**3 - s**2) * big_t * w1_0)  # fmt: skip
+    return rotation.normalize(rotation.multiply(q0, _rotvec_to_quaternion(r)))
+
+
 class TelemetryHistory:
     """One vehicle's recent ATTITUDE and LOCAL_POSITION_NED, room frame, by ``time_boot_ms``.
 
@@ -91,7 +151,7 @@ class TelemetryHistory:
     def __init__(self, handle, room: RoomFrame) -> None:
         self.handle = handle
         self.room = room
-        self.att: deque[tuple[int, np.ndarray]] = deque(maxlen=HISTORY)
+        self.att: deque[tuple[int, np.ndarray]] = deque(maxlen=HISTORY)  # (q, w_FLU) (7,)
         self.pos: deque[tuple[int, np.ndarray]] = deque(maxlen=HISTORY)  # (q, v) stacked (6,)
 
     def poll(self) -> bool:
@@ -100,7 +160,12 @@ class TelemetryHistory:
         a = self.handle.latest.get("ATTITUDE")
         if a is not None and (not self.att or a.time_boot_ms > self.att[-1][0]):
             heading = float(self.room.yaw_to_room(a.yaw))
-            self.att.append((int(a.time_boot_ms), _room_quaternion(a.roll, a.pitch, heading)))
+            # body rates (p, q, r) FRD -> FLU (p, -q, -r); the room's yaw offset does not
+            # change body rates. NaN: a message without them (linear interpolation then)
+            rates = [getattr(a, k, math.nan) for k in ("rollspeed", "pitchspeed", "yawspeed")]
+            w = np.array([rates[0], -rates[1], -rates[2]], dtype=float)
+            q = _room_quaternion(a.roll, a.pitch, heading)
+            self.att.append((int(a.time_boot_ms), np.concatenate([q, w])))
             new = True
         lp = self.handle.latest.get("LOCAL_POSITION_NED")
         if lp is not None and (not self.pos or lp.time_boot_ms > self.pos[-1][0]):
@@ -111,26 +176,37 @@ class TelemetryHistory:
         return new
 
     @staticmethod
-    def _at(samples: deque, tms: int):
-        """The sample interpolated at ``tms``: an array, "wait" (none after it yet) or "gone"
-        (older than every sample)."""
+    def _bracket(samples: deque, tms: int):
+        """The two samples ``(t0, x0, t1, x1)`` around ``tms`` (the same one twice when it
+        falls on one), "wait" (none after it yet) or "gone" (older than every sample)."""
         if not samples or samples[-1][0] < tms:
             return "wait"
         if samples[0][0] > tms:
             return "gone"
         for (t0, x0), (t1, x1) in zip(samples, list(samples)[1:], strict=False):
             if t0 <= tms <= t1:
-                w = 0.0 if t1 == t0 else (tms - t0) / (t1 - t0)
-                return (1.0 - w) * x0 + w * x1
-        return samples[-1][1]  # tms equals the only sample's time
+                return t0, x0, t1, x1
+        t, x = samples[-1]  # tms equals the only sample's time
+        return t, x, t, x
+
+    @staticmethod
+    def _linear(t0, x0, t1, x1, tms):
+        w = 0.0 if t1 == t0 else (tms - t0) / (t1 - t0)
+        return (1.0 - w) * x0 + w * x1
 
     def at(self, tms: int):
         """``(q (3,), v (3,), att (4,))`` at vehicle time ``tms`` [ms], or "wait" / "gone"."""
-        att = self._at(self.att, tms)
-        pv = self._at(self.pos, tms)
-        for x in (att, pv):
+        ab = self._bracket(self.att, tms)
+        pb = self._bracket(self.pos, tms)
+        for x in (ab, pb):
             if isinstance(x, str):
                 return x
+        pv = self._linear(*pb, tms)
+        t0, a0, t1, a1 = ab
+        if np.isfinite(a0[4:]).all() and np.isfinite(a1[4:]).all():
+            att = attitude_between(t0 / 1e3, a0[:4], a0[4:], t1 / 1e3, a1[:4], a1[4:], tms / 1e3)
+        else:
+            att = self._linear(t0, a0[:4], t1, a1[:4] * np.sign(a0[:4] @ a1[:4] or 1.0), tms)
         if np.dot(att, att) == 0:
             return "gone"
         return pv[:3], pv[3:], att / np.linalg.norm(att)
@@ -459,4 +535,4 @@ class VideoLinks:
         return out
 
 
-__all__ = ["MATCH_WAIT", "TelemetryHistory", "VideoLinks", "VideoReceiver"]
+__all__ = ["MATCH_WAIT", "TelemetryHistory", "VideoLinks", "VideoReceiver", "attitude_between"]
