@@ -158,3 +158,46 @@ def test_tracks_unseen_in_view_are_dropped_and_out_of_view_remembered():
     trk.update(3 / 30 + 2 * prm.memory, [], behind, att)
     assert trk.confirmed() == []
     assert math.isfinite(prm.memory)
+
+
+def test_a_silhouette_cut_by_the_image_border_is_a_hit_but_not_fused():
+    """A track whose predicted silhouette crosses the border keeps its centre and radius (the
+    estimates of a cut silhouette lie too near and too small) but is still seen; a whole one
+    fuses."""
+    spec = CameraSpec()
+    pos = np.array([0.0, 0.0, 2.0])
+    trk = SphereTracker(spec)
+    for k in range(3):
+        trk.update(k / 30, [_est([4.0, 0.0, 2.0])], pos, LEVEL)
+    (tr,) = trk.confirmed()
+    assert tr.center[0] == pytest.approx(4.0)
+    # whole in view (centre pixel mid-image, 10 px radius): a nearer estimate pulls it
+    trk.update(3 / 30, [_est([3.8, 0.0, 2.0])], pos, LEVEL)
+    assert tr.center[0] < 4.0 - 0.02
+    fused = tr.center.copy()
+    # seen from 0.7 m its silhouette (R 0.5: alpha 46 deg, 80 px) is taller than the image
+    # (120 px): a hit only, the track stays where it was
+    near = fused - [0.7, 0.0, 0.0]
+    ests = [_est(fused - [0.2, 0.0, 0.0], r=0.35)]
+    trk.update(4 / 30, ests, near, LEVEL)
+    assert np.array_equal(tr.center, fused) and tr.radius == pytest.approx(0.5, abs=0.01)
+    assert tr.hits[-1] and tr.misses_in_view == 0
+    # beside the image's left edge from afar: cut too
+    assert trk._cut(tr, np.array([0.0, -3.6, 2.0]), LEVEL)
+    assert not trk._cut(tr, pos, LEVEL)
+
+
+def test_a_cut_blob_is_less_certain_than_a_whole_disc():
+    """The silhouette's angular radius is known to the outline's roundness: about a pixel for
+    a whole disc, the size of the missing part for a partial one (the outline on the image's
+    border is left out)."""
+    spec = CameraSpec()
+    det = SphereDetector(spec, Scene.room())
+    yy, xx = np.mgrid[0 : spec.height, 0 : spec.width]
+    disc = (xx - 80) ** 2 + (yy - 60) ** 2 <= 20**2
+    assert det._roundness(disc, 80.0, 60.0, 20.0) < 1.0
+    half = disc & (xx < 80)  # half a disc, its enclosing circle the whole one's at best
+    assert det._roundness(half, 80.0, 60.0, 20.0) > 5.0
+    # a disc cut by the image's border: the border's outline is not counted against it
+    edge = (xx - 150) ** 2 + (yy - 60) ** 2 <= 20**2
+    assert det._roundness(edge, 150.0, 60.0, 20.0) < 1.0
