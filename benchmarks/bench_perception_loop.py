@@ -53,6 +53,7 @@ def fly(job: tuple[str, int, list[str]]) -> dict:
         "rms_final": m["formation_rms_final"],
         "detected": m.get("perception_spheres_detected"),
         "false_per_100": m.get("perception_false_alarms_per_100_frames"),
+        "false_tracks_per_100": m.get("perception_false_alarm_tracks_per_100_frames"),
         "warn_min": m.get("perception_warning_time_min"),
         "warn_range_min": m.get("perception_warning_range_min"),
         "cpu": time.process_time() - t0,
@@ -67,9 +68,9 @@ def table(rows: list[dict], seeds: list[int]) -> str:
     by = {(r["case"], r["seed"]): r for r in rows}
     lines = [
         "| seed | case | least body clearance [m] | inside steps | path [m] | path / known "
-        "| final RMS [m] | spheres detected | false alarms / 100 frames | least warning [s] "
-        "(range [m]) |",
-        "|---|---|---|---|---|---|---|---|---|---|",
+        "| final RMS [m] | spheres detected | false obstacles / 100 frames | false track-frames "
+        "/ 100 frames | least warning [s] (range [m]) |",
+        "|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     summary = {}
     for case in CASES:
@@ -87,8 +88,8 @@ def table(rows: list[dict], seeds: list[int]) -> str:
             lines.append(
                 f"| {s} | {case} | {_f(r['min_clearance'], '.3f')} | {r['inside_steps']} | "
                 f"{r['path']:.2f} | {_f(ratio, '.3f')} | {_f(r['rms_final'], '.3f')} | "
-                f"{_f(r['detected'], 'd')} | {_f(r['false_per_100'])} | {_f(r['warn_min'])} "
-                f"({_f(r['warn_range_min'])}) |"
+                f"{_f(r['detected'], 'd')} | {_f(r.get('false_tracks_per_100'))} | "
+                f"{_f(r['false_per_100'])} | {_f(r['warn_min'])} ({_f(r['warn_range_min'])}) |"
             )
         summary[case] = (len(clears), inside, min(clears, default=None),
                          max(ratios, default=None))  # fmt: skip
@@ -139,7 +140,10 @@ def write(out: str, rows: list[dict], seeds: list[int], commit: str, total: int)
         "Six Iris, two spheres of radius 0.6 m on the paths of four of them, 1 m/s; the "
         "guidance avoids only the spheres the cameras confirm (known: the same seed with the "
         "spheres given to the guidance). Clearances are of the vehicle's body (radius "
-        "0.384 m) to the true spheres' surfaces.",
+        "0.384 m) to the true spheres' surfaces. False obstacles: confirmed tracks that "
+        "matched no true sphere (within max(0.6 m, R)), per 100 frames processed (all "
+        "vehicles), the issue's count (at most 5 in scenes with obstacles); false "
+        "track-frames: the same tracks counted once per frame they stayed confirmed.",
         "",
         table(rows, seeds),
         "",

@@ -56,12 +56,13 @@ def free_port() -> int:
         return s.getsockname()[1]
 
 
-def mission(seed: int, camera: bool, ports, vports):
+def mission(seed: int, camera: bool, ports, vports, delay: float = 0.0):
     ref = resources.files("flocking.formation") / "builtin" / "formation-camera.toml"
     with resources.as_file(ref) as path:
         raw = read_toml(Path(path))
     raw["seed"] = seed
-    raw["perception"] = {**raw.get("perception", {}), "camera": "on" if camera else "off"}
+    raw["perception"] = {**raw.get("perception", {}), "camera": "on" if camera else "off",
+                         "delay": delay}  # fmt: skip
     raw["vehicle"] = [
         {"sysid": i + 1, "url": f"udpin:127.0.0.1:{p}", "video": f"127.0.0.1:{v}"}
         for i, (p, v) in enumerate(zip(ports, vports, strict=True))
@@ -74,14 +75,14 @@ def mission(seed: int, camera: bool, ports, vports):
     return mission_from_dict(raw, f"formation-camera seed {seed} via the station")
 
 
-def fly(seed: int, camera: bool) -> dict:
+def fly(seed: int, camera: bool, delay: float = 0.0) -> dict:
     """One station flight; its figures."""
     scenario = load_formation("formation-camera", seed=seed)
     starts = start_positions(scenario, np.random.default_rng(seed))
     starts[:, 2] = 0.0  # on the ground: the station takes them off
     ports = [free_port() for _ in range(N)]
     vports = [free_port() for _ in range(N)]
-    m = mission(seed, camera, ports, vports)
+    m = mission(seed, camera, ports, vports, delay if camera else 0.0)
     clock = LockstepClock(time_scale=SCALE)
     cam = None
     if camera:
@@ -110,6 +111,7 @@ def fly(seed: int, camera: bool) -> dict:
         "rms_final": r["formation_rms_final"],
         "detected": r.get("perception_spheres_detected"),
         "false_per_100": r.get("perception_false_alarms_per_100_frames"),
+        "false_tracks_per_100": r.get("perception_false_alarm_tracks_per_100_frames"),
         "rate_min": min(rates, default=None),
         "rate_max": max(rates, default=None),
         "dropped": sum(v["corrupt"] + v["lost"] + v["late"] + v["unmatched"] for v in video),
@@ -127,9 +129,10 @@ def table(rows: list[dict]) -> str:
     known = {r["seed"]: r for r in rows if not r["camera"]}
     lines = [
         "| seed | least body clearance [m] | inside steps | path [m] | path known [m] | ratio "
-        "| final RMS [m] | spheres detected | false alarms / 100 frames | video [B/s] per "
-        "vehicle (min-max) | frames processed | frames dropped | stalls | wall [s] |",
-        "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|",
+        "| final RMS [m] | spheres detected | false obstacles / 100 frames | false track-frames "
+        "/ 100 frames | video [B/s] per vehicle (min-max) | frames processed | frames dropped "
+        "| stalls | wall [s] |",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     for r in rows:
         if not r["camera"]:
@@ -140,13 +143,14 @@ def table(rows: list[dict]) -> str:
             f"| {r['seed']} | {_f(r['min_clearance'], '.3f')} | {r['inside_steps']} | "
             f"{r['path']:.2f} | {_f(k and k['path'])} | {_f(ratio, '.3f')} | "
             f"{_f(r['rms_final'], '.3f')} | {_f(r['detected'], 'd')} | "
+            f"{_f(r.get('false_tracks_per_100'))} | "
             f"{_f(r['false_per_100'])} | {_f(r['rate_min'], '.0f')}-{_f(r['rate_max'], '.0f')} "
             f"| {r['processed']} | {r['dropped']} | {r['stalls']} | {r['wall']:.0f} |"
         )
     return "\n".join(lines)
 
 
-def write(out: str, rows: list[dict], commit: str, total: int) -> None:
+def write(out: str, rows: list[dict], commit: str, total: int, delay: float = 0.0) -> None:
     """The page for the flights done so far."""
     cmd = " ".join(["PYTHONPATH=src python", "benchmarks/bench_station_camera.py", *sys.argv[1:]])
     done = "" if len(rows) == total else f"**Partial: {len(rows)} of {total} flights done.**"
@@ -172,7 +176,12 @@ def write(out: str, rows: list[dict], commit: str, total: int) -> None:
         f"{byte_rate(160, 120, 30.0):.0f} B/s (`flocking.mavlink.video.byte_rate`). Frames "
         "dropped: lost, late, corrupt or unmatched with the telemetry, over all six links "
         "(the frames of preflight, before the station has found the vehicles, are not "
-        "counted). Wall time on this shared two-core machine.",
+        "counted). False obstacles: confirmed tracks that matched no true sphere (within "
+        "max(0.6 m, R)), per 100 frames processed, the issue's count (at most 5 in scenes "
+        "with obstacles); false track-frames: the same tracks counted once per frame they "
+        "stayed confirmed. The frame's attitude is ATTITUDE's (10 Hz) interpolated by its body "
+        f"rates. Added video delay (`perception.delay`): {delay * 1000:.0f} ms. Wall time on "
+        "this shared two-core machine.",
         "",
         f"Flights with a body inside a true sphere: {inside} of {len(cams)}; largest path / "
         f"known: {_f(max(ratios, default=None), '.3f')} (bound {BOUND}).",
@@ -187,6 +196,7 @@ def main() -> None:
     """Fly the seeds, write the page."""
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--seeds", type=int, default=3)
+    ap.add_argument("--delay", type=float, default=0.0, help="perception.delay [s]")
     ap.add_argument("--out", default=str(Path(__file__).resolve().parents[1] / "docs" /
                                          "results" / "station-camera.md"))  # fmt: skip
     args = ap.parse_args()
@@ -194,9 +204,9 @@ def main() -> None:
     rows: list[dict] = []
     jobs = [(s, cam) for s in range(args.seeds) for cam in (False, True)]
     for seed, cam in jobs:
-        rows.append(fly(seed, cam))
+        rows.append(fly(seed, cam, args.delay))
         print(rows[-1], flush=True)
-        write(args.out, rows, commit, len(jobs))
+        write(args.out, rows, commit, len(jobs), args.delay)
     print(Path(args.out).read_text())
 
 

@@ -69,12 +69,15 @@ def test_perception_figures_match_tracks_to_the_true_spheres():
         (1.0, 0, 0, [5.1, 0.0, 2.0], 0.6, [2.0, 0.0, 2.0], [1.0, 0.0, 0.0]),  # sphere 0
         (1.1, 0, 0, [5.0, 0.1, 2.0], 0.55, [2.1, 0.0, 2.0], [1.0, 0.0, 0.0]),  # again
         (2.0, 1, 7, [1.0, 7.0, 0.2], 0.4, [0.0, 7.0, 2.0], [1.0, 0.0, 0.0]),  # nothing there
+        (2.1, 1, 7, [1.0, 7.1, 0.2], 0.4, [0.1, 7.0, 2.0], [1.0, 0.0, 0.0]),  # still confirmed
     ])  # fmt: skip
     lg.merged.append((1.0, np.array([[5.1, 0.0, 2.0]]), np.array([0.7])))
     m = perception_metrics(lg, truth, t0=0.5)
     assert m["perception_frames"] == 100
-    assert m["perception_false_alarm_rows"] == 1 and m["perception_false_alarm_tracks"] == 1
-    assert m["perception_false_alarms_per_100_frames"] == pytest.approx(1.0)
+    # one false obstacle, confirmed over two frames
+    assert m["perception_false_alarm_rows"] == 2 and m["perception_false_alarm_tracks"] == 1
+    assert m["perception_false_alarms_per_100_frames"] == pytest.approx(2.0)
+    assert m["perception_false_alarm_tracks_per_100_frames"] == pytest.approx(1.0)
     assert m["perception_spheres_detected"] == 1
     assert m["perception_sphere_known_at"] == [pytest.approx(0.5), None]
     # first confirmation of sphere 0 by vehicle 0: surface 2.5 m ahead, closing at 1 m/s

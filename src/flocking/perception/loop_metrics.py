@@ -6,8 +6,11 @@ spheres:
 
 - a row *matches* true sphere ``k`` when its centre is within ``max(match, R_k)`` of the true
   centre (the nearest such sphere), as in ``benchmarks/bench_perception.py``;
-- *false alarms*: rows matching no sphere, per 100 processed frames (frame pairs), and the
-  number of distinct tracks (vehicle, ident) that ever were one;
+- *false alarms*, counted two ways: the confirmed obstacles (distinct tracks: vehicle, ident)
+  that ever matched no sphere, per 100 processed frames (frame pairs), the issue's count and
+  ``benchmarks/bench_perception.py``'s; and the rows matching no sphere per 100 processed
+  frames (a false track counts once per frame it stays confirmed: how long the guidance was
+  shown phantoms);
 - *warning* for each (vehicle, sphere) the vehicle's own tracker confirmed: at the first
   matching row, the true surface range of the body centre ``s = |q - c| - R`` and the true time
   to contact along the line of sight ``s / (v . u)``, ``u`` towards the centre (inf when not
@@ -97,6 +100,9 @@ def perception_metrics(
         "perception_false_alarm_rows": false_rows,
         "perception_false_alarms_per_100_frames": 100.0 * false_rows / frames if frames else 0.0,
         "perception_false_alarm_tracks": len(false_tracks),
+        "perception_false_alarm_tracks_per_100_frames": (
+            100.0 * len(false_tracks) / frames if frames else 0.0
+        ),
         "perception_warning_pairs": len(warn_t),
         "perception_warning_time_min": _value(min(warn_t, default=math.nan)),
         "perception_warning_time_median": _value(float(np.median(warn_t)) if warn_t else math.nan),
