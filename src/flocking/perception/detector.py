@@ -255,21 +255,6 @@ class SphereDetector:
                 out.append(est)
         return out
 
-    def _roundness(self, blob: np.ndarray, uc: float, vc: float, r_px: float) -> float:
-        """RMS distance [px] of the blob's outline from its enclosing circle, the outline on
-        the image's border left out (there the silhouette is cut, not measured): about a pixel
-        for a whole disc, the size of what is missing for a part of one."""
-        import cv2
-
-        cnts, _ = cv2.findContours(blob.astype(np.uint8), cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_NONE)
-        pts = np.vstack(cnts).reshape(-1, 2).astype(float)
-        w, h = self.spec.width, self.spec.height
-        free = (pts[:, 0] > 0) & (pts[:, 0] < w - 1) & (pts[:, 1] > 0) & (pts[:, 1] < h - 1)
-        if not free.any():
-            return r_px
-        dev = np.hypot(pts[free, 0] - uc, pts[free, 1] - vc) - r_px
-        return float(np.sqrt(np.mean(dev * dev)))
-
     def _sphere(self, blob, flow, a, ent, now: _Past, v, rc, dt) -> SphereEstimate | None:
         import cv2
 
@@ -278,7 +263,6 @@ class SphereDetector:
         cx, cy = spec.principal
         ys, xs = np.nonzero(blob)
         (uc, vc), r_px = cv2.minEnclosingCircle(np.stack([xs, ys], 1).astype(np.float32))
-        spread = self._roundness(blob, uc, vc, r_px)
         r_px = max(r_px - self.params.smooth // 2, 1.0)  # the box filter grew the blob
         u_c = np.array([(uc - cx) / f, (vc - cy) / f, 1.0])
         u_c /= np.linalg.norm(u_c)
@@ -326,7 +310,7 @@ class SphereDetector:
         if radius < prm.min_radius:
             return None
         sigma_d = sigma_inv_d * dist * dist
-        sigma_alpha = max(1.0, spread) / f
+        sigma_alpha = 1.0 / f
         sigma_r = math.hypot(sigma_d * math.sin(alpha), dist * math.cos(alpha) * sigma_alpha)
         sigma_c = max(sigma_d, dist * sigma_alpha)
         u_world = rc @ u_c

@@ -8,11 +8,7 @@ inverse variance,
     c <- (c / s_t^2 + c_e / s_e^2) / (1 / s_t^2 + 1 / s_e^2),   1 / s^2 <- 1 / s_t^2 + 1 / s_e^2,
 
 (the same for the radius), with the track's variance floored at ``floor^2`` so that it keeps
-following; but an estimate of a track whose silhouette, as the track predicts it (its centre
-projected, angular radius ``asin(R / D)``), crosses the image's border counts as a hit only:
-its centre and radius are not fused (a silhouette cut by the border is not measured, and the
-detector's circle of what is left lies too near, too small). An unmatched estimate opens a
-new track. A track is *confirmed* once it was matched
+following. An unmatched estimate opens a new track. A track is *confirmed* once it was matched
 in ``confirm`` of the last ``window`` frames, and *dropped* after ``drop_after`` frames in a row
 in which it should have been seen (its centre in the image, its silhouette smaller than the
 image) and was not, or ``memory`` seconds after it was last seen at all (out of view).
@@ -87,7 +83,7 @@ class SphereTracker:
                 continue
             used_t.add(i)
             used_e.add(j)
-            self._fuse(self.tracks[i], estimates[j], t, not self._cut(self.tracks[i], pos, att))
+            self._fuse(self.tracks[i], estimates[j], t)
         for i, tr in enumerate(self.tracks):
             if i not in used_t:
                 tr.hits.append(False)
@@ -119,15 +115,11 @@ class SphereTracker:
         conf = self.confirmed()
         return Obstacles.from_lists(3, [(list(tr.center), tr.radius) for tr in conf])
 
-    def _fuse(self, tr: Track, e: SphereEstimate, t: float, measured: bool = True) -> None:
+    def _fuse(self, tr: Track, e: SphereEstimate, t: float) -> None:
         fl = self.params.floor
         for attr, sattr, val, sv in (
-            (
-                ("center", "sigma_center", e.center, e.sigma_center),
-                ("radius", "sigma_radius", e.radius, e.sigma_radius),
-            )
-            if measured
-            else ()
+            ("center", "sigma_center", e.center, e.sigma_center),
+            ("radius", "sigma_radius", e.radius, e.sigma_radius),
         ):
             wt = 1.0 / getattr(tr, sattr) ** 2
             we = 1.0 / max(sv, 1e-3) ** 2
@@ -137,20 +129,6 @@ class SphereTracker:
         tr.last_seen = t
         tr.hits.append(True)
         tr.misses_in_view = 0
-
-    def _cut(self, tr: Track, pos: np.ndarray, att: np.ndarray) -> bool:
-        """Whether the track's silhouette, as it predicts it, crosses the image's border."""
-        uv, z = project(self.spec, pos, att, tr.center[None, :])
-        dist = float(np.linalg.norm(tr.center - pos))
-        if z[0] <= 0 or dist <= tr.radius:
-            return True
-        u, v = uv[0]
-        # the silhouette's extent from its centre's pixel, [px]: f tan(alpha), alpha = asin(R/D),
-        # stretched by 1 / cos^2 of the angle off axis (a near-enough bound off the axis)
-        off = z[0] / dist
-        r_px = self.spec.focal * math.tan(math.asin(tr.radius / dist)) / (off * off)
-        w, h = self.spec.width, self.spec.height
-        return bool(u - r_px < 0 or u + r_px > w - 1 or v - r_px < 0 or v + r_px > h - 1)
 
     def _in_view(self, tr: Track, pos: np.ndarray, att: np.ndarray) -> bool:
         uv, z = project(self.spec, pos, att, tr.center[None, :])
