@@ -34,10 +34,9 @@ Per frame, against the frame ``baseline`` frames earlier (:mod:`flocking.percept
 
 Uncertainties: ``sigma(1/D) = 1.2533 x 1.4826 MAD / sqrt(k / w^2)``, the median's standard
 error over the ``k`` pixels counted as ``k / w^2`` independent samples (Farneback's window
-``w x w`` correlates the flow errors within it), ``sigma(alpha)`` the RMS distance of the
-blob's outline from its circle (at least one pixel; the outline on the image's border left
-out): a blob that is only part of a disc is uncertain by about the part missing; propagated
-to the centre (along the ray ``sigma_D``, across it ``D sigma(alpha)``) and radius.
+``w x w`` correlates the flow errors within it), ``sigma(alpha)`` one pixel of the
+silhouette, propagated to the centre (along the ray ``sigma_D``, across it
+``D sigma(alpha)``) and radius.
 
 Where the paper is silent: it names "optical flow and image entropy" only. The de-rotation, the
 subtraction of the room's flow, the silhouette sphere model, the thresholds and the use of
