@@ -3,10 +3,21 @@ tests/gcs, tests/sitl) the lockstep clock, simulated fleets and plain stations, 
 
 from __future__ import annotations
 
+import contextlib
+import signal
+
 import pytest
 from hypothesis import settings
 
 from flocking.core.compiled import numba_available
+
+# Ctrl-C as in a terminal: `make test` started in the background by a shell without job control
+# gets SIGINT ignored, and so (through exec) would every process the tests start: the interrupt
+# tests would then test nothing, or wait for an interrupt that never comes. A handler here is
+# reset to the default in every child at exec.
+if signal.getsignal(signal.SIGINT) is signal.SIG_IGN:
+    with contextlib.suppress(ValueError):  # not the main thread: leave it
+        signal.signal(signal.SIGINT, signal.default_int_handler)
 
 # no wall-clock deadline on any property test: speed is measured in benchmarks/, never asserted
 # in a test (hypothesis' default of 200 ms per example failed a fresh clone at load 8-18)

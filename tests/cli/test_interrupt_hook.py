@@ -6,8 +6,11 @@ import subprocess
 import sys
 
 SCRIPT = """
-import sys, time
+import signal, sys, time
 from flocking import cli
+# Ctrl-C as in a terminal: a parent started in the background (`make test &` in a shell without
+# job control) passes SIGINT on ignored, and then no interrupt reaches Python at all
+signal.signal(signal.SIGINT, signal.default_int_handler)
 cli.install_interrupt_delivery()
 
 class Swallowed:
