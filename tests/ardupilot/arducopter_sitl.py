@@ -591,7 +591,8 @@ def read_param(inst: Instance, name: str, timeout: float = 10.0) -> float | None
 class CutRelay:
     """A UDP relay the test can cut: the vehicle sends to ``vehicle_port`` (the port it was
     started with), the station listens on :attr:`station_port`; ``cut = True`` drops every
-    datagram both ways (a radio out of range)."""
+    datagram both ways (a radio out of range); :meth:`mute_uplink` drops the station's for a
+    while (a gap in its stream: a radio fade, or a stall of the station's process)."""
 
     def __init__(self, vehicle_port: int):
         import threading
@@ -603,6 +604,7 @@ class CutRelay:
         self.station_port = free_udp_port()
         self.cut = False
         self.cut_at: float | None = None  # wall time of the cut
+        self.muted: tuple[float, float] | None = None  # wall times the uplink was muted
         self._vehicle = None
         self._stop = threading.Event()
         self._thread = threading.Thread(target=self._run, name="cut relay", daemon=True)
@@ -616,6 +618,12 @@ class CutRelay:
         self.cut_at = time.monotonic()
         self.cut = True
 
+    def mute_uplink(self, seconds: float, start: float | None = None) -> None:
+        """Drop every datagram from the station for ``seconds`` of wall time from ``start``
+        (a wall time, default now); the vehicle's still reach the station."""
+        start = time.monotonic() if start is None else start
+        self.muted = (start, start + seconds)
+
     def _run(self) -> None:
         import select
 
@@ -627,6 +635,9 @@ class CutRelay:
                 except OSError:
                     continue
                 if self.cut:
+                    continue
+                muted = self.muted
+                if s is not self.vside and muted and muted[0] <= time.monotonic() < muted[1]:
                     continue
                 try:
                     if s is self.vside:

@@ -92,16 +92,24 @@ def test_guided_position_targets_are_flown(vehicle, mask):
     assert math.dist((x1, y1, z1), goal) < 0.1
 
 
-def test_velocity_target_stops_after_guid_timeout(vehicle):
-    vehicle.take_off(1.5)
-    vehicle.stream(3.0, TYPE_MASK_VELOCITY_ONLY, v=(0.0, 0.5, 0.0))
-    _, v = vehicle.position()
-    assert v[1] == pytest.approx(0.5, abs=0.1)
-    last = vehicle.now()
-    assert vehicle.wait(lambda r: abs(r.position()[1][1]) < 0.05, GUID_TIMEOUT + 4.0)
-    moving = [t for t, lp in vehicle.history if t > last and abs(lp.vy) > 0.4]
-    flew_on = max(moving, default=last) - last  # it kept the velocity this long
-    assert GUID_TIMEOUT - 0.5 <= flew_on <= GUID_TIMEOUT + 0.5, flew_on
+@pytest.mark.parametrize("timeout", [GUID_TIMEOUT, 0.5], ids=["default", "station's"])
+def test_velocity_target_stops_after_guid_timeout(vehicle, timeout):
+    """Both kinds fly on a velocity target for GUID_TIMEOUT, at their default and at the
+    value the station writes (``station.guid_timeout``); set back to the default after."""
+    h = vehicle.handle
+    assert h.set_param("GUID_TIMEOUT", timeout) == pytest.approx(timeout)
+    try:
+        vehicle.take_off(1.5)
+        vehicle.stream(3.0, TYPE_MASK_VELOCITY_ONLY, v=(0.0, 0.5, 0.0))
+        _, v = vehicle.position()
+        assert v[1] == pytest.approx(0.5, abs=0.1)
+        last = vehicle.now()
+        assert vehicle.wait(lambda r: abs(r.position()[1][1]) < 0.05, timeout + 4.0)
+        moving = [t for t, lp in vehicle.history if t > last and abs(lp.vy) > 0.4]
+        flew_on = max(moving, default=last) - last  # it kept the velocity this long
+        assert timeout - 0.5 <= flew_on <= timeout + 0.5, flew_on
+    finally:
+        h.set_param("GUID_TIMEOUT", GUID_TIMEOUT)
 
 
 def test_message_interval_sets_the_rate_on_the_vehicle_clock(vehicle):

@@ -177,15 +177,17 @@ class _PlanMade(Exception):
     """Raised by a stand-in for warm_up: the plan is made, nothing has flown."""
 
 
-def test_the_lost_coast_is_the_largest_guid_timeout_the_vehicles_report(
+def test_preflight_writes_guid_timeout_and_the_lost_coast_is_that(
     clock, fleets, tmp_path, monkeypatch
 ):
-    """A lost vehicle flies on for its own GUID_TIMEOUT: the plan's lost_coast (the sphere's
-    cap) is read from the vehicles in preflight, the largest of them, not assumed."""
+    """GUID_TIMEOUT bounds how long a vehicle flies on its last target when the stream stops
+    (ArduCopter's default, 3 s, carried one 3.5 m towards another through a stall:
+    docs/ardupilot.md). Preflight writes ``station.guid_timeout`` to every vehicle, whatever
+    it had, and the plan's lost_coast (the lost sphere's cap) is the value read back."""
     import flocking.gcs.station as station
 
     fleet, urls = _fleet_for(fleets, "port each", n=3)
-    fleet.autopilots[1].params.set("GUID_TIMEOUT", 10.0)  # ArduCopter's default is 3 s
+    fleet.autopilots[1].params.set("GUID_TIMEOUT", 10.0)
     plans = []
 
     def capture(plan):
@@ -194,6 +196,22 @@ def test_the_lost_coast_is_the_largest_guid_timeout_the_vehicles_report(
 
     monkeypatch.setattr(station, "warm_up", capture)
     with pytest.raises(_PlanMade):
-        fly_mission(make_mission(urls), tmp_path / "flight", clock=fleet.clock)
-    assert plans[0].lost_coast == 10.0
+        fly_mission(make_mission(urls, guid_timeout=0.7), tmp_path / "flight", clock=fleet.clock)
+    assert plans[0].lost_coast == pytest.approx(0.7)  # (REAL32 on the wire)
+    assert [a.params["GUID_TIMEOUT"] for a in fleet.autopilots] == pytest.approx([0.7] * 3)
+    assert not fleet.snapshot().armed.any()
+
+
+def test_a_vehicle_that_keeps_its_own_guid_timeout_is_refused(clock, fleets, tmp_path, monkeypatch):
+    """A vehicle that will not take the station's GUID_TIMEOUT would fly on longer than the
+    station plans for through a gap: one line naming it, nothing armed."""
+    fleet, urls = _fleet_for(fleets, "port each", n=3)
+    params = fleet.autopilots[2].params
+    keep = params.set
+    monkeypatch.setattr(
+        params, "set", lambda name, value: True if name == "GUID_TIMEOUT" else keep(name, value)
+    )
+    mission = make_mission(urls, retries=1, command_timeout=0.5)
+    with pytest.raises(PreflightError, match="vehicle 3: .*GUID_TIMEOUT"):
+        fly_mission(mission, tmp_path / "flight", clock=fleet.clock)
     assert not fleet.snapshot().armed.any()

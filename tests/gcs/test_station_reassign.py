@@ -27,9 +27,13 @@ def test_reassign_flies_the_remaining_five_into_formation_clear_of_the_lost_one(
 ):
     port = free_udp_port()
     fleet = fleets(f"udpout:127.0.0.1:{port}", count=N, plant=PointMassPlant(), time_scale=SCALE)
-    d = mission_dict([f"udpin:127.0.0.1:{port}"] * N, max_speed=0.5, on_loss="reassign")
-    # slots 4 m apart: room beside the lost vehicle's sphere, which with ArduCopter's 3 s of
-    # flying on (GUID_TIMEOUT) reaches 0.4 + 0.5 x 3 + 0.5 m and more from where it was heard
+    # GUID_TIMEOUT at ArduCopter's default, 3 s, not the station's 0.5: the hard case, a lost
+    # sphere grown by 3 s of flying on, which covers a vehicle when it appears
+    d = mission_dict(
+        [f"udpin:127.0.0.1:{port}"] * N, max_speed=0.5, on_loss="reassign", guid_timeout=3.0
+    )
+    # slots 4 m apart: room beside the lost vehicle's sphere, which with 3 s of flying on
+    # reaches 0.4 + 0.5 x 3 + 0.5 m and more from where it was heard
     d["formation"]["L"] = 3.5
     # re-forming after the loss took 15-32 s (mission time): room for it and the 1 s hold (the
     # mission ends early once the formation is held)

@@ -327,7 +327,8 @@ def test_the_station_flies_the_formation_on_mavsdk_vehicles(mavsdk_log, tmp_path
     vehicles = []
     try:
         for k in range(n):
-            # vehicle 4 flies on 4.5 s when lost (GUID_TIMEOUT, a float MAVSDK serves)
+            # vehicle 4 has its own GUID_TIMEOUT (a float MAVSDK serves), which the station
+            # overwrites with the mission's
             floats = {"GUID_TIMEOUT": 4.5} if k == 3 else {}
             vehicles.append(
                 MavsdkVehicle(
@@ -339,11 +340,14 @@ def test_the_station_flies_the_formation_on_mavsdk_vehicles(mavsdk_log, tmp_path
         )
         run = fly_mission(mission, tmp_path / "flight")
         fs_gcs = [v.params.retrieve_param_int("FS_GCS_ENABLE") for v in vehicles]
+        guided = [v.params.retrieve_param_float("GUID_TIMEOUT") for v in vehicles]
     finally:
         for v in vehicles:
             v.close()
     assert fs_gcs == [5] * n  # the mission's set_params, as MAVSDK holds them
-    assert run.result.plan.lost_coast == 4.5  # the largest GUID_TIMEOUT, read in preflight
+    # station.guid_timeout, written by preflight and read back
+    assert guided == pytest.approx([mission.station.guid_timeout] * n)
+    assert run.result.plan.lost_coast == pytest.approx(mission.station.guid_timeout)
     for v in vehicles:
         assert v.error is None
     result, mf = run.result, run.fleet

@@ -23,6 +23,8 @@ Example::
     setpoint_hz = 10.0
     link_rate = 7200.0                 # [B/s] radio budget limit per link (57.6 kbit/s SiK)
     lost_timeout = 3.0                 # [s] silent this long: lost
+    guid_timeout = 0.5                 # [s] GUID_TIMEOUT written to every vehicle: how long
+                                       # it flies on its last target through a gap
     on_loss = "hold"                   # or "land", or "reassign" (the others take new slots)
     takeoff_altitude = 1.5             # [m]
     signing_key_file = "fleet.key"     # or "off" (a warning)
@@ -58,6 +60,8 @@ BUILTIN_DIR = "builtin"
 REBOOT_REQUIRED = frozenset({"VISO_TYPE"})
 URL_KINDS = ("udpin:", "udpout:", "udp:", "tcp:", "tcpin:", "/dev/", "com")
 MAX_BAUD = 12_000_000
+#: [s] ArduCopter's range of GUID_TIMEOUT (its parameter docs: 0.1 to 5)
+GUID_TIMEOUT_RANGE = (0.1, 5.0)
 #: the largest value of each ``[station]`` number (the smallest is in StationConfig's doc)
 STATION_MAX = {
     "component": 255,
@@ -123,6 +127,14 @@ class StationConfig:
         What one link carries, in (0, 1e9]; preflight refuses a radio budget above it.
     lost_timeout : float, [s]
         A vehicle silent this long (mission time) is lost; in (0, 3600].
+    guid_timeout : float, [s]
+        GUID_TIMEOUT, written to every vehicle in preflight and read back, in [0.1, 5]
+        (ArduCopter's range). A vehicle whose setpoint stream stops (a radio gap, a stall of
+        the station) flies on its last target this long, extrapolating it (ArduCopter moves a
+        position target by its velocity and the velocity by its acceleration), then holds the
+        position target it has reached. ArduCopter's default, 3 s, carried one vehicle 3.5 m
+        past its target towards another through a 1.2 s stall (docs/ardupilot.md); a lost
+        vehicle's sphere covers this much travel too.
     on_loss : {"hold", "land", "reassign"}
         What the other vehicles do when one is lost: hold (``loss_hold``, then land), land,
         or take new slots and fly on (``MissionPlan.on_loss``); with hold and reassign the
@@ -178,6 +190,7 @@ class StationConfig:
     telemetry_hz: float = 10.0
     link_rate: float = 7200.0
     lost_timeout: float = 3.0
+    guid_timeout: float = 0.5
     on_loss: str = MissionPlan.on_loss
     loss_hold: float = 5.0  # the station's own: the plan's None holds to the end of duration
     takeoff_altitude: float = 1.5
@@ -316,6 +329,11 @@ def _station(rd: TableReader, s: Any) -> StationConfig:
             raise rd.fail(f"station.set_params.{k}", "a MAVLink parameter name has <= 16 chars")
     set_params = {k.upper(): rd.number(params, k, f"station.set_params.{k}") for k in params}
     for k in set_params:
+        if k == "GUID_TIMEOUT":
+            raise rd.fail(
+                "station.set_params.GUID_TIMEOUT",
+                "the station writes GUID_TIMEOUT itself; set it with station.guid_timeout",
+            )
         if k in REBOOT_REQUIRED:
             raise rd.fail(
                 f"station.set_params.{k}",
@@ -344,6 +362,7 @@ def _station(rd: TableReader, s: Any) -> StationConfig:
         lost_timeout=rd.number(
             s, "lost_timeout", "station.lost_timeout", d.lost_timeout, positive=True
         ),
+        guid_timeout=rd.number(s, "guid_timeout", "station.guid_timeout", d.guid_timeout),
         on_loss=on_loss,
         loss_hold=rd.number(s, "loss_hold", "station.loss_hold", d.loss_hold, nonneg=True),
         takeoff_altitude=rd.number(
@@ -381,6 +400,13 @@ def _station(rd: TableReader, s: Any) -> StationConfig:
         value = getattr(cfg, name)
         if value > top:
             raise rd.fail(f"station.{name}", f"must be <= {top:g}, got {value:g}")
+    low, high = GUID_TIMEOUT_RANGE
+    if not low <= cfg.guid_timeout <= high:
+        raise rd.fail(
+            "station.guid_timeout",
+            f"must lie in [{low:g}, {high:g}] (ArduCopter's GUID_TIMEOUT range), "
+            f"got {cfg.guid_timeout:g}",
+        )
     if abs(cfg.room_yaw_deg) > 360:
         raise rd.fail("station.room_yaw_deg", f"must lie in [-360, 360], got {cfg.room_yaw_deg:g}")
     return cfg

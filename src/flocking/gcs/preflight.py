@@ -8,8 +8,9 @@ EKF origin is sent, and a radio budget above a link's rate. With ``localization.
 vehicle not set up for external navigation (EK3_SRC1_POSXY and EK3_SRC1_POSZ 6, which
 ``station.set_params`` may set, as ArduPilot switches EKF sources live; VISO_TYPE 1, which it
 may not: ArduPilot reads it at boot), one whose ranges do not come, or come for another
-layout, and one without a WSN estimate. Read, not refused: every vehicle's GUID_TIMEOUT
-(:func:`guided_timeout`), how long a lost one may fly on.
+layout, and one without a WSN estimate. Written and read back: every vehicle's GUID_TIMEOUT
+(``station.guid_timeout``, :func:`guided_timeout`), how long it flies on its last target
+when the station's stream stops (a gap, or a lost vehicle's flight before it brakes).
 """
 
 from __future__ import annotations
@@ -201,6 +202,12 @@ def check_vehicle(h: VehicleHandle, mission) -> None:
             raise PreflightError(f"vehicle {h.sysid}: could not set {name} = {value:g}") from None
         except ParamRefused as exc:
             raise PreflightError(f"{exc} (setting it to {value:g})") from None
+    try:
+        h.set_param("GUID_TIMEOUT", st.guid_timeout)
+    except CommandTimeout:
+        raise PreflightError(f"vehicle {h.sysid}: could not set GUID_TIMEOUT") from None
+    except ParamRefused as exc:
+        raise PreflightError(f"{exc} (station.guid_timeout = {st.guid_timeout:g})") from None
     if h.armed:
         raise PreflightError(f"vehicle {h.sysid} is armed already; land and disarm it first")
     fs = _param(h, "FS_GCS_ENABLE")
@@ -217,12 +224,20 @@ def check_vehicle(h: VehicleHandle, mission) -> None:
         )
 
 
-def guided_timeout(h: VehicleHandle) -> float:
-    """The vehicle's GUID_TIMEOUT [s]: how long it flies on its last velocity target once the
-    station is silent (a lost vehicle's sphere covers that much travel)."""
+def guided_timeout(h: VehicleHandle, want: float | None = None) -> float:
+    """The vehicle's GUID_TIMEOUT [s], read back: how long it flies on its last target once
+    the station is silent (a lost vehicle's sphere covers that much travel).
+
+    ``want`` [s]: the value preflight wrote (``station.guid_timeout``); a vehicle that reads
+    back another (beyond REAL32's rounding) is refused."""
     value = _param(h, "GUID_TIMEOUT")
     if not (np.isfinite(value) and value >= 0):
         raise PreflightError(f"vehicle {h.sysid}: GUID_TIMEOUT is {value:g}, not a duration")
+    if want is not None and abs(value - want) > 1e-6 * max(1.0, want):
+        raise PreflightError(
+            f"vehicle {h.sysid}: GUID_TIMEOUT reads {value:g} after the station wrote "
+            f"{want:g} (station.guid_timeout); it would fly on that long through a gap"
+        )
     return float(value)
 
 

@@ -220,7 +220,7 @@ def connect_and_check(
 
     def check(h):
         preflight.check_vehicle(h, mission)
-        guid_timeout[h.sysid] = preflight.guided_timeout(h)
+        guid_timeout[h.sysid] = preflight.guided_timeout(h, st.guid_timeout)
         if nav is not None:
             preflight.check_external_navigation(h, sysids.index(h.sysid), nav, position_wait)
         origins[h.sysid] = preflight.establish_origin(h, mission, st.origin_wait)

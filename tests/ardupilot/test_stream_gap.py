@@ -1,0 +1,137 @@
+"""A gap in the station's setpoint stream mid-transit, on real ArduCopter firmware.
+
+ArduCopter flies on its last SET_POSITION_TARGET_LOCAL_NED when no new one comes: it moves the
+position target by the velocity and the velocity by the acceleration, until GUID_TIMEOUT of
+its own clock has passed with no target, then holds the position target it has reached
+(``ModeGuided::posvelaccel_control_run``, docs/ardupilot.md). With ArduCopter's default of
+3 s a stall of the station carried one vehicle 3.5 m past its target towards another. The
+station writes ``station.guid_timeout`` (0.5 s) in preflight: through a gap every vehicle
+stops flying on within that and its braking, and the formation still forms once the stream
+is back. The gap is made by relays that drop the station's datagrams (the vehicles' still
+reach it, so no vehicle is lost); it is judged on ArduPilot's clock and SITL's true
+positions (SIM_STATE on each vehicle's second link).
+"""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+import pytest
+from arducopter_sitl import HOME, CutRelay, TrueTrack
+from test_faults import TRANSIT, TRANSIT_CUT, centre_away, mission_dict
+
+from flocking.gcs.mission_file import mission_from_dict
+from flocking.gcs.station import fly_mission
+from flocking.mavlink.frames import ne_offset
+from flocking.quad.params import preset
+
+pytestmark = [pytest.mark.ardupilot, pytest.mark.realtime]
+#: [s] of mission time without a datagram from the station: long enough for GUID_TIMEOUT and
+#: the braking after it, short enough that ArduCopter's GCS failsafe (FS_GCS_TIMEOUT 5 s of
+#: its clock since the last station heartbeat, which comes every 1 s) does not land them
+GAP = 3.5
+#: [s] of ArduCopter's clock: from the timeout to a stop from the transit's speed (measured
+#: here: 0.9 s from 1.2 m/s; ArduCopter's position controller overshoots the position target
+#: it holds, then comes back to it)
+BRAKE = 1.5
+#: [m] how far a stopped vehicle may be from where it stopped: SIM_STATE's resolution
+#: (1e-7 deg, about 1 cm) and its hover's drift over the rest of the gap
+STILL = 0.05
+
+
+class GapInTransit:
+    """The station's observer: ``after`` s of mission time into the transit (from the
+    mission's first command after the takeoff), every relay drops the station's datagrams
+    for ``gap`` s of mission time (``gap / speedup`` of wall time)."""
+
+    def __init__(self, relays, after: float, gap: float, speedup: float):
+        self.relays, self.after, self.wall_gap = relays, after, gap / speedup
+        self.t_first: float | None = None
+        self.muted: tuple[float, float] | None = None  # wall
+
+    def flying(self, fleet, plan, mission):
+        observer = self
+
+        class Gapping:
+            def __getattr__(self, name):
+                return getattr(fleet, name)
+
+            def command(self, setpoint) -> None:
+                fleet.command(setpoint)
+                t = fleet.clock()
+                if observer.t_first is None:
+                    observer.t_first = t
+                elif observer.muted is None and t - observer.t_first >= observer.after:
+                    start = time.monotonic()
+                    for r in observer.relays:
+                        r.mute_uplink(observer.wall_gap, start)
+                    observer.muted = (start, start + observer.wall_gap)
+
+        return Gapping()
+
+    def stopped(self) -> None:
+        """The station's end-of-mission hook: nothing to stop."""
+
+
+def true_track_on_boot_clock(track, sysid):
+    """(boot times (k,) [s], send wall times (k,) [s], true East/North (k, 2) [m]) of
+    ``sysid``'s SIM_STATE samples."""
+    n = min(len(track.samples[sysid]), len(track.sample_boot[sysid]))
+    a = np.array(track.samples[sysid][:n], dtype=float).reshape(-1, 4)
+    boot = np.array(track.sample_boot[sysid][:n], dtype=float)
+    ne = ne_offset(np.asarray(HOME[:2], float)[None, :], a[:, 1:3])
+    return boot, track.sent_wall(sysid, boot), ne
+
+
+def test_a_gap_in_the_stream_stops_every_arducopter_within_guid_timeout(
+    three_arducopters, tmp_path
+):
+    fleet = three_arducopters
+    relays = [CutRelay(i.port) for i in fleet.instances]
+    track = TrueTrack(fleet).start()
+    d = mission_dict(fleet, {i.sysid: r.url for i, r in zip(fleet.instances, relays, strict=True)})
+    d["formation"]["centre"] = centre_away(track, fleet, TRANSIT)
+    mission = mission_from_dict(d, "stream gap test")
+    g = mission.station.guid_timeout
+    gapper = GapInTransit(relays, TRANSIT_CUT, GAP, fleet.speedup)
+    try:
+        run = fly_mission(mission, tmp_path / "flight", observer=gapper)
+    finally:
+        for r in relays:
+            r.close()
+        track.stop()
+    assert gapper.muted is not None, "the transit never lasted long enough for the gap"
+    assert run.result.plan.lost_coast == pytest.approx(g)
+    assert run.station["lost"] == []  # their telemetry still came: nobody was lost
+    for inst in fleet.instances:
+        boot, sent, ne = true_track_on_boot_clock(track, inst.sysid)
+        b0, b1 = np.interp(gapper.muted, sent, boot)  # the gap on this vehicle's clock
+        assert b1 - b0 > g + BRAKE + 0.5, (inst.sysid, b1 - b0)  # long enough to judge
+
+        def at(b, boot=boot, ne=ne):
+            return np.array([np.interp(b, boot, ne[:, c]) for c in range(2)])
+
+        v0 = np.linalg.norm(at(b0) - at(b0 - 0.5)) / 0.5  # its speed into the gap [m/s]
+        assert v0 > 0.3, (inst.sysid, v0)  # in transit
+        inside = (boot >= b0) & (boot <= b1)
+        travel = np.linalg.norm(ne[inside] - at(b0), axis=1)
+        # it flew on at most GUID_TIMEOUT and its braking at its speed (ArduCopter's
+        # default of 3 s: 3 s and more)...
+        assert travel.max() <= v0 * (g + BRAKE), (inst.sysid, travel.max(), v0)
+        # ...and got no further once stopped: it holds the target it had reached
+        stopped = boot[inside] >= b0 + g + BRAKE
+        assert travel[stopped].max() <= np.linalg.norm(at(b0 + g + BRAKE) - at(b0)) + STILL
+
+    # the stream back, the formation formed and held, and no two bodies ever met
+    log, m = run.result.log, run.result.metrics
+    assert log.t_reached is not None, "the formation was never held after the gap"
+    assert m["formation_rms_final"] < mission.scenario.simulation.tolerance
+    body = preset(mission.scenario.vehicles.preset).diameter
+    _, q_all = track.fleet_positions(fleet.instances[0].home)
+    n = len(fleet.instances)
+    gaps = np.linalg.norm(q_all[:, :, None] - q_all[:, None, :], axis=-1)
+    gaps[:, np.arange(n), np.arange(n)] = np.inf
+    assert gaps.min() > body
+    for h in run.fleet.handles:
+        assert not h.armed and h.mode == "LAND"
