@@ -32,13 +32,9 @@ test: $(STAMP)
 	# wall clock (other processes, MAVSDK, MAVProxy) alone; exit code 5 (none selected) is fine
 	$(PY) -m pytest -q -n auto -m 'not realtime' --durations=20 || [ $$? -eq 5 ]
 	$(PY) -m pytest -q -p no:xdist -m 'realtime and not ardupilot' || [ $$? -eq 5 ]
-	# ArduPilot SITL last: its fleets live for the whole session and would load the others.
-	# NOT GATING (issue 18 stays open): 5 of 6 runs passed on a loaded machine; the sixth broke
-	# the outdoor mission's separation (ArduCopter extrapolates the last position, velocity and
-	# acceleration target through a stall of the station; docs/ardupilot.md). Remove the
-	# `|| echo` once the station's setpoints for ArduCopter are safe through a gap.
-	$(PY) -m pytest -q -p no:xdist -m ardupilot || [ $$? -eq 5 ] \
-		|| echo 'WARNING: ArduPilot SITL tests FAILED (not gating: issue 18)'
+	# ArduPilot SITL last: its fleets live for the whole session and would load the others
+	# (docs/ardupilot.md; run after run: docs/results/ardupilot-suite.md)
+	$(PY) -m pytest -q -p no:xdist -m ardupilot || [ $$? -eq 5 ]
 	$(MAKE) docs SPHINXOPTS='-W --keep-going -q'
 
 # The documentation site -> docs/_build/html (the reference pages are generated from the code).

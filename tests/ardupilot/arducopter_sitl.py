@@ -588,11 +588,22 @@ def read_param(inst: Instance, name: str, timeout: float = 10.0) -> float | None
         conn.close()
 
 
+def message_id(datagram: bytes) -> int | None:
+    """The message id of a datagram's (first) MAVLink frame, or None if it is not one
+    (MAVLink 2: magic 0xFD, a 24-bit id in bytes 7-9; MAVLink 1: 0xFE, byte 5)."""
+    if len(datagram) >= 10 and datagram[0] == 0xFD:
+        return datagram[7] | datagram[8] << 8 | datagram[9] << 16
+    if len(datagram) >= 6 and datagram[0] == 0xFE:
+        return datagram[5]
+    return None
+
+
 class CutRelay:
     """A UDP relay the test can cut: the vehicle sends to ``vehicle_port`` (the port it was
     started with), the station listens on :attr:`station_port`; ``cut = True`` drops every
-    datagram both ways (a radio out of range); :meth:`mute_uplink` drops the station's for a
-    while (a gap in its stream: a radio fade, or a stall of the station's process)."""
+    datagram both ways (a radio out of range); :meth:`drop_setpoints` drops the station's
+    SET_POSITION_TARGET_LOCAL_NED for a while (a gap in its setpoint stream: a stall of its
+    sender), its heartbeats and everything else still passing."""
 
     def __init__(self, vehicle_port: int):
         import threading
@@ -604,7 +615,8 @@ class CutRelay:
         self.station_port = free_udp_port()
         self.cut = False
         self.cut_at: float | None = None  # wall time of the cut
-        self.muted: tuple[float, float] | None = None  # wall times the uplink was muted
+        #: wall times between which the station's setpoints are dropped
+        self.no_setpoints: tuple[float, float] | None = None
         self._vehicle = None
         self._stop = threading.Event()
         self._thread = threading.Thread(target=self._run, name="cut relay", daemon=True)
@@ -618,11 +630,11 @@ class CutRelay:
         self.cut_at = time.monotonic()
         self.cut = True
 
-    def mute_uplink(self, seconds: float, start: float | None = None) -> None:
-        """Drop every datagram from the station for ``seconds`` of wall time from ``start``
-        (a wall time, default now); the vehicle's still reach the station."""
+    def drop_setpoints(self, seconds: float, start: float | None = None) -> None:
+        """Drop the station's SET_POSITION_TARGET_LOCAL_NED for ``seconds`` of wall time from
+        ``start`` (a wall time, default now); its other messages and the vehicle's pass."""
         start = time.monotonic() if start is None else start
-        self.muted = (start, start + seconds)
+        self.no_setpoints = (start, start + seconds)
 
     def _run(self) -> None:
         import select
@@ -636,8 +648,13 @@ class CutRelay:
                     continue
                 if self.cut:
                     continue
-                muted = self.muted
-                if s is not self.vside and muted and muted[0] <= time.monotonic() < muted[1]:
+                gap = self.no_setpoints
+                if (
+                    s is not self.vside
+                    and gap
+                    and gap[0] <= time.monotonic() < gap[1]
+                    and message_id(data) == mavlink.MAVLINK_MSG_ID_SET_POSITION_TARGET_LOCAL_NED
+                ):
                     continue
                 try:
                     if s is self.vside:

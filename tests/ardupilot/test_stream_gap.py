@@ -7,9 +7,10 @@ its own clock has passed with no target, then holds the position target it has r
 3 s a stall of the station carried one vehicle 3.5 m past its target towards another. The
 station writes ``station.guid_timeout`` (0.5 s) in preflight: through a gap every vehicle
 stops flying on within that and its braking, and the formation still forms once the stream
-is back. The gap is made by relays that drop the station's datagrams (the vehicles' still
-reach it, so no vehicle is lost); it is judged on ArduPilot's clock and SITL's true
-positions (SIM_STATE on each vehicle's second link).
+is back. The gap is made by relays that drop the station's SET_POSITION_TARGET_LOCAL_NED (its
+sender stalled; its heartbeats still pass, so ArduCopter's GCS failsafe does not land them, and
+the vehicles' telemetry still comes, so none is lost); it is judged on ArduPilot's clock and
+SITL's true positions (SIM_STATE on each vehicle's second link).
 """
 
 from __future__ import annotations
@@ -27,10 +28,8 @@ from flocking.mavlink.frames import ne_offset
 from flocking.quad.params import preset
 
 pytestmark = [pytest.mark.ardupilot, pytest.mark.realtime]
-#: [s] of mission time without a datagram from the station: long enough for GUID_TIMEOUT and
-#: the braking after it, short enough that ArduCopter's GCS failsafe (FS_GCS_TIMEOUT 5 s of
-#: its clock since the last station heartbeat, which comes every 1 s) does not land them
-GAP = 3.5
+#: [s] of mission time without a setpoint: GUID_TIMEOUT, the braking after it and the hold
+GAP = 4.0
 #: [s] of ArduCopter's clock: from the timeout to a stop from the transit's speed (measured
 #: here: 0.9 s from 1.2 m/s; ArduCopter's position controller overshoots the position target
 #: it holds, then comes back to it)
@@ -42,13 +41,13 @@ STILL = 0.05
 
 class GapInTransit:
     """The station's observer: ``after`` s of mission time into the transit (from the
-    mission's first command after the takeoff), every relay drops the station's datagrams
+    mission's first command after the takeoff), every relay drops the station's setpoints
     for ``gap`` s of mission time (``gap / speedup`` of wall time)."""
 
     def __init__(self, relays, after: float, gap: float, speedup: float):
         self.relays, self.after, self.wall_gap = relays, after, gap / speedup
         self.t_first: float | None = None
-        self.muted: tuple[float, float] | None = None  # wall
+        self.gap: tuple[float, float] | None = None  # wall times of the gap
 
     def flying(self, fleet, plan, mission):
         observer = self
@@ -62,11 +61,11 @@ class GapInTransit:
                 t = fleet.clock()
                 if observer.t_first is None:
                     observer.t_first = t
-                elif observer.muted is None and t - observer.t_first >= observer.after:
+                elif observer.gap is None and t - observer.t_first >= observer.after:
                     start = time.monotonic()
                     for r in observer.relays:
-                        r.mute_uplink(observer.wall_gap, start)
-                    observer.muted = (start, start + observer.wall_gap)
+                        r.drop_setpoints(observer.wall_gap, start)
+                    observer.gap = (start, start + observer.wall_gap)
 
         return Gapping()
 
@@ -101,12 +100,13 @@ def test_a_gap_in_the_stream_stops_every_arducopter_within_guid_timeout(
         for r in relays:
             r.close()
         track.stop()
-    assert gapper.muted is not None, "the transit never lasted long enough for the gap"
+    assert gapper.gap is not None, "the transit never lasted long enough for the gap"
     assert run.result.plan.lost_coast == pytest.approx(g)
-    assert run.station["lost"] == []  # their telemetry still came: nobody was lost
+    # their telemetry came and their failsafe stayed quiet: none lost, none left GUIDED
+    assert run.station["lost"] == [], run.station["events"]
     for inst in fleet.instances:
         boot, sent, ne = true_track_on_boot_clock(track, inst.sysid)
-        b0, b1 = np.interp(gapper.muted, sent, boot)  # the gap on this vehicle's clock
+        b0, b1 = np.interp(gapper.gap, sent, boot)  # the gap on this vehicle's clock
         assert b1 - b0 > g + BRAKE + 0.5, (inst.sysid, b1 - b0)  # long enough to judge
 
         def at(b, boot=boot, ne=ne):
