@@ -112,11 +112,13 @@ def test_a_gap_in_the_stream_stops_every_arducopter_within_guid_timeout(
         def at(b, boot=boot, ne=ne):
             return np.array([np.interp(b, boot, ne[:, c]) for c in range(2)])
 
-        v0 = np.linalg.norm(at(b0) - at(b0 - 0.5)) / 0.5  # its speed into the gap [m/s]
+        # its speed into the gap and while it flew on [m/s] (over 0.2 s: SIM_STATE's 1 cm)
+        mids = np.arange(b0 - 0.1, b0 + g + 1e-9, 0.05)
+        v0 = max(np.linalg.norm(at(t + 0.1) - at(t - 0.1)) / 0.2 for t in mids)
         assert v0 > 0.3, (inst.sysid, v0)  # in transit
         inside = (boot >= b0) & (boot <= b1)
         travel = np.linalg.norm(ne[inside] - at(b0), axis=1)
-        # it flew on at most GUID_TIMEOUT and its braking at its speed (ArduCopter's
+        # it flew on at most GUID_TIMEOUT and its braking at that speed (ArduCopter's
         # default of 3 s: 3 s and more)...
         assert travel.max() <= v0 * (g + BRAKE), (inst.sysid, travel.max(), v0)
         # ...and got no further once stopped: it holds the target it had reached
@@ -128,10 +130,12 @@ def test_a_gap_in_the_stream_stops_every_arducopter_within_guid_timeout(
     assert log.t_reached is not None, "the formation was never held after the gap"
     assert m["formation_rms_final"] < mission.scenario.simulation.tolerance
     body = preset(mission.scenario.vehicles.preset).diameter
-    _, q_all = track.fleet_positions(fleet.instances[0].home)
+    assert m["min_separation"] > body  # the vehicles' own reports
+    walls, q_all = track.fleet_positions(fleet.instances[0].home)  # SITL's truth
     n = len(fleet.instances)
     gaps = np.linalg.norm(q_all[:, :, None] - q_all[:, None, :], axis=-1)
     gaps[:, np.arange(n), np.arange(n)] = np.inf
-    assert gaps.min() > body
+    k, i, j = np.unravel_index(np.argmin(gaps), gaps.shape)
+    assert gaps.min() > body, (gaps.min(), (i, j), f"{walls[k] - gapper.gap[0]:+.2f} s wall")
     for h in run.fleet.handles:
         assert not h.armed and h.mode == "LAND"
