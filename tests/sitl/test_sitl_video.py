@@ -15,6 +15,7 @@ from flocking.perception.camera import CameraSpec
 from flocking.perception.render import Renderer
 from flocking.perception.scene import Scene
 from flocking.quad import rotation
+from flocking.sitl import camera_options
 from flocking.sitl import cli as sitl_cli
 from flocking.sitl.quad_plant import euler_frd
 from flocking.sitl.video import SimVideo, attitude_of, world_spheres
@@ -110,7 +111,7 @@ def test_camera_options_make_the_fleets_cameras():
     args = _parse(["--camera", "--count", "3", "--video-to", "127.0.0.1:16000",
                    "--world", "formation-camera", "--camera-size", "320x240",
                    "--camera-fov", "70", "--camera-fps", "15", "--camera-noise", "0"])  # fmt: skip
-    cam = sitl_cli.camera_video(args, [1, 2, 3])
+    cam = camera_options.camera_video(args, [1, 2, 3])
     try:
         assert cam.targets == [("127.0.0.1", 16000), ("127.0.0.1", 16001), ("127.0.0.1", 16002)]
         s = cam.spec
@@ -118,7 +119,7 @@ def test_camera_options_make_the_fleets_cameras():
         assert cam.renderer.scene.n_spheres == 2
     finally:
         cam.close()
-    assert sitl_cli.camera_video(_parse([]), [1]) is None
+    assert camera_options.camera_video(_parse([]), [1]) is None
 
 
 def test_world_spheres_from_a_mission_file(tmp_path):
