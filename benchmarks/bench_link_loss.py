@@ -40,15 +40,14 @@ matplotlib.use("Agg")
 
 import matplotlib.pyplot as plt  # noqa: E402
 
-from bench_station import fly_and_cut_a_radio, make_clock  # noqa: E402 (benchmarks/, run as a script)
+from bench_station import ORIGIN, fly_and_cut_a_radio, make_clock  # noqa: E402 (benchmarks/, run as a script)
 from flocking.formation.builtin_scenarios import load_formation  # noqa: E402
 from flocking.formation.metrics import formation_rms_series, lost_sphere_clearance  # noqa: E402
 from flocking.formation.run import run_formation  # noqa: E402
-from flocking.gcs.mission_file import mission_from_dict  # noqa: E402
+from flocking.gcs.mission_file import StationConfig, mission_from_dict  # noqa: E402
 from provenance import commit, load  # noqa: E402
 
 SCALE = 5.0
-ORIGIN = (47.3977, 8.5456, 488.0)  # [deg, deg, m], the tests' (tests/gcs/stationtest.py)
 TIMEOUT = 150.0  # [s] wall, one station flight (40 s of mission at x5, preflight, landing)
 GUIDE = "../guide/formation.md#a-vehicle-lost-on-the-way-faults-on-loss"
 LOST, AT = 2, 3.0
@@ -323,7 +322,9 @@ Vehicle `seed` lost at 2 s or 5 s, seeds 0-2 (6 flights per row), `on_loss = "re
 
 Six simulated ArduCopters (point-mass plant, one shared port, time x{SCALE:g}), max_speed
 0.5 m/s, FMOA, `on_loss = "reassign"`, `FS_GCS_ENABLE 5`; vehicle 3's radio stopped once the
-transit began (a vehicle 0.3 m from where it climbed to), `lost_timeout` 3 s; the paper
+transit began (a vehicle 0.3 m from where it climbed to), `lost_timeout` 3 s,
+`guid_timeout` {StationConfig.guid_timeout:g} s (the default, written to every vehicle: the lost
+one flies on that long before it brakes, which caps its sphere); the paper
 formation with L = 2 m (slots 2.31 m apart) and 3.5 m (4.04 m), 40 s missions. The clearances
 are from the station's reported positions (point masses: the truth). Each row is one flight.
 The station and the six vehicles run on the wall clock, at x{SCALE:g}, on this shared machine:

@@ -30,6 +30,9 @@ from flocking.quad.vehicle_plant import PointMassPlant  # noqa: E402
 from flocking.sitl.sim_vehicle import SimFleet  # noqa: E402
 
 SCALE = 5.0
+#: [deg, deg, m] the room's origin, sent as every vehicle's EKF origin (indoors: the simulated
+#: vehicles have none of their own, and preflight refuses a mission without one for them)
+ORIGIN = (47.3977, 8.5456, 488.0)
 
 
 def free_port() -> int:
@@ -40,7 +43,7 @@ def free_port() -> int:
 
 def mission(port: int, **station):
     st = {"time_scale": SCALE, "link_rate": 1e6, "status_every": 0.0, "hold": 1.0,
-          "set_params": {"FS_GCS_ENABLE": 5}, **station}  # fmt: skip
+          "set_params": {"FS_GCS_ENABLE": 5}, "origin": list(ORIGIN), **station}  # fmt: skip
     d = {
         "name": "bench",
         "formation": {"table": "paper", "centre": [3.0, 3.0, 0.0]},
