@@ -135,26 +135,118 @@ def test_tracks_are_confirmed_on_3_of_5_frames_and_not_on_2():
     assert trk.obstacles().n_spheres == 1
 
 
-def test_tracks_unseen_in_view_are_dropped_and_out_of_view_remembered():
+def _confirmed_at(trk, c, pos, att=LEVEL, r=0.5):
+    for k in range(3):
+        trk.update(k / 30, [_est(c, r=r)], pos, att)
+    assert len(trk.confirmed()) == 1
+    return 3
+
+
+def test_a_track_seen_in_view_and_no_longer_there_is_dropped():
     spec = CameraSpec()
-    att = LEVEL
+    prm = TrackerParams(drop_after=4)
+    trk = SphereTracker(spec, prm)
+    pos = np.array([0.0, 0.0, 2.0])
+    k0 = _confirmed_at(trk, [4.0, 0.0, 2.0], pos)
+    for k in range(k0, k0 + prm.drop_after - 1):
+        trk.update(k / 30, [], pos, LEVEL)
+    assert len(trk.confirmed()) == 1
+    trk.update((k0 + prm.drop_after) / 30, [], pos, LEVEL)
+    assert trk.confirmed() == []
+
+
+def test_tracks_out_of_view_are_remembered_for_memory_seconds():
+    spec = CameraSpec()
     prm = TrackerParams(drop_after=4, memory=1.0)
     trk = SphereTracker(spec, prm)
-    for k in range(3):
-        trk.update(k / 30, [_est([4.0, 0.0, 2.0])], np.array([0.0, 0.0, 2.0]), att)
-    assert len(trk.confirmed()) == 1
-    # in view and not seen: dropped after drop_after frames
-    for k in range(3, 3 + prm.drop_after):
-        trk.update(k / 30, [], np.array([0.0, 0.0, 2.0]), att)
-    assert trk.confirmed() == []
-    # behind the camera (out of view): kept for `memory` seconds
-    trk = SphereTracker(spec, prm)
-    for k in range(3):
-        trk.update(k / 30, [_est([4.0, 0.0, 2.0])], np.array([0.0, 0.0, 2.0]), att)
+    c = np.array([4.0, 0.0, 2.0])
+    k0 = _confirmed_at(trk, c, np.array([0.0, 0.0, 2.0]))
     behind = np.array([6.0, 0.0, 2.0])
-    for k in range(3, 3 + 20):
-        trk.update(k / 30, [], behind, att)
+    assert project(spec, behind, LEVEL, c[None])[1][0] <= 0
+    t = k0 / 30
+    while t < (k0 - 1) / 30 + 0.95 * prm.memory:
+        trk.update(t, [], behind, LEVEL)
+        t += 1 / 30
     assert len(trk.confirmed()) == 1
-    trk.update(3 / 30 + 2 * prm.memory, [], behind, att)
+    trk.update((k0 - 1) / 30 + 1.05 * prm.memory, [], behind, LEVEL)
     assert trk.confirmed() == []
-    assert math.isfinite(prm.memory)
+
+
+def test_a_sphere_cut_by_the_image_edge_is_not_missed():
+    """Issue 19, seed 8: the spheres' silhouettes left the image through its bottom edge at
+    2 m, the detector saw no whole blob, and every vehicle's tracker counted misses with the
+    centre still in the image, dropped the sphere, and a vehicle flew into it."""
+    spec = CameraSpec()
+    prm = TrackerParams(drop_after=4)
+    trk = SphereTracker(spec, prm)
+    c, r = np.array([4.0, 0.0, 2.0]), 0.6
+    k0 = _confirmed_at(trk, c, np.array([0.0, 0.0, 2.0]), r=r)
+    # 1.8 m short and 0.9 m above: the centre 40 px below the image's middle, the lower
+    # part of the silhouette beyond the image's bottom edge
+    pos = np.array([2.2, 0.0, 2.9])
+    uv, _ = project(spec, pos, LEVEL, c[None])
+    r_px = spec.focal * math.tan(math.asin(r / np.linalg.norm(c - pos)))
+    assert 0 <= uv[0, 1] < spec.height < uv[0, 1] + r_px  # the centre in, the bottom out
+    for k in range(k0, k0 + 5 * prm.drop_after):
+        trk.update(k / 30, [], pos, LEVEL)
+    assert len(trk.confirmed()) == 1
+    # 4 m short at the same height, all of it in the image: the misses count
+    far = np.array([0.0, 0.0, 2.9])
+    for k in range(k0 + 5 * prm.drop_after, k0 + 6 * prm.drop_after):
+        trk.update(k / 30, [], far, LEVEL)
+    assert trk.confirmed() == []
+
+
+def test_a_sphere_is_visible_when_its_whole_silhouette_is_in_the_image_and_in_range():
+    spec = CameraSpec()
+    trk = SphereTracker(spec, TrackerParams(max_range=6.0, border=2.0))
+    c, r = np.array([4.0, 0.0, 2.0]), 0.5
+    assert trk.visible(c, r, np.array([0.0, 0.0, 2.0]), LEVEL)
+    assert not trk.visible(c, r, np.array([-2.5, 0.0, 2.0]), LEVEL)  # beyond max_range
+    assert not trk.visible(c, r, np.array([3.3, 0.0, 2.0]), LEVEL)  # wider than the image
+    assert not trk.visible(c, r, np.array([4.0, 0.0, 2.0]), LEVEL)  # inside it
+    # towards the right edge: in while the silhouette's edge is 2 px inside the image
+    f, (cx, _) = spec.focal, spec.principal
+    for y, inside in ((1.2, True), (1.5, False)):
+        pos = np.array([2.0, y, 2.0])  # the sphere to the right (image u grows to -y)
+        rel = c - pos
+        edge = math.atan2(-rel[1], rel[0]) + math.asin(r / np.linalg.norm(rel))
+        assert (cx + f * math.tan(edge) <= spec.width - 3) == inside
+        assert trk.visible(c, r, pos, LEVEL) == inside
+
+
+def test_frames_the_detector_did_not_measure_are_no_misses():
+    spec = CameraSpec()
+    prm = TrackerParams(drop_after=4)
+    trk = SphereTracker(spec, prm)
+    pos = np.array([0.0, 0.0, 2.0])
+    k0 = _confirmed_at(trk, [4.0, 0.0, 2.0], pos)
+    for k in range(k0, k0 + 5 * prm.drop_after):
+        trk.update(k / 30, [], pos, LEVEL, measured=False)  # hovering: no parallax
+    assert len(trk.confirmed()) == 1
+    for k in range(k0 + 5 * prm.drop_after, k0 + 6 * prm.drop_after):
+        trk.update(k / 30, [], pos, LEVEL, measured=True)
+    assert trk.confirmed() == []
+
+
+def test_a_hovering_camera_does_not_measure_and_a_moving_one_does():
+    spec = CameraSpec()
+    scene = Scene.room(spheres=[((6.0, 4.0, 2.0), 0.5)])
+    ren, det = Renderer(spec, scene), SphereDetector(spec, scene.planes_only())
+    rng = np.random.default_rng(3)
+    p0 = np.array([2.0, 4.0, 2.0])
+    for k in range(det.params.baseline + 5):
+        t = k / spec.fps
+        det.update(t, ren.render(t, p0, LEVEL, rng).image, p0, LEVEL, np.zeros(3))
+        assert not det.measured
+    v = np.array([1.0, 0.0, 0.0])
+    moved = []
+    t0 = t
+    for k in range(1, det.params.baseline + 5):
+        t = t0 + k / spec.fps
+        p = p0 + v * (t - t0)
+        det.update(t, ren.render(t, p, LEVEL, rng).image, p, LEVEL, v)
+        moved.append(det.measured)
+    assert moved[-1] and not moved[0]
+    det.reset()
+    assert not det.measured

@@ -372,7 +372,7 @@ class VideoReceiver:
                 self.detector.reset()  # no flow across a gap in the video
             self._last_t = t
             est = self.detector.update(t, frame.image, q, att, v)
-            conf = self.tracker.update(t, est, q, att)
+            conf = self.tracker.update(t, est, q, att, self.detector.measured)
             with self._lock:
                 self._confirmed = [copy.deepcopy(tr) for tr in conf]
                 self.processed += 1

@@ -172,15 +172,20 @@ class SphereDetector:
         self.ray_norm = np.linalg.norm(self.rays, axis=-1)
         self.past: deque[_Past] = deque(maxlen=self.params.baseline + 1)
         self.last_mask: np.ndarray | None = None
+        #: whether the last :meth:`update` measured (had an earlier frame with parallax
+        #: enough): when not, an empty answer is no evidence that nothing is there
+        self.measured = False
 
     def reset(self) -> None:
         """Forget every past frame (a new flight, or a gap in the video)."""
         self.past.clear()
+        self.measured = False
 
     def update(
         self, t: float, image: np.ndarray, pos: np.ndarray, att: np.ndarray, vel: np.ndarray
     ) -> list[SphereEstimate]:
-        """Add a frame and return the spheres seen in it (none until ``baseline`` frames).
+        """Add a frame and return the spheres seen in it (none until ``baseline`` frames;
+        :attr:`measured` says whether it could have seen any).
 
         Parameters
         ----------
@@ -195,6 +200,7 @@ class SphereDetector:
         now = _Past(float(t), image, np.asarray(pos, float), np.asarray(att, float),
                     np.asarray(vel, float))  # fmt: skip
         self.past.append(now)
+        self.measured = False
         if len(self.past) < 3:
             return []
         span = list(self.past)
@@ -208,6 +214,7 @@ class SphereDetector:
             return []
         if travelled < 0.5 * self.params.shift:
             return []  # too little parallax over the whole buffer: no depth to be had
+        self.measured = True
         return self._detect(span[j], now, span[j:])
 
     def _detect(self, then: _Past, now: _Past, span: list[_Past]) -> list[SphereEstimate]:

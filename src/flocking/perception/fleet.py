@@ -233,7 +233,8 @@ class CameraFleet:
             for i in np.flatnonzero(fr.active):
                 est = self.detectors[i].update(fr.t, fr.images[i], fr.q_est[i], fr.att[i],
                                                fr.vel[i])  # fmt: skip
-                conf = self.trackers[i].update(fr.t, est, fr.q_est[i], fr.att[i])
+                conf = self.trackers[i].update(fr.t, est, fr.q_est[i], fr.att[i],
+                                               self.detectors[i].measured)  # fmt: skip
                 self.log.frames[i] += 1
                 for tr in conf:
                     self._row(fr, int(i), tr)

@@ -9,9 +9,20 @@ inverse variance,
 
 (the same for the radius), with the track's variance floored at ``floor^2`` so that it keeps
 following. An unmatched estimate opens a new track. A track is *confirmed* once it was matched
-in ``confirm`` of the last ``window`` frames, and *dropped* after ``drop_after`` frames in a row
-in which it should have been seen (its centre in the image, its silhouette smaller than the
-image) and was not, or ``memory`` seconds after it was last seen at all (out of view).
+in ``confirm`` of the last ``window`` frames.
+
+A track is *dropped* after ``drop_after`` frames in a row in which the detector could have
+seen it and did not, or ``memory`` seconds after it was last matched. A frame counts as such a
+miss only when the detector measured in it (it had the parallax it needs:
+``SphereDetector.measured``; a hovering camera sees nothing and proves nothing) and the track
+is *visible*: its centre no farther than ``max_range`` (the detector discards farther spheres)
+and its whole silhouette, the cone of half-angle ``asin(R / D)`` about the line of sight at
+centre distance ``D``, at least ``border`` px inside the image. A sphere whose silhouette the
+image's edge cuts, or one so close that it fills the image, gives the detector a truncated
+blob or wrong flow, and no estimate: that is no evidence that it is gone (issue 19: the
+spheres left the image through its bottom edge at 1.5-2 m, every tracker that held them
+counted misses with their centres still in the image and dropped them, and a vehicle whose
+own camera had not seen them flew into one).
 """
 
 from __future__ import annotations
@@ -37,6 +48,8 @@ class TrackerParams:
     drop_after: int = 10
     memory: float = 5.0
     floor: float = 0.05
+    max_range: float = 6.0
+    border: float = 2.0
 
 
 @dataclass
@@ -65,10 +78,28 @@ class SphereTracker:
         self._next = 0
 
     def update(
-        self, t: float, estimates: list[SphereEstimate], pos: np.ndarray, att: np.ndarray
+        self,
+        t: float,
+        estimates: list[SphereEstimate],
+        pos: np.ndarray,
+        att: np.ndarray,
+        measured: bool = True,
     ) -> list[Track]:
-        """Fold in one frame's estimates (taken at pose ``pos``, ``att``); the confirmed
-        tracks after it."""
+        """Fold in one frame's estimates; the confirmed tracks after it.
+
+        Parameters
+        ----------
+        t : float, [s]
+            Frame time.
+        estimates : list of SphereEstimate
+        pos : (3,) ndarray, [m]
+            The camera's position at the frame time (its estimate).
+        att : (4,) ndarray
+            Its attitude.
+        measured : bool
+            Whether the detector measured in this frame (``SphereDetector.measured``): only
+            then is a visible track that no estimate matched a miss.
+        """
         prm = self.params
         pairs = []
         for i, tr in enumerate(self.tracks):
@@ -87,7 +118,7 @@ class SphereTracker:
         for i, tr in enumerate(self.tracks):
             if i not in used_t:
                 tr.hits.append(False)
-                if self._in_view(tr, pos, att):
+                if measured and self.visible(tr.center, tr.radius, pos, att):
                     tr.misses_in_view += 1
         for j, e in enumerate(estimates):
             if j not in used_e:
@@ -130,14 +161,39 @@ class SphereTracker:
         tr.hits.append(True)
         tr.misses_in_view = 0
 
-    def _in_view(self, tr: Track, pos: np.ndarray, att: np.ndarray) -> bool:
-        uv, z = project(self.spec, pos, att, tr.center[None, :])
-        if z[0] <= tr.radius:
+    def visible(self, center: np.ndarray, radius: float, pos: np.ndarray, att: np.ndarray) -> bool:
+        """Whether the detector could see a sphere here from this pose (module docstring):
+        centre within ``max_range``, the whole silhouette ``border`` px inside the image.
+
+        Parameters
+        ----------
+        center : (3,) ndarray, [m]
+        radius : float, [m]
+        pos : (3,) ndarray, [m]
+        att : (4,) ndarray
+        """
+        spec, prm = self.spec, self.params
+        rel = np.asarray(center, dtype=float) - np.asarray(pos, dtype=float)
+        dist = float(np.linalg.norm(rel))
+        if not radius < dist <= prm.max_range:
             return False
-        r_px = self.spec.focal * tr.radius / z[0]
-        u, v = uv[0]
+        u = rel / dist
+        # silhouette: rays at asin(R / D) from u, round the line of sight
+        e1 = np.cross(u, [0.0, 0.0, 1.0] if abs(u[2]) < 0.9 else [1.0, 0.0, 0.0])
+        e1 /= np.linalg.norm(e1)
+        e2 = np.cross(u, e1)
+        sa = radius / dist
+        ca = math.sqrt(1.0 - sa * sa)
+        phi = np.linspace(0.0, 2.0 * math.pi, 16, endpoint=False)
+        rays = ca * u + sa * (np.cos(phi)[:, None] * e1 + np.sin(phi)[:, None] * e2)
+        uv, z = project(spec, np.zeros(3), att, rays)
+        b = prm.border
         return bool(
-            0 <= u < self.spec.width and 0 <= v < self.spec.height and r_px < 0.4 * self.spec.width
+            np.all(z > 0)
+            and np.all(uv[:, 0] >= b)
+            and np.all(uv[:, 0] <= spec.width - 1 - b)
+            and np.all(uv[:, 1] >= b)
+            and np.all(uv[:, 1] <= spec.height - 1 - b)
         )
 
 
