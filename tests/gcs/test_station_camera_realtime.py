@@ -114,12 +114,8 @@ def test_sitl_cameras_and_the_station_fly_as_two_processes(tmp_path):
     # the sphere only the cameras report reached the guidance, and no body touched it
     assert metrics["perception_camera"] == "on"
     assert metrics["perception_sphere_known_at"][0] is not None, metrics
-    if metrics["inside_steps"] or not metrics["min_clearance"] > 0.0:
-        # a known defect of the camera loop (issue 19, open): the simulator's 10-seed loop puts
-        # a body inside a true sphere in 1-2 of 10 runs, and so can this flight; the property
-        # is not loosened: the test says so as an expected failure, with the figures
-        pytest.xfail(
-            f"issue 19: a body inside the true sphere ({metrics['inside_steps']} frames, least "
-            f"clearance {metrics['min_clearance']:.3f} m)"
-        )
+    assert metrics["inside_steps"] == 0 and metrics["min_clearance"] > 0.0, (
+        f"a body inside the true sphere ({metrics['inside_steps']} frames, least clearance "
+        f"{metrics['min_clearance']:.3f} m)"
+    )
     assert metrics["time_reached_observed"] is not None
