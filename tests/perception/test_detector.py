@@ -135,11 +135,11 @@ def test_tracks_are_confirmed_on_3_of_5_frames_and_not_on_2():
     assert trk.obstacles().n_spheres == 1
 
 
-def _confirmed_at(trk, c, pos, att=LEVEL, r=0.5):
-    for k in range(3):
+def _confirmed_at(trk, c, pos, att=LEVEL, r=0.5, frames=3):
+    for k in range(frames):
         trk.update(k / 30, [_est(c, r=r)], pos, att)
     assert len(trk.confirmed()) == 1
-    return 3
+    return frames
 
 
 def test_a_track_seen_in_view_and_no_longer_there_is_dropped():
@@ -177,10 +177,10 @@ def test_a_sphere_cut_by_the_image_edge_is_not_missed():
     2 m, the detector saw no whole blob, and every vehicle's tracker counted misses with the
     centre still in the image, dropped the sphere, and a vehicle flew into it."""
     spec = CameraSpec()
-    prm = TrackerParams(drop_after=4)
+    prm = TrackerParams(drop_after=4, established=10)
     trk = SphereTracker(spec, prm)
     c, r = np.array([4.0, 0.0, 2.0]), 0.6
-    k0 = _confirmed_at(trk, c, np.array([0.0, 0.0, 2.0]), r=r)
+    k0 = _confirmed_at(trk, c, np.array([0.0, 0.0, 2.0]), r=r, frames=prm.established)
     # 1.8 m short and 0.9 m above: the centre 40 px below the image's middle, the lower
     # part of the silhouette beyond the image's bottom edge
     pos = np.array([2.2, 0.0, 2.9])
@@ -213,6 +213,22 @@ def test_a_sphere_is_visible_when_its_whole_silhouette_is_in_the_image_and_in_ra
         edge = math.atan2(-rel[1], rel[0]) + math.asin(r / np.linalg.norm(rel))
         assert (cx + f * math.tan(edge) <= spec.width - 3) == inside
         assert trk.visible(c, r, pos, LEVEL) == inside
+
+
+def test_a_young_track_cut_by_the_image_edge_is_missed():
+    """A track matched in fewer than ``established`` frames (a phantom is mostly a few frames
+    of spurious flow) gets no benefit of the doubt: its centre in the image and no estimate
+    is a miss."""
+    spec = CameraSpec()
+    prm = TrackerParams(drop_after=4, established=10)
+    trk = SphereTracker(spec, prm)
+    c, r = np.array([4.0, 0.0, 2.0]), 0.6
+    k0 = _confirmed_at(trk, c, np.array([0.0, 0.0, 2.0]), r=r, frames=3)
+    pos = np.array([2.2, 0.0, 2.9])  # the silhouette cut by the bottom edge, as above
+    assert not trk.visible(c, r, pos, LEVEL)
+    for k in range(k0, k0 + prm.drop_after):
+        trk.update(k / 30, [], pos, LEVEL)
+    assert trk.confirmed() == []
 
 
 def test_frames_the_detector_did_not_measure_are_no_misses():

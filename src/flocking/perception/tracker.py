@@ -22,7 +22,10 @@ image's edge cuts, or one so close that it fills the image, gives the detector a
 blob or wrong flow, and no estimate: that is no evidence that it is gone (issue 19: the
 spheres left the image through its bottom edge at 1.5-2 m, every tracker that held them
 counted misses with their centres still in the image and dropped them, and a vehicle whose
-own camera had not seen them flew into one).
+own camera had not seen them flew into one). That benefit of the doubt goes to *established*
+tracks only, matched in at least ``established`` frames: a younger track (a phantom is
+mostly a few frames of spurious flow) is missed in every measured frame that has its centre
+in the image and no estimate for it.
 """
 
 from __future__ import annotations
@@ -50,6 +53,7 @@ class TrackerParams:
     floor: float = 0.05
     max_range: float = 6.0
     border: float = 2.0
+    established: int = 10
 
 
 @dataclass
@@ -66,6 +70,7 @@ class Track:
     hits: deque = field(default_factory=lambda: deque(maxlen=5))
     misses_in_view: int = 0
     confirmed: bool = False
+    matched: int = 1  # frames matched in all
 
 
 class SphereTracker:
@@ -118,7 +123,7 @@ class SphereTracker:
         for i, tr in enumerate(self.tracks):
             if i not in used_t:
                 tr.hits.append(False)
-                if measured and self.visible(tr.center, tr.radius, pos, att):
+                if measured and self._missed(tr, pos, att):
                     tr.misses_in_view += 1
         for j, e in enumerate(estimates):
             if j not in used_e:
@@ -160,6 +165,15 @@ class SphereTracker:
         tr.last_seen = t
         tr.hits.append(True)
         tr.misses_in_view = 0
+        tr.matched += 1
+
+    def _missed(self, tr: Track, pos: np.ndarray, att: np.ndarray) -> bool:
+        """Whether a measured frame with no estimate for ``tr`` is a miss (module docstring)."""
+        if tr.matched >= self.params.established:
+            return self.visible(tr.center, tr.radius, pos, att)
+        uv, z = project(self.spec, pos, att, tr.center[None, :])
+        u, v = uv[0]
+        return bool(z[0] > 0 and 0 <= u < self.spec.width and 0 <= v < self.spec.height)
 
     def visible(self, center: np.ndarray, radius: float, pos: np.ndarray, att: np.ndarray) -> bool:
         """Whether the detector could see a sphere here from this pose (module docstring):
