@@ -14,7 +14,7 @@ import time
 import numpy as np
 import pytest
 from arducopter_sitl import HOME, REPO, CutRelay, TrueTrack, wait_prearm, write_param
-from missions import fleet_mission
+from missions import InTransit, fleet_mission
 
 from flocking.gcs.mission_file import mission_from_dict
 from flocking.gcs.station import fly_mission
@@ -88,41 +88,21 @@ def centre_away(track, fleet, distance: float, timeout: float = 10.0) -> list[fl
     return [float(east), float(north + distance), 0.0]
 
 
-class CutInTransit:
-    """The station's observer (``fly_mission(..., observer=...)``): the mission flies a fleet
-    that cuts ``relay`` (vehicle ``index``'s link) ``after`` s of mission time into the
-    transit, counted from the mission's first command after the takeoff; :attr:`at_cut` is
-    (mission time, the vehicle's last reported room position (3,) [m], its goal (3,) [m]) then.
-    On the mission's own clock and its phase, not on the wall clock: on a loaded machine the
-    takeoff takes longer, the cut still lands in the transit."""
+class CutInTransit(InTransit):
+    """Cuts ``relay`` (vehicle ``index``'s link) ``after`` s of mission time into the transit
+    (:class:`~missions.InTransit`); :attr:`at_cut` is (mission time, the vehicle's last
+    reported room position (3,) [m], its goal (3,) [m]) then."""
 
     def __init__(self, relay, index: int, after: float):
-        self.relay, self.index, self.after = relay, index, after
-        self.t_first: float | None = None
+        super().__init__(after)
+        self.relay, self.index = relay, index
         self.at_cut: tuple[float, np.ndarray, np.ndarray] | None = None
 
-    def flying(self, fleet, plan, mission):
-        observer = self
-
-        class Cutting:
-            def __getattr__(self, name):
-                return getattr(fleet, name)
-
-            def command(self, setpoint) -> None:
-                fleet.command(setpoint)
-                t = fleet.clock()
-                if observer.t_first is None:
-                    observer.t_first = t
-                elif observer.at_cut is None and t - observer.t_first >= observer.after:
-                    i = observer.index
-                    q = np.array(fleet.frames.q[-1][i], dtype=float)
-                    observer.at_cut = (t, q, np.array(fleet.goals[i], dtype=float))
-                    observer.relay.cut_now()
-
-        return Cutting()
-
-    def stopped(self) -> None:
-        """The station's end-of-mission hook: nothing to stop."""
+    def act(self, fleet, t: float) -> None:
+        """Cut the link, noting where the vehicle was."""
+        q = np.array(fleet.frames.q[-1][self.index], dtype=float)
+        self.at_cut = (t, q, np.array(fleet.goals[self.index], dtype=float))
+        self.relay.cut_now()
 
 
 def test_link_cut_mid_transit_vehicle_lands_by_its_failsafe_others_hold_then_land(

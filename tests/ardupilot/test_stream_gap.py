@@ -20,6 +20,7 @@ import time
 import numpy as np
 import pytest
 from arducopter_sitl import HOME, CutRelay, TrueTrack
+from missions import InTransit
 from test_faults import TRANSIT, TRANSIT_CUT, centre_away, mission_dict
 
 from flocking.gcs.mission_file import mission_from_dict
@@ -29,7 +30,7 @@ from flocking.quad.params import preset
 
 pytestmark = [pytest.mark.ardupilot, pytest.mark.realtime]
 #: [s] of mission time without a setpoint: GUID_TIMEOUT, the braking after it and the hold
-GAP = 4.0
+GAP = 5.0
 #: [s] of ArduCopter's clock: from the timeout to a stop from the transit's speed (measured
 #: here: 0.9 s from 1.2 m/s; ArduCopter's position controller overshoots the position target
 #: it holds, then comes back to it)
@@ -39,38 +40,22 @@ BRAKE = 1.5
 STILL = 0.05
 
 
-class GapInTransit:
-    """The station's observer: ``after`` s of mission time into the transit (from the
-    mission's first command after the takeoff), every relay drops the station's setpoints
-    for ``gap`` s of mission time (``gap / speedup`` of wall time)."""
+class GapInTransit(InTransit):
+    """``after`` s of mission time into the transit (:class:`~missions.InTransit`), every
+    relay drops the station's setpoints for ``gap`` s of mission time (``gap / speedup`` of
+    wall time); :attr:`gap` is then the wall times it began and ended."""
 
     def __init__(self, relays, after: float, gap: float, speedup: float):
-        self.relays, self.after, self.wall_gap = relays, after, gap / speedup
-        self.t_first: float | None = None
-        self.gap: tuple[float, float] | None = None  # wall times of the gap
+        super().__init__(after)
+        self.relays, self.wall_gap = relays, gap / speedup
+        self.gap: tuple[float, float] | None = None
 
-    def flying(self, fleet, plan, mission):
-        observer = self
-
-        class Gapping:
-            def __getattr__(self, name):
-                return getattr(fleet, name)
-
-            def command(self, setpoint) -> None:
-                fleet.command(setpoint)
-                t = fleet.clock()
-                if observer.t_first is None:
-                    observer.t_first = t
-                elif observer.gap is None and t - observer.t_first >= observer.after:
-                    start = time.monotonic()
-                    for r in observer.relays:
-                        r.drop_setpoints(observer.wall_gap, start)
-                    observer.gap = (start, start + observer.wall_gap)
-
-        return Gapping()
-
-    def stopped(self) -> None:
-        """The station's end-of-mission hook: nothing to stop."""
+    def act(self, fleet, t: float) -> None:
+        """Start the gap on every relay at once."""
+        start = time.monotonic()
+        for r in self.relays:
+            r.drop_setpoints(self.wall_gap, start)
+        self.gap = (start, start + self.wall_gap)
 
 
 def true_track_on_boot_clock(track, sysid):
