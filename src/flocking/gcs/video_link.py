@@ -82,23 +82,6 @@ def _room_quaternion(roll: float, pitch: float, heading: float) -> np.ndarray:
     return rotation.multiply(rotation.from_yaw(np.array([heading])), q)[0]
 
 
-def _rotvec_to_quaternion(r: np.ndarray) -> np.ndarray:
-    """``exp``: the rotation by ``|r|`` [rad] about ``r / |r|``, (4,)."""
-    a = float(np.linalg.norm(r))
-    if a < 1e-12:
-        return rotation.normalize(np.concatenate([[1.0], 0.5 * r]))
-    return np.concatenate([[math.cos(0.5 * a)], math.sin(0.5 * a) * r / a])
-
-
-def _quaternion_to_rotvec(q: np.ndarray) -> np.ndarray:
-    """``log``: the rotation vector (3,) [rad] of a unit quaternion (the shorter way)."""
-    q = q if q[0] >= 0 else -q
-    s = float(np.linalg.norm(q[1:]))
-    if s < 1e-12:
-        return 2.0 * q[1:]
-    return 2.0 * math.atan2(s, q[0]) * q[1:] / s
-
-
 def attitude_between(
     t0: float, q0: np.ndarray, w0: np.ndarray, t1: float, q1: np.ndarray, w1: np.ndarray,
     t: float,
@@ -131,11 +114,11 @@ def attitude_between(
         return q0
     s = (t - t0) / big_t
     d = rotation.multiply(rotation.conjugate(q0), q1)
-    theta = _quaternion_to_rotvec(d)
+    theta = rotation.to_rotvec(d)
     w1_0 = rotation.to_matrix(d) @ w1
     r = ((s**3 - 2 * s**2 + s) * big_t * w0 + (-2 * s**3 + 3 * s**2) * theta
          + (s**3 - s**2) * big_t * w1_0)  # fmt: skip
-    return rotation.normalize(rotation.multiply(q0, _rotvec_to_quaternion(r)))
+    return rotation.normalize(rotation.multiply(q0, rotation.from_rotvec(r)))
 
 
 class TelemetryHistory:

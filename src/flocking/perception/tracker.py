@@ -38,7 +38,7 @@ import numpy as np
 
 from flocking.model.obstacles import Obstacles
 from flocking.perception.camera import CameraSpec, project
-from flocking.perception.detector import SphereEstimate
+from flocking.perception.detector import DetectorParams, SphereEstimate
 
 
 @dataclass(frozen=True)
@@ -51,7 +51,7 @@ class TrackerParams:
     drop_after: int = 10
     memory: float = 5.0
     floor: float = 0.05
-    max_range: float = 6.0
+    max_range: float = DetectorParams.max_range  # the detector discards farther spheres
     border: float = 2.0
     established: int = 10
 

@@ -129,6 +129,28 @@ def from_axis_angle(axis: np.ndarray, angle: np.ndarray) -> np.ndarray:
     return np.concatenate([np.cos(h), np.sin(h) * u], axis=-1)
 
 
+def from_rotvec(r: np.ndarray) -> np.ndarray:
+    """``exp``: the rotations by ``|r|`` [rad] about ``r / |r|``, rotation vectors (..., 3) ->
+    (..., 4); below 1e-12 rad the first-order ``(1, r / 2)``, normalised."""
+    r = np.asarray(r, dtype=float)
+    a = np.linalg.norm(r, axis=-1)
+    small = a < 1e-12
+    out = from_axis_angle(np.where(small[..., None], 1.0, r), np.where(small, 0.0, a))
+    tiny = normalize(np.concatenate([np.ones_like(a)[..., None], 0.5 * r], axis=-1))
+    return np.where(small[..., None], tiny, out)
+
+
+def to_rotvec(a: np.ndarray) -> np.ndarray:
+    """``log``: the rotation vectors (..., 3) [rad] of unit quaternions (..., 4), the shorter
+    way round (angles in [0, pi])."""
+    a = np.asarray(a, dtype=float)
+    a = np.where(a[..., :1] >= 0, a, -a)
+    s = np.linalg.norm(a[..., 1:], axis=-1)
+    small = s < 1e-12
+    scale = np.where(small, 2.0, 2.0 * np.arctan2(s, a[..., 0]) / np.where(small, 1.0, s))
+    return scale[..., None] * a[..., 1:]
+
+
 def from_yaw(yaw: np.ndarray) -> np.ndarray:
     """Rotations about world ``z`` by ``yaw`` (n,) [rad] (ENU: 0 = facing east); (n, 4)."""
     yaw = np.asarray(yaw, dtype=float)
