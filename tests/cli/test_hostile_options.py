@@ -222,6 +222,10 @@ CASES: dict[str, dict[str, list]] = {
             (["--set", "station.discover_timeout=1e12"], ["station.discover_timeout"]),
             (["--set", "station.room_yaw_deg=1e9"], ["station.room_yaw_deg"]),
             (["--set", "station.link_rate=7200"], ["radio budget", "7200"]),
+            # GUID_TIMEOUT: ArduCopter's range, and only through its own key
+            *[(["--set", f"station.guid_timeout={v}"], ["station.guid_timeout"])
+              for v in ("0", "0.05", "5.5", "-1", "nan", "inf", "'x'")],
+            (["--set", "station.set_params.GUID_TIMEOUT=1"], ["station.guid_timeout"]),
             # issue 19's bad cameras and video links, before anything is opened
             (["--set", "perception.width=0"], ["perception.width", "> 0"]),
             (["--set", "perception.height=-120"], ["perception.height", "> 0"]),
