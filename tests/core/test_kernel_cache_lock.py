@@ -2,13 +2,17 @@
 
 Without the lock (numba issues 4807, 10128) processes that compile different signatures of one
 function together overwrite each other's index entries: signatures go missing from the cache,
-or one signature's code is loaded for another (wrong numbers or a segfault).
+or one signature's code is loaded for another (wrong numbers or a segfault). And a kernel that
+another kernel calls has no cache of its own: a caller compiled now that links a callee loaded
+from the cache is saved broken, and the next process to load it crashed.
 """
 
 from __future__ import annotations
 
 import importlib
 import multiprocessing
+import os
+import subprocess
 import sys
 
 import pytest
@@ -110,19 +114,53 @@ KERNEL_MODULES = [
 ]
 
 
-def test_every_kernel_of_the_package_is_under_the_lock():
+def _dispatchers():
     from numba.core.registry import CPUDispatcher
 
-    found = 0
     for mod_name in KERNEL_MODULES:
         mod = importlib.import_module(mod_name)
         for attr, obj in vars(mod).items():
-            if isinstance(obj, CPUDispatcher) and obj.__module__ == mod_name:
-                found += 1
-                assert getattr(obj._cache._cache_file, "_flocking_locked", False), (
-                    f"{mod_name}.{attr} is compiled without flocking.core.compiled.kernel"
-                )
-    assert found > 30
+            if isinstance(obj, CPUDispatcher):
+                yield mod_name, attr, obj
+
+
+def _disk_cached(dispatcher) -> bool:
+    from numba.core.caching import NullCache
+
+    return not isinstance(dispatcher._cache, NullCache)
+
+
+def test_every_kernel_of_the_package_is_under_the_lock():
+    found = inner = 0
+    for mod_name, attr, obj in _dispatchers():
+        if obj.__module__ != mod_name:
+            continue
+        if not _disk_cached(obj):  # flocking.core.compiled.inner_kernel: compiled into callers
+            inner += 1
+            continue
+        found += 1
+        assert getattr(obj._cache._cache_file, "_flocking_locked", False), (
+            f"{mod_name}.{attr} is compiled without flocking.core.compiled.kernel"
+        )
+    assert found > 15 and inner > 15
+
+
+def test_no_kernel_calls_a_kernel_that_has_its_own_disk_cache():
+    """A caller compiled now that links a callee loaded from the cache is saved broken (see
+    flocking.core.compiled.inner_kernel and the three-process case below)."""
+    from numba.core.registry import CPUDispatcher
+
+    offenders = []
+    for mod_name, attr, obj in _dispatchers():
+        for name in obj.py_func.__code__.co_names:
+            callee = obj.py_func.__globals__.get(name)
+            if not isinstance(callee, CPUDispatcher):
+                continue
+            if callee.targetoptions.get("inline") == "always":
+                continue  # inlined into the caller's IR: nothing is linked
+            if _disk_cached(callee):
+                offenders.append(f"{mod_name}.{attr} -> {name}")
+    assert not offenders, offenders
 
 
 CHILD = """
@@ -158,3 +196,44 @@ def test_a_process_waits_to_compile_while_another_compiles(tmp_path):
     finally:
         os.close(fd)  # the other compilation ends
     assert child.wait(120) == 0 and (tmp_path / "compiled").exists()
+
+
+LOOP_RUN = """
+import numpy as np
+import flocking.engine.compiled_loop as cl
+from flocking.algorithms import FMOA
+from flocking.engine.simulation import SimConfig, simulate
+from flocking.model.obstacles import Obstacles
+from flocking.model.world import SwarmState, Target, World
+
+vec = cl._vec
+def target_array(x, dim):  # read-only or writeable: two signatures of the loop kernel
+    a = np.array(vec(x, dim))
+    a.setflags(write={writeable})
+    return a
+cl._vec = target_array
+rng = np.random.default_rng(2)
+q, p = rng.uniform(0.0, 20.0, (12, 2)), rng.normal(0.0, 1.0, (12, 2))
+obstacles = Obstacles.from_lists(2, [([30.0, 30.0], 3.0)], [])
+world = World(obstacles, Target(np.full(2, 60.0), np.zeros(2)))
+cfg = SimConfig(dt=0.05, duration=0.5, record_every=5)
+traj = simulate(FMOA(backend="numba"), SwarmState(0.0, q, p), world, cfg, loop="compiled")
+print(repr(traj.q[-1].sum()))
+"""
+
+
+@pytest.mark.slow
+def test_a_second_signature_of_the_loop_kernel_loads_in_the_next_process(tmp_path):
+    """One process compiles the loop kernel for read-only target arrays, the next for writeable
+    ones (its helpers then come from the cache), the third loads that: it crashed (-11)."""
+    env = {**os.environ, "NUMBA_CACHE_DIR": str(tmp_path)}
+
+    def run(read_only: bool) -> subprocess.CompletedProcess:
+        code = LOOP_RUN.format(writeable=not read_only)
+        return subprocess.run(
+            [sys.executable, "-c", code], env=env, capture_output=True, text=True, check=False
+        )
+
+    runs = [run(True), run(False), run(False)]
+    assert [r.returncode for r in runs] == [0, 0, 0], runs[-1].stderr[-2000:]
+    assert len({r.stdout for r in runs}) == 1

@@ -237,3 +237,43 @@ def test_the_parallel_pair_sums_match_and_do_not_depend_on_the_threads(law_name,
         np.testing.assert_allclose(st.state.p, one.state.p, rtol=0, atol=1e-12)
         np.testing.assert_array_equal(st.labels, one.labels)
         assert st.step_stats() == one.step_stats()
+
+
+ONE_SIGNATURE = """
+import numpy as np
+from flocking.algorithms import FMOA, OlfatiSaber
+from flocking.algorithms.kernels import fmoa_kernel, loop_kernel
+from flocking.engine.simulation import SimConfig, simulate
+from flocking.model.obstacles import Obstacles
+from flocking.model.world import SwarmState, Target, World
+
+cfg = SimConfig(dt=0.05, duration=0.5, record_every=5)
+for dim in (2, 3):
+    rng = np.random.default_rng(dim)
+    q, p = rng.uniform(0.0, 20.0, (12, dim)), rng.normal(0.0, 1.0, (12, dim))
+    obstacles = Obstacles.from_lists(dim, [([30.0] * dim, 3.0)], [])
+    goal = np.full(dim, 60.0)
+    frozen = goal.copy()
+    frozen.setflags(write=False)
+    for position in (goal, frozen, list(goal), np.broadcast_to(goal, (dim,))):
+        world = World(obstacles, Target(position, np.zeros(dim)))
+        for law in (FMOA(backend="numba"), OlfatiSaber(backend="numba")):
+            simulate(law, SwarmState(0.0, q, p), world, cfg, loop="compiled")
+            simulate(law, SwarmState(0.0, q, p), world, cfg, loop="python")
+print(len(loop_kernel.run_steps.signatures), len(fmoa_kernel.fmoa_decide.signatures))
+"""
+
+
+def test_one_compiled_signature_whatever_arrays_the_caller_passes():
+    """A target given as a list, a writeable, a read-only or a broadcast array, in 2D and 3D,
+    through both loops: one machine-code signature of the loop kernel and of FMOA's decision
+    (numba compiles a read-only array as another one, and the loop kernel takes ~20 s to
+    compile on a fresh install)."""
+    import subprocess
+    import sys
+
+    out = subprocess.run(
+        [sys.executable, "-c", ONE_SIGNATURE], capture_output=True, text=True, check=False
+    )
+    assert out.returncode == 0, out.stderr[-2000:]
+    assert out.stdout.split() == ["1", "1"]

@@ -149,7 +149,7 @@ class NumbaBackend:
         goal = np.zeros(q.shape) if q_gamma is None else np.broadcast_to(q_gamma, q.shape)
         return Redirect(
             *fmoa_decide(q, p, formed, pairs.agent, pairs.unit, pairs.rho, pairs.danger_radius,
-                         pairs.alpha, np.ascontiguousarray(goal, dtype=np.float64), has_target,
+                         pairs.alpha, np.require(goal, np.float64, ['C', 'W']), has_target,
                          detect_range)
         )  # fmt: skip
 

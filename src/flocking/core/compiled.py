@@ -204,11 +204,40 @@ def kernel(func: Any = None, **options: Any) -> Any:
     return make if func is None else make(func)
 
 
+def inner_kernel(func: Any = None, **options: Any) -> Any:
+    """``numba.njit`` with :data:`JIT` (and ``options``) but no cache of its own on disk: for a
+    kernel that only other kernels call.
+
+    numba's on-disk cache breaks when a caller compiled now (a cache miss: a new signature)
+    links a callee that this process loaded from the cache: the caller's saved machine code
+    then crashes the next process that loads it (reproduced here with the loop kernel and
+    its helpers: a segfault on the third run; the same mechanism is reported against numba's
+    caching in QuantEcon.py issue 944). A callee with no cache of its own is compiled with
+    every caller that needs it, so each caller's cache entry is made in one piece. Use as
+    ``@inner_kernel`` or ``@inner_kernel(parallel=True)``.
+    """
+    from numba import njit
+
+    def make(f: Any) -> Any:
+        return njit(**{**JIT, **options, "cache": False})(f)
+
+    return make if func is None else make(func)
+
+
+def inner_copy(dispatcher: Any) -> Any:
+    """An :func:`inner_kernel` of ``dispatcher``'s Python function, with its options: the
+    uncached twin through which other kernels call a kernel that Python calls too."""
+    options = {k: v for k, v in dispatcher.targetoptions.items() if k not in ("cache", "nopython")}
+    return inner_kernel(dispatcher.py_func, **options)
+
+
 __all__ = [
     "BACKENDS",
     "ENV_VAR",
     "JIT",
     "BackendError",
+    "inner_copy",
+    "inner_kernel",
     "kernel",
     "lock_cache",
     "numba_available",

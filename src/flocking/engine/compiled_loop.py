@@ -88,7 +88,8 @@ def choose_loop(stepper: Stepper, extra_observers: int = 0, loop: str | None = N
 
 
 def _vec(x, dim: int) -> np.ndarray:
-    return np.ascontiguousarray(np.broadcast_to(np.asarray(x, dtype=np.float64), (dim,)))
+    # writeable as well as contiguous: numba compiles a read-only array as another signature
+    return np.require(np.broadcast_to(np.asarray(x, dtype=np.float64), (dim,)), None, ["C", "W"])
 
 
 class CompiledLoop:

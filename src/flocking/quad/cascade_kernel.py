@@ -12,11 +12,11 @@ import math
 
 import numpy as np
 
-from flocking.core.compiled import kernel
+from flocking.core.compiled import inner_kernel, kernel
 from flocking.quad.physics_kernel import rk4_step_one
 
 
-@kernel
+@inner_kernel
 def _qmul(a0, a1, a2, a3, b0, b1, b2, b3):
     """Hamilton product, scalar first."""
     return (
@@ -27,12 +27,12 @@ def _qmul(a0, a1, a2, a3, b0, b1, b2, b3):
     )
 
 
-@kernel
+@inner_kernel
 def _body_z(w, x, y, z):
     return 2.0 * (x * z + w * y), 2.0 * (y * z - w * x), 1.0 - 2.0 * (x * x + y * y)
 
 
-@kernel
+@inner_kernel
 def _between(ux, uy, uz, vx, vy, vz):
     """``rotation.between`` for one pair of unit vectors."""
     cx = uy * vz - uz * vy
@@ -49,7 +49,7 @@ def _between(ux, uy, uz, vx, vy, vz):
     return w / nq, cx / nq, cy / nq, cz / nq
 
 
-@kernel
+@inner_kernel
 def _attitude(att, sp, kp, yaw_w, limit, out):
     """``rate_setpoint`` of one vehicle into ``out`` (3,)."""
     a0, a1, a2, a3 = att[0], att[1], att[2], att[3]
@@ -77,7 +77,7 @@ def _attitude(att, sp, kp, yaw_w, limit, out):
         out[i] = min(max(v, -limit[i]), limit[i])
 
 
-@kernel
+@inner_kernel
 def _rate(omega, sp, integ, last, deriv, table, alpha, dt, i_scale, u):
     """``rate_control`` of one vehicle: ``u`` (3,) out, memory arrays updated in place."""
     for i in range(3):
@@ -91,7 +91,7 @@ def _rate(omega, sp, integ, last, deriv, table, alpha, dt, i_scale, u):
         last[i] = omega[i]
 
 
-@kernel
+@inner_kernel
 def _mix(collective, tx, ty, tz, inv, f_min, f_max, k_f, out):
     """``mix`` of one vehicle into ``out`` (4,) [rad/s]."""
     f_rp = np.empty(4)

@@ -10,11 +10,11 @@ from functools import lru_cache
 
 import numpy as np
 
-from flocking.core.compiled import kernel
+from flocking.core.compiled import inner_kernel, kernel
 from flocking.quad.params import QuadParams
 
 
-@kernel
+@inner_kernel
 def _deriv(x, cmd, c, r, spin, jmat, jinv, out):
     """``dx/dt`` of one vehicle (17,) into ``out``; constants ``c`` as packed by ``constants``."""
     mass, g, kf, km, tau_up, tau_down, dxy, dz = c[0], c[1], c[2], c[3], c[4], c[5], c[6], c[7]
@@ -84,7 +84,7 @@ def _deriv(x, cmd, c, r, spin, jmat, jinv, out):
         out[13 + i] = (cmd[i] - w) / tau
 
 
-@kernel
+@inner_kernel
 def rk4_step_one(xa, ca, dt, c, r, spin, jmat, jinv, k1, k2, k3, k4, tmp):
     """One RK4 step of one vehicle, ``xa`` (17,) updated in place; ``k1..tmp`` scratch (17,)."""
     _deriv(xa, ca, c, r, spin, jmat, jinv, k1)

@@ -27,10 +27,10 @@ from flocking.algorithms.fmoa_cases import (  # noqa: E402  (plain ints and floa
     D,
 )
 from flocking.algorithms.fmoa_cases import ESCAPE_MARGIN as MARGIN
-from flocking.core.compiled import kernel
+from flocking.core.compiled import inner_kernel, kernel
 
 
-@kernel
+@inner_kernel
 def _dot(x, y):
     s = 0.0
     for c in range(x.shape[0]):
@@ -38,19 +38,19 @@ def _dot(x, y):
     return s
 
 
-@kernel
+@inner_kernel
 def _norm(x):
     return math.sqrt(_dot(x, x))
 
 
-@kernel
+@inner_kernel
 def _in_cone(v, unit, alpha):
     """``fmoa_geometry.in_cone`` for one vector."""
     nv = _norm(v)
     return nv > 0 and _dot(v, unit) > nv * math.cos(alpha) + CONE_TOL * nv
 
 
-@kernel
+@inner_kernel
 def _perp_unit(axis, cand1, cand2, n_cand, out):
     """``fmoa_geometry.perpendicular_unit`` for one axis and up to two candidates."""
     dim = axis.shape[0]
@@ -85,7 +85,7 @@ def _perp_unit(axis, cand1, cand2, n_cand, out):
         out[c] = out[c] / nn
 
 
-@kernel
+@inner_kernel
 def _intervals(rows, start, order, unit, alpha, gap, limit, e1, e2, cen, half, ivl_start):
     """Cone intervals in each row's escape plane; returns their total count."""
     total = 0
@@ -108,7 +108,7 @@ def _intervals(rows, start, order, unit, alpha, gap, limit, e1, e2, cen, half, i
     return total
 
 
-@kernel
+@inner_kernel
 def _escape(rows, start, order, unit, alpha, gap, limit, direction, e1, out, blocked):
     """``escape_cones`` for the agents ``rows`` with pairs of ``gap <= limit``."""
     k = rows.shape[0]

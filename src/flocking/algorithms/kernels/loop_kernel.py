@@ -23,29 +23,28 @@ import math
 
 import numpy as np
 
-from flocking.algorithms.kernels.fmoa_kernel import fmoa_decide
+from flocking.algorithms.kernels import fmoa_kernel, pairs, parallel_kernel, safety_kernel
 from flocking.algorithms.kernels.geometry import centre_dist, row_norm, sq_dist, wall_height
-from flocking.algorithms.kernels.pairs import (
-    alpha_pairs,
-    beta_obstacles,
-    formed_pairs,
-    gamma_all,
-)
-from flocking.algorithms.kernels.parallel_kernel import (
-    alpha_and_damping,
-    any_pair_within_csr,
-    formed_csr,
-    pair_minimum,
-)
-from flocking.algorithms.kernels.safety_kernel import (
-    alpha_damping_pairs,
-    any_pair_within,
-    any_sphere_within,
-    any_wall_within,
-    max_speed,
-)
-from flocking.core.compiled import kernel
-from flocking.core.kernels import max_sq_displacement
+from flocking.core import kernels as core_kernels
+from flocking.core.compiled import inner_copy, inner_kernel, kernel
+
+# The kernels that Python calls too, through their uncached twins (see inner_kernel): the loop
+# kernel's cache entry is then made in one piece, whatever the cache already holds.
+fmoa_decide = inner_copy(fmoa_kernel.fmoa_decide)
+alpha_pairs = inner_copy(pairs.alpha_pairs)
+beta_obstacles = inner_copy(pairs.beta_obstacles)
+formed_pairs = inner_copy(pairs.formed_pairs)
+gamma_all = inner_copy(pairs.gamma_all)
+alpha_and_damping = inner_copy(parallel_kernel.alpha_and_damping)
+any_pair_within_csr = inner_copy(parallel_kernel.any_pair_within_csr)
+formed_csr = inner_copy(parallel_kernel.formed_csr)
+pair_minimum = inner_copy(parallel_kernel.pair_minimum)
+alpha_damping_pairs = inner_copy(safety_kernel.alpha_damping_pairs)
+any_pair_within = inner_copy(safety_kernel.any_pair_within)
+any_sphere_within = inner_copy(safety_kernel.any_sphere_within)
+any_wall_within = inner_copy(safety_kernel.any_wall_within)
+max_speed = inner_copy(safety_kernel.max_speed)
+max_sq_displacement = inner_copy(core_kernels.max_sq_displacement)
 
 OK, REBUILD, FILTER = 0, 1, 2
 LAW_OS, LAW_FMOA = 0, 1
@@ -119,7 +118,7 @@ N_IP = 11
 N_ACC = 8
 
 
-@kernel
+@inner_kernel
 def _obstacle_monitor(q, sa, sk, centers, radii, wall_points, wall_normals, reach, clear, inside):
     """``ObstacleMonitor.before_step`` (``near_clearance`` from the sphere candidates)."""
     n = q.shape[0]
@@ -142,7 +141,7 @@ def _obstacle_monitor(q, sa, sk, centers, radii, wall_points, wall_normals, reac
             inside[a] += 1
 
 
-@kernel
+@inner_kernel
 def _pair_minimum(q, i, j, ds2):
     """:func:`~flocking.algorithms.kernels.parallel_kernel.pair_minimum` over the pair list: the
     smallest squared pair distance [m^2] and the number of pairs below ``ds2``."""
@@ -157,7 +156,7 @@ def _pair_minimum(q, i, j, ds2):
     return best, count
 
 
-@kernel
+@inner_kernel
 def _collision_monitor(low, total, radius, acc):
     """``CollisionMonitor.before_step`` from the listed pairs' smallest squared distance ``low``
     [m^2] and the number ``total`` of them closer than ``d_safe``."""
@@ -167,7 +166,7 @@ def _collision_monitor(low, total, radius, acc):
         acc[A_MIN_DISTANCE] = dist
 
 
-@kernel
+@inner_kernel
 def _motion_monitor(p, p_prev, dt, acc):
     """``MotionMonitor.before_step``."""
     n, dim = p.shape
@@ -195,7 +194,7 @@ def _motion_monitor(p, p_prev, dt, acc):
     acc[A_HAS_PREV] = 1.0
 
 
-@kernel
+@inner_kernel
 def _danger_pairs(q, sa, sk, centers, radii, r_safe, r):
     """``fmoa_geometry.danger_pairs`` from the sphere candidates: agent, unit, rho, D, alpha."""
     dim = q.shape[1]
@@ -236,7 +235,7 @@ def _danger_pairs(q, sa, sk, centers, radii, r_safe, r):
     return agent, unit, rho, danger, alpha
 
 
-@kernel
+@inner_kernel
 def _fmoa_redirect(
     q, p, p_next, i, j, start, nb, sa, sk, centers, radii, fp, ip, q_r, p_r, goal_full
 ):
@@ -320,7 +319,7 @@ def _fmoa_redirect(
     return out, case
 
 
-@kernel
+@inner_kernel
 def _screen(
     q, p, i, j, start, nb, parallel, sa, sk, centers, radii, wall_points, wall_normals, dt,
     d_safe, radius, sr,
@@ -353,7 +352,7 @@ def _screen(
     return wall_points.shape[0] > 0 and any_wall_within(q, wall_points, wall_normals, obs_reach)
 
 
-@kernel
+@inner_kernel
 def _unit_or_axis(v, a, out_row):
     """``safety.unit_or_axis`` for one row: its norm, the unit row (first axis when zero)."""
     s = 0.0
@@ -365,7 +364,7 @@ def _unit_or_axis(v, a, out_row):
     return norm
 
 
-@kernel
+@inner_kernel
 def _candidates(q, vmax, i, j, sa, sk, centers, radii, wall_points, wall_normals, dt, d_safe):
     """``safety.candidates``: pairs (ci, cj, dist, normal) and obstacle rows (agent, obstacle,
     h, normal), spheres first (in candidate order), then each wall's agents in index order."""
@@ -429,7 +428,7 @@ def _candidates(q, vmax, i, j, sa, sk, centers, radii, wall_points, wall_normals
     return ci, cj, dist, nrm, agent, obstacle, hs, n_obs
 
 
-@kernel
+@inner_kernel
 def _lists_cover(vmax, dt, d_safe, fp, n_spheres):
     """Whether the Verlet lists hold every candidate of ``safety.candidates`` at the speed
     ``vmax`` [m/s] (the pairs within ``r``, the spheres within the sphere reach)."""
@@ -439,7 +438,7 @@ def _lists_cover(vmax, dt, d_safe, fp, n_spheres):
     return not (n_spheres > 0 and obs_reach > fp[F_SPHERE_REACH])
 
 
-@kernel
+@inner_kernel
 def _filter(q, p_next, i, j, sa, sk, centers, radii, wall_points, wall_normals, dt, fp):
     """``safety.filter_velocities`` after its screen: ``(ok, p, corrected, frozen)``; ``ok`` is
     False when the Verlet lists do not cover the candidates (the reference then searches a tree)."""

@@ -13,10 +13,10 @@ import math
 import numpy as np
 
 from flocking.algorithms.kernels.geometry import centre_dist, sq_dist
-from flocking.core.compiled import kernel
+from flocking.core.compiled import inner_kernel, kernel
 
 
-@kernel
+@inner_kernel
 def _bump(z: float, h: float) -> float:
     """``rho_h(z)`` (Olfati-Saber eq. 10); see :func:`flocking.core.potentials.bump`."""
     if z >= 0.0 and z < h:
@@ -26,7 +26,7 @@ def _bump(z: float, h: float) -> float:
     return 0.0
 
 
-@kernel
+@inner_kernel
 def _sigma_1(z: float) -> float:
     """``sigma_1(z) = z / sqrt(1 + z^2)``."""
     return z / math.sqrt(1.0 + z * z)
@@ -66,7 +66,7 @@ def alpha_pairs(q, p, i, j, r, eps, r_alpha, d_alpha, h, a, b, c1, c2, out):
             out[jj, d] -= f
 
 
-@kernel
+@inner_kernel
 def _beta_one(q, p, ii, qh, ph, eps, d_beta, h_beta, c1, c2, out) -> float:
     """Add one beta-agent's ``c1 phi_beta(z) n_ik + c2 b_ik (p_hat - p_i)`` to ``out[ii]``;
     returns ``b_ik = rho_h(z / d_beta)``."""
