@@ -130,7 +130,7 @@ def main(argv: list[str] | None = None) -> int:
         n, law, loop, steps = args.worker
         print(json.dumps(worker(int(n), law, loop, int(steps))))
         return 0
-    start = load()
+    start, busiest = load(), os.getloadavg()[0]
     when = dt.datetime.now().isoformat(timespec="minutes")
     rows = []
     for n in [int(s) for s in args.sizes.split(",")]:
@@ -140,15 +140,21 @@ def main(argv: list[str] | None = None) -> int:
                 if r is not None:
                     rows.append(r)
                     print(json.dumps(r), flush=True)
-    end = load()
+    end, busiest = load(), max(busiest, os.getloadavg()[0])
+    quiet = busiest < 2.5  # two cores: above that, the rows waited for a core
     ms = {(r["n"], r["law"], r["loop"]): r["ms"] for r in rows}
     lines = [
         "# Per-step speed: the compiled loop, the previous loop, a plain numpy + cKDTree step",
         "",
         f"Measured {when} at commit `{commit()}`; {versions()}. Load average at the start: "
-        f"{start}; at the end: {end}. **The machine was shared with other sessions: with a load "
-        "far above 2 every figure here is inflated, and the targets must be judged on a quiet "
-        "machine (re-run the command below).**",
+        f"{start}; at the end: {end}. "
+        + (
+            "The machine was quiet (a one-minute load below 2.5 at both ends)."
+            if quiet
+            else "**The machine was shared with other sessions: with a load far above 2 every "
+            "figure here is inflated, and the targets must be judged on a quiet machine (re-run "
+            "the command below).**"
+        ),
         "",
         "    " + " ".join(["python benchmarks/bench_speed.py", *(argv or sys.argv[1:])]),
         "",
