@@ -96,7 +96,8 @@ def page(runs: list[dict], busy: int, started: str, argv: str) -> str:
     if bad:
         lines += ["Failures:", ""] + [f"- run {k}: `{name}`" for k, name in bad]
     elif all(r["code"] == 0 for r in runs):
-        lines.append(f"`make test` passed in all {len(runs)} runs.")
+        lines.append("`make test` passed in " + ("the one run." if len(runs) == 1 else
+                     f"all {len(runs)} runs."))  # fmt: skip
     else:
         lines.append("A run failed outside pytest (see its log).")
     return "\n".join(lines) + "\n"
