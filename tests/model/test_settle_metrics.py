@@ -8,6 +8,8 @@ from dataclasses import dataclass
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from flocking.algorithms.base import LawDefaults
 from flocking.core.neighborhood import Neighborhood
@@ -262,3 +264,43 @@ def test_flocking_path_length_is_nan_when_never_settled(duration):
     assert math.isnan(m["flocking_path_length"])
     assert math.isnan(m["t_settled"])
     assert m["path_length_total"] == pytest.approx(7 * 0.4 * duration, rel=1e-9)
+
+
+def _components_by_search(n: int, i, j) -> list[frozenset[int]]:
+    """The components of the pairs' graph by a plain search, agent by agent (the reference)."""
+    adj: list[set[int]] = [set() for _ in range(n)]
+    for a, b in zip(i.tolist(), j.tolist(), strict=True):
+        adj[a].add(b)
+        adj[b].add(a)
+    seen, parts = set(), []
+    for start in range(n):
+        if start in seen:
+            continue
+        stack, part = [start], set()
+        while stack:
+            a = stack.pop()
+            if a in part:
+                continue
+            part.add(a)
+            stack.extend(adj[a] - part)
+        seen |= part
+        parts.append(frozenset(part))
+    return parts
+
+
+@given(
+    n=st.integers(1, 40),
+    seed=st.integers(0, 2**31 - 1),
+    spread=st.floats(1.0, 80.0),
+    radius=st.floats(0.5, 20.0),
+)
+@settings(max_examples=150, deadline=None)
+def test_component_labels_are_the_components_a_plain_search_finds(n, seed, spread, radius):
+    from flocking.model.settle import component_labels
+
+    q = np.random.default_rng(seed).uniform(0.0, spread, size=(n, 2))
+    nb = Neighborhood.build(q, radius)
+    count, labels = component_labels(n, nb)
+    want = _components_by_search(n, nb.i, nb.j)
+    got = [frozenset(np.flatnonzero(labels == c).tolist()) for c in range(count)]
+    assert count == len(want) and set(got) == set(want)
