@@ -99,8 +99,8 @@ def component_labels(n: int, nbrs: Neighborhood) -> tuple[int, NDArray[np.int32]
     """Connected components of the neighbour graph: (count, labels (n,)).
 
     Each pair is one edge of a directed graph, built straight into CSR; its weakly connected
-    components are the undirected graph's (per frame of a run this skips scipy's COO
-    conversion and the symmetric copy: 0.42 -> 0.17 ms at n = 100).
+    components are the undirected graph's (called for every recorded frame of a run: this
+    skips scipy's COO conversion and the symmetric copy of the undirected path).
     """
     i = np.asarray(nbrs.i, dtype=np.intp)
     order = np.argsort(i, kind="stable")
