@@ -22,7 +22,7 @@ import time
 import xml.etree.ElementTree as ET
 from pathlib import Path
 
-from provenance import ROOT, commit, load
+from provenance import ROOT, busy_loops, commit, load
 
 OUT = ROOT / "docs" / "results" / "ardupilot-suite.md"
 
@@ -99,21 +99,14 @@ def main() -> None:
     if args.runs < 1 or args.busy < 0:
         ap.error("--runs must be >= 1 and --busy >= 0")
     started = dt.datetime.now(dt.UTC).strftime("%Y-%m-%d %H:%M")
-    loops = [subprocess.Popen([sys.executable, "-c", "while True: pass"])
-             for _ in range(args.busy)]  # fmt: skip
     runs: list[dict] = []
-    try:
-        with tempfile.TemporaryDirectory() as tmp:
-            for k in range(args.runs):
-                runs.append(one_run(Path(tmp) / f"run{k}.xml"))
-                r = runs[-1]
-                print(f"run {k + 1}/{args.runs}: {r['passed']} passed, {len(r['failed'])} "
-                      f"failed, {r['wall']:.0f} s (load {r['after']})", flush=True)  # fmt: skip
-                args.out.write_text(page(runs, args.busy, started))  # each run kept at once
-    finally:
-        for p in loops:
-            p.kill()
-            p.wait()
+    with busy_loops(args.busy), tempfile.TemporaryDirectory() as tmp:
+        for k in range(args.runs):
+            runs.append(one_run(Path(tmp) / f"run{k}.xml"))
+            r = runs[-1]
+            print(f"run {k + 1}/{args.runs}: {r['passed']} passed, {len(r['failed'])} "
+                  f"failed, {r['wall']:.0f} s (load {r['after']})", flush=True)  # fmt: skip
+            args.out.write_text(page(runs, args.busy, started))  # each run kept at once
     print(f"wrote {args.out}")
 
 

@@ -24,7 +24,7 @@ import sys
 import time
 from pathlib import Path
 
-from provenance import ROOT, commit, load
+from provenance import ROOT, busy_loops, commit, load
 
 OUT = ROOT / "docs" / "results" / "make-test-runs.md"
 #: pytest's summary of each step ("1869 passed, 4 skipped in 578.47s") and its failures
@@ -116,10 +116,8 @@ def main() -> None:
     if not args.where.is_dir():
         ap.error(f"--where: {args.where} is not a folder")
     started = dt.datetime.now(dt.UTC).strftime("%Y-%m-%d %H:%M")
-    loops = [subprocess.Popen([sys.executable, "-c", "while True: pass"])
-             for _ in range(args.busy)]  # fmt: skip
     runs: list[dict] = []
-    try:
+    with busy_loops(args.busy):
         for k in range(args.runs):
             runs.append(one_run(k + 1, args.where, args.keep))
             r = runs[-1]
@@ -129,10 +127,6 @@ def main() -> None:
                 flush=True,
             )
             args.out.write_text(page(runs, args.busy, started, " ".join(sys.argv[1:])))
-    finally:
-        for p in loops:
-            p.kill()
-            p.wait()
     print(f"wrote {args.out}")
 
 

@@ -8,6 +8,9 @@ from __future__ import annotations
 
 import os
 import subprocess
+import sys
+from collections.abc import Iterator
+from contextlib import contextmanager
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -29,3 +32,16 @@ def commit() -> str:
 def load() -> str:
     """The load averages over 1, 5 and 15 minutes."""
     return " ".join(f"{x:.2f}" for x in os.getloadavg())
+
+
+@contextmanager
+def busy_loops(k: int) -> Iterator[None]:
+    """``k`` processes that keep cores busy (``python -c 'while True: pass'``) for the block:
+    the load issue 17 names for its ten-run check."""
+    loops = [subprocess.Popen([sys.executable, "-c", "while True: pass"]) for _ in range(k)]
+    try:
+        yield
+    finally:
+        for p in loops:
+            p.kill()
+            p.wait()
