@@ -11,11 +11,17 @@ Metrics (the issue's): warning time (true time to contact at the first confirmed
 the sphere on the path, collision-course runs at 1 m/s), detection rate after confirmation
 (frames with >= 30 sphere pixels and true time to contact <= the warning level 1.5 s), false
 alarms (confirmed tracks matching no sphere, per 100 frame pairs), time-to-contact error
-(relative, 0.5-2 s), sphere estimate error within 2 m of surface range, processing time per
-frame (detector + tracker, CPU time of one thread, OpenCV on one thread).
+(relative, 0.5-2 s at 160 x 120, 0.5-3 s at 320 x 240 and larger, the issue's ranges), sphere
+estimate error within 2 m of surface range, processing time per frame (detector + tracker, CPU
+time of one thread, OpenCV on one thread).
+
+The detector and tracker are driven by the closed loop's own call,
+:func:`flocking.perception.tracker.detect_and_track` (the tracker told whether the detector
+measured in the frame), so the benchmark measures what the loop flies.
 
 Run: ``.venv/bin/python benchmarks/bench_perception.py [--runs N] [--size 160x120]``; writes
-docs/results/perception.md (command, date, commit) and prints it.
+docs/results/perception.md (160 x 120) or docs/results/perception-W.md (other sizes, e.g.
+perception-320.md), with the command, date and commit, and prints it.
 """
 
 from __future__ import annotations
@@ -36,6 +42,12 @@ KINDS = ("head-on", "lateral", "near-miss", "none")
 SPEEDS = (0.5, 1.0, 2.0)
 WARNING = 1.5  # [s] the issue's warning level
 MATCH = 0.6  # [m] a track matches a sphere when its centre is within max(MATCH, R)
+TTC_MIN = 0.5  # [s] the time-to-contact error is judged from this time to contact ...
+
+
+def ttc_max(size: tuple[int, int]) -> float:
+    """... up to this one [s]: the issue's 3 s at 320 x 240 (and larger), 2 s at 160 x 120."""
+    return 3.0 if size[0] >= 320 and size[1] >= 240 else 2.0
 
 
 def make_scene(rng: np.random.Generator, kind: str):
@@ -90,7 +102,7 @@ def run_one(seed: int, kind: str, speed: float, size: tuple[int, int]) -> dict:
 
     from flocking.perception import CameraSpec, Renderer, Scene
     from flocking.perception.detector import SphereDetector
-    from flocking.perception.tracker import SphereTracker
+    from flocking.perception.tracker import SphereTracker, detect_and_track
     from flocking.quad.fleet import QuadFleet
     from flocking.quad.params import IRIS
     from flocking.quad.setpoint import Setpoint
@@ -133,8 +145,9 @@ def run_one(seed: int, kind: str, speed: float, size: tuple[int, int]) -> dict:
             break
         frame = ren.render(t, p, att, rng)
         t0 = time.thread_time()
-        ests = det.update(t, frame.image, p, att, v)
-        conf = trk.update(t, ests, p, att)
+        # the closed loop's own call (perception.fleet, gcs.video_link): the tracker is told
+        # whether the detector measured, so a frame without parallax is no miss
+        ests, conf = detect_and_track(det, trk, t, frame.image, p, att, v)
         out["ms"].append(1e3 * (time.thread_time() - t0))
         out["frames"] += 1
         match = {}
@@ -161,7 +174,7 @@ def run_one(seed: int, kind: str, speed: float, size: tuple[int, int]) -> dict:
             e = min(ests, key=lambda e: np.linalg.norm(e.center - c))
             if np.linalg.norm(e.center - c) <= max(MATCH, r):
                 los = (np.linalg.norm(c - p) - r) / max(v @ (c - p) / np.linalg.norm(c - p), 1e-9)
-                if 0.5 <= los <= 2.0:
+                if TTC_MIN <= los <= ttc_max(size):
                     out["ttc_err"].append(abs(e.ttc - los) / los)
         if main in match and np.linalg.norm(c - p) - r <= 2.0:
             tr = match[main]
@@ -200,8 +213,9 @@ def table(results: list[dict], size) -> str:
          if in_view else "n/a", ">= 0.9"),
         ("false alarms per 100 frame pairs, no obstacle", f"{fa(none):.2f}", "<= 1"),
         ("false alarms per 100 frame pairs, with obstacles", f"{fa(withobs):.2f}", "<= 5"),
-        ("TTC error (relative), TTC 0.5-2 s", f"median {_pct(ttc, 50):.3f}, p90 "
-         f"{_pct(ttc, 90):.3f} ({len(ttc)} frames)", "median <= 0.10, p90 <= 0.25"),
+        (f"TTC error (relative), TTC {TTC_MIN:g}-{ttc_max(size):g} s",
+         f"median {_pct(ttc, 50):.3f}, p90 {_pct(ttc, 90):.3f} ({len(ttc)} frames)",
+         "median <= 0.10, p90 <= 0.25"),
         ("centre error within 2 m of surface range", f"median {_pct(ce, 50):.3f} m, p90 "
          f"{_pct(ce, 90):.3f} m ({len(ce)} frames)", "median <= 0.15, p90 <= 0.30 m"),
         ("radius error within 2 m of surface range", f"median {_pct(re_, 50):.3f} m",
@@ -221,11 +235,20 @@ def table(results: list[dict], size) -> str:
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--runs", type=int, default=8, help="runs per kind and speed")
-    parser.add_argument("--size", default="160x120")
-    parser.add_argument("--out", default="docs/results/perception.md")
+    parser.add_argument("--size", default="160x120", help="camera WxH (default 160x120)")
+    parser.add_argument("--out", default=None, help="the page (default docs/results/"
+                        "perception.md at 160x120, perception-W.md at other sizes)")  # fmt: skip
     parser.add_argument("--workers", type=int, default=1, help="runs in parallel processes")
     args = parser.parse_args()
-    size = tuple(int(x) for x in args.size.split("x"))
+    try:
+        size = tuple(int(x) for x in args.size.split("x"))
+    except ValueError:
+        size = ()
+    if len(size) != 2 or min(size) <= 0:
+        parser.error(f"--size: must be WxH with W, H > 0, got {args.size!r}")
+    if args.out is None:
+        tail = "" if size == (160, 120) else f"-{size[0]}"
+        args.out = f"docs/results/perception{tail}.md"
     commit = _commit()  # read before the runs: the code measured is the code at this commit
     jobs = [(kind, speed) for kind in KINDS for speed in SPEEDS for _ in range(args.runs)]
     with ProcessPoolExecutor(args.workers) as pool:

@@ -98,7 +98,7 @@ def test_a_camera_at_the_scenario_speed_confirms_the_sphere_before_the_law_must_
     from flocking.perception.detector import SphereDetector
     from flocking.perception.render import Renderer
     from flocking.perception.scene import Scene
-    from flocking.perception.tracker import SphereTracker
+    from flocking.perception.tracker import SphereTracker, detect_and_track
 
     scen = load_formation("formation-camera")
     plan = mission_plan(scen)
@@ -118,7 +118,7 @@ def test_a_camera_at_the_scenario_speed_confirms_the_sphere_before_the_law_must_
         t = k / spec.fps
         p = start + vel * t
         fr = ren.render(t, p, level, rng)
-        conf = trk.update(t, det.update(t, fr.image, p, level, vel), p, level)
+        _, conf = detect_and_track(det, trk, t, fr.image, p, level, vel)
         if any(np.linalg.norm(tr.center - c) < max(0.6, radius) for tr in conf):
             first = float(np.linalg.norm(p - c) - radius)
             break

@@ -59,7 +59,7 @@ from flocking.perception.camera import CameraSpec
 from flocking.perception.detector import SphereDetector
 from flocking.perception.fleet import PerceptionLog, merge_confirmed
 from flocking.perception.scene import Scene
-from flocking.perception.tracker import SphereTracker
+from flocking.perception.tracker import SphereTracker, detect_and_track
 from flocking.quad import rotation
 
 #: [s] mission time a frame waits for the telemetry sample after it
@@ -354,8 +354,7 @@ class VideoReceiver:
             if self._last_t is not None and t - self._last_t > GAP_RESET:
                 self.detector.reset()  # no flow across a gap in the video
             self._last_t = t
-            est = self.detector.update(t, frame.image, q, att, v)
-            conf = self.tracker.update(t, est, q, att, self.detector.measured)
+            _, conf = detect_and_track(self.detector, self.tracker, t, frame.image, q, att, v)
             with self._lock:
                 self._confirmed = [copy.deepcopy(tr) for tr in conf]
                 self.processed += 1

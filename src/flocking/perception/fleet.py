@@ -32,7 +32,7 @@ from flocking.perception.camera import CameraSpec
 from flocking.perception.detector import DetectorParams, SphereDetector
 from flocking.perception.render import Renderer
 from flocking.perception.scene import Scene
-from flocking.perception.tracker import SphereTracker, TrackerParams
+from flocking.perception.tracker import SphereTracker, TrackerParams, detect_and_track
 
 
 @dataclass
@@ -231,10 +231,9 @@ class CameraFleet:
         while self.queue and self.queue[0].due <= now + 1e-9:
             fr = self.queue.popleft()
             for i in np.flatnonzero(fr.active):
-                est = self.detectors[i].update(fr.t, fr.images[i], fr.q_est[i], fr.att[i],
-                                               fr.vel[i])  # fmt: skip
-                conf = self.trackers[i].update(fr.t, est, fr.q_est[i], fr.att[i],
-                                               self.detectors[i].measured)  # fmt: skip
+                _, conf = detect_and_track(self.detectors[i], self.trackers[i], fr.t,
+                                           fr.images[i], fr.q_est[i], fr.att[i],
+                                           fr.vel[i])  # fmt: skip
                 self.log.frames[i] += 1
                 for tr in conf:
                     self._row(fr, int(i), tr)

@@ -38,7 +38,7 @@ import numpy as np
 
 from flocking.model.obstacles import Obstacles
 from flocking.perception.camera import CameraSpec, project
-from flocking.perception.detector import DetectorParams, SphereEstimate
+from flocking.perception.detector import DetectorParams, SphereDetector, SphereEstimate
 
 
 @dataclass(frozen=True)
@@ -211,4 +211,44 @@ class SphereTracker:
         )
 
 
-__all__ = ["SphereTracker", "Track", "TrackerParams"]
+def detect_and_track(
+    detector: SphereDetector,
+    tracker: SphereTracker,
+    t: float,
+    image: np.ndarray,
+    pos: np.ndarray,
+    att: np.ndarray,
+    vel: np.ndarray,
+) -> tuple[list[SphereEstimate], list[Track]]:
+    """One camera frame through its detector and tracker, as every loop runs them (the
+    simulator's :class:`~flocking.perception.fleet.CameraFleet`, the station's video link and
+    ``benchmarks/bench_perception.py``): the tracker is told whether the detector measured in
+    this frame (``SphereDetector.measured``), so that a frame without parallax is no miss.
+
+    Parameters
+    ----------
+    detector : SphereDetector
+    tracker : SphereTracker
+    t : float, [s]
+        Frame time.
+    image : (H, W) uint8 ndarray
+    pos : (3,) ndarray, [m]
+        Position estimate at the frame time.
+    att : (4,) ndarray
+        Attitude at the frame time.
+    vel : (3,) ndarray, [m/s]
+        World velocity at the frame time.
+
+    Returns
+    -------
+    estimates : list of SphereEstimate
+        The detector's spheres in this frame.
+    confirmed : list of Track
+        The tracker's confirmed tracks after it.
+    """
+    estimates = detector.update(t, image, pos, att, vel)
+    confirmed = tracker.update(t, estimates, pos, att, detector.measured)
+    return estimates, confirmed
+
+
+__all__ = ["SphereTracker", "Track", "TrackerParams", "detect_and_track"]
