@@ -266,3 +266,58 @@ def test_a_hovering_camera_does_not_measure_and_a_moving_one_does():
     assert moved[-1] and not moved[0]
     det.reset()
     assert not det.measured
+
+
+def test_an_estimate_of_a_cut_silhouette_moves_its_track_by_little():
+    """A track whose silhouette the image's edge cuts fuses an estimate with its centre sigma
+    at least ``cut_sigma`` times the radius (the blob may be any part of the disc); in view,
+    the same estimate is fused at its own sigma."""
+    spec = CameraSpec()
+    c, r = np.array([4.0, 0.0, 2.0]), 0.6
+    off = np.array([0.0, 0.0, -0.3])  # a biased estimate, 0.3 m below
+    cut_pos = np.array([2.2, 0.0, 2.9])  # the silhouette cut by the bottom edge (above)
+    moved = {}
+    for name, pos, cut_sigma in (("cut", cut_pos, 1.0), ("face value", cut_pos, 0.0),
+                                 ("in view", np.array([0.0, 0.0, 2.9]), 1.0)):  # fmt: skip
+        trk = SphereTracker(spec, TrackerParams(cut_sigma=cut_sigma, floor=0.05))
+        k0 = _confirmed_at(trk, c, np.array([0.0, 0.0, 2.0]), r=r, frames=10)
+        (tr,) = trk.confirmed()
+        assert trk.visible(tr.center, tr.radius, pos, LEVEL) == (name == "in view")
+        trk.update(k0 / 30, [_est(c + off, s=0.05, r=r)], pos, LEVEL)
+        moved[name] = float(np.linalg.norm(trk.confirmed()[0].center - c))
+    # at face value (or in view) the two sigmas are equal: half way; cut: (0.05 / 0.6)^2 of it
+    assert moved["face value"] == pytest.approx(0.15, abs=0.01)
+    assert moved["in view"] == pytest.approx(0.15, abs=0.01)
+    w = (1 / 0.6**2) / (1 / 0.05**2 + 1 / 0.6**2)
+    assert moved["cut"] == pytest.approx(0.3 * w, abs=0.003)
+
+
+def test_close_up_the_detector_compares_with_a_nearer_frame():
+    """With a sphere estimated ``s`` away in the last measured frame, the next frame compares
+    with the newest frame ``near_share * s`` back (at least ``min_shift``), so the flow of its
+    near side stays within what Farneback measures; with none, ``shift`` back."""
+    spec = CameraSpec()
+    scene = Scene.room(spheres=[((4.0, 4.0, 2.0), 0.5)])
+    ren, det = Renderer(spec, scene), SphereDetector(spec, scene.planes_only())
+    prm = det.params
+    rng = np.random.default_rng(5)
+    v = np.array([1.0, 0.0, 0.0])
+    start = np.array([0.5, 4.0, 2.0])
+    step = 1.0 / spec.fps  # [m] travelled per frame at 1 m/s
+    near, far = [], []
+    for k in range(int(2.4 * spec.fps)):
+        t = k / spec.fps
+        p = start + v * t
+        before = det.near
+        det.update(t, ren.render(t, p, LEVEL, rng).image, p, LEVEL, v)
+        if det.measured:
+            want = (
+                prm.shift
+                if before is None
+                else max(prm.min_shift, min(prm.shift, prm.near_share * before))
+            )
+            assert want - 1e-9 <= det.last_shift < want + step + 1e-9
+            (far if before is None else near).append((before, det.last_shift))
+    assert far and near
+    close = [shift for s, shift in near if s < 2.0]
+    assert close and max(close) < 0.25 < prm.shift  # close up, a shorter baseline

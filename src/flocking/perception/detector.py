@@ -2,7 +2,10 @@
 
 Inputs per frame: the gray image, the vehicle's attitude, velocity and position estimate (the
 position only to place the known room planes, as the guidance does; the spheres are unknown).
-Per frame, against the frame ``baseline`` frames earlier (:mod:`flocking.perception.flow`):
+Per frame, against an earlier frame (:mod:`flocking.perception.flow`): the newest one at least
+``shift`` back along the path, at most ``baseline`` frames back, where the shift is
+``min(shift, near_share * s_near)`` (at least ``min_shift``) when the previous measured frame
+saw a sphere whose surface was ``s_near`` away (see :class:`DetectorParams`):
 
 1. the earlier image is de-rotated with the two attitudes (the infinite homography), and dense
    Farneback flow is computed to the current image; the camera's displacement is
@@ -74,6 +77,16 @@ class DetectorParams:
     shift : float, [m]
         The earlier image is the newest one at least this far back along the path (velocity
         times time), or the oldest kept: parallax grows with the shift, flow error does not.
+    near_share, min_shift : float, [m]
+        Close up the shift shrinks to ``near_share`` times the nearest surface range the
+        previous measured frame estimated, but not below ``min_shift`` **(choice)**: the flow
+        of a point at pixel offset ``x`` and optical depth ``Z`` is about ``x T_z / Z``, and
+        Farneback (3 levels, 7 px window) measured the flow of a sphere's near side up to
+        about 10 px at 160 x 120 and far too little beyond (at 1.2 m with the 0.3 m shift the
+        outer half of a sphere beside the path moves 12-20 px and dropped out of the mask, so
+        the silhouette lost that half and the centre estimate drifted towards the image
+        centre by up to 0.4 m, issue 19); ``T_z <= 0.1 Z`` keeps it near 8 px at the image's
+        edge (80 px from the centre).
     min_residual : float, [px]
     smooth : int, [px]
         Side of the window over which the residual and inverse depth are averaged.
@@ -108,6 +121,8 @@ class DetectorParams:
     min_radius: float = 0.25
     inner: float = 0.7
     free_share: float = 0.5
+    near_share: float = 0.1
+    min_shift: float = 0.1
     flow: FlowParams = field(default_factory=FlowParams)
 
 
@@ -175,11 +190,17 @@ class SphereDetector:
         #: whether the last :meth:`update` measured (had an earlier frame with parallax
         #: enough): when not, an empty answer is no evidence that nothing is there
         self.measured = False
+        #: [m] the nearest surface range estimated in the last measured frame (None: no
+        #: sphere); it shortens the next frame's shift (:class:`DetectorParams`)
+        self.near: float | None = None
+        #: [m] the path travelled between the two frames the last measured frame compared
+        self.last_shift: float | None = None
 
     def reset(self) -> None:
         """Forget every past frame (a new flight, or a gap in the video)."""
         self.past.clear()
         self.measured = False
+        self.near = None
 
     def update(
         self, t: float, image: np.ndarray, pos: np.ndarray, att: np.ndarray, vel: np.ndarray
@@ -204,18 +225,26 @@ class SphereDetector:
         if len(self.past) < 3:
             return []
         span = list(self.past)
+        prm = self.params
+        shift = prm.shift
+        if self.near is not None:  # close up: keep the near sphere's flow within Farneback's
+            shift = max(prm.min_shift, min(shift, prm.near_share * self.near))
         travelled = 0.0
         j = 0
         for j in range(len(span) - 2, -1, -1):
             travelled += float(np.linalg.norm(span[j + 1].vel)) * (span[j + 1].t - span[j].t)
-            if travelled >= self.params.shift:
+            if travelled >= shift:
                 break
-        if travelled < self.params.shift and len(span) < self.past.maxlen:
+        if travelled < shift and len(span) < self.past.maxlen:
             return []
-        if travelled < 0.5 * self.params.shift:
+        if travelled < 0.5 * shift:
             return []  # too little parallax over the whole buffer: no depth to be had
         self.measured = True
-        return self._detect(span[j], now, span[j:])
+        self.last_shift = travelled
+        out = self._detect(span[j], now, span[j:])
+        near = [float(np.linalg.norm(e.center - now.pos)) - e.radius for e in out]
+        self.near = min(near) if near else None
+        return out
 
     def _detect(self, then: _Past, now: _Past, span: list[_Past]) -> list[SphereEstimate]:
         import cv2

@@ -26,6 +26,15 @@ own camera had not seen them flew into one). That benefit of the doubt goes to *
 tracks only, matched in at least ``established`` frames: a younger track (a phantom is
 mostly a few frames of spurious flow) is missed in every measured frame that has its centre
 in the image and no estimate for it.
+
+A track whose predicted silhouette is not wholly visible (as above) fuses a matched estimate
+with the estimate's centre sigma raised to at least ``cut_sigma`` times the track's radius, and
+its radius sigma to at least half that **(choice)**: the blob of a cut silhouette may be any
+part of the disc, so its centre can be off by about the radius (issue 19: fused at face value,
+such estimates pulled the tracks of spheres passing beside the path or close ahead towards the
+image centre, and a track keeps its last estimate while the sphere is out of view: the centre
+error's 90th percentile within 2 m was 0.40 m). The estimate still counts as a hit (a track
+that matched no estimate would be refuted by nothing, and would not follow at all).
 """
 
 from __future__ import annotations
@@ -54,6 +63,7 @@ class TrackerParams:
     max_range: float = DetectorParams.max_range  # the detector discards farther spheres
     border: float = 2.0
     established: int = 10
+    cut_sigma: float = 1.0
 
 
 @dataclass
@@ -119,7 +129,8 @@ class SphereTracker:
                 continue
             used_t.add(i)
             used_e.add(j)
-            self._fuse(self.tracks[i], estimates[j], t)
+            tr = self.tracks[i]
+            self._fuse(tr, estimates[j], t, not self.visible(tr.center, tr.radius, pos, att))
         for i, tr in enumerate(self.tracks):
             if i not in used_t:
                 tr.hits.append(False)
@@ -151,11 +162,15 @@ class SphereTracker:
         conf = self.confirmed()
         return Obstacles.from_lists(3, [(list(tr.center), tr.radius) for tr in conf])
 
-    def _fuse(self, tr: Track, e: SphereEstimate, t: float) -> None:
+    def _fuse(self, tr: Track, e: SphereEstimate, t: float, cut: bool) -> None:
         fl = self.params.floor
+        sc, sr = e.sigma_center, e.sigma_radius
+        if cut:  # a cut silhouette: its blob may be any part of the disc (module docstring)
+            sc = max(sc, self.params.cut_sigma * tr.radius)
+            sr = max(sr, 0.5 * self.params.cut_sigma * tr.radius)
         for attr, sattr, val, sv in (
-            ("center", "sigma_center", e.center, e.sigma_center),
-            ("radius", "sigma_radius", e.radius, e.sigma_radius),
+            ("center", "sigma_center", e.center, sc),
+            ("radius", "sigma_radius", e.radius, sr),
         ):
             wt = 1.0 / getattr(tr, sattr) ** 2
             we = 1.0 / max(sv, 1e-3) ** 2
