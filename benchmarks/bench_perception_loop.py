@@ -50,6 +50,7 @@ def fly(job: tuple[str, int, list[str]]) -> dict:
         "inside_steps": m["inside_steps"],
         "collision_steps": m["collision_steps"],
         "path": m["path_length_total"],
+        "room_clearance": m.get("room_min_clearance"),
         "rms_final": m["formation_rms_final"],
         "detected": m.get("perception_spheres_detected"),
         "false_per_100": m.get("perception_false_alarms_per_100_frames"),
@@ -69,12 +70,12 @@ def table(rows: list[dict], seeds: list[int]) -> str:
     lines = [
         "| seed | case | least body clearance [m] | inside steps | path [m] | path / known "
         "| final RMS [m] | spheres detected | false obstacles / 100 frames | false track-frames "
-        "/ 100 frames | least warning [s] (range [m]) |",
-        "|---|---|---|---|---|---|---|---|---|---|---|",
+        "/ 100 frames | least warning [s] (range [m]) | least room clearance [m] |",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     summary = {}
     for case in CASES:
-        ratios, clears, inside = [], [], 0
+        ratios, clears, inside, rooms = [], [], 0, []
         for s in seeds:
             r = by.get((case, s))
             if r is None:
@@ -84,22 +85,27 @@ def table(rows: list[dict], seeds: list[int]) -> str:
             if ratio is not None:
                 ratios.append(ratio)
             clears.append(r["min_clearance"])
+            if r.get("room_clearance") is not None:
+                rooms.append(r["room_clearance"])
             inside += r["inside_steps"] > 0
             lines.append(
                 f"| {s} | {case} | {_f(r['min_clearance'], '.3f')} | {r['inside_steps']} | "
                 f"{r['path']:.2f} | {_f(ratio, '.3f')} | {_f(r['rms_final'], '.3f')} | "
                 f"{_f(r['detected'], 'd')} | {_f(r.get('false_tracks_per_100'))} | "
-                f"{_f(r['false_per_100'])} | {_f(r['warn_min'])} ({_f(r['warn_range_min'])}) |"
+                f"{_f(r['false_per_100'])} | {_f(r['warn_min'])} ({_f(r['warn_range_min'])}) | "
+                f"{_f(r.get('room_clearance'), '.3f')} |"
             )
         summary[case] = (len(clears), inside, min(clears, default=None),
-                         max(ratios, default=None))  # fmt: skip
+                         max(ratios, default=None), min(rooms, default=None))  # fmt: skip
     head = [
         "| case | runs | runs with a body inside a true sphere | least body clearance [m] "
-        f"| largest path / known (bound {BOUND}) |",
-        "|---|---|---|---|---|",
+        f"| largest path / known (bound {BOUND}) | least body clearance to the room's floor "
+        "and ceiling [m] |",
+        "|---|---|---|---|---|---|",
     ]
-    for case, (n, inside, clear, ratio) in summary.items():
-        head.append(f"| {case} | {n} | {inside} | {_f(clear, '.3f')} | {_f(ratio, '.3f')} |")
+    for case, (n, inside, clear, ratio, room) in summary.items():
+        head.append(f"| {case} | {n} | {inside} | {_f(clear, '.3f')} | {_f(ratio, '.3f')} | "
+                    f"{_f(room, '.3f')} |")  # fmt: skip
     return "\n".join(head + ["", "Per seed:", ""] + lines)
 
 
@@ -143,7 +149,9 @@ def write(out: str, rows: list[dict], seeds: list[int], commit: str, total: int)
         "0.384 m) to the true spheres' surfaces. False obstacles: confirmed tracks that "
         "matched no true sphere (within max(0.6 m, R)), per 100 frames processed (all "
         "vehicles), the issue's count (at most 5 in scenes with obstacles); false "
-        "track-frames: the same tracks counted once per frame they stayed confirmed.",
+        "track-frames: the same tracks counted once per frame they stayed confirmed. Room "
+        "clearance: the bodies' least clearance to the room's floor and 3 m ceiling "
+        "(`room_min_clearance`; negative: a body crossed one; n/a: the scenario has no room).",
         "",
         table(rows, seeds),
         "",

@@ -122,6 +122,13 @@ def _formats() -> dict[str, tuple[str, list[Table]]]:
         Table("obstacles.spheres[]", ss.SphereSpec, dim=3, note="spheres, in the room frame"),
         Table("simulation", fs.SimulationTable),
         Table("faults", fs.FaultsTable, note="simulation only: a mission file refuses it"),
+        Table(
+            "room",
+            fs.FormationScenario,
+            only=("room",),
+            rename=(("room", "layout"),),
+            note="the floor and ceiling the guidance keeps clear of",
+        ),
         Table("perception", pc.PerceptionTable, skip=("spec",), note="cameras (issue 19)"),
         Table("perception", pcam.CameraSpec, note="the camera of every vehicle"),
     ]

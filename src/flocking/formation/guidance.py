@@ -37,6 +37,7 @@ from flocking.engine.plant import DoubleIntegrator
 from flocking.engine.safety import SafetyFilter
 from flocking.engine.stepper import Stepper
 from flocking.formation.capt import CaptPlan
+from flocking.formation.room import with_walls
 from flocking.model.obstacles import Obstacles
 from flocking.model.world import GoalProvider, SwarmState, Target, World
 from flocking.quad.setpoint import Setpoint
@@ -96,6 +97,11 @@ class LawGuidance:
     guide : GoalProvider or None
         Global guidance (``World.guide``): each reference agent's navigation target instead of
         its slot (:class:`~flocking.navigation.own_paths.OwnPathGuide`); None: the slots.
+    room : Obstacles or None
+        The room's floor and ceiling as walls (:mod:`flocking.formation.room`), kept clear of
+        as the obstacles are (the beta term, the safety layer), and added to every set of
+        obstacles :meth:`set_obstacles` is given (the cameras report spheres only); None: no
+        room.
     """
 
     def __init__(
@@ -109,11 +115,15 @@ class LawGuidance:
         max_accel: float | None = None,
         d_safe: float | None = None,
         guide: GoalProvider | None = None,
+        room: Obstacles | None = None,
     ) -> None:
         self.law = law
         self.goals = np.asarray(goals, dtype=float)
         self.guide = guide
-        self.world = World(obstacles, Target(self.goals, np.zeros_like(self.goals)), guide)
+        self.room = Obstacles.none(3) if room is None else room
+        self.world = World(
+            with_walls(obstacles, self.room), Target(self.goals, np.zeros_like(self.goals)), guide
+        )
         self.dt = float(dt)
         safety = None if d_safe is None else SafetyFilter(d_safe=d_safe, max_speed=max_speed)
         self.plant = DoubleIntegrator(
@@ -130,7 +140,8 @@ class LawGuidance:
         over time, such as a lost vehicle's growing sphere. The beta term and the safety layer
         see them at once; a reference agent already inside one is pushed out (the safety
         layer's barrier never lets its clearance shrink). The same obstacles again change
-        nothing (the neighbour lists stay valid)."""
+        nothing (the neighbour lists stay valid). The room's walls are added to them."""
+        obstacles = with_walls(obstacles, self.room)
         if obstacles.same_as(self.world.obstacles):
             return
         self.world = World(obstacles, self.world.target, self.guide)

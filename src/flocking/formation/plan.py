@@ -23,6 +23,7 @@ from flocking.formation.guidance import (
 )
 from flocking.formation.link_loss import check_on_loss
 from flocking.formation.nav import GLOBAL_MODES, nav_clearance, own_path_guide
+from flocking.formation.room import with_walls
 from flocking.formation.slots import lattice_report
 from flocking.model.obstacles import Obstacles
 
@@ -45,7 +46,12 @@ class MissionPlan:
         Overrides of the law's parameters (``c1_gamma``, ``r_safe``, ...).
     guidance_hz : float, [Hz]
     obstacles : Obstacles
-        3D spheres.
+        3D spheres (the truth the flight is judged on).
+    room : Obstacles
+        The room's floor and ceiling as walls (:mod:`flocking.formation.room`; none: free
+        space): every law's guidance keeps clear of them as of the obstacles, with the cameras
+        too (they report spheres only); never judged as obstacles. CAPT's open-loop lines
+        ignore them, as they ignore the spheres.
     max_speed : float, [m/s]
         Cap on commanded speeds (and CAPT's cruise speed).
     max_accel : float, [m/s^2]
@@ -106,6 +112,7 @@ class MissionPlan:
     law_params: dict = field(default_factory=dict)
     guidance_hz: float = 50.0
     obstacles: Obstacles = field(default_factory=lambda: Obstacles.none(3))
+    room: Obstacles = field(default_factory=lambda: Obstacles.none(3))
     max_speed: float = MAX_SPEED
     max_accel: float = MAX_ACCEL
     leash: float = LEASH
@@ -175,11 +182,12 @@ def law_guidance(
     if plan.global_guidance != "off" and starts is not None:
         clear = nav_clearance(plan.body_radius, params, plan.d_safe)
         guide = own_path_guide(
-            starts, goals, plan.obstacles, clear, plan.nav_resolution, plan.nav_margin
-        )
+            starts, goals, with_walls(plan.obstacles, plan.room), clear, plan.nav_resolution,
+            plan.nav_margin,
+        )  # fmt: skip
     return LawGuidance(
         built, goals, plan.obstacles, 1.0 / plan.guidance_hz, plan.max_speed, plan.leash,
-        plan.max_accel, plan.d_safe, guide,
+        plan.max_accel, plan.d_safe, guide, plan.room,
     )  # fmt: skip
 
 

@@ -20,6 +20,7 @@ from flocking.formation.guidance import LAWS
 from flocking.formation.link_loss import ON_LOSS
 from flocking.formation.nav import GLOBAL_MODES
 from flocking.formation.plan import MissionPlan
+from flocking.formation.room import ROOMS, room_box, with_walls
 from flocking.formation.slots import TABLES, FormationSpec
 from flocking.localization import METHODS
 from flocking.perception.config import PerceptionTable, read_perception
@@ -32,7 +33,7 @@ OBJECTIVES = ("paper", "sum", "sumsq", "bottleneck")
 ROOM_LAYOUTS = ("paper-room", "box")  # the 3D layouts of flocking.localization
 TOP_KEYS = {
     "name", "description", "seed", "formation", "vehicles", "guidance", "assignment",
-    "localization", "obstacles", "simulation", "faults", "perception",
+    "localization", "obstacles", "simulation", "faults", "perception", "room",
 }  # fmt: skip
 
 
@@ -255,6 +256,11 @@ class FormationScenario:
         squared total or longest distance.
     formation, vehicles, guidance, localization, spheres, simulation, faults, perception
         The tables of the file (``[perception]``: :mod:`flocking.perception.config`).
+    room : {"none", "paper-room"}
+        ``[room] layout``: the room the vehicles fly in. ``"paper-room"``: the paper's
+        10 x 8 x 3 m room (the box the cameras render); the guidance keeps each vehicle as far
+        from its floor and ceiling as from an obstacle (:mod:`flocking.formation.room`).
+        ``"none"``: free space.
     """
 
     name: str
@@ -269,6 +275,7 @@ class FormationScenario:
     simulation: SimulationTable
     faults: FaultsTable = field(default_factory=FaultsTable)
     perception: PerceptionTable = field(default_factory=PerceptionTable)
+    room: str = "none"
 
     def to_dict(self) -> dict[str, Any]:
         """The TOML-shaped dictionary (every default present)."""
@@ -288,6 +295,7 @@ class FormationScenario:
                 "lose": [{"vehicle": v, "at": t} for v, t in self.faults.lose],
             },
             "perception": self.perception.to_dict(),
+            "room": {"layout": self.room},
         }
 
 
@@ -440,6 +448,8 @@ def formation_from_dict(d: dict[str, Any], source: str) -> FormationScenario:
 
     faults = _faults(rd, d.get("faults", {}), vt.count)
     perception = read_perception(d.get("perception", {}), source)
+    r = rd.table(d.get("room", {}), "room", {"layout"})
+    room = rd.string(r, "layout", "room.layout", "none", choices=ROOMS)
     if gt.global_ != "off" and gt.law == "capt":
         raise rd.fail(
             "guidance.global",
@@ -460,7 +470,7 @@ def formation_from_dict(d: dict[str, Any], source: str) -> FormationScenario:
         )
     scenario = FormationScenario(
         name, description, seed, ft, vt, gt, objective, lt, tuple(spheres), st, faults,
-        perception,
+        perception, room,
     )  # fmt: skip
     _check_magnitudes(rd, scenario)
     try:
@@ -506,13 +516,13 @@ def _check_nav(rd: TableReader, scenario: FormationScenario, slots: np.ndarray) 
             f"{budget / 1e9:.3g} GB (raise guidance.resolution)",
         )
     clear = nav_clearance(plan.body_radius, plan.law_params, plan.d_safe)
-    bad = slot_in_no_free_cell(grid, slots, plan.obstacles, clear)
+    bad = slot_in_no_free_cell(grid, slots, with_walls(plan.obstacles, plan.room), clear)
     if bad is not None:
         raise rd.fail(
             "guidance.global",
             f"slot {bad} at {np.round(slots[bad], 3).tolist()} is in no free cell of the "
-            f"{grid.h:g} m grid (within {clear:.3g} m of a sphere); move the sphere or lower "
-            "guidance.resolution",
+            f"{grid.h:g} m grid (within {clear:.3g} m of a sphere, or of the room's floor or "
+            "ceiling); move the sphere or lower guidance.resolution",
         )
 
 
@@ -618,6 +628,7 @@ def _check_bodies(rd: TableReader, scenario: FormationScenario, slots: np.ndarra
                 f"surface; {scenario.guidance.law} can hold a vehicle no nearer than {need:.3g} "
                 f"m ({why}): the formation could never be reached",
             )
+    _check_room(rd, scenario, slots, plan.body_radius, need, why, body)
     if len(slots) > 1:
         spacing, why = slot_spacing(plan)
         d = np.linalg.norm(slots[:, None] - slots[None], axis=2) + np.diag(
@@ -630,6 +641,41 @@ def _check_bodies(rd: TableReader, scenario: FormationScenario, slots: np.ndarra
                 f"slots {min(i, j)} and {max(i, j)} are {d[i, j]:.3g} m apart; "
                 f"{scenario.guidance.law} needs {spacing:.3g} m ({why})",
             )
+
+
+def _check_room(
+    rd: TableReader,
+    scenario: FormationScenario,
+    slots: np.ndarray,
+    body_radius: float,
+    need: float,
+    why: str,
+    body: str,
+) -> None:
+    """With a room: no body may start through its floor or ceiling, and every slot must lie
+    at least ``need`` (the clearance the guidance keeps, :func:`slot_clearance`) between
+    them, or the formation could never be reached (as for a sphere)."""
+    box = room_box(scenario.room)
+    if box is None:
+        return
+    floor, ceiling = float(box[0][2]), float(box[1][2])
+    lo, hi = scenario.vehicles.region[0][2], scenario.vehicles.region[1][2]
+    if lo - body_radius < floor or hi + body_radius > ceiling:
+        raise rd.fail(
+            "vehicles.region",
+            f"z {lo:g}-{hi:g} m with {body} reaches through the {scenario.room}'s floor "
+            f"({floor:g} m) or ceiling ({ceiling:g} m)",
+        )
+    z = slots[:, 2]
+    gap = np.minimum(z - floor, ceiling - z)
+    i = int(gap.argmin())
+    if gap[i] < need:
+        raise rd.fail(
+            "room.layout",
+            f"slot {i} at {np.round(slots[i], 3).tolist()} is {gap[i]:.3g} m from the "
+            f"{scenario.room}'s floor or ceiling; {scenario.guidance.law} can hold a vehicle no "
+            f"nearer than {need:.3g} m ({why}): the formation could never be reached",
+        )
 
 
 def _faults(rd: TableReader, d: Any, count: int) -> FaultsTable:

@@ -10,6 +10,7 @@ from __future__ import annotations
 from typing import Any
 
 from flocking.formation.plan import MissionPlan
+from flocking.formation.room import room_walls
 from flocking.model.obstacles import Obstacles
 from flocking.quad.params import preset
 
@@ -77,6 +78,7 @@ def mission_plan(scenario: Any) -> MissionPlan:
         law_params=params,
         guidance_hz=g.rate,
         obstacles=obstacles,
+        room=room_walls(scenario.room),
         max_speed=g.max_speed,
         max_accel=g.max_accel,
         duration=scenario.simulation.duration,
