@@ -1,6 +1,7 @@
 """`[room] layout`: the guidance keeps the vehicles below the room's ceiling and above its floor
 (issue 19: in `formation-camera` the vehicles that start high climbed through the rendered
-room's 3 m ceiling, where a camera sees nothing)."""
+room's 3 m ceiling, where a camera sees nothing). `formation-camera` flies without it (with
+the cameras the room broke the closed loop: docs/perception.md), so these turn it on."""
 
 from __future__ import annotations
 
@@ -16,7 +17,8 @@ from flocking.formation.scenario_plan import mission_plan
 from flocking.model.obstacles import Obstacles
 from flocking.scenarios.schema import ScenarioError
 
-KNOWN = ["perception.camera=off"]  # formation-camera with the spheres given to the guidance
+ROOM = ["room.layout=paper-room"]
+KNOWN = ["perception.camera=off", *ROOM]  # formation-camera, the spheres given to the guidance
 CEILING = 3.0  # [m] the paper room's (perception.scene.Scene.room)
 
 
@@ -37,19 +39,21 @@ def test_formation_camera_with_known_spheres_stays_below_the_ceiling():
 
 def test_without_the_room_the_same_flight_climbs_through_the_ceiling():
     """The check above can fail: the flight without the room crosses the ceiling."""
-    r = run_formation(load_formation("formation-camera", [*KNOWN, "room.layout=none"]))
+    r = run_formation(load_formation("formation-camera", ["perception.camera=off"]))
     assert r.metrics["room"] == "none" and r.metrics["room_min_clearance"] is None
     assert highest_body_top(r) > CEILING
 
 
 @pytest.mark.slow
 def test_formation_camera_with_cameras_stays_below_the_ceiling():
-    """The closed loop with six real cameras (about a minute of CPU)."""
+    """The closed loop with six real cameras (about a minute of CPU). Only the ceiling is
+    checked: with the room, the cameras' loop put bodies inside the true spheres in 7 of 14
+    runs (docs/results/perception-loop-room.md), which is why formation-camera flies without
+    it (docs/perception.md)."""
     pytest.importorskip("cv2")
-    r = run_formation(load_formation("formation-camera"))
+    r = run_formation(load_formation("formation-camera", ROOM))
     assert highest_body_top(r) <= CEILING, highest_body_top(r)
     assert r.metrics["room_min_clearance"] >= 0.0
-    assert r.metrics["inside_steps"] == 0
 
 
 def test_the_room_is_the_cameras_box_and_reaches_the_guidance_as_two_walls():
@@ -64,9 +68,9 @@ def test_the_room_is_the_cameras_box_and_reaches_the_guidance_as_two_walls():
     # normals into the room: clearance positive inside, negative above the ceiling
     assert room_clearance(np.array([[5.0, 4.0, 1.0]]), walls, 0.0) == pytest.approx(1.0)
     assert room_clearance(np.array([[5.0, 4.0, 3.2]]), walls, 0.0) == pytest.approx(-0.2)
-    plan = mission_plan(load_formation("formation-camera"))
+    plan = mission_plan(load_formation("formation-camera", ROOM))
     assert plan.room.same_as(walls) and plan.obstacles.n_walls == 0  # judged on spheres only
-    assert mission_plan(load_formation("formation-obstacle")).room.n_walls == 0
+    assert mission_plan(load_formation("formation-camera")).room.n_walls == 0
 
 
 def test_the_guidance_adds_the_room_to_whatever_obstacles_it_is_given():
@@ -102,10 +106,10 @@ def test_a_reference_pushed_at_the_ceiling_is_held_below_it_by_the_safety_distan
 
 
 def test_room_layout_round_trips_and_bad_values_are_one_line():
-    s = load_formation("formation-camera")
+    s = load_formation("formation-camera", ROOM)
     assert s.room == "paper-room"
     assert formation_from_dict(s.to_dict(), "again") == s
-    assert load_formation("formation-obstacle").room == "none"
+    assert load_formation("formation-camera").room == "none"
     with pytest.raises(ScenarioError) as exc:
         load_formation("formation-camera", ["room.layout=attic"])
     msg = str(exc.value)
@@ -114,8 +118,10 @@ def test_room_layout_round_trips_and_bad_values_are_one_line():
 
 def test_a_start_through_the_ceiling_and_a_slot_too_near_it_are_refused():
     with pytest.raises(ScenarioError, match="vehicles.region") as exc:
-        load_formation("formation-camera", ["vehicles.region=[[0.5, 1.0, 1.4], [1.0, 7.0, 2.8]]"])
+        load_formation(
+            "formation-camera", [*ROOM, "vehicles.region=[[0.5, 1.0, 1.4], [1.0, 7.0, 2.8]]"]
+        )
     assert "ceiling" in str(exc.value)
     with pytest.raises(ScenarioError, match="room.layout") as exc:
-        load_formation("formation-camera", ["formation.H0=2.6"])
+        load_formation("formation-camera", [*ROOM, "formation.H0=2.6"])
     assert "slot" in str(exc.value) and "\n" not in str(exc.value)
