@@ -143,7 +143,10 @@ def test_tlog_count_and_order_match_what_went_over_the_link(fleets, stations, li
 def test_commands_through_a_lossy_slow_relay(fleets, stations, link, clock):
     """20% of packets dropped each way, 200 ms delay (mission time): retries every 1 s get
     every command through (a longer timeout would give DISARM_DELAY time to disarm a vehicle
-    waiting for its takeoff, as ArduCopter would)."""
+    waiting for its takeoff, as ArduCopter would). The handles' timeouts are wall seconds,
+    ``SCALE`` mission seconds each on this clock: ``timeout=1.0`` gave 10 s, one lost ARM
+    acknowledgement then let DISARM_DELAY (10 s) disarm the vehicle before its takeoff, and
+    the test failed whenever the drops fell on one (about 1 run in 8 beside two busy loops)."""
     station_port = free_udp_port()
     relay = LossyRelay(station_port, drop=0.2, delay=0.2, seed=1, clock=clock)
     try:
@@ -151,17 +154,18 @@ def test_commands_through_a_lossy_slow_relay(fleets, stations, link, clock):
         station = stations([link(f"udpin:127.0.0.1:{station_port}")])
         handles = station.wait_for([1, 2], 10)
         results = []
+        retry = 1.0 / SCALE  # [s] wall: 1 s of mission time per attempt
         for h in handles.values():
-            results.append(h.set_mode("GUIDED", timeout=1.0, retries=8))
-            results.append(h.arm(timeout=1.0, retries=8))
-            results.append(h.takeoff(1.5, timeout=1.0, retries=8))
+            results.append(h.set_mode("GUIDED", timeout=retry, retries=8))
+            results.append(h.arm(timeout=retry, retries=8))
+            results.append(h.takeoff(1.5, timeout=retry, retries=8))
         assert all(r.accepted for r in results)
         for h in handles.values():
             assert h.wait(lambda h: "LOCAL_POSITION_NED" in h.latest, 5)
             home = h.latest["LOCAL_POSITION_NED"]
             assert h.wait(lambda h, home=home: at(h, (home.x, home.y, -1.5)), 15)
         for h in handles.values():
-            h.land(timeout=1.0, retries=8)
+            h.land(timeout=retry, retries=8)
         for h in handles.values():
             assert h.wait(lambda h: not h.armed, 20)
         assert relay.dropped > 0
