@@ -52,6 +52,8 @@ def one_run(k: int, where: Path, keep: bool) -> dict:
     before = load()
     t0 = time.perf_counter()
     subprocess.run(["git", "clone", "-q", str(ROOT), str(clone)], check=True)
+    rev = ["git", "rev-parse", "--short", "HEAD"]
+    cloned = subprocess.run(rev, cwd=clone, capture_output=True, text=True).stdout.strip()
     log = clone.with_suffix(".log")
     with open(log, "w") as fh:
         proc = subprocess.run(["make", "test"], cwd=clone, env=ardupilot_env(where),
@@ -66,6 +68,7 @@ def one_run(k: int, where: Path, keep: bool) -> dict:
     if not keep:
         shutil.rmtree(clone, ignore_errors=True)
     return {"code": proc.returncode, "wall": wall, "before": before, "after": load(),
+            "commit": cloned,
             "steps": steps, "failed": failed, "log": str(log)}  # fmt: skip
 
 
@@ -74,7 +77,7 @@ def page(runs: list[dict], busy: int, started: str, argv: str) -> str:
         "# `make test` on fresh clones, run after run",
         "",
         f"Written by `python benchmarks/bench_make_test.py {argv}`".rstrip()
-        + f" on {started} UTC, commit {commit()}, on this 2-core machine"
+        + f" on {started} UTC (the script at commit {commit()}), on this 2-core machine"
         + (
             f", beside {busy} busy loop{'s' if busy != 1 else ''} (`python -c 'while True: pass'`)"
             if busy
@@ -84,12 +87,13 @@ def page(runs: list[dict], busy: int, started: str, argv: str) -> str:
         "checks, the in-process tests, the wall-clock ones, ArduPilot's, the documentation); "
         "the wall time includes the clone and the install.",
         "",
-        "| run | load before / after (1, 5, 15 min) | make test | pytest steps | wall [min] |",
-        "| ---: | --- | --- | --- | ---: |",
+        "| run | commit cloned | load before / after (1, 5, 15 min) | make test | pytest steps | "
+        "wall [min] |",
+        "| ---: | --- | --- | --- | --- | ---: |",
     ]
     for k, r in enumerate(runs, 1):
         verdict = "passed" if r["code"] == 0 else f"failed (exit {r['code']})"
-        lines.append(f"| {k} | {r['before']} / {r['after']} | {verdict} | "
+        lines.append(f"| {k} | {r['commit']} | {r['before']} / {r['after']} | {verdict} | "
                      f"{'; '.join(r['steps'])} | {r['wall'] / 60:.1f} |")  # fmt: skip
     lines.append("")
     bad = [(k, name) for k, r in enumerate(runs, 1) for name in r["failed"]]
