@@ -170,6 +170,25 @@ BAD_CAMERAS = [
     ("perception.camera=maybe", "perception.camera"),
 ]
 
+#: The room a formation flies in (`[room] layout`): an unknown room, a table that is not one,
+#: a start through the room's ceiling, a slot nearer its ceiling than the law can hold a vehicle.
+BAD_ROOMS = [
+    (["room.layout=attic"], "room.layout"),
+    (["room.layout=3"], "room.layout"),
+    (["room=paper-room"], "room"),
+    (["room.layout=paper-room", "vehicles.region=[[0.5, 1.0, 1.4], [1.0, 7.0, 2.8]]"],
+     "vehicles.region"),
+    (["room.layout=paper-room", "formation.H0=2.6"], "room.layout"),
+]  # fmt: skip
+
+
+@pytest.mark.parametrize(("items", "key"), BAD_ROOMS)
+def test_a_bad_room_is_refused_before_the_formation_flies(warm, tmp_path, items, key):
+    sets = [a for item in items for a in ("--set", item)]
+    res = warm("formation", "formation-camera", *sets, "--out", "o", cwd=tmp_path)
+    assert_refused(res, key)
+    assert not (tmp_path / "o").exists()
+
 
 @pytest.mark.parametrize(("item", "key"), BAD_CAMERAS)
 def test_a_bad_camera_is_refused_before_the_formation_flies(warm, tmp_path, item, key):

@@ -71,13 +71,12 @@ def with_walls(obstacles: Obstacles, walls: Obstacles) -> Obstacles:
     )
 
 
-def room_clearance(q: FloatArray, walls: Obstacles, body_radius: float) -> float:
+def room_clearance(q: FloatArray, walls: Obstacles, body_radius: float) -> float | None:
     """Least clearance [m] of the bodies at ``q`` (..., 3) to the room's floor and ceiling
-    (``inf`` without a room); negative when a body crossed one."""
+    (:func:`room_walls`); negative when a body crossed one, None without a room."""
     if not walls.n_walls:
-        return float("inf")
-    no_spheres = Obstacles(np.zeros((0, 3)), np.zeros(0), walls.wall_points, walls.wall_normals)
-    return float(np.min(no_spheres.clearance(np.asarray(q, float)))) - float(body_radius)
+        return None
+    return float(np.min(walls.clearance(np.asarray(q, float)))) - float(body_radius)
 
 
 __all__ = ["ROOMS", "room_box", "room_clearance", "room_walls", "with_walls"]

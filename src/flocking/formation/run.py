@@ -11,6 +11,7 @@ from flocking.formation.localizer import Localizer
 from flocking.formation.metrics import flight_metrics, vehicle_obstacle_counts
 from flocking.formation.mission import MissionLog, MissionPlan, fly_formation
 from flocking.formation.model_fleet import ModelFleet
+from flocking.formation.room import room_clearance
 from flocking.formation.scenario import FormationScenario
 from flocking.formation.scenario_plan import mission_plan
 from flocking.localization import builtin_layout
@@ -103,7 +104,7 @@ def run_formation(scenario: FormationScenario, observer=None) -> FormationResult
         **log.loss_metrics(rec["t"], rec["q"], plan.tolerance),
         "perception_camera": scenario.perception.camera,
         "room": scenario.room,
-        "room_min_clearance": _room_clearance(rec["q"], plan.room, params.body_radius),
+        "room_min_clearance": room_clearance(rec["q"], plan.room, params.body_radius),
         "global_guidance": plan.global_guidance,
         **log.planning_metrics(),
     }
@@ -116,16 +117,6 @@ def run_formation(scenario: FormationScenario, observer=None) -> FormationResult
     return FormationResult(
         scenario, plan, log, traj, metrics, None if cameras is None else cameras.log
     )
-
-
-def _room_clearance(q: np.ndarray, room, body_radius: float) -> float | None:
-    """The bodies' least clearance [m] to the room's floor and ceiling over the flight
-    (negative: a body crossed one), None without a room."""
-    if not room.n_walls:
-        return None
-    from flocking.formation.room import room_clearance
-
-    return room_clearance(q, room, body_radius)
 
 
 def _cameras(scenario: FormationScenario):
