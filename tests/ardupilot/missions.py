@@ -17,10 +17,17 @@ def builtin_dict(name: str) -> dict:
 
 def fleet_mission(fleet, name: str = "six-arducopter", folder=None, **station) -> GcsMission:
     """Built-in mission ``name`` flown by ``fleet`` (its URLs in sysid order, its speedup as
-    ``station.time_scale``), with ``station`` keys overridden."""
+    ``station.time_scale``, on the vehicles' clock: ``station.clock = "vehicles"``), with
+    ``station`` keys overridden."""
     d = builtin_dict(name)
     d["vehicle"] = [{"sysid": i.sysid, "url": i.url} for i in fleet.instances]
-    d["station"] = {**d["station"], "time_scale": fleet.speedup, "status_every": 0.0, **station}
+    d["station"] = {
+        **d["station"],
+        "time_scale": fleet.speedup,
+        "clock": "vehicles",  # SITL runs at most --speedup: mission time keeps its pace
+        "status_every": 0.0,
+        **station,
+    }
     return mission_from_dict(d, f"{name} on {len(fleet.instances)} ArduCopter SITL", folder)
 
 

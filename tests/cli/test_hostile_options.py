@@ -226,6 +226,9 @@ CASES: dict[str, dict[str, list]] = {
             *[(["--set", f"station.guid_timeout={v}"], ["station.guid_timeout"])
               for v in ("0", "0.05", "5.5", "-1", "nan", "inf", "'x'")],
             (["--set", "station.set_params.GUID_TIMEOUT=1"], ["station.guid_timeout"]),
+            # the mission clock: one of the two, as a string
+            (["--set", "station.clock=gps"], ["station.clock", "wall, vehicles"]),
+            (["--set", "station.clock=1"], ["station.clock", "must be a string"]),
             # issue 19's bad cameras and video links, before anything is opened
             (["--set", "perception.width=0"], ["perception.width", "> 0"]),
             (["--set", "perception.height=-120"], ["perception.height", "> 0"]),

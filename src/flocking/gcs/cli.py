@@ -65,17 +65,17 @@ def run(args) -> int:
     if not args.out:
         raise UsageError("--out", "an output folder is required")
     mission = load_mission(args.mission, args.set)
-    from flocking.base.clock import WallClock
     from flocking.formation.fleet import FleetError
-    from flocking.gcs.station import fly_mission
+    from flocking.gcs.station import fly_mission, mission_clock
     from flocking.runs.io import jsonable
 
     try:
-        # real vehicles (or flocking sitl in another process): the wall clock, scaled
+        # real vehicles (or flocking sitl in another process): the wall clock, scaled, or
+        # one that keeps pace with the vehicles' (station.clock)
         run_ = fly_mission(
             mission,
             args.out,
-            clock=WallClock(mission.station.time_scale),
+            clock=mission_clock(mission),
             observer=getattr(args, "station_observer", None),  # the live page (--ui)
         )
     except FleetError as exc:

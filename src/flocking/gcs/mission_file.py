@@ -20,6 +20,9 @@ Example::
     [station]
     sysid = 255                        # SYSID_MYGCS on every vehicle must equal this
     time_scale = 1.0                   # simulated vehicles' --time-scale (1 for real ones)
+    clock = "wall"                     # or "vehicles": mission time keeps pace with the
+                                       # vehicles' own clocks (simulated ones that can fall
+                                       # behind time_scale on a loaded machine)
     setpoint_hz = 10.0
     link_rate = 7200.0                 # [B/s] radio budget limit per link (57.6 kbit/s SiK)
     lost_timeout = 3.0                 # [s] silent this long: lost
@@ -58,6 +61,8 @@ BUILTIN_DIR = "builtin"
 #: parameters the station checks that ArduPilot reads at boot only (``@RebootRequired: True``
 #: in its parameter docs; VISO_TYPE: AP_VisualOdom picks its backend at start-up)
 REBOOT_REQUIRED = frozenset({"VISO_TYPE"})
+#: ``station.clock``: the wall clock, or one that keeps pace with the vehicles' clocks
+CLOCKS = ("wall", "vehicles")
 URL_KINDS = ("udpin:", "udpout:", "udp:", "tcp:", "tcpin:", "/dev/", "com")
 MAX_BAUD = 12_000_000
 #: [s] ArduCopter's range of GUID_TIMEOUT (its parameter docs: 0.1 to 5)
@@ -118,6 +123,12 @@ class StationConfig:
     time_scale : float
         Simulated seconds per wall second of the vehicles (1 for real vehicles), in
         (0, 100]; the mission clock, heartbeats and the link-loss timeout run on it.
+    clock : str
+        ``"wall"``: mission time is the wall clock times ``time_scale``; ``"vehicles"``: it
+        runs so, but never more than half a second ahead of the slowest vehicle's own clock
+        (:class:`~flocking.base.vehicle_clock.VehicleClock`): for simulated vehicles that
+        fall behind ``time_scale`` when the machine is loaded (ArduPilot SITL at
+        ``--speedup``).
     setpoint_hz : float, [Hz]
         SET_POSITION_TARGET_LOCAL_NED per vehicle (mission time), in (0, 1000].
     telemetry_hz : float, [Hz]
@@ -186,6 +197,7 @@ class StationConfig:
     sysid: int = 255
     component: int = 190
     time_scale: float = 1.0
+    clock: str = "wall"
     setpoint_hz: float = 10.0
     telemetry_hz: float = 10.0
     link_rate: float = 7200.0
@@ -352,6 +364,7 @@ def _station(rd: TableReader, s: Any) -> StationConfig:
         sysid=sysid,
         component=rd.integer(s, "component", "station.component", d.component, minimum=0),
         time_scale=rd.number(s, "time_scale", "station.time_scale", d.time_scale, positive=True),
+        clock=rd.string(s, "clock", "station.clock", d.clock, choices=CLOCKS),
         setpoint_hz=rd.number(
             s, "setpoint_hz", "station.setpoint_hz", d.setpoint_hz, positive=True
         ),

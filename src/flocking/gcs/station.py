@@ -20,6 +20,7 @@ from flocking.base.clock import Clock, WallClock, run_parallel
 from flocking.base.errors import ThreadFault, Unavailable, warn
 from flocking.base.faults import Faults
 from flocking.base.outdir import check_not_busy, check_out_dir, writing_folder
+from flocking.base.vehicle_clock import VehicleClock
 from flocking.formation.fleet import FleetError
 from flocking.formation.metrics import (
     flight_metrics,
@@ -97,6 +98,18 @@ def station_plan(mission: GcsMission, lost_coast: float = GUID_TIMEOUT) -> Missi
     )
 
 
+def mission_clock(mission: GcsMission) -> WallClock:
+    """The clock ``station.clock`` names, at ``station.time_scale``: the wall clock, or one
+    that keeps pace with the vehicles' own clocks
+    (:class:`~flocking.base.vehicle_clock.VehicleClock`, held at most ``lead`` = half a
+    second ahead of the slowest: five of its 10 Hz reports; a vehicle silent for a second of
+    mission time, a third of ``station.lost_timeout``'s default, no longer holds it)."""
+    st = mission.station
+    if st.clock == "vehicles":
+        return VehicleClock(st.time_scale, lead=0.5, stale=1.0)
+    return WallClock(st.time_scale)
+
+
 def open_links(
     mission: GcsMission,
     tlog: TlogWriter,
@@ -108,7 +121,7 @@ def open_links(
     ``clock`` (a wall clock at ``station.time_scale`` when None); a link's I/O thread that
     stops on an unexpected exception records it in ``faults``."""
     st = mission.station
-    clock = clock if clock is not None else WallClock(st.time_scale)
+    clock = clock if clock is not None else mission_clock(mission)
     links: dict[str, Link] = {}
     for v in mission.vehicles:
         if v.url not in links:
@@ -174,7 +187,7 @@ def wsn_navigator(
         return None
     layout = builtin_layout(loc.layout).with_sigma(loc.sigma)
     room = RoomFrame(yaw=math.radians(mission.station.room_yaw_deg))
-    clock = clock if clock is not None else WallClock(mission.station.time_scale)
+    clock = clock if clock is not None else mission_clock(mission)
     return WsnNavigator(layout, loc.estimator, loc.rate, room, clock, faults)
 
 
@@ -263,9 +276,10 @@ def fly_mission(
     """Fly ``mission`` and write the run folder ``out``. With ``localization.enabled``, the
     WSN ranges come from ``range_source(handles)`` (default: the vehicles relay them).
 
-    ``clock`` is mission time for the station and everything it starts (a wall clock at
-    ``station.time_scale`` when None; a :class:`~flocking.base.clock.LockstepClock` shared
-    with simulated vehicles in tests). The calling thread is one of its participants.
+    ``clock`` is mission time for the station and everything it starts (``station.clock``'s
+    at ``station.time_scale`` when None, :func:`mission_clock`; a
+    :class:`~flocking.base.clock.LockstepClock` shared with simulated vehicles in tests).
+    The calling thread is one of its participants.
 
     Raises
     ------
@@ -282,7 +296,7 @@ def fly_mission(
         wrote what it has (see :func:`end_on_fault`); the first fault is raised, its
         ``outcome`` says what was done.
     """
-    clock = clock if clock is not None else WallClock(mission.station.time_scale)
+    clock = clock if clock is not None else mission_clock(mission)
     with clock.participant("station"), contextlib.ExitStack() as folder:
         return _fly(mission, Path(out), status_stream, clock, folder, observer, range_source)
 
@@ -386,6 +400,9 @@ def _fly(
         t_down = fleet.clock()
         result = _result(mission, plan, log, fleet)
         station_metrics = _station_metrics(fleet, log, budgets, t_takeoff, t_end_mission, t_down)
+        station_metrics["clock"] = st.clock
+        if hasattr(clock, "held"):  # mission seconds the vehicles held the clock back
+            station_metrics["clock_held"] = float(clock.held)
         if nav is not None:
             station_metrics["wsn"] = _wsn_metrics(fleet, nav, log)
         fault = faults.first  # one while the vehicles landed: the flight's record is whole

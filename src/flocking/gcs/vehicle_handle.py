@@ -112,6 +112,8 @@ class VehicleHandle:
         self.received = 0
         self._last_seq: int | None = None
         self.seq_backwards = 0  # sequence numbers repeated or gone back: two senders, one id
+        # a clock that keeps pace with the vehicles' own (flocking.base.vehicle_clock)
+        self._observe = getattr(clock, "observe", None)
 
     def __repr__(self) -> str:
         return f"VehicleHandle(sysid={self.sysid}, link={self.link.url!r})"
@@ -138,6 +140,9 @@ class VehicleHandle:
             if self._last_seq is not None and not 0 < (seq - self._last_seq) % 256 < 128:
                 self.seq_backwards += 1
             self._last_seq = seq
+            boot_ms = getattr(msg, "time_boot_ms", None)
+            if boot_ms is not None and self._observe is not None:
+                self._observe(self, boot_ms / 1000.0)
             if kind == "COMMAND_ACK":
                 self._acks.append((self._seq, msg))
             elif kind == "PARAM_VALUE":
