@@ -26,7 +26,9 @@ import argparse
 import importlib
 import logging
 import os
+import signal
 import sys
+import threading
 
 from flocking.base.errors import (
     EXIT_FAILED,
@@ -169,8 +171,6 @@ class _Stderr(logging.StreamHandler):
 def _quiet_threads() -> None:
     """Make what the library logs (warnings and errors, e.g. a thread that stopped on an
     exception) one line each, and a thread's uncaught exception one line too."""
-    import threading
-
     handler = _Stderr()
     handler.setFormatter(_OneLine())
     handler.setLevel(logging.WARNING)
@@ -204,6 +204,10 @@ def _use_agg() -> None:
 
 #: a Ctrl-C swallowed in a C callback and not yet delivered to the main thread
 _OWED = [False]
+#: a SIGINT has reached this process: an exception raised after it is the interrupt's
+#: (matplotlib's C converters replace a KeyboardInterrupt raised inside them by their own
+#: ValueError, "Invalid bounding box": seen when Ctrl-C landed while a figure was drawn)
+_INTERRUPTED = [False]
 #: (pid, thread) of this process's delivery thread
 _DELIVERY: list = [None]
 _DELIVERY_PERIOD = 0.05  # [s, wall] how soon a swallowed Ctrl-C reaches the main thread
@@ -216,11 +220,21 @@ def install_interrupt_delivery() -> None:
         os.register_at_fork(after_in_child=_delivery_in_child)
     _start_delivery()
     sys.unraisablehook = _interrupt_from_a_callback
+    _INTERRUPTED[0] = False
+    if (
+        threading.current_thread() is threading.main_thread()
+        and signal.getsignal(signal.SIGINT) is signal.default_int_handler
+    ):
+        signal.signal(signal.SIGINT, _on_sigint)
+
+
+def _on_sigint(signum, frame) -> None:
+    """Python's own SIGINT handler, which also records that the interrupt came."""
+    _INTERRUPTED[0] = True
+    raise KeyboardInterrupt
 
 
 def _start_delivery() -> None:
-    import threading
-
     if _DELIVERY[0] is None or _DELIVERY[0][0] != os.getpid():
         _OWED[0] = False
         t = threading.Thread(target=_deliver_owed, daemon=True, name="flocking interrupt delivery")
@@ -309,6 +323,9 @@ def main(argv: list[str] | None = None) -> int:
         print(error_line("out of memory; lower agents.count or --workers"), file=sys.stderr)
         return EXIT_FAILED
     except Exception as exc:
+        if _INTERRUPTED[0]:  # the interrupt, masked by a library's own error
+            print("flocking: interrupted", file=sys.stderr)
+            return EXIT_INTERRUPTED
         if isinstance(exc, user_errors()):
             print(error_line(exc), file=sys.stderr)
             return EXIT_USAGE

@@ -81,6 +81,15 @@ def test_a_silent_vehicle_holds_it_no_longer_than_stale():
     assert times[-1] - t1 >= 6.0 - 1.0 - 1e-9
 
 
+def test_a_vehicle_whose_clock_stands_still_holds_it_no_longer_than_stale():
+    wall = Wall()
+    clock = VehicleClock(3.0, lead=0.5, stale=1.0, source=wall)
+    fly(clock, wall, [3.0], 1.0)
+    t0 = clock.now()
+    times, _ = fly(clock, wall, [0.0], 2.0)  # it keeps sending, always the same time
+    assert times[-1] - t0 == pytest.approx(6.0 - (1.0 - 0.5), abs=0.03)
+
+
 def test_a_rebooted_vehicle_is_put_on_mission_time_again():
     wall = Wall()
     clock = VehicleClock(2.0, source=wall)
@@ -119,6 +128,7 @@ def test_monotonic_and_never_far_ahead_of_a_vehicle_heard(rates, steps, drop):
     boot = [10.0] * len(rates)
     first: dict[int, tuple[float, float]] = {}
     heard: dict[int, float] = {}
+    reading: dict[int, float] = {}
     last = clock.now()
     for k, dt in enumerate(steps):
         wall.t += dt
@@ -127,19 +137,15 @@ def test_monotonic_and_never_far_ahead_of_a_vehicle_heard(rates, steps, drop):
             if (k + i) % 4 != drop:
                 if i not in first:
                     first[i] = (boot[i], clock.now())
+                if i not in reading or boot[i] > reading[i]:  # a reading that moved: heard
+                    heard[i], reading[i] = wall.t, boot[i]
                 clock.observe(i, boot[i])
-                heard[i] = wall.t
         t = clock.now()
         assert t >= last
         last = t
         for i, (b0, t0) in first.items():
             if (wall.t - heard[i]) * scale <= stale:  # heard lately: mission time near its
-                assert t <= boot_at(heard[i], wall.t, boot[i], rates[i]) - b0 + t0 + lead + 1e-9
-
-
-def boot_at(heard_wall, now_wall, boot_now, rate):
-    """Vehicle's clock at its last report (``boot_now`` is its clock now)."""
-    return boot_now - rate * (now_wall - heard_wall)
+                assert t <= reading[i] - b0 + t0 + lead + 1e-9
 
 
 def test_a_handle_tells_the_clock_its_vehicle_time():

@@ -35,3 +35,36 @@ def test_a_swallowed_ctrl_c_interrupts_the_main_thread_quietly():
                              timeout=120)  # fmt: skip
         assert res.stdout.strip() == "interrupted", res.stdout + res.stderr
         assert "Traceback" not in res.stderr and "Exception ignored" not in res.stderr, res.stderr
+
+
+MASKED = """
+import argparse, os, signal, sys, time
+from flocking import cli
+signal.signal(signal.SIGINT, signal.default_int_handler)  # as in a terminal (see above)
+
+def command(args):
+    if args.interrupt:
+        try:
+            os.kill(os.getpid(), signal.SIGINT)
+            time.sleep(5)
+        except KeyboardInterrupt:
+            pass  # a library caught it (matplotlib's C converters do) ...
+    raise ValueError("Invalid bounding box")  # ... and raised its own error instead
+
+parser = argparse.ArgumentParser()
+parser.add_argument("--interrupt", action="store_true")
+parser.set_defaults(func=command)
+cli.build_parser = lambda command_name: parser
+sys.exit(cli.main(sys.argv[1:]))
+"""
+
+
+def test_an_interrupt_a_library_turned_into_its_own_error_is_still_an_interrupt():
+    res = subprocess.run([sys.executable, "-c", MASKED, "--interrupt"], capture_output=True,
+                         text=True, timeout=120)  # fmt: skip
+    assert res.returncode == 130, res.stderr
+    assert res.stderr.strip() == "flocking: interrupted"
+    # without the interrupt the same error is an internal error
+    res = subprocess.run([sys.executable, "-c", MASKED], capture_output=True, text=True,
+                         timeout=120)  # fmt: skip
+    assert res.returncode == 1 and "internal error: ValueError" in res.stderr, res.stderr

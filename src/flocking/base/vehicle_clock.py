@@ -19,8 +19,8 @@ from the last time the clock was held:
 
 over the vehicles heard within the last ``stale / time_scale`` wall seconds. So mission time runs at
 ``time_scale`` while every vehicle keeps up, at the slowest vehicle's pace when one does not,
-is monotonic, and is never held by a vehicle that went silent (a lost vehicle must not stop
-the clock its loss is timed on). A vehicle whose clock goes back (a reboot) is put on mission
+is monotonic, and is never held by a vehicle that went silent or whose clock stands still (a
+lost vehicle must not stop the clock its loss is timed on). A vehicle whose clock goes back (a reboot) is put on mission
 time again. With real vehicles (``time_scale`` 1) their clocks run at the wall's, and the
 clock is the wall clock but for a gap of more than ``lead`` in a vehicle's reports.
 """
@@ -119,7 +119,7 @@ class VehicleClock(WallClock):
             v = self._vehicles.get(key)
             if v is None or remote < v.remote:  # first heard, or rebooted
                 self._vehicles[key] = _Vehicle(remote - self._now(w), remote, w)
-            else:
+            elif remote > v.remote:  # a clock that stands still is a silent one
                 v.remote, v.heard = remote, w
 
     def now(self) -> float:
