@@ -46,6 +46,7 @@ from arducopter_sitl import (  # noqa: E402
 from missions import fleet_mission  # noqa: E402
 
 from flocking.gcs.station import fly_mission  # noqa: E402
+from provenance import busy_loops  # noqa: E402
 
 N = 6
 OUT = REPO / "docs" / "results" / "ardupilot.md"
@@ -113,7 +114,9 @@ class SitlFleet:
 
 
 # ---------------------------------------------------------------------- one run
-def fly(kind: str, speedup: float, folder: Path) -> dict:
+def fly(kind: str, speedup: float, folder: Path, busy: int = 0, nice: int = 0, **station) -> dict:
+    """One mission on a fresh fleet of ``kind``, with ``station`` keys overridden, beside
+    ``busy`` busy loops (at CPU priority ``nice``) from the takeoff on; its figures."""
     track = None
     if kind == "arducopter":
         fleet = ArduCopterFleet(N, speedup=speedup).start()
@@ -124,9 +127,10 @@ def fly(kind: str, speedup: float, folder: Path) -> dict:
         fleet = SitlFleet(speedup)
         pids = [fleet.proc.pid]
     try:
-        mission = fleet_mission(fleet)
+        mission = fleet_mission(fleet, **station)
         cpu0, wall0 = sum(cpu_seconds(p) for p in pids), time.monotonic()
-        run = fly_mission(mission, folder / kind)
+        with busy_loops(busy, nice):
+            run = fly_mission(mission, folder / kind)
         cpu1, wall1 = sum(cpu_seconds(p) for p in pids), time.monotonic()
     finally:
         if kind == "arducopter":
@@ -152,6 +156,8 @@ def fly(kind: str, speedup: float, folder: Path) -> dict:
     st = run.station
     return {
         "kind": kind,
+        "clock": st["clock"],
+        "clock_held": st.get("clock_held"),
         "speedup": speedup,
         "speedup_held": float(held),
         "time_to_formation": m.get("time_to_formation"),

@@ -35,10 +35,19 @@ def load() -> str:
 
 
 @contextmanager
-def busy_loops(k: int) -> Iterator[None]:
+def busy_loops(k: int, nice: int = 0) -> Iterator[None]:
     """``k`` processes that keep cores busy (``python -c 'while True: pass'``) for the block:
-    the load issue 17 names for its ten-run check."""
-    loops = [subprocess.Popen([sys.executable, "-c", "while True: pass"]) for _ in range(k)]
+    the load issue 17 names for its ten-run check; at CPU priority ``nice`` (negative: above
+    everything else, as another tenant's load on the host is; needs root)."""
+
+    def priority() -> None:
+        if nice:
+            os.nice(nice)
+
+    loops = [
+        subprocess.Popen([sys.executable, "-c", "while True: pass"], preexec_fn=priority)
+        for _ in range(k)
+    ]
     try:
         yield
     finally:
