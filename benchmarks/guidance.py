@@ -193,12 +193,25 @@ def main() -> int:
         jobs += [(s, law, k, m) for s in opens for law in laws for k in range(args.seeds)
                  for m in ("off", args.mode)]  # fmt: skip
     rows: list[dict] = []
+    write_page(args, lines, body, rows, traps, opens, len(jobs))
     if jobs:
         with ProcessPoolExecutor(args.workers) as pool:
             for r in pool.map(one_run, jobs, chunksize=1):
                 rows.append(r)
                 print(json.dumps({k: r[k] for k in ("scenario", "algorithm", "seed", "mode",
                                                     "settled", "wall_s")}), flush=True)  # fmt: skip
+                write_page(args, lines, body, rows, traps, opens, len(jobs))
+    print(f"wrote {args.out}")
+    return 0
+
+
+def write_page(args, lines, body, rows, traps, opens, n_jobs) -> None:
+    """The page with the runs done so far (rewritten after each: an interrupted measurement
+    keeps what it measured, and says how much)."""
+    body = list(body)
+    if len(rows) < n_jobs:
+        body += [f"**Partial: {len(rows)} of {n_jobs} runs done** (each row counts the "
+                 "seeds it has).", ""]  # fmt: skip
     trap_rows = [r for r in rows if r["scenario"] in traps]
     open_rows = [r for r in rows if r["scenario"] in opens]
     if trap_rows:
@@ -208,8 +221,6 @@ def main() -> int:
         body += ratio_table(open_rows, args.mode) + [""]
         body += trap_table(open_rows) + [""]
     Path(args.out).write_text("\n".join(lines + header(args) + body) + "\n")
-    print(f"wrote {args.out}")
-    return 0
 
 
 if __name__ == "__main__":
