@@ -17,12 +17,13 @@ from the last time the clock was held:
 
     now(w) = max(previous now, min(f(w), min_i (m_i + lead)))
 
-over the vehicles heard within the last ``stale / time_scale`` wall seconds. So mission time runs at
-``time_scale`` while every vehicle keeps up, at the slowest vehicle's pace when one does not,
-is monotonic, and is never held by a vehicle that went silent or whose clock stands still (a
-lost vehicle must not stop the clock its loss is timed on). A vehicle whose clock goes back (a reboot) is put on mission
-time again. With real vehicles (``time_scale`` 1) their clocks run at the wall's, and the
-clock is the wall clock but for a gap of more than ``lead`` in a vehicle's reports.
+over the vehicles heard within the last ``stale / time_scale`` wall seconds. So mission time
+runs at ``time_scale`` while every vehicle keeps up, at the slowest vehicle's pace when one
+does not, is monotonic, and is never held by a vehicle that went silent or whose clock stands
+still (a lost vehicle must not stop the clock its loss is timed on). A vehicle whose clock goes
+back (a reboot) is put on mission time again. With real vehicles (``time_scale`` 1) their
+clocks run at the wall's, and the clock is the wall clock but for a gap of more than ``lead``
+in a vehicle's reports.
 """
 
 from __future__ import annotations
