@@ -179,20 +179,32 @@ def fmt(x, spec=".3f"):
     return "-" if x is None else format(x, spec)
 
 
-def table(rows: list[dict]) -> str:
-    head = ("| vehicles | speed-up asked / held | time to formation [s] | final RMS reported / "
-            "true [m] | least separation reported / true [m] | setpoints [Hz] | takeoff [s] | "
-            "landing [s] | CPU per vehicle [% core] | lost | flight wall [s] |")  # fmt: skip
-    lines = [head, "| --- | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | --- | ---: |"]
-    for r in rows:
-        lines.append(
-            f"| {r['kind']} | {r['speedup']:g} / {r['speedup_held']:.2f} | "
-            f"{fmt(r['time_to_formation'], '.1f')} | {fmt(r['rms_reported'])} / "
-            f"{fmt(r['rms_true'])} | {fmt(r['min_sep_reported'], '.2f')} / "
-            f"{fmt(r['min_sep_true'], '.2f')} | {fmt(r['setpoint_hz'], '.2f')} | "
-            f"{r['takeoff']:.1f} | {r['landing']:.1f} | {r['cpu_per_vehicle']:.1f} | "
-            f"{r['lost'] or '-'} | {r['wall']:.0f} |"
-        )
+def _pair(a: str, b: str, spec: str):
+    return lambda r: f"{fmt(r[a], spec)} / {fmt(r[b], spec)}"
+
+
+#: the page's columns: (heading, alignment, the cell of a row)
+COLUMNS = [
+    ("vehicles", "---", lambda r: r["kind"]),
+    ("speed-up asked / held", "---:", lambda r: f"{r['speedup']:g} / {r['speedup_held']:.2f}"),
+    ("time to formation [s]", "---:", lambda r: fmt(r["time_to_formation"], ".1f")),
+    ("final RMS reported / true [m]", "---:", _pair("rms_reported", "rms_true", ".3f")),
+    ("least separation reported / true [m]", "---:",
+     _pair("min_sep_reported", "min_sep_true", ".2f")),
+    ("setpoints [Hz]", "---:", lambda r: fmt(r["setpoint_hz"], ".2f")),
+    ("takeoff [s]", "---:", lambda r: f"{r['takeoff']:.1f}"),
+    ("landing [s]", "---:", lambda r: f"{r['landing']:.1f}"),
+    ("CPU per vehicle [% core]", "---:", lambda r: f"{r['cpu_per_vehicle']:.1f}"),
+    ("lost", "---", lambda r: f"{r['lost'] or '-'}"),
+    ("flight wall [s]", "---:", lambda r: f"{r['wall']:.0f}"),
+]  # fmt: skip
+
+
+def table(rows: list[dict], columns=COLUMNS) -> str:
+    """A markdown table of ``rows``, one column per entry of ``columns``."""
+    lines = ["| " + " | ".join(c[0] for c in columns) + " |",
+             "| " + " | ".join(c[1] for c in columns) + " |"]  # fmt: skip
+    lines += ["| " + " | ".join(c[2](r) for c in columns) + " |" for r in rows]
     return "\n".join(lines)
 
 

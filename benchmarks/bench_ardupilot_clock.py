@@ -19,7 +19,7 @@ import sys
 import tempfile
 from pathlib import Path
 
-from bench_ardupilot import SPEEDUP, fly, fmt
+from bench_ardupilot import SPEEDUP, fly, fmt, table
 from flocking.base.errors import error_line
 from provenance import ROOT, commit, load
 
@@ -27,19 +27,19 @@ OUT = ROOT / "docs" / "results" / "ardupilot-clock.md"
 CLOCKS = ("wall", "vehicles")
 
 
-def table(rows: list[dict]) -> str:
-    head = ("| run | clock | speed-up asked / held | held back [s] | time to formation [s] | "
-            "least separation reported / true [m] | final RMS true [m] | setpoints [Hz] | "
-            "flight wall [s] |")  # fmt: skip
-    lines = [head, "| ---: | --- | ---: | ---: | ---: | ---: | ---: | ---: | ---: |"]
-    for r in rows:
-        lines.append(
-            f"| {r['run']} | {r['clock']} | {r['speedup']:g} / {r['speedup_held']:.2f} | "
-            f"{fmt(r['clock_held'], '.1f')} | {fmt(r['time_to_formation'], '.1f')} | "
-            f"{fmt(r['min_sep_reported'], '.2f')} / {fmt(r['min_sep_true'], '.2f')} | "
-            f"{fmt(r['rms_true'])} | {fmt(r['setpoint_hz'], '.2f')} | {r['wall']:.0f} |"
-        )
-    return "\n".join(lines)
+#: the page's columns (bench_ardupilot.table's form)
+COLUMNS = [
+    ("run", "---:", lambda r: f"{r['run']}"),
+    ("clock", "---", lambda r: r["clock"]),
+    ("speed-up asked / held", "---:", lambda r: f"{r['speedup']:g} / {r['speedup_held']:.2f}"),
+    ("held back [s]", "---:", lambda r: fmt(r["clock_held"], ".1f")),
+    ("time to formation [s]", "---:", lambda r: fmt(r["time_to_formation"], ".1f")),
+    ("least separation reported / true [m]", "---:",
+     lambda r: f"{fmt(r['min_sep_reported'], '.2f')} / {fmt(r['min_sep_true'], '.2f')}"),
+    ("final RMS true [m]", "---:", lambda r: fmt(r["rms_true"])),
+    ("setpoints [Hz]", "---:", lambda r: fmt(r["setpoint_hz"], ".2f")),
+    ("flight wall [s]", "---:", lambda r: f"{r['wall']:.0f}"),
+]  # fmt: skip
 
 
 def page(rows: list[dict], args, started: str, loads: tuple[str, str]) -> str:
@@ -59,7 +59,7 @@ vehicle's clock ("held back": mission seconds in all, preflight included). Times
 mission time; "true" separations are SITL's own positions (SIM_STATE), the least over the
 flight. The same mission on a quiet machine: docs/results/ardupilot.md.
 
-{table(rows)}
+{table(rows, COLUMNS)}
 """
 
 
