@@ -170,3 +170,23 @@ def test_a_handle_tells_the_clock_its_vehicle_time():
     # its 3 s since first heard, plus the lead (less the last report's step: the handle read
     # the clock before it told it)
     assert 3.0 + 0.5 - 0.01 - 1e-9 <= clock.now() <= 3.0 + 0.5
+
+
+def test_a_sleep_the_vehicles_hold_does_not_spin(monkeypatch):
+    """Held a microsecond short of its deadline, a sleep waits at least min_wait each time."""
+    import time as time_module
+
+    wall = Wall()
+    clock = VehicleClock(3.0, lead=0.5, source=wall)
+    clock.observe("v", 1.0)  # heard at mission time 0; the clock may run 0.5 s past it
+    slept = []
+
+    def sleep(seconds):
+        slept.append(seconds)
+        wall.t += seconds
+        if len(slept) == 50:  # the vehicle's clock moves on: the deadline comes
+            clock.observe("v", 2.0)
+
+    monkeypatch.setattr(time_module, "sleep", sleep)
+    clock.sleep_until(0.5 + 1e-6)
+    assert len(slept) >= 50 and min(slept) >= clock.min_wait

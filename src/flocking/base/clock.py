@@ -236,13 +236,17 @@ class WallClock:
         """Mission seconds for ``seconds`` of wall time; see :meth:`Clock.from_wall`."""
         return seconds * self.time_scale
 
+    #: [s] wall: the shortest sleep or wait (0: as long as the time left; a clock that can be
+    #: held sets one, so that a wait it holds does not spin)
+    min_wait = 0.0
+
     def sleep_until(self, t: float) -> None:
         """Return at mission time ``t`` [s]; see :meth:`Clock.sleep_until`."""
         while True:
             left = t - self.now()
             if left <= 0:
                 return
-            time.sleep(left / self.time_scale)
+            time.sleep(max(left / self.time_scale, self.min_wait))
 
     def wait_for(self, predicate: Callable[[], bool], deadline: float) -> bool:
         """Wait for ``predicate`` or ``deadline`` [s]; see :meth:`Clock.wait_for`."""
@@ -256,7 +260,7 @@ class WallClock:
                 return False
             with self._cond:
                 if self._gen == gen:
-                    self._cond.wait(min(left, self.poll))
+                    self._cond.wait(min(max(left, self.min_wait), self.poll))
 
     def notify(self) -> None:
         """Say that waited-on state changed; see :meth:`Clock.notify`."""

@@ -98,6 +98,10 @@ class VehicleClock(WallClock):
         self._trace_t = [0.0]  # mission times ...
         self._trace_w = [self._wall0]  # ... and the wall readings they were read at
 
+    #: [s] wall: while the clock is held, mission time may stand still with a deadline a
+    #: microsecond away; a wait sleeps at least this long instead of spinning
+    min_wait = 0.001
+
     def __repr__(self) -> str:
         return f"VehicleClock(time_scale={self.time_scale:g}, lead={self.lead:g})"
 
