@@ -2,11 +2,11 @@
 
 A simulated autopilot run faster than the wall clock (ArduPilot SITL at ``--speedup K``,
 ``flocking sitl --time-scale K``) runs *at most* K times the wall clock: on a loaded machine
-it falls behind (six ArduCopter SITL instances at ``--speedup 3`` held 1.6 beside four busy
-processes of a higher priority, measured from their ``time_boot_ms`` in the station's .tlog).
+it falls behind (six ArduCopter SITL instances at ``--speedup 3`` held 1.6-1.9 beside four
+busy processes of a higher priority: docs/results/ardupilot-clock.md).
 A station on :class:`~flocking.base.clock.WallClock` at K then flies a mission whose time runs
-about twice as fast as its vehicles': the guidance's reference agents, the setpoint rate, the
-WSN fixes and every timeout are K times the wall clock while the vehicles fly at 1.6. The
+1.6-1.9 times as fast as its vehicles': the guidance's reference agents, the setpoint rate, the
+WSN fixes and every timeout are K times the wall clock while the vehicles fly at 1.6-1.9. The
 reference agents keep their separation; the vehicles, lagging them, need not.
 
 :class:`VehicleClock` is the wall clock at ``time_scale`` that never runs ahead of any vehicle
