@@ -182,6 +182,10 @@ def test_a_sleep_the_vehicles_hold_does_not_spin(monkeypatch):
     slept = []
 
     def sleep(seconds):
+        # a held wait's sleep may not be shorter than a millisecond (it would spin), and the
+        # wait must end once the vehicle's clock has moved on
+        assert seconds >= 0.001, f"a sleep of {seconds:g} s: the held wait spins"
+        assert len(slept) < 1000, "the wait did not end"
         slept.append(seconds)
         wall.t += seconds
         if len(slept) == 50:  # the vehicle's clock moves on: the deadline comes
@@ -189,4 +193,4 @@ def test_a_sleep_the_vehicles_hold_does_not_spin(monkeypatch):
 
     monkeypatch.setattr(time_module, "sleep", sleep)
     clock.sleep_until(0.5 + 1e-6)
-    assert len(slept) >= 50 and min(slept) >= clock.min_wait
+    assert len(slept) >= 50
