@@ -7,6 +7,7 @@ with this directory on ``PYTHONPATH``) can import them by name.
 from __future__ import annotations
 
 import os
+import signal
 import uuid
 from pathlib import Path
 
@@ -24,11 +25,15 @@ def square(payload: dict) -> dict:
     Payload keys: ``name`` and ``x`` (required); optional ``marker_dir`` (one
     file per call), ``fail`` / ``fail_if_exists`` (raise ValueError),
     ``crash`` (``os._exit`` the worker), ``interrupt_if_exists`` (raise
-    KeyboardInterrupt), ``exit_if_exists`` (``os._exit`` the process).
+    KeyboardInterrupt), ``exit_if_exists`` (``os._exit`` the process), ``sigint_self``
+    (send SIGINT to its own process, as a Ctrl-C reaches every process of the terminal's
+    group; only in a pool worker).
     """
     if payload.get("marker_dir"):
         marker = Path(payload["marker_dir"]) / f"{payload['name']}.{uuid.uuid4().hex}"
         marker.write_text(str(os.getpid()))
+    if payload.get("sigint_self"):
+        os.kill(os.getpid(), signal.SIGINT)  # delivered before the next bytecode
     if _exists(payload, "interrupt_if_exists"):
         raise KeyboardInterrupt
     if _exists(payload, "exit_if_exists"):

@@ -265,6 +265,20 @@ def test_default_workers_uses_pool(tmp_path: Path, markers: Path) -> None:
     assert str(os.getpid()) not in pids
 
 
+def test_pool_workers_leave_a_ctrl_c_to_the_sweep(tmp_path: Path, markers: Path) -> None:
+    # A terminal's Ctrl-C reaches the workers too; the sweep's own process answers it. A
+    # worker that raised it printed multiprocessing's traceback when idle (CI), and stopped
+    # the sweep from inside a task.
+    tasks = make_tasks(4, markers, sigint_self=True)
+    try:
+        rows = run_tasks(tasks, taskfns.square, tmp_path, workers=2, progress=False)
+    except KeyboardInterrupt:
+        pytest.fail("a worker's Ctrl-C stopped the sweep from inside a task")
+    assert [r["status"] for r in rows] == ["ok"] * 4
+    assert [r["y"] for r in rows] == [0, 1, 4, 9]
+    assert str(os.getpid()) not in {p.read_text() for p in markers.iterdir()}
+
+
 # ------------------------------------------------------------------ progress
 
 

@@ -14,6 +14,7 @@ import hashlib
 import json
 import os
 import pickle
+import signal
 import time
 import traceback
 from collections import deque
@@ -333,6 +334,18 @@ def _run_pool(pending: list[Task], fn: TaskFn, n_workers: int, record: Record) -
             _run_isolated(task, fn, record)
 
 
+def _worker_ignores_interrupts() -> None:
+    """A pool worker's initializer: a Ctrl-C goes to the terminal's whole process group, and
+    the sweep's own process answers it (it stops the workers, and runs in flight run again on
+    restart). A worker left with the interrupt would print multiprocessing's traceback when it
+    came between two tasks (seen in CI: "Process ForkProcess-1: Traceback ...")."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+
+
+def _new_pool(n_workers: int) -> ProcessPoolExecutor:
+    return ProcessPoolExecutor(max_workers=n_workers, initializer=_worker_ignores_interrupts)
+
+
 def _shutdown(pool: ProcessPoolExecutor, *, graceful: bool) -> None:
     if graceful:
         pool.shutdown(wait=True, cancel_futures=True)
@@ -354,7 +367,7 @@ def _run_pool_until_broken(
     queue: deque[Task], fn: TaskFn, n_workers: int, record: Record
 ) -> list[Task]:
     """Drain ``queue`` through one pool; return the in-flight tasks if it breaks."""
-    pool = ProcessPoolExecutor(max_workers=n_workers)
+    pool = _new_pool(n_workers)
     inflight: dict[Any, Task] = {}
     broken: list[Task] = []
     pool_broken = False
@@ -394,7 +407,7 @@ def _run_pool_until_broken(
 
 
 def _run_isolated(task: Task, fn: TaskFn, record: Record) -> None:
-    pool = ProcessPoolExecutor(max_workers=1)
+    pool = _new_pool(1)
     graceful = False
     try:
         future = pool.submit(_call, fn, task.payload)
