@@ -135,3 +135,45 @@ def test_a_re_plan_searches_only_as_far_as_the_agents_and_answers_as_a_full_one(
     # an agent beyond the searched part: searched again in full, the same answer as a full plan
     wide = _state([[40.0, 2.0], [-19.0, -49.0]], t=3.5)
     assert np.array_equal(g.steer(wide)[0], full.steer(wide)[0])
+
+
+def test_a_moving_destination_in_every_agents_sight_needs_no_plan():
+    g = _guide("per-agent", velocity=(0.5, 0.0), replan_period=1.0)
+    past = _state([[60.0, 2.0], [70.0, 30.0], [65.0, -10.0]], t=3.5)  # all beyond the wall
+    q, p = g.steer(past)
+    assert g.stats.plans == 1 and 3 not in g._plans  # only the first plan, at t = 0
+    assert np.allclose(q, GOAL + [1.75, 0.0]) and np.allclose(p, [0.5, 0.0])
+    behind = _state([[60.0, 2.0], [20.0, 0.0]], t=3.5)  # one of them behind it: planned
+    g.steer(behind)
+    assert g.stats.plans == 2 and 3 in g._plans
+
+
+def test_the_answer_without_a_plan_is_the_planned_one():
+    rng = np.random.default_rng(7)
+    lazy = _guide("per-agent", velocity=(1.5, -0.5), replan_period=1.0)
+    planned = _guide("per-agent", velocity=(1.5, -0.5), replan_period=1.0)
+    planned.all_see = lambda k, q: False  # plans every period it is asked
+    for t in np.arange(0.25, 12.0, 0.5):
+        q = rng.uniform([-15.0, -45.0], [105.0, 45.0], size=(6, 2))
+        if rng.random() < 0.5:  # often all of them past the wall
+            q[:, 0] = rng.uniform(56.0, 105.0, size=6)
+        s = _state(q, t=t)
+        a, b = lazy.steer(s), planned.steer(s)
+        assert np.array_equal(a[0], b[0]) and np.array_equal(a[1], b[1])
+    assert lazy.stats.plans < planned.stats.plans
+
+
+def test_the_plan_keeps_the_laws_obstacle_range_r_prime():
+    from flocking.navigation.wiring import clearance_of
+
+    assert clearance_of(load_scenario("dense-field")) == pytest.approx(1.2 * 0.6 * 7.0)
+    assert clearance_of(load_scenario("dense-field", overrides=["d_prime=5.0"])) == 6.0
+    assert clearance_of(load_scenario("dense-field", overrides=["r_prime=7.5"])) == 7.5
+    scen = load_scenario("dense-field", overrides=['guidance.global="per-agent"'])
+    guide = build_run(scen).world.guide
+    assert guide.planner.clearance == pytest.approx(5.04)
+    # the path keeps r' (less half a cell) from every circle: grown by d', the dense field's
+    # 11 m gaps, which a lattice at d = 7 m does not enter in single file, stayed open
+    path = guide.path
+    gaps = segment_clearance(path[:-1], path[1:], guide.planner.obstacles)
+    assert gaps.min() > 5.04 - guide.planner.grid.h / 2

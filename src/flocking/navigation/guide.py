@@ -21,7 +21,11 @@ A moving destination is re-planned every ``replan_period`` seconds of mission ti
 at ``t`` uses the plan of the destination at ``floor(t / T) T``, so the answer is a pure
 function
 of the state, as :class:`~flocking.model.world.GoalProvider` requires (plans are cached; the
-graph is built once and only the search is re-run).
+graph is built once and only the search is re-run). In ``"per-agent"`` mode that plan is made
+only if some agent's cell does not see its destination (the test of
+:class:`~flocking.navigation.sight.Sight`, which needs no plan): when every one does, every
+agent steers at the destination whatever the plan says, so the answer is the same without it
+(a flock that has passed the obstacles of ``squeeze`` no longer plans once a second).
 """
 
 from __future__ import annotations
@@ -34,7 +38,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from flocking.model.world import SwarmState, Target
-from flocking.navigation.field import NavigationField, Planner
+from flocking.navigation.field import NavigationField, Planner, segment_clear
 from flocking.navigation.sight import DESTINATION, Sight
 
 FloatArray = NDArray[np.float64]
@@ -129,7 +133,17 @@ class PathGuide:
         self.stats = PlanStats(planning_s=planner.build_s)
         self.moving = bool(np.any(np.asarray(target.velocity) != 0))
         self._plans: dict[int, _Plan] = {}
+        #: per period ``k``: whether each grid cell sees that period's destination (-1: not yet
+        #: asked), (size,) int8
+        self._sees: dict[int, NDArray[np.int8]] = {}
         self._plan(0)
+
+    @property
+    def sight_clearance(self) -> float:
+        """What a segment from a cell centre keeps from every obstacle to be in sight, [m]: the
+        planner's clearance plus half a cell diagonal (so that it holds from the whole cell)."""
+        grid = self.planner.grid
+        return self.planner.clearance + 0.5 * grid.h * math.sqrt(grid.dim)
 
     @property
     def path(self) -> FloatArray:
@@ -158,7 +172,7 @@ class PathGuide:
         path_d = f.value(path) if len(path) > 1 else np.array([np.inf])
         sight = None
         if self.settings.mode == "per-agent":
-            reach = self.planner.clearance + 0.5 * f.grid.h * math.sqrt(f.grid.dim)
+            reach = self.sight_clearance
             # at least own_lookahead down the path: an agent among obstacles, whose sight ends a
             # cell or two ahead, is pulled on at full strength (a target that near left agents
             # resting against the dense field's circles)
@@ -172,11 +186,36 @@ class PathGuide:
         self.stats.plans += 1
         return plan
 
+    def period(self, t: float) -> int:
+        """The plan period ``k = floor(t / T)`` of mission time ``t`` [s] (0: a static
+        destination)."""
+        return int(math.floor(t / self.settings.replan_period + 1e-9)) if self.moving else 0
+
     def plan_at(self, t: float, q: FloatArray | None = None) -> _Plan:
         """The plan in force at mission time ``t`` [s] (for agents at ``q`` (n, dim) [m]: a
         re-plan may search only as far as they are)."""
-        k = int(math.floor(t / self.settings.replan_period + 1e-9)) if self.moving else 0
-        return self._plan(k, q)
+        return self._plan(self.period(t), q)
+
+    def all_see(self, k: int, q: FloatArray) -> bool:
+        """Whether the cell of every agent at ``q`` (n, dim) [m] sees the destination of period
+        ``k`` (:class:`~flocking.navigation.sight.Sight`'s test, on the cells the plans judge
+        agents by): then every agent's sight target is the destination, with any plan."""
+        grid = self.planner.grid
+        sees = self._sees.get(k)
+        if sees is None:
+            if len(self._sees) > 2:
+                self._sees.pop(min(self._sees))
+            sees = self._sees[k] = np.full(grid.size, -1, dtype=np.int8)
+        cell = self.planner.nearest_free[grid.cell_of(q)]
+        todo = np.unique(cell[sees[cell] < 0])
+        if len(todo):
+            goal = np.broadcast_to(
+                self.target.at(k * self.settings.replan_period)[0], (len(todo), grid.dim)
+            )
+            sees[todo] = segment_clear(
+                grid.centre_of(todo), goal, self.planner.obstacles, self.sight_clearance
+            )
+        return bool(sees[cell].all())
 
     def steer(self, state: SwarmState) -> tuple[FloatArray, FloatArray]:
         """``(q_r, p_r)`` each (n, dim) [m], [m/s]: the carrot, the destination or each agent's
@@ -188,13 +227,16 @@ class PathGuide:
 
     def _steer(self, state: SwarmState) -> tuple[FloatArray, FloatArray]:
         s = self.settings
-        plan = self.plan_at(state.t, state.q)
-        f = plan.field
         q = state.q
         n, dim = q.shape
         q_t, p_t = self.target.at(state.t)
         goal_q = np.broadcast_to(q_t, (n, dim)).copy()
         goal_p = np.broadcast_to(p_t, (n, dim)).copy()
+        k = self.period(state.t)
+        if s.mode == "per-agent" and k not in self._plans and self.all_see(k, q):
+            return goal_q, goal_p  # what any plan of period k would answer (module doc)
+        plan = self._plan(k, q)
+        f = plan.field
         cell = f.lookup(q)
         d = f.distance[cell] + np.linalg.norm(q - f.grid.centre_of(cell), axis=1)
         reach = np.isfinite(d)

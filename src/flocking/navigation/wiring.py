@@ -6,7 +6,15 @@ Registered with :mod:`flocking.base.plugins` as ``"guidance"`` when imported: th
 
 The grid covers the start region, every sphere, and the destination (its whole track over the
 run's duration when it moves), plus ``guidance.margin``; obstacles are grown by the law's
-``d_prime`` (the distance its beta term keeps from an obstacle).
+``r_prime`` (its obstacle range, ``1.2 d_prime`` by default: beyond it no obstacle term acts).
+
+Why ``r_prime`` and not ``d_prime`` (the distance at which the beta term's push ends): grown by
+``d_prime = 4.2`` m the dense field's gaps of 11 m between two circles stayed open on the grid,
+corridors some 3 m wide between the two grown edges. A lattice at ``d = 7`` m does not enter
+those in single file: under Olfati-Saber the agents at the front rested on the two beta terms,
+the ones behind them were held there by the alpha term, and seven agents stood still for 450 s
+in three of ten seeds (``docs/results/guidance-traps-10seeds.md``). Grown by ``r_prime``, the
+plan takes wider ways, where an agent on its path is in reach of no obstacle.
 """
 
 from __future__ import annotations
@@ -26,10 +34,14 @@ from flocking.scenarios.validate import physical_memory_bytes, run_memory_bytes,
 
 
 def clearance_of(scenario: Scenario) -> float:
-    """The law's clearance from obstacles, [m]: ``params.d_prime`` (0.6 d by default)."""
-    value = scenario_param(scenario, "d_prime")
+    """What the plan keeps from obstacles, [m]: the law's obstacle range ``params.r_prime``
+    (``1.2 d_prime``, ``d_prime = 0.6 d`` by default; module doc)."""
+    value = scenario_param(scenario, "r_prime")
     if value is None:
-        value = 0.6 * float(scenario_param(scenario, "d", 7.0))
+        d_prime = scenario_param(scenario, "d_prime")
+        if d_prime is None:
+            d_prime = 0.6 * float(scenario_param(scenario, "d", 7.0))
+        value = 1.2 * float(d_prime)
     return float(value)
 
 
@@ -74,7 +86,7 @@ def check(scenario: Scenario, source: str, memory: int | None = None) -> None:
     if point_clearance(centre, obstacles)[0] <= clear:
         raise ScenarioError(
             f"{source}: target.position: {list(scenario.target.position)} is in no free cell of "
-            f"the {grid.h:g} m guidance grid (within params.d_prime = {clear:g} m of an "
+            f"the {grid.h:g} m guidance grid (within params.r_prime = {clear:g} m of an "
             "obstacle); move it or lower guidance.resolution"
         )
 
