@@ -133,3 +133,15 @@ def test_walls_close_their_side():
     y = grid.centres()[:, 1]
     assert not np.any(field.free & (y > 8.0))
     assert np.all(np.isfinite(field.distance[field.free]))
+
+
+@pytest.mark.parametrize("dim", [2, 3])
+def test_cell_of_is_the_c_order_cell_clipped_to_the_box(dim):
+    rng = np.random.default_rng(dim)
+    grid = Grid.covering(-rng.uniform(1, 5, dim), rng.uniform(1, 5, dim), 0.7)
+    x = rng.uniform(grid.lo - 2.0, grid.lo + np.array(grid.shape) * grid.h + 2.0, (500, dim))
+    idx = np.clip(np.floor((x - grid.lo) / grid.h).astype(int), 0, np.array(grid.shape) - 1)
+    assert np.array_equal(grid.cell_of(x), np.ravel_multi_index(tuple(idx.T), grid.shape))
+    inside = np.all(idx == np.floor((x - grid.lo) / grid.h), axis=1)
+    centres = grid.centre_of(grid.cell_of(x[inside]))
+    assert np.all(np.abs(centres - x[inside]) <= grid.h / 2 + 1e-12)

@@ -17,6 +17,7 @@ following :attr:`NavigationField.successor` from any reachable cell ends at the 
 
 from __future__ import annotations
 
+import functools
 import itertools
 import time
 from dataclasses import dataclass
@@ -103,8 +104,16 @@ class Grid:
     def cell_of(self, x: FloatArray) -> IntArray:
         """Flat index of the cell holding each point of ``x`` (..., dim) [m], clipped to the box."""
         idx = np.floor((np.asarray(x, float) - self.lo) / self.h).astype(np.intp)
-        idx = np.clip(idx, 0, np.asarray(self.shape) - 1)
-        return np.ravel_multi_index(tuple(np.moveaxis(idx, -1, 0)), self.shape)
+        np.clip(idx, 0, np.asarray(self.shape) - 1, out=idx)
+        return idx @ self._strides
+
+    @functools.cached_property
+    def _strides(self) -> IntArray:
+        """C-order strides of ``shape`` in cells, (dim,)."""
+        return np.array(
+            [int(np.prod(self.shape[k + 1 :], dtype=np.int64)) for k in range(self.dim)],
+            dtype=np.intp,
+        )
 
     def centre_of(self, cell: IntArray) -> FloatArray:
         """Centres of the flat cells ``cell`` (...,), as (..., dim) [m]."""

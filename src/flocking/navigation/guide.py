@@ -136,6 +136,7 @@ class PathGuide:
         #: per period ``k``: whether each grid cell sees that period's destination (-1: not yet
         #: asked), (size,) int8
         self._sees: dict[int, NDArray[np.int8]] = {}
+        self._last: tuple[float, FloatArray, FloatArray, FloatArray] | None = None
         self._plan(0)
 
     @property
@@ -207,8 +208,9 @@ class PathGuide:
                 self._sees.pop(min(self._sees))
             sees = self._sees[k] = np.full(grid.size, -1, dtype=np.int8)
         cell = self.planner.nearest_free[grid.cell_of(q)]
-        todo = np.unique(cell[sees[cell] < 0])
-        if len(todo):
+        unknown = sees[cell] < 0
+        if unknown.any():
+            todo = np.unique(cell[unknown])
             goal = np.broadcast_to(
                 self.target.at(k * self.settings.replan_period)[0], (len(todo), grid.dim)
             )
@@ -219,9 +221,18 @@ class PathGuide:
 
     def steer(self, state: SwarmState) -> tuple[FloatArray, FloatArray]:
         """``(q_r, p_r)`` each (n, dim) [m], [m/s]: the carrot, the destination or each agent's
-        sight target."""
+        sight target.
+
+        The last answer is kept: a law that asks twice in one step for the same state (FMOA's
+        rule and its redirect) gets it again, copied, without a second look-up.
+        """
         t0 = time.perf_counter()
-        out = self._steer(state)
+        last = self._last
+        if last is not None and last[0] == state.t and np.array_equal(last[1], state.q):
+            out = (last[2].copy(), last[3].copy())
+        else:
+            out = self._steer(state)
+            self._last = (state.t, np.array(state.q, copy=True), out[0].copy(), out[1].copy())
         self.stats.steering_s += time.perf_counter() - t0
         return out
 

@@ -90,8 +90,9 @@ class Sight:
         """The sight target of each of ``cell`` (free, reachable cells): a cell, or
         :data:`DESTINATION`."""
         cell = np.asarray(cell, np.intp)
-        todo = np.unique(cell[self.target[cell] == _UNKNOWN])
-        if len(todo):
+        unknown = self.target[cell] == _UNKNOWN
+        if unknown.any():
+            todo = np.unique(cell[unknown])
             self.target[todo] = self._compute(todo)
         return self.target[cell]
 
