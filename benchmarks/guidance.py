@@ -117,11 +117,23 @@ def trap_table(rows: list[dict]) -> list[str]:
     return out
 
 
+def ratio_interval(ratios: list[float]) -> str:
+    """The 95% t-interval of the paired ratios' geometric mean (on their logs), or "—" with
+    fewer than two pairs."""
+    if len(ratios) < 2:
+        return "—"
+    from scipy import stats
+
+    logs = np.log(ratios)
+    half = stats.t.ppf(0.975, len(logs) - 1) * logs.std(ddof=1) / np.sqrt(len(logs))
+    return f"{np.exp(logs.mean() - half):.3f}-{np.exp(logs.mean() + half):.3f}"
+
+
 def ratio_table(rows: list[dict], mode: str) -> list[str]:
     out = [
         "| scenario | law | success off | success on | paired path ratio on/off (mean, "
-        "settled pairs) | pairs |",
-        "| --- | --- | ---: | ---: | ---: | ---: |",
+        "settled pairs) | 95% CI (t on log ratios) | pairs |",
+        "| --- | --- | ---: | ---: | ---: | ---: | ---: |",
     ]
     for s, law in sorted({(r["scenario"], r["algorithm"]) for r in rows}):
         by = {
@@ -143,7 +155,7 @@ def ratio_table(rows: list[dict], mode: str) -> list[str]:
         mean = f"{np.mean(ratios):.3f}" if ratios else "—"
         out.append(
             f"| {s} | {law} | {ok['off']}/{len(seeds)} | {ok[mode]}/{len(seeds)} | {mean} | "
-            f"{len(ratios)} |"
+            f"{ratio_interval(ratios)} | {len(ratios)} |"
         )
     return out
 
