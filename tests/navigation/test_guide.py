@@ -128,6 +128,14 @@ def test_a_re_plan_searches_only_as_far_as_the_agents_and_answers_as_a_full_one(
     q, _ = g.steer(near)
     plan = g.plan_at(3.5, near.q)
     assert plan.limit is not None and not np.isfinite(plan.field.distance).all()
+    # the limit is the triangle inequality's bound from the plan of t = 0, which is tighter
+    # than twice the straight distance here
+    f0 = g.plan_at(0.0).field
+    bound = f0.distance[f0.lookup(near.q)].max() + f0.value(plan.field.goal[None])[0]
+    assert (
+        plan.limit <= bound + 2.0
+        and plan.limit < 2.0 * np.linalg.norm(near.q - plan.field.goal, axis=1).max()
+    )
     full = _guide("per-agent", velocity=(0.5, 0.0), replan_period=1.0)
     full._plans[3] = full._plan(3)  # the same destination, searched over the whole grid
     assert full.plan_at(3.5).limit is None

@@ -159,10 +159,14 @@ class PathGuide:
         goal = self.target.at(k * self.settings.replan_period)[0]
         limit = None
         if k > 0 and q is not None and got is None and self.settings.mode == "per-agent":
-            # a re-plan searches only as far as the agents are (twice their farthest straight
-            # distance, plus the lookahead); one of them beyond that: searched again in full
-            far = float(np.linalg.norm(np.asarray(q) - goal, axis=1).max())
-            limit = 2.0 * far + self.settings.lookahead
+            # a re-plan searches only as far as the agents are: D_k(x) <= D_j(x) + D_j(g_k) by
+            # the triangle inequality of the graph's distance, from the latest plan j that
+            # reached them all; else twice their farthest straight distance plus the lookahead.
+            # One of them beyond the limit: searched again in full
+            limit = self._bound_from_earlier(k, np.asarray(q), goal)
+            if limit is None:
+                far = float(np.linalg.norm(np.asarray(q) - goal, axis=1).max())
+                limit = 2.0 * far + self.settings.lookahead
         f = self.planner.field(goal, snap=k > 0, limit=limit)
         if limit is not None and not _reached(f, q):
             limit = None
@@ -186,6 +190,21 @@ class PathGuide:
         self.stats.planning_s += time.perf_counter() - t0
         self.stats.plans += 1
         return plan
+
+    def _bound_from_earlier(self, k: int, q: FloatArray, goal: FloatArray) -> float | None:
+        """An upper bound of ``D_k`` at the cells of the agents at ``q`` (n, dim) [m], from the
+        latest plan before period ``k`` (None: no such plan, or it did not reach them and the
+        cell of ``goal`` (dim,) [m]). A cell of slack against rounding; a cached plan that no
+        longer reaches the agents is made again in full."""
+        earlier = [j for j in self._plans if j < k]
+        if not earlier:
+            return None
+        f = self._plans[max(earlier)].field
+        d_agents = f.distance[f.lookup(q)]
+        d_goal = f.distance[f.lookup(goal[None])[0]]
+        if not (np.isfinite(d_agents).all() and np.isfinite(d_goal)):
+            return None
+        return float(d_agents.max() + d_goal) + self.planner.grid.h
 
     def period(self, t: float) -> int:
         """The plan period ``k = floor(t / T)`` of mission time ``t`` [s] (0: a static
