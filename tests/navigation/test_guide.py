@@ -177,6 +177,11 @@ def test_the_plan_keeps_the_laws_obstacle_range_r_prime():
     assert clearance_of(load_scenario("dense-field")) == pytest.approx(1.2 * 0.6 * 7.0)
     assert clearance_of(load_scenario("dense-field", overrides=["d_prime=5.0"])) == 6.0
     assert clearance_of(load_scenario("dense-field", overrides=["r_prime=7.5"])) == 7.5
+    # a law whose parameters have no obstacle range: the default laws' derivation of one
+    from types import SimpleNamespace
+
+    assert clearance_of(SimpleNamespace(params={"d": 10.0})) == pytest.approx(7.2)
+    assert clearance_of(SimpleNamespace(params={"d_prime": 5.0})) == pytest.approx(6.0)
     scen = load_scenario("dense-field", overrides=['guidance.global="per-agent"'])
     guide = build_run(scen).world.guide
     assert guide.planner.clearance == pytest.approx(5.04)

@@ -38,8 +38,8 @@ import numpy as np
 from numpy.typing import NDArray
 
 from flocking.model.world import SwarmState, Target
-from flocking.navigation.field import NavigationField, Planner, segment_clear
-from flocking.navigation.sight import DESTINATION, Sight
+from flocking.navigation.field import NavigationField, Planner
+from flocking.navigation.sight import DESTINATION, Sight, sees_goal
 
 FloatArray = NDArray[np.float64]
 
@@ -193,9 +193,10 @@ class PathGuide:
 
     def _bound_from_earlier(self, k: int, q: FloatArray, goal: FloatArray) -> float | None:
         """An upper bound of ``D_k`` at the cells of the agents at ``q`` (n, dim) [m], from the
-        latest plan before period ``k`` (None: no such plan, or it did not reach them and the
-        cell of ``goal`` (dim,) [m]). A cell of slack against rounding; a cached plan that no
-        longer reaches the agents is made again in full."""
+        latest plan before period ``k``, whose destination is ``goal`` (dim,) [m]; None when
+        there is none, or when it did not reach the agents' cells or the destination's. A cell
+        of slack against rounding; a cached plan that no longer reaches the agents is made
+        again in full."""
         earlier = [j for j in self._plans if j < k]
         if not earlier:
             return None
@@ -230,12 +231,8 @@ class PathGuide:
         unknown = sees[cell] < 0
         if unknown.any():
             todo = np.unique(cell[unknown])
-            goal = np.broadcast_to(
-                self.target.at(k * self.settings.replan_period)[0], (len(todo), grid.dim)
-            )
-            sees[todo] = segment_clear(
-                grid.centre_of(todo), goal, self.planner.obstacles, self.sight_clearance
-            )
+            goal = self.target.at(k * self.settings.replan_period)[0]
+            sees[todo] = sees_goal(grid, todo, goal, self.planner.obstacles, self.sight_clearance)
         return bool(sees[cell].all())
 
     def steer(self, state: SwarmState) -> tuple[FloatArray, FloatArray]:

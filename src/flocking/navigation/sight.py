@@ -21,7 +21,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from flocking.model.obstacles import Obstacles
-from flocking.navigation.field import NavigationField, segment_clear
+from flocking.navigation.field import Grid, NavigationField, segment_clear
 
 FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.intp]
@@ -29,6 +29,16 @@ IntArray = NDArray[np.intp]
 #: the destination itself is in sight (a value of :attr:`Sight.target`)
 DESTINATION = -2
 _UNKNOWN = -1
+
+
+def sees_goal(
+    grid: Grid, cell: IntArray, goal: FloatArray, obstacles: Obstacles, clearance: float
+) -> NDArray[np.bool_]:
+    """Whether the centre of each of ``cell`` (k,) sees ``goal`` (dim,) [m]: the segment between
+    them keeps more than ``clearance`` [m] from every obstacle. :class:`Sight` steers such a
+    cell at the destination itself, with any plan of that destination."""
+    x0 = grid.centre_of(cell)
+    return segment_clear(x0, np.broadcast_to(goal, x0.shape), obstacles, clearance)
 
 
 class Sight:
@@ -99,8 +109,7 @@ class Sight:
     def _compute(self, u: IntArray) -> IntArray:
         f = self.field
         x0 = f.grid.centre_of(u)
-        goal = np.broadcast_to(f.goal, x0.shape)
-        seen = segment_clear(x0, goal, self.obstacles, self.clearance)
+        seen = sees_goal(f.grid, u, f.goal, self.obstacles, self.clearance)
         top = self.depth[u]
         lo = np.minimum(self.min_steps, top)  # taken as seen: a few cells down its free path
         hi = top + 1  # invariant: cell lo in sight, cell hi (past the goal) not
@@ -117,4 +126,4 @@ class Sight:
         return np.where(seen, DESTINATION, out)
 
 
-__all__ = ["DESTINATION", "Sight"]
+__all__ = ["DESTINATION", "Sight", "sees_goal"]

@@ -12,9 +12,11 @@ Why ``r_prime`` and not ``d_prime`` (the distance at which the beta term's push 
 ``d_prime = 4.2`` m the dense field's gaps of 11 m between two circles stayed open on the grid,
 corridors some 3 m wide between the two grown edges. A lattice at ``d = 7`` m does not enter
 those in single file: under Olfati-Saber the agents at the front rested on the two beta terms,
-the ones behind them were held there by the alpha term, and seven agents stood still for 450 s
-in three of ten seeds (``docs/results/guidance-traps-10seeds.md``). Grown by ``r_prime``, the
-plan takes wider ways, where an agent on its path is in reach of no obstacle.
+the ones behind them were held there by the alpha term. Three of ten seeds did not settle; in
+seed 1 seven agents stood still from 129 s to the end of the run, 600 s
+(``python benchmarks/guidance_diagnose.py stuck --seed 1 --clearance 4.2``). Grown by
+``r_prime``, the plan takes wider ways, where an agent on its path is in reach of no obstacle,
+and all ten settle (``docs/results/guidance-traps-10seeds.md``).
 """
 
 from __future__ import annotations
@@ -24,6 +26,7 @@ from typing import Any
 
 import numpy as np
 
+from flocking.algorithms.params import OlfatiSaberParams
 from flocking.base.plugins import register
 from flocking.model.obstacles import Obstacles
 from flocking.model.world import SwarmState, World
@@ -37,11 +40,11 @@ def clearance_of(scenario: Scenario) -> float:
     """What the plan keeps from obstacles, [m]: the law's obstacle range ``params.r_prime``
     (``1.2 d_prime``, ``d_prime = 0.6 d`` by default; module doc)."""
     value = scenario_param(scenario, "r_prime")
-    if value is None:
-        d_prime = scenario_param(scenario, "d_prime")
-        if d_prime is None:
-            d_prime = 0.6 * float(scenario_param(scenario, "d", 7.0))
-        value = 1.2 * float(d_prime)
+    if value is None:  # a law without an obstacle range: the defaults' derivation of one
+        value = OlfatiSaberParams(
+            d=float(scenario_param(scenario, "d", 7.0)),
+            d_prime=scenario_param(scenario, "d_prime"),
+        ).r_prime
     return float(value)
 
 
